@@ -109,14 +109,16 @@ def test_gang_of_four_is_python_controls_for_the_split(loops):
 @pytest.mark.parametrize("point", POINTS)
 def test_peaks_are_the_hinf_norms(loops, variant, point):
     # python-control's Hamiltonian bisection (scipy method) on state-space S and T.
-    # Its result agrees with the refined peak to ~3e-7 here (checked: the refined
-    # value is what python-control's own evaluation of S gives at w_Ms).
+    # Its value can fall *below* a modulus that is attained: for ax with the observer,
+    # 1.0419540 against |S(j w_Ms)| = 1.0419580 (3.8e-6 relative; control 0.10.2,
+    # scipy 1.17.1), which a supremum cannot do.  So the refined peak must be within
+    # 1e-5 of it, never below it by more than 1e-9, and attained at w_Ms (below).
     r = loops[variant, point]
     L = loop_transfer(point, controller=variant)
     Ms = control.norm(control.feedback(_unit_ss(), L), "inf", method="scipy", tol=1e-10)
     Mt = control.norm(control.feedback(L, 1), "inf", method="scipy", tol=1e-10)
-    assert r.Ms == pytest.approx(Ms, rel=1e-6)
-    assert r.Mt == pytest.approx(Mt, rel=1e-6)
+    assert r.Ms == pytest.approx(Ms, rel=1e-5) and r.Ms >= Ms * (1 - 1e-9)
+    assert r.Mt == pytest.approx(Mt, rel=1e-5) and r.Mt >= Mt * (1 - 1e-9)
     assert r.Ms >= 1.0 - 1e-12                      # S(inf) = 1 for a strictly proper L
     assert r.Ms >= np.abs(r.S).max() and r.Mt >= np.abs(r.T).max()
     if math.isfinite(r.w_Ms) and r.w_Ms > 0:        # the reported frequency is the peak's

@@ -88,12 +88,15 @@ def test_survey_equals_allmargin_of_loop_transfer(hanging, gains, controller, po
     assert row.ms == pytest.approx(ref.Ms, rel=1e-6)
 
 
-def test_disk_margin_is_the_true_peak_where_allmargin_misses_it(hanging):
+def test_disk_margin_is_the_true_peak(hanging):
     """x loop, Table 3, observer: |S - 1/2| has two close peaks near 0.78 rad/s.
 
-    allmargin on the loop_transfer realisation refines the lower one
-    (alpha 1.09077 at 0.7805 rad/s); a 20001-point grid of loop_sensitivities'
-    S (0.7-0.9 rad/s) finds the higher one, alpha 1.0906483 at 0.7825 rad/s.
+    A 20001-point grid of loop_sensitivities' S (0.7-0.9 rad/s) finds the higher
+    one, alpha 1.0906483 at 0.7825 rad/s, and the survey reports it.  allmargin on
+    the loop_transfer realisation refined the lower one (alpha 1.09077 at 0.7805
+    rad/s) with the libraries of 2026-12-14 and finds the higher one with those of
+    2026-12-17 (control 0.10.2, numpy 2.4, scipy 1.17): it must never report a
+    *smaller* margin than the true one, and the survey must not depend on which.
     """
     row = hanging.get(gains="paper-hover", controller="dob", derivative="error", q1=HANG,
                       point="ax")
@@ -103,7 +106,8 @@ def test_disk_margin_is_the_true_peak_where_allmargin_misses_it(hanging):
     assert row.disk_alpha == pytest.approx(1 / peak.max(), rel=1e-8)
     assert row.disk_frequency == pytest.approx(w[peak.argmax()], rel=1e-3)
     direct = allmargin(loop_transfer("ax", ctrl=paper_controller(variant="dob"), q1=HANG))
-    assert direct.disk_margin > row.disk_alpha * (1 + 1e-5)
+    assert direct.disk_margin >= row.disk_alpha * (1 - 1e-9)
+    assert direct.disk_margin < row.disk_alpha * (1 + 1e-3)
 
 
 def test_altitude_loop_matches_its_hand_written_transfer_function(hanging):
