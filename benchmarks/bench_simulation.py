@@ -1,15 +1,22 @@
 """Speed and accuracy of the two simulation engines, from one process.
 
-For each of the paper's scenarios (200 s), runs the fast engine (after its one-time
-compilation) and the python-control engine at tight tolerance (rtol 1e-9), and prints:
-wall times (median of repeats for the fast engine), the ratio, real-time factor, and
-the largest position difference between the engines.  Then a batch of runs on one
-thread vs two (the compiled integrator releases the GIL).
+1. The fast engine at its default tolerance (rtol 1e-8, atol 1e-10: the setting
+   of the report and the CLI) on the paper's two 200 s scenarios: median and
+   minimum over repeats of the integration time and of the whole ``simulate``
+   call, steps, right-hand-side evaluations and the time per evaluation.
+2. Fast vs python-control engine at tight tolerance (rtol 1e-9, atol 1e-11):
+   wall times, the ratio, and the largest position difference.
+3. A batch of runs on one thread vs two (the compiled integrator releases the GIL).
 
-    python benchmarks/bench_simulation.py            # full (python-control runs ~1-2 min each)
+The machine is shared: the load average is printed before and after, and the
+medians are the figures to quote (the minimum shows what the code does when
+nothing else runs).
+
+    python benchmarks/bench_simulation.py            # full (python-control runs ~1-3 min each)
     python benchmarks/bench_simulation.py --quick    # 20 s scenarios
 """
 
+import os
 import statistics
 import sys
 import time
@@ -19,44 +26,73 @@ import numpy as np
 from qarm_ctrl.simulation import simulate
 from qarm_ctrl.simulation.reproduce import simulate_batch
 
+CASES = [("hover-arm", "baseline"), ("hover-arm", "dob"),
+         ("force-track", "baseline"), ("force-track", "dob+feedforward")]
 
-def _median_time(fn, repeats):
-    times = []
+
+def _load() -> str:
+    return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def _times(fn, repeats):
+    """Wall times of the whole call and the integration (``meta['wall_time_s']``)."""
+    total, integration = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
         out = fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times), out
+        total.append(time.perf_counter() - t0)
+        integration.append(out.meta["wall_time_s"])
+    return total, integration, out
 
 
 def main(quick: bool) -> None:
     duration = 20.0 if quick else None
     simulate("torque-step", duration=0.5)  # compile / load the numba cache
-    cases = [("hover-arm", "baseline"), ("hover-arm", "dob"),
-             ("force-track", "baseline"), ("force-track", "dob+feedforward")]
-    print(f"{'scenario':<12} {'controller':<16} {'fast [s]':>9} {'x real time':>11} "
+    print(f"start: {_load()}")
+
+    print("\n1. Fast engine, default tolerance (rtol 1e-8, atol 1e-10), 9 repeats")
+    print(f"{'scenario':<12} {'controller':<16} {'integrate med/min [s]':>22} "
+          f"{'simulate() med [s]':>19} {'x real time':>11} {'steps':>7} {'rejected':>8} "
+          f"{'RHS evals':>9} {'ns/eval':>8}")
+    for scenario, controller in CASES:
+        total, integ, r = _times(lambda s=scenario, c=controller: simulate(
+            s, controller=c, duration=duration), 9)
+        steps = r.meta["accepted_steps"] + r.meta["rejected_steps"]
+        evals = 6 * steps + r.t.size  # six stages per step (FSAL) + one per output sample
+        med = statistics.median(integ)
+        print(f"{scenario:<12} {controller:<16} {med:12.3f} / {min(integ):.3f}  "
+              f"{statistics.median(total):19.3f} {r.t[-1] / med:11.0f} "
+              f"{r.meta['accepted_steps']:7d} {r.meta['rejected_steps']:8d} {evals:9d} "
+              f"{min(integ) / evals * 1e9:8.0f}")
+
+    print("\n2. Fast vs python-control at matched tolerance (rtol 1e-9, atol 1e-11)")
+    print(f"{'scenario':<12} {'controller':<16} {'fast med [s]':>12} "
           f"{'python-control [s]':>18} {'ratio':>7} {'max |dpos| [m]':>15}")
-    for scenario, controller in cases:
+    for scenario, controller in CASES:
         kw = dict(controller=controller, duration=duration, rtol=1e-9, atol=1e-11)
-        t_fast, fast = _median_time(lambda kw=kw, s=scenario: simulate(s, **kw), 5)
+        total, _, fast = _times(lambda kw=kw, s=scenario: simulate(s, **kw), 5)
         t0 = time.perf_counter()
         ref = simulate(scenario, engine="python-control", **kw)
         t_ref = time.perf_counter() - t0
         n = min(fast.t.size, ref.t.size)
         dpos = max(np.max(np.abs(fast[k][:n] - ref[k][:n])) for k in ("x", "y", "z"))
-        span = fast.t[-1]
-        print(f"{scenario:<12} {controller:<16} {t_fast:9.3f} {span / t_fast:11.0f} "
-              f"{t_ref:18.2f} {t_ref / t_fast:7.0f} {dpos:15.2e}")
-    # Default tolerances of the fast engine (rtol 1e-8), the setting the report uses.
-    t_def, _ = _median_time(lambda: simulate("hover-arm", controller="dob",
-                                             duration=duration), 5)
-    print(f"\nhover-arm / dob at the default tolerance (rtol 1e-8): {t_def:.3f} s median")
+        t_fast = statistics.median(total)
+        print(f"{scenario:<12} {controller:<16} {t_fast:12.3f} {t_ref:18.2f} "
+              f"{t_ref / t_fast:7.0f} {dpos:15.2e}")
+
     jobs = [dict(scenario="hover-arm", controller=c, duration=duration)
             for c in ("baseline", "dob") * 4]
-    t1, _ = _median_time(lambda: simulate_batch(jobs, workers=1), 3)
-    t2, _ = _median_time(lambda: simulate_batch(jobs, workers=2), 3)
-    print(f"batch of {len(jobs)} runs: 1 thread {t1:.2f} s, 2 threads {t2:.2f} s "
+
+    def batch(workers):
+        t0 = time.perf_counter()
+        simulate_batch(jobs, workers=workers)
+        return time.perf_counter() - t0
+
+    t1 = statistics.median(batch(1) for _ in range(3))
+    t2 = statistics.median(batch(2) for _ in range(3))
+    print(f"\n3. Batch of {len(jobs)} runs: 1 thread {t1:.2f} s, 2 threads {t2:.2f} s "
           f"(speed-up {t1 / t2:.2f}x on this 2-core machine)")
+    print(f"\nend: {_load()}")
 
 
 if __name__ == "__main__":

@@ -201,3 +201,16 @@ def test_a_shortened_run_is_the_start_of_the_full_one():
         np.testing.assert_allclose(short.force([20.0])[:, 0], full.force([20.0])[:, 0])
     r = simulate("force-track", controller="baseline", duration=20.0)
     assert r["fe_y"][-1] == pytest.approx(0.001 + 0.199 * 20.0 / 200.0)
+
+
+def test_output_times_do_not_change_the_solution():
+    # Dense output: the steps land only on controller samples and at the end, so the
+    # output grid does not shorten them.  A 4x finer grid takes the same steps and
+    # gives, at the shared times, the same signals to round-off.
+    coarse = simulate("torque-step", controller="dob", duration=5.0, output_dt=0.02)
+    fine = simulate("torque-step", controller="dob", duration=5.0, output_dt=0.005)
+    assert fine.meta["accepted_steps"] == coarse.meta["accepted_steps"] > 100
+    np.testing.assert_allclose(fine.t[::4], coarse.t, rtol=0, atol=1e-12)
+    for name in ("x", "theta", "wy", "tau_y_cmd", "omega_1", "tau_j"):
+        scale = np.abs(coarse[name]).max()
+        np.testing.assert_allclose(fine[name][::4], coarse[name], rtol=0, atol=1e-11 * scale)

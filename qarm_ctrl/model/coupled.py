@@ -106,32 +106,57 @@ def state_derivative_kernel(state, inputs, p, out):  # pragma: no cover - compil
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def prescribed_state_derivative_work(state, inputs, p, out, M, W):  # pragma: no cover
-    """:func:`prescribed_state_derivative_kernel` with caller-owned work space.
+    r""":func:`prescribed_state_derivative_kernel` with caller-owned work space.
 
     ``M`` is a (7, 7) and ``W`` a (>= 36,) float64 scratch array; nothing is
     allocated, which matters inside the simulator's integrator loop.
+
+    With ``ddq1`` imposed, the first six rows of :math:`M\dot u = F` are solved
+    for the body accelerations by block elimination: the translational block of
+    ``M`` is the total mass times the identity (the generalised speeds are the
+    world-frame velocity of the body origin; a test checks it), so only the
+    3 x 3 Schur complement :math:`S = J - C^T C / m` of the rotational block is
+    solved, in closed form.
     """
     F = W[0:7]
-    acc = W[7:14]
-    u = W[14:22]
-    rhs = W[22:28]
-    row = W[28:35]
+    u = W[7:15]
     for k in range(8):
         u[k] = inputs[k]
     ddq1 = inputs[4]
     u[4] = 0.0  # tau_j enters F[6] alone, with unit coefficient
     mass_forcing(state, u, p, M, F)
-    for i in range(6):
-        rhs[i] = F[i] - M[i, 6] * ddq1
-    for j in range(7):
-        row[j] = M[6, j]
-    _cholesky_solve(M, rhs, 6, acc)
-    tau_j = row[6] * ddq1 - F[6]
-    for j in range(6):
-        tau_j += row[j] * acc[j]
+    m = M[0, 0]
+    # Right-hand sides with the joint acceleration moved over: f (translation), r (rotation).
+    f0, f1, f2 = F[0] - M[0, 6] * ddq1, F[1] - M[1, 6] * ddq1, F[2] - M[2, 6] * ddq1
+    b = W[15:18]
+    for a in range(3):
+        b[a] = F[3 + a] - M[3 + a, 6] * ddq1 - (M[0, 3 + a] * f0 + M[1, 3 + a] * f1
+                                                  + M[2, 3 + a] * f2) / m
+    S = W[18:27]
+    for a in range(3):
+        for c in range(a, 3):
+            S[3 * a + c] = M[3 + a, 3 + c] - (M[0, 3 + a] * M[0, 3 + c] + M[1, 3 + a]
+                                               * M[1, 3 + c] + M[2, 3 + a] * M[2, 3 + c]) / m
+    s00, s01, s02, s11, s12, s22 = S[0], S[1], S[2], S[4], S[5], S[8]
+    # Symmetric 3 x 3 solve by cofactors (S is SPD: J is, and C^T C / m removes less).
+    c00 = s11 * s22 - s12 * s12
+    c01 = s02 * s12 - s01 * s22
+    c02 = s01 * s12 - s02 * s11
+    c11 = s00 * s22 - s02 * s02
+    c12 = s01 * s02 - s00 * s12
+    c22 = s00 * s11 - s01 * s01
+    inv_det = 1.0 / (s00 * c00 + s01 * c01 + s02 * c02)
+    w0 = (c00 * b[0] + c01 * b[1] + c02 * b[2]) * inv_det
+    w1 = (c01 * b[0] + c11 * b[1] + c12 * b[2]) * inv_det
+    w2 = (c02 * b[0] + c12 * b[1] + c22 * b[2]) * inv_det
+    a0 = (f0 - M[0, 3] * w0 - M[0, 4] * w1 - M[0, 5] * w2) / m
+    a1 = (f1 - M[1, 3] * w0 - M[1, 4] * w1 - M[1, 5] * w2) / m
+    a2 = (f2 - M[2, 3] * w0 - M[2, 4] * w1 - M[2, 5] * w2) / m
+    tau_j = (M[6, 0] * a0 + M[6, 1] * a1 + M[6, 2] * a2 + M[6, 3] * w0 + M[6, 4] * w1
+             + M[6, 5] * w2 + M[6, 6] * ddq1 - F[6])
     _kinematic_rates(state, out)
-    for k in range(6):
-        out[6 + k] = acc[k]
+    out[6], out[7], out[8] = a0, a1, a2
+    out[9], out[10], out[11] = w0, w1, w2
     out[13] = ddq1
     return tau_j
 

@@ -21,9 +21,11 @@ and the mixer is :func:`~qarm_ctrl.controller.mixer.mix_kernel`.
 ``atol``).  It is the reference.
 
 ``engine="fast"`` compiles the closed loop's right-hand side (numba) and
-integrates it with an adaptive Dormand--Prince 5(4) scheme with error control
-(Hairer, Norsett & Wanner, *Solving ODEs I*, II.4), also compiled; outputs are
-sampled at uniform times, which the step size never skips.
+integrates it with an adaptive Dormand--Prince 5(4) scheme with PI step-size
+control (Hairer, Norsett & Wanner, *Solving ODEs I*, II.4-5, as in their DOPRI5),
+also compiled; the uniform output times come from its fourth-order continuous
+extension (dense output), and the steps land exactly on the controller samples
+of a sampled run.
 
 Every run watches for divergence: a non-finite state, |roll| or |pitch| above
 80 degrees, or a position error above 100 m stops the run there; the histories
@@ -83,53 +85,69 @@ def _affine(M, x, N, u, out, offset):  # pragma: no cover - compiled
         out[offset + i] = acc
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _controller_outputs(t, xp, xo, xi, Co, Do, Ci, Di, cmd, sc, uo, ui, yo,
-                        yi):  # pragma: no cover - compiled
-    """The controller's outputs at (t, state): fills the block inputs uo (12), ui (11)
-    and outputs yo (3: ax_d, ay_d, az_d), yi (3: tau_cmd); returns (T_d, phi_d, theta_d).
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _sparse_rows(L, r0, r1, z, out, offset):  # pragma: no cover - compiled
+    """out[offset + r - r0] = (row r of the controller matrix) . z for r in [r0, r1)."""
+    rowptr, cols, vals = L[0], L[1], L[2]
+    for r in range(r0, r1):
+        acc = 0.0
+        for k in range(rowptr[r], rowptr[r + 1]):
+            acc += vals[k] * z[cols[k]]
+        out[offset + r - r0] = acc
 
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _controller_outputs(t, X, L, z, cmd, sc, yo, yi):  # pragma: no cover - compiled
+    """The controller's outputs at (t, state): fills z (its states and block inputs)
+    and the outputs yo (3: ax_d, ay_d, az_d), yi (3: tau_cmd); returns
+    (T_d, phi_d, theta_d).
+
+    ``L = (rowptr, cols, vals, dims)`` is the controller as one sparse matrix over
+    ``z = [x_outer, u_outer (12), x_inner, u_inner (11)]`` with rows
+    ``[y_outer (3), y_inner (3), dx_outer, dx_inner]`` (:func:`_controller_matrix`).
     The one place the compiled loop wires the blocks (by the positions checked
     in ``_run_fast``); both the continuous and the sampled controller call it.
     """
+    no, ni = L[3][0], L[3][1]
+    o_u = no                  # offsets in z
+    o_xi = no + 12
+    o_ui = no + 12 + ni
+    for k in range(no):
+        z[k] = X[14 + k]
+    for k in range(ni):
+        z[o_xi + k] = X[14 + no + k]
     for k in range(3):
-        uo[k] = sc[k] + sc[3 + k] * t        # reference position r0 + v t
-        uo[3 + k] = sc[3 + k]                # reference velocity
-        uo[6 + k] = xp[k]
-        uo[9 + k] = xp[6 + k]
-    _affine(Co, xo, Do, uo, yo, 0)
-    T_d, phi_d, theta_d = attitude_command_kernel(yo[0], yo[1], yo[2], xp[5], cmd[0], cmd[1])
-    ui[0] = phi_d
-    ui[1] = theta_d
-    ui[2] = sc[6]                            # psi_ref
+        z[o_u + k] = sc[k] + sc[3 + k] * t     # reference position r0 + v t
+        z[o_u + 3 + k] = sc[3 + k]             # reference velocity
+        z[o_u + 6 + k] = X[k]
+        z[o_u + 9 + k] = X[6 + k]
+    _sparse_rows(L, 0, 3, z, yo, 0)
+    T_d, phi_d, theta_d = attitude_command_kernel(yo[0], yo[1], yo[2], X[5], cmd[0], cmd[1])
+    z[o_ui] = phi_d
+    z[o_ui + 1] = theta_d
+    z[o_ui + 2] = sc[6]                        # psi_ref
     for k in range(3):
-        ui[3 + k] = xp[3 + k]
-        ui[6 + k] = xp[9 + k]
-    ui[9] = sc[8] + sc[11] * t               # fe_x, fe_y (feed-forward input)
-    ui[10] = sc[9] + sc[12] * t
-    _affine(Ci, xi, Di, ui, yi, 0)
+        z[o_ui + 3 + k] = X[3 + k]
+        z[o_ui + 6 + k] = X[9 + k]
+    z[o_ui + 9] = sc[8] + sc[11] * t           # fe_x, fe_y (feed-forward input)
+    z[o_ui + 10] = sc[9] + sc[12] * t
+    _sparse_rows(L, 3, 6, z, yi, 0)
     return T_d, phi_d, theta_d
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _evaluate(t, X, pp, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, cmd, mixc, sc, dX, sig,
-              record, held, work, Mw, scratch):  # pragma: no cover - compiled
+def _evaluate(t, X, pp, L, cmd, mixc, sc, dX, sig, record, held, work, z, Mw,
+              scratch):  # pragma: no cover - compiled
     """Closed-loop derivative dX at (t, X), and the recorded signals sig if ``record``.
 
     With ``held[0] == 1`` (a sampled controller) the commands are the held values
     ``held[1:10]`` (T_d, tau_x, tau_y, tau_z, ax_d, ay_d, az_d, phi_d, theta_d) and
     the controller states do not move between samples.
     """
-    no = Ao.shape[0]
-    ni = Ai.shape[0]
-    xp = X[:14]
-    xo = X[14:14 + no]
-    xi = X[14 + no:14 + no + ni]
-    # Scenario: refs r0 + v t, psi_ref, ddq1, force f0 + rate t, external torque.
-    # work (48,), Mw (7, 7), scratch (36,): caller-owned scratch, nothing allocated.
-    uo, yo, ui, yi = work[0:12], work[12:15], work[15:26], work[26:29]
-    T_d, phi_d, theta_d = _controller_outputs(t, xp, xo, xi, Co, Do, Ci, Di, cmd, sc, uo, ui,
-                                              yo, yi)
+    # Scenario sc: refs r0 + v t, psi_ref, ddq1, force f0 + rate t, external torque.
+    # work (16,), z (controller), Mw (7, 7), scratch (36,): caller-owned, nothing allocated.
+    yo, yi = work[0:3], work[3:6]
+    T_d, phi_d, theta_d = _controller_outputs(t, X, L, z, cmd, sc, yo, yi)
     psi_ref = sc[6]
     ddq1 = sc[7]
     fe0 = sc[8] + sc[11] * t
@@ -145,7 +163,7 @@ def _evaluate(t, X, pp, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, cmd, mixc, sc, dX, sig,
     else:
         w1 = w2 = w3 = w4 = 0.0
         U1, U2, U3, U4, sat = T_d, yi[0], yi[1], yi[2], False
-    up = work[29:37]
+    up = work[6:14]
     up[0] = U1
     up[1] = U2 + sc[14]
     up[2] = U3 + sc[15]
@@ -154,20 +172,20 @@ def _evaluate(t, X, pp, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, cmd, mixc, sc, dX, sig,
     up[5] = fe0
     up[6] = fe1
     up[7] = fe2
-    tau_j = prescribed_state_derivative_work(xp, up, pp, dX[:14], Mw, scratch)
+    tau_j = prescribed_state_derivative_work(X, up, pp, dX, Mw, scratch)
     if sampled:
         for k in range(14, X.size):
             dX[k] = 0.0
     else:
-        _affine(Ao, xo, Bo, uo, dX, 14)
-        _affine(Ai, xi, Bi, ui, dX, 14 + no)
+        _sparse_rows(L, 6, L[0].size - 1, z, dX, 14)
     if not record:
         return
     # Recorded signals, in SIGNALS order.
+    no = L[3][0]
     for k in range(14):
-        sig[k] = xp[k]
+        sig[k] = X[k]
     for k in range(6):
-        sig[14 + k] = uo[k]
+        sig[14 + k] = z[no + k]   # reference position and velocity
     sig[20] = psi_ref
     sig[21] = yo[0]
     sig[22] = yo[1]
@@ -195,37 +213,33 @@ def _evaluate(t, X, pp, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, cmd, mixc, sc, dX, sig,
     sig[44] = sc[16]
     sig[45] = ddq1
     sig[46] = tau_j
-    ee = work[37:40]
-    end_effector_kernel(xp, pp, ee)
+    ee = work[14:17]
+    end_effector_kernel(X, pp, ee)
     sig[47] = ee[0]
     sig[48] = ee[1]
     sig[49] = ee[2]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _sample_controller(t, X, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, Ado, Bdo, Adi, Bdi, cmd, sc,
-                       held, pending, delay):  # pragma: no cover - compiled
+def _sample_controller(t, X, L, z, Ado, Bdo, Adi, Bdi, cmd, sc, held, pending,
+                       delay):  # pragma: no cover - compiled
     """One controller sample at t: outputs from the current states, then the ZOH update.
 
     The outputs are applied at once, or one sample later (``delay``: the
     computation delay), and held until the next sample.
     """
-    no = Ao.shape[0]
-    ni = Ai.shape[0]
-    xp = X[:14]
-    xo = X[14:14 + no].copy()
-    xi = X[14 + no:14 + no + ni].copy()
-    uo, ui, yo, yi = np.empty(12), np.empty(11), np.empty(3), np.empty(3)
-    T_d, phi_d, theta_d = _controller_outputs(t, xp, xo, xi, Co, Do, Ci, Di, cmd, sc, uo, ui,
-                                              yo, yi)
+    no, ni = L[3][0], L[3][1]
+    yo, yi = np.empty(3), np.empty(3)
+    T_d, phi_d, theta_d = _controller_outputs(t, X, L, z, cmd, sc, yo, yi)
     new = np.array([1.0, T_d, yi[0], yi[1], yi[2], yo[0], yo[1], yo[2], phi_d, theta_d])
     if delay and pending[0] > 0.5:
         held[:] = pending
     else:
         held[:] = new
     pending[:] = new
-    _affine(Ado, xo, Bdo, uo, X, 14)
-    _affine(Adi, xi, Bdi, ui, X, 14 + no)
+    # z holds [x_outer, u_outer, x_inner, u_inner] at the sample.
+    _affine(Ado, z[0:no], Bdo, z[no:no + 12], X, 14)
+    _affine(Adi, z[no + 12:no + 12 + ni], Bdi, z[no + 12 + ni:], X, 14 + no)
 
 
 # Dormand-Prince 5(4) tableau.
@@ -242,6 +256,16 @@ _A = np.array([
 _B5 = np.array([35 / 384, 0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0])
 _B4 = np.array([5179 / 57600, 0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40])
 _E = _B5 - _B4
+# Shampine's fourth-order continuous extension (Hairer's DOPRI5 ``CONTD5``).
+_D = np.array([-12715105075 / 11282082432, 0.0, 87487479700 / 32700410799,
+               -10690763975 / 1880347072, 701980252875 / 199316789632,
+               -1453857185 / 822651844, 69997945 / 29380423])
+# Step-size control: PI (Gustafsson) with Hairer's DOPRI5 constants.  Where the
+# step is bounded by stability (the attitude loops' -387 rad/s poles bound DP5's
+# step near 8.5 ms) a plain I controller alternates accepted and rejected steps.
+_BETA = 0.04
+_EXPO = 0.2 - 0.75 * _BETA
+_SAFE = 0.9
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -258,10 +282,24 @@ def _diverged(X, sc, t):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _integrate(X0, t_out, pp, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, cmd, mixc, sc,
+def _next_stop(j, is_sample):  # pragma: no cover - compiled
+    """The first index >= j the step must land on: a controller sample or the end."""
+    m = is_sample.size
+    while j < m - 1 and not is_sample[j]:
+        j += 1
+    return j
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _integrate(X0, t_out, pp, L, cmd, mixc, sc,
                rtol, atol, h0, hmin, max_steps, sig_out, X_end, counts,
                is_sample, Ado, Bdo, Adi, Bdi, held, pending, delay):  # pragma: no cover
     """Adaptive DP5(4) from t_out[0] through t_out[-1]; signals at each t_out.
+
+    Steps land exactly on the controller samples (``is_sample``) and on
+    ``t_out[-1]``; every other output time is filled from the step that spans it
+    by the continuous extension (dense output), so the output grid does not
+    shorten the steps.
 
     Returns (number of samples written, accepted steps, rejected steps, status,
     time reached) with status 0 = completed, 1 = diverged (non-finite state,
@@ -272,81 +310,119 @@ def _integrate(X0, t_out, pp, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, cmd, mixc, sc,
     would otherwise shrink the step without end.
     """
     n = X0.size
+    m = t_out.size
     X = X0.copy()
     K = np.empty((7, n))
     Xs = np.empty(n)
+    Ek = np.empty(n)     # error estimate of a step
+    Xd = np.empty(n)     # interpolated state at an output time
+    dXd = np.empty(n)
     sig = np.empty(sig_out.shape[1])
-    work = np.empty(48)
+    work = np.empty(17)
+    z = np.empty(L[3][0] + L[3][1] + 23)  # [x_outer, u_outer, x_inner, u_inner]
     Mw = np.empty((7, 7))
     scratch = np.empty(36)
     t = t_out[0]
     if is_sample[0]:
-        _sample_controller(t, X, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, Ado, Bdo, Adi, Bdi, cmd, sc,
+        _sample_controller(t, X, L, z, Ado, Bdo, Adi, Bdi, cmd, sc,
                            held, pending, delay)
-    _evaluate(t, X, pp, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, cmd, mixc, sc, K[0], sig, True, held,
-              work, Mw, scratch)
+    _evaluate(t, X, pp, L, cmd, mixc, sc, K[0], sig, True, held,
+              work, z, Mw, scratch)
     sig_out[0] = sig
     h = h0
     accepted = 0
     rejected = 0
-    j = 1
-    m = t_out.size
+    err_old = 1e-4
+    after_rejection = False
+    j = 1                          # the next output to write
+    stop = _next_stop(j, is_sample)
     while j < m:
-        t_next = t_out[j]
-        while t < t_next - 1e-12 * max(1.0, abs(t_next)):
-            hh = min(h, t_next - t)
-            counts[1] += 1
-            if counts[1] > max_steps:
-                X_end[:] = X
-                _evaluate(t, X, pp, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, cmd, mixc, sc,
-                          K[0], sig, True, held, work, Mw, scratch)
-                sig_out[j] = sig
-                return j + 1, accepted, rejected, 3, t
-            for s in range(1, 7):
+        t_stop = t_out[stop]
+        hh = min(h, t_stop - t)
+        lands = hh >= t_stop - t - 1e-12 * max(1.0, abs(t_stop))
+        if lands:
+            hh = t_stop - t
+        counts[1] += 1
+        if counts[1] > max_steps:
+            X_end[:] = X
+            _evaluate(t, X, pp, L, cmd, mixc, sc,
+                      K[0], sig, True, held, work, z, Mw, scratch)
+            sig_out[j] = sig
+            return j + 1, accepted, rejected, 3, t
+        for s in range(1, 7):
+            Xs[:] = X
+            for r in range(s):  # row by row: contiguous, vectorised
+                c = hh * _A[s, r]
+                if c != 0.0:
+                    for i in range(n):
+                        Xs[i] += c * K[r, i]
+            _evaluate(t + _C[s] * hh, Xs, pp, L, cmd, mixc,
+                      sc, K[s], sig, False, held, work, z, Mw, scratch)
+        # Xs now holds the 5th-order solution (FSAL: row 6 of A is B5).
+        Ek[:] = 0.0
+        for r in range(7):
+            c = hh * _E[r]
+            if c != 0.0:
                 for i in range(n):
-                    acc = X[i]
-                    for r in range(s):
-                        acc += hh * _A[s, r] * K[r, i]
-                    Xs[i] = acc
-                _evaluate(t + _C[s] * hh, Xs, pp, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, cmd, mixc,
-                          sc, K[s], sig, False, held, work, Mw, scratch)
-            # Xs now holds the 5th-order solution (FSAL: row 6 of A is B5).
-            err = 0.0
+                    Ek[i] += c * K[r, i]
+        err = 0.0
+        for i in range(n):
+            q = Ek[i] / (atol + rtol * max(abs(X[i]), abs(Xs[i])))
+            err += q * q
+        err = max(math.sqrt(err / n), 1e-10)  # (0.0 ** -0.2 would raise)
+        forced = err > 1.0 and hh <= hmin
+        if forced:
+            counts[0] += 1
+        if not (err <= 1.0 or forced):
+            rejected += 1
+            after_rejection = True
+            h = max(hmin, hh / min(5.0, err ** _EXPO / _SAFE))
+            continue
+        t_new = t_stop if lands else t + hh
+        # Outputs strictly inside the step, from the continuous extension.
+        while j < stop and t_out[j] <= t_new:
+            th = (t_out[j] - t) / hh
+            th1 = 1.0 - th
             for i in range(n):
-                e = 0.0
+                dy = Xs[i] - X[i]
+                b = hh * K[0, i] - dy
+                c = dy - hh * K[6, i] - b
+                d = 0.0
                 for r in range(7):
-                    e += _E[r] * K[r, i]
-                scale = atol + rtol * max(abs(X[i]), abs(Xs[i]))
-                q = hh * e / scale
-                err += q * q
-            err = max(math.sqrt(err / n), 1e-10)  # (0.0 ** -0.2 would raise)
-            forced = err > 1.0 and hh <= hmin
-            if forced:
-                counts[0] += 1
-            if err <= 1.0 or forced:
-                t += hh
-                X[:] = Xs
-                K[0] = K[6]
-                accepted += 1
-                factor = min(5.0, max(0.2, 0.9 * err ** -0.2))
-                if hh == h or factor < 1.0:
-                    h = max(hmin, hh * factor)
-                if _diverged(X, sc, t):
-                    X_end[:] = X
-                    _evaluate(t, X, pp, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, cmd, mixc, sc,
-                              K[0], sig, True, held, work, Mw, scratch)
-                    sig_out[j] = sig
-                    return j + 1, accepted, rejected, 1, t
-            else:
-                rejected += 1
-                h = max(hmin, hh * max(0.2, 0.9 * err ** -0.2))
-        if is_sample[j]:
-            _sample_controller(t, X, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, Ado, Bdo, Adi, Bdi, cmd,
-                               sc, held, pending, delay)
-        _evaluate(t, X, pp, Ao, Bo, Co, Do, Ai, Bi, Ci, Di, cmd, mixc, sc, K[0], sig, True, held,
-              work, Mw, scratch)
-        sig_out[j] = sig
-        j += 1
+                    d += _D[r] * K[r, i]
+                Xd[i] = X[i] + th * (dy + th1 * (b + th * (c + th1 * hh * d)))
+            _evaluate(t_out[j], Xd, pp, L, cmd, mixc, sc, dXd,
+                      sig, True, held, work, z, Mw, scratch)
+            sig_out[j] = sig
+            j += 1
+        t = t_new
+        X[:] = Xs
+        K[0] = K[6]
+        accepted += 1
+        fac = max(0.1, min(5.0, err ** _EXPO / err_old ** _BETA / _SAFE))  # h_new = hh / fac
+        if after_rejection:
+            fac = max(fac, 1.0)
+        if not lands or fac > 1.0:  # a step shortened to land keeps h unless it must shrink
+            h = max(hmin, hh / fac)
+        err_old = max(err, 1e-4)
+        after_rejection = False
+        if _diverged(X, sc, t):
+            X_end[:] = X
+            _evaluate(t, X, pp, L, cmd, mixc, sc,
+                      K[0], sig, True, held, work, z, Mw, scratch)
+            sig_out[j] = sig
+            return j + 1, accepted, rejected, 1, t
+        if lands:
+            if is_sample[stop]:
+                _sample_controller(t, X, L, z, Ado, Bdo, Adi, Bdi,
+                                   cmd, sc, held, pending, delay)
+            # Also refreshes K[0]: a sample changes the held commands and the
+            # controller states.
+            _evaluate(t, X, pp, L, cmd, mixc, sc, K[0], sig, True,
+                      held, work, z, Mw, scratch)
+            sig_out[stop] = sig
+            j = stop + 1
+            stop = _next_stop(j, is_sample)
     X_end[:] = X
     return m, accepted, rejected, 0, t
 
@@ -367,6 +443,31 @@ def _matrices(sys: control.StateSpace):
         B = np.zeros((0, D.shape[1]))
         C = np.zeros((D.shape[0], 0))
     return A, B, C, D
+
+
+def _controller_matrix(Ao, Bo, Co, Do, Ai, Bi, Ci, Di):
+    """The two controller blocks as one sparse matrix (compressed rows) for the
+    compiled loop: columns ``z = [x_outer, u_outer, x_inner, u_inner]``, rows
+    ``[y_outer, y_inner, dx_outer, dx_inner]``.
+
+    The blocks' ``A, B, C, D`` are mostly zeros (about 20 % filled); the sparse
+    product costs a third of the dense one in the right-hand side.
+    """
+    no, ni = Ao.shape[0], Ai.shape[0]
+    nuo, nui = Bo.shape[1], Bi.shape[1]
+    width = no + nuo + ni + nui
+    rows = []
+    for M, N, col in ((Co, Do, 0), (Ci, Di, no + nuo), (Ao, Bo, 0), (Ai, Bi, no + nuo)):
+        for k in range(M.shape[0]):
+            row = np.zeros(width)
+            row[col:col + M.shape[1]] = M[k]
+            row[col + M.shape[1]:col + M.shape[1] + N.shape[1]] = N[k]
+            rows.append(row)
+    dense = np.array(rows).reshape(-1, width)
+    rowptr = np.concatenate([[0], np.cumsum(np.count_nonzero(dense, axis=1))]).astype(np.int64)
+    cols = np.nonzero(dense)[1].astype(np.int64)
+    vals = _f64(dense[dense != 0])
+    return rowptr, cols, vals, np.array([no, ni], dtype=np.int64)
 
 
 def _time_grid(duration: float, output_dt: float) -> np.ndarray:
@@ -414,6 +515,7 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     p = ctrl.params
     Ao, Bo, Co, Do = _matrices(ctrl.outer)
     Ai, Bi, Ci, Di = _matrices(ctrl.inner)
+    L = _controller_matrix(Ao, Bo, Co, Do, Ai, Bi, Ci, Di)
     cmd = np.array([ctrl.command_mass, p.g])
     mixc = np.array([p.k_T, p.k_Q, p.d, p.omega_min, p.omega_max, 1.0 if saturate else 0.0])
     svec = _scenario_vector(sc)
@@ -451,10 +553,9 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
         chunk = np.empty((b - a + 1, _NSIG))
         flags = is_sample[a:b + 1].copy()
         flags[0] = flags[0] and a == 0  # a chunk's first point was sampled by the last chunk
-        k, acc, rej, status, t_stop = _integrate(X, t_out[a:b + 1], pp, Ao, Bo, Co, Do, Ai,
-                                                 Bi, Ci, Di, cmd, mixc, svec, rtol, atol, h0,
-                                                 hmin, max_steps, chunk, X_end, counts,
-                                                 flags, Ado, Bdo, Adi, Bdi,
+        k, acc, rej, status, t_stop = _integrate(X, t_out[a:b + 1], pp, L, cmd, mixc, svec,
+                                                 rtol, atol, h0, hmin, max_steps, chunk,
+                                                 X_end, counts, flags, Ado, Bdo, Adi, Bdi,
                                                  held, pending, computation_delay)
         sig_out[a:a + k] = chunk[:k]
         written = a + k
