@@ -180,7 +180,7 @@ def position_pid(gains: ControllerGains, *, name: str = "position_pid") -> contr
 
 # -- attitude command (nonlinear, static) -------------------------------------------
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def attitude_command_kernel(ax, ay, az, psi, mass, g):  # pragma: no cover - compiled
     r"""The paper's thrust and attitude commands from desired accelerations.
 

@@ -220,7 +220,7 @@ def _rotor_squares(U1, U2, U3, U4, k_T, k_Q, d):  # pragma: no cover - compiled
     return U1 / (4.0 * k_T), U3 / (2.0 * d * k_T), U2 / (2.0 * d * k_T), U4 / (4.0 * k_Q)
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def mix_kernel(U1, U2, U3, U4, k_T, k_Q, d, omega_min, omega_max):  # pragma: no cover - compiled
     """Saturating mixer on scalars (the policy of the module notes); no allocation.
 

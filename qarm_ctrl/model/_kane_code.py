@@ -9,7 +9,7 @@ import math
 import numba
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def mass_forcing(state, inputs, p, M, F):  # pragma: no cover - compiled
     """Fill M (7, 7) and F (7,) for the 14-state, 8-input, 15-parameter vectors."""
     x = state[0]

@@ -48,7 +48,7 @@ INPUT_NAMES = ("T", "tau_x", "tau_y", "tau_z", "tau_j", "fe_x", "fe_y", "fe_z")
 PRESCRIBED_INPUT_NAMES = ("T", "tau_x", "tau_y", "tau_z", "ddq1", "fe_x", "fe_y", "fe_z")
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _kinematic_rates(state, out):  # pragma: no cover - compiled
     """Position and Euler-angle rates (rows 0-5 of the state derivative)."""
     phi, theta = state[3], state[4]
@@ -104,41 +104,40 @@ def state_derivative_kernel(state, inputs, p, out):  # pragma: no cover - compil
     out[13] = acc[6]
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def prescribed_state_derivative_work(state, inputs, p, out, M, W):  # pragma: no cover
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def prescribed_state_derivative_work(state, inputs, p, out, M, F):  # pragma: no cover
     r""":func:`prescribed_state_derivative_kernel` with caller-owned work space.
 
-    ``M`` is a (7, 7) and ``W`` a (>= 36,) float64 scratch array; nothing is
-    allocated, which matters inside the simulator's integrator loop.
+    ``M`` (7, 7) and ``F`` (7,) are float64 scratch arrays; nothing is allocated
+    and no array view is made (numba counts references to views atomically, which
+    showed in the simulator's profile), which matters inside the integrator loop.
 
-    With ``ddq1`` imposed, the first six rows of :math:`M\dot u = F` are solved
-    for the body accelerations by block elimination: the translational block of
-    ``M`` is the total mass times the identity (the generalised speeds are the
-    world-frame velocity of the body origin; a test checks it), so only the
-    3 x 3 Schur complement :math:`S = J - C^T C / m` of the rotational block is
-    solved, in closed form.
+    ``inputs[4]`` is ``ddq1``.  ``mass_forcing`` reads that slot as ``tau_j``,
+    which enters ``F[6]`` alone with unit coefficient, so ``F[6] - ddq1`` is the
+    joint-row forcing at ``tau_j = 0``.  The first six rows of
+    :math:`M\dot u = F` are then solved for the body accelerations by block
+    elimination: the translational block of ``M`` is the total mass times the
+    identity (the generalised speeds are the world-frame velocity of the body
+    origin; a test checks it), so only the 3 x 3 Schur complement
+    :math:`S = J - C^T C / m` of the rotational block is solved, in closed form.
     """
-    F = W[0:7]
-    u = W[7:15]
-    for k in range(8):
-        u[k] = inputs[k]
+    mass_forcing(state, inputs, p, M, F)
     ddq1 = inputs[4]
-    u[4] = 0.0  # tau_j enters F[6] alone, with unit coefficient
-    mass_forcing(state, u, p, M, F)
     m = M[0, 0]
     # Right-hand sides with the joint acceleration moved over: f (translation), r (rotation).
-    f0, f1, f2 = F[0] - M[0, 6] * ddq1, F[1] - M[1, 6] * ddq1, F[2] - M[2, 6] * ddq1
-    b = W[15:18]
-    for a in range(3):
-        b[a] = F[3 + a] - M[3 + a, 6] * ddq1 - (M[0, 3 + a] * f0 + M[1, 3 + a] * f1
-                                                  + M[2, 3 + a] * f2) / m
-    S = W[18:27]
-    for a in range(3):
-        for c in range(a, 3):
-            S[3 * a + c] = M[3 + a, 3 + c] - (M[0, 3 + a] * M[0, 3 + c] + M[1, 3 + a]
-                                               * M[1, 3 + c] + M[2, 3 + a] * M[2, 3 + c]) / m
-    s00, s01, s02, s11, s12, s22 = S[0], S[1], S[2], S[4], S[5], S[8]
-    # Symmetric 3 x 3 solve by cofactors (S is SPD: J is, and C^T C / m removes less).
+    f0 = F[0] - M[0, 6] * ddq1
+    f1 = F[1] - M[1, 6] * ddq1
+    f2 = F[2] - M[2, 6] * ddq1
+    r0 = F[3] - M[3, 6] * ddq1 - (M[0, 3] * f0 + M[1, 3] * f1 + M[2, 3] * f2) / m
+    r1 = F[4] - M[4, 6] * ddq1 - (M[0, 4] * f0 + M[1, 4] * f1 + M[2, 4] * f2) / m
+    r2 = F[5] - M[5, 6] * ddq1 - (M[0, 5] * f0 + M[1, 5] * f1 + M[2, 5] * f2) / m
+    s00 = M[3, 3] - (M[0, 3] * M[0, 3] + M[1, 3] * M[1, 3] + M[2, 3] * M[2, 3]) / m
+    s01 = M[3, 4] - (M[0, 3] * M[0, 4] + M[1, 3] * M[1, 4] + M[2, 3] * M[2, 4]) / m
+    s02 = M[3, 5] - (M[0, 3] * M[0, 5] + M[1, 3] * M[1, 5] + M[2, 3] * M[2, 5]) / m
+    s11 = M[4, 4] - (M[0, 4] * M[0, 4] + M[1, 4] * M[1, 4] + M[2, 4] * M[2, 4]) / m
+    s12 = M[4, 5] - (M[0, 4] * M[0, 5] + M[1, 4] * M[1, 5] + M[2, 4] * M[2, 5]) / m
+    s22 = M[5, 5] - (M[0, 5] * M[0, 5] + M[1, 5] * M[1, 5] + M[2, 5] * M[2, 5]) / m
+    # Symmetric 3 x 3 solve by cofactors (S is SPD because M is).
     c00 = s11 * s22 - s12 * s12
     c01 = s02 * s12 - s01 * s22
     c02 = s01 * s12 - s02 * s11
@@ -146,17 +145,21 @@ def prescribed_state_derivative_work(state, inputs, p, out, M, W):  # pragma: no
     c12 = s01 * s02 - s00 * s12
     c22 = s00 * s11 - s01 * s01
     inv_det = 1.0 / (s00 * c00 + s01 * c01 + s02 * c02)
-    w0 = (c00 * b[0] + c01 * b[1] + c02 * b[2]) * inv_det
-    w1 = (c01 * b[0] + c11 * b[1] + c12 * b[2]) * inv_det
-    w2 = (c02 * b[0] + c12 * b[1] + c22 * b[2]) * inv_det
+    w0 = (c00 * r0 + c01 * r1 + c02 * r2) * inv_det
+    w1 = (c01 * r0 + c11 * r1 + c12 * r2) * inv_det
+    w2 = (c02 * r0 + c12 * r1 + c22 * r2) * inv_det
     a0 = (f0 - M[0, 3] * w0 - M[0, 4] * w1 - M[0, 5] * w2) / m
     a1 = (f1 - M[1, 3] * w0 - M[1, 4] * w1 - M[1, 5] * w2) / m
     a2 = (f2 - M[2, 3] * w0 - M[2, 4] * w1 - M[2, 5] * w2) / m
     tau_j = (M[6, 0] * a0 + M[6, 1] * a1 + M[6, 2] * a2 + M[6, 3] * w0 + M[6, 4] * w1
-             + M[6, 5] * w2 + M[6, 6] * ddq1 - F[6])
+             + M[6, 5] * w2 + M[6, 6] * ddq1 - (F[6] - ddq1))
     _kinematic_rates(state, out)
-    out[6], out[7], out[8] = a0, a1, a2
-    out[9], out[10], out[11] = w0, w1, w2
+    out[6] = a0
+    out[7] = a1
+    out[8] = a2
+    out[9] = w0
+    out[10] = w1
+    out[11] = w2
     out[13] = ddq1
     return tau_j
 
@@ -168,10 +171,10 @@ def prescribed_state_derivative_kernel(state, inputs, p, out):  # pragma: no cov
     Returns the joint torque tau_j that imposes it.
     """
     return prescribed_state_derivative_work(state, inputs, p, out, np.empty((7, 7)),
-                                            np.empty(36))
+                                            np.empty(7))
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def end_effector_kernel(state, p, out):  # pragma: no cover - compiled
     """Write the end-effector position in world axes (3,) into ``out``."""
     phi, theta, psi, q1 = state[3], state[4], state[5], state[12]

@@ -221,7 +221,7 @@ def generate_module_source(eqs: KaneEquations | None = None) -> str:
 
     lines = _header(
         "Mass matrix and forcing of the coupled quadrotor-arm model, M(q) du/dt = F.",
-        "@numba.njit(cache=True, nogil=True, error_model=\"numpy\")\n"
+        "@numba.njit(cache=True, nogil=True, error_model=\"numpy\", inline=\"always\")\n"
         "def mass_forcing(state, inputs, p, M, F):  # pragma: no cover - compiled",
         "Fill M (7, 7) and F (7,) for the 14-state, 8-input, 15-parameter vectors.",
         module="numba",

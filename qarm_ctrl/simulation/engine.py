@@ -86,29 +86,29 @@ def _affine(M, x, N, u, out, offset):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _sparse_rows(L, r0, r1, z, out, offset):  # pragma: no cover - compiled
+def _sparse_rows(ci, cv, r0, r1, z, out, offset):  # pragma: no cover - compiled
     """out[offset + r - r0] = (row r of the controller matrix) . z for r in [r0, r1)."""
-    rowptr, cols, vals = L[0], L[1], L[2]
+    rows = 3                  # ci = [no, ni, nrows, rowptr (nrows + 1), cols]
+    cols = 4 + ci[2]
     for r in range(r0, r1):
         acc = 0.0
-        for k in range(rowptr[r], rowptr[r + 1]):
-            acc += vals[k] * z[cols[k]]
+        for k in range(ci[rows + r], ci[rows + r + 1]):
+            acc += cv[k] * z[ci[cols + k]]
         out[offset + r - r0] = acc
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _controller_outputs(t, X, L, z, cmd, sc, yo, yi):  # pragma: no cover - compiled
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _controller_outputs(t, X, ci, cv, z, cmd, sc, w):  # pragma: no cover - compiled
     """The controller's outputs at (t, state): fills z (its states and block inputs)
-    and the outputs yo (3: ax_d, ay_d, az_d), yi (3: tau_cmd); returns
-    (T_d, phi_d, theta_d).
+    and w[0:3] (ax_d, ay_d, az_d), w[3:6] (tau_cmd); returns (T_d, phi_d, theta_d).
 
-    ``L = (rowptr, cols, vals, dims)`` is the controller as one sparse matrix over
+    ``ci, cv`` hold the controller as one sparse matrix over
     ``z = [x_outer, u_outer (12), x_inner, u_inner (11)]`` with rows
     ``[y_outer (3), y_inner (3), dx_outer, dx_inner]`` (:func:`_controller_matrix`).
     The one place the compiled loop wires the blocks (by the positions checked
     in ``_run_fast``); both the continuous and the sampled controller call it.
     """
-    no, ni = L[3][0], L[3][1]
+    no, ni = ci[0], ci[1]
     o_u = no                  # offsets in z
     o_xi = no + 12
     o_ui = no + 12 + ni
@@ -121,8 +121,8 @@ def _controller_outputs(t, X, L, z, cmd, sc, yo, yi):  # pragma: no cover - comp
         z[o_u + 3 + k] = sc[3 + k]             # reference velocity
         z[o_u + 6 + k] = X[k]
         z[o_u + 9 + k] = X[6 + k]
-    _sparse_rows(L, 0, 3, z, yo, 0)
-    T_d, phi_d, theta_d = attitude_command_kernel(yo[0], yo[1], yo[2], X[5], cmd[0], cmd[1])
+    _sparse_rows(ci, cv, 0, 3, z, w, 0)
+    T_d, phi_d, theta_d = attitude_command_kernel(w[0], w[1], w[2], X[5], cmd[0], cmd[1])
     z[o_ui] = phi_d
     z[o_ui + 1] = theta_d
     z[o_ui + 2] = sc[6]                        # psi_ref
@@ -131,39 +131,41 @@ def _controller_outputs(t, X, L, z, cmd, sc, yo, yi):  # pragma: no cover - comp
         z[o_ui + 6 + k] = X[9 + k]
     z[o_ui + 9] = sc[8] + sc[11] * t           # fe_x, fe_y (feed-forward input)
     z[o_ui + 10] = sc[9] + sc[12] * t
-    _sparse_rows(L, 3, 6, z, yi, 0)
+    _sparse_rows(ci, cv, 3, 6, z, w, 3)
     return T_d, phi_d, theta_d
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
-def _evaluate(t, X, pp, L, cmd, mixc, sc, dX, sig, record, held, work, z, Mw,
-              scratch):  # pragma: no cover - compiled
+# _nrt=False: no reference counting in the right-hand side (it allocates nothing); with
+# it, numba increfs and decrefs every array argument atomically on each call, because
+# its pruning pass gives up on branching code (numba issue #2350).
+@numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+def _evaluate(t, X, pp, ci, cv, cmd, mixc, sc, dX, sig, record, held, z, w, up, Mw,
+              F):  # pragma: no cover - compiled
     """Closed-loop derivative dX at (t, X), and the recorded signals sig if ``record``.
 
     With ``held[0] == 1`` (a sampled controller) the commands are the held values
     ``held[1:10]`` (T_d, tau_x, tau_y, tau_z, ax_d, ay_d, az_d, phi_d, theta_d) and
     the controller states do not move between samples.
+
+    Scratch, owned by the caller: z (controller), w (6,), up (8,), Mw (7, 7), F (7,).
+    Nothing is allocated; the kernels it calls are inlined into it.
     """
     # Scenario sc: refs r0 + v t, psi_ref, ddq1, force f0 + rate t, external torque.
-    # work (16,), z (controller), Mw (7, 7), scratch (36,): caller-owned, nothing allocated.
-    yo, yi = work[0:3], work[3:6]
-    T_d, phi_d, theta_d = _controller_outputs(t, X, L, z, cmd, sc, yo, yi)
-    psi_ref = sc[6]
+    T_d, phi_d, theta_d = _controller_outputs(t, X, ci, cv, z, cmd, sc, w)
     ddq1 = sc[7]
     fe0 = sc[8] + sc[11] * t
     fe1 = sc[9] + sc[12] * t
     fe2 = sc[10] + sc[13] * t
     sampled = held[0] > 0.5
     if sampled:
-        T_d, yi[0], yi[1], yi[2] = held[1], held[2], held[3], held[4]
-        yo[0], yo[1], yo[2], phi_d, theta_d = held[5], held[6], held[7], held[8], held[9]
+        T_d, w[3], w[4], w[5] = held[1], held[2], held[3], held[4]
+        w[0], w[1], w[2], phi_d, theta_d = held[5], held[6], held[7], held[8], held[9]
     if mixc[5] > 0.5:
-        w1, w2, w3, w4, U1, U2, U3, U4, sat = mix_kernel(T_d, yi[0], yi[1], yi[2], mixc[0],
+        w1, w2, w3, w4, U1, U2, U3, U4, sat = mix_kernel(T_d, w[3], w[4], w[5], mixc[0],
                                                          mixc[1], mixc[2], mixc[3], mixc[4])
     else:
         w1 = w2 = w3 = w4 = 0.0
-        U1, U2, U3, U4, sat = T_d, yi[0], yi[1], yi[2], False
-    up = work[6:14]
+        U1, U2, U3, U4, sat = T_d, w[3], w[4], w[5], False
     up[0] = U1
     up[1] = U2 + sc[14]
     up[2] = U3 + sc[15]
@@ -172,30 +174,28 @@ def _evaluate(t, X, pp, L, cmd, mixc, sc, dX, sig, record, held, work, z, Mw,
     up[5] = fe0
     up[6] = fe1
     up[7] = fe2
-    tau_j = prescribed_state_derivative_work(X, up, pp, dX, Mw, scratch)
+    tau_j = prescribed_state_derivative_work(X, up, pp, dX, Mw, F)
     if sampled:
         for k in range(14, X.size):
             dX[k] = 0.0
     else:
-        _sparse_rows(L, 6, L[0].size - 1, z, dX, 14)
+        _sparse_rows(ci, cv, 6, ci[2], z, dX, 14)
     if not record:
         return
     # Recorded signals, in SIGNALS order.
-    no = L[3][0]
+    no = ci[0]
     for k in range(14):
         sig[k] = X[k]
     for k in range(6):
         sig[14 + k] = z[no + k]   # reference position and velocity
-    sig[20] = psi_ref
-    sig[21] = yo[0]
-    sig[22] = yo[1]
-    sig[23] = yo[2]
+    sig[20] = sc[6]
+    for k in range(3):
+        sig[21 + k] = w[k]        # ax_d, ay_d, az_d
     sig[24] = T_d
     sig[25] = phi_d
     sig[26] = theta_d
-    sig[27] = yi[0]
-    sig[28] = yi[1]
-    sig[29] = yi[2]
+    for k in range(3):
+        sig[27 + k] = w[3 + k]    # tau_cmd
     sig[30] = U1
     sig[31] = U2
     sig[32] = U3
@@ -213,25 +213,23 @@ def _evaluate(t, X, pp, L, cmd, mixc, sc, dX, sig, record, held, work, z, Mw,
     sig[44] = sc[16]
     sig[45] = ddq1
     sig[46] = tau_j
-    ee = work[14:17]
-    end_effector_kernel(X, pp, ee)
-    sig[47] = ee[0]
-    sig[48] = ee[1]
-    sig[49] = ee[2]
+    end_effector_kernel(X, pp, up)  # (up is free again: the plant has read it)
+    sig[47] = up[0]
+    sig[48] = up[1]
+    sig[49] = up[2]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _sample_controller(t, X, L, z, Ado, Bdo, Adi, Bdi, cmd, sc, held, pending,
+def _sample_controller(t, X, ci, cv, z, w, Ado, Bdo, Adi, Bdi, cmd, sc, held, pending,
                        delay):  # pragma: no cover - compiled
     """One controller sample at t: outputs from the current states, then the ZOH update.
 
     The outputs are applied at once, or one sample later (``delay``: the
     computation delay), and held until the next sample.
     """
-    no, ni = L[3][0], L[3][1]
-    yo, yi = np.empty(3), np.empty(3)
-    T_d, phi_d, theta_d = _controller_outputs(t, X, L, z, cmd, sc, yo, yi)
-    new = np.array([1.0, T_d, yi[0], yi[1], yi[2], yo[0], yo[1], yo[2], phi_d, theta_d])
+    no, ni = ci[0], ci[1]
+    T_d, phi_d, theta_d = _controller_outputs(t, X, ci, cv, z, cmd, sc, w)
+    new = np.array([1.0, T_d, w[3], w[4], w[5], w[0], w[1], w[2], phi_d, theta_d])
     if delay and pending[0] > 0.5:
         held[:] = pending
     else:
@@ -291,7 +289,7 @@ def _next_stop(j, is_sample):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _integrate(X0, t_out, pp, L, cmd, mixc, sc,
+def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
                rtol, atol, h0, hmin, max_steps, sig_out, X_end, counts,
                is_sample, Ado, Bdo, Adi, Bdi, held, pending, delay):  # pragma: no cover
     """Adaptive DP5(4) from t_out[0] through t_out[-1]; signals at each t_out.
@@ -317,17 +315,20 @@ def _integrate(X0, t_out, pp, L, cmd, mixc, sc,
     Ek = np.empty(n)     # error estimate of a step
     Xd = np.empty(n)     # interpolated state at an output time
     dXd = np.empty(n)
-    sig = np.empty(sig_out.shape[1])
-    work = np.empty(17)
-    z = np.empty(L[3][0] + L[3][1] + 23)  # [x_outer, u_outer, x_inner, u_inner]
+    dK = np.empty(n)     # a stage's derivative, copied into its row of K
+    nsig = sig_out.shape[1]
+    sig = np.empty(nsig)
+    z = np.empty(ci[0] + ci[1] + 23)  # [x_outer, u_outer, x_inner, u_inner]
+    w = np.empty(6)
+    up = np.empty(8)
     Mw = np.empty((7, 7))
-    scratch = np.empty(36)
+    F = np.empty(7)
     t = t_out[0]
     if is_sample[0]:
-        _sample_controller(t, X, L, z, Ado, Bdo, Adi, Bdi, cmd, sc,
+        _sample_controller(t, X, ci, cv, z, w, Ado, Bdo, Adi, Bdi, cmd, sc,
                            held, pending, delay)
-    _evaluate(t, X, pp, L, cmd, mixc, sc, K[0], sig, True, held,
-              work, z, Mw, scratch)
+    _evaluate(t, X, pp, ci, cv, cmd, mixc, sc, K[0], sig, True, held,
+              z, w, up, Mw, F)
     sig_out[0] = sig
     h = h0
     accepted = 0
@@ -345,19 +346,22 @@ def _integrate(X0, t_out, pp, L, cmd, mixc, sc,
         counts[1] += 1
         if counts[1] > max_steps:
             X_end[:] = X
-            _evaluate(t, X, pp, L, cmd, mixc, sc,
-                      K[0], sig, True, held, work, z, Mw, scratch)
+            _evaluate(t, X, pp, ci, cv, cmd, mixc, sc,
+                      K[0], sig, True, held, z, w, up, Mw, F)
             sig_out[j] = sig
             return j + 1, accepted, rejected, 3, t
         for s in range(1, 7):
-            Xs[:] = X
+            for i in range(n):
+                Xs[i] = X[i]
             for r in range(s):  # row by row: contiguous, vectorised
                 c = hh * _A[s, r]
                 if c != 0.0:
                     for i in range(n):
                         Xs[i] += c * K[r, i]
-            _evaluate(t + _C[s] * hh, Xs, pp, L, cmd, mixc,
-                      sc, K[s], sig, False, held, work, z, Mw, scratch)
+            _evaluate(t + _C[s] * hh, Xs, pp, ci, cv, cmd, mixc,
+                      sc, dK, sig, False, held, z, w, up, Mw, F)
+            for i in range(n):  # (not K[s] as the argument: a view costs more)
+                K[s, i] = dK[i]
         # Xs now holds the 5th-order solution (FSAL: row 6 of A is B5).
         Ek[:] = 0.0
         for r in range(7):
@@ -391,13 +395,14 @@ def _integrate(X0, t_out, pp, L, cmd, mixc, sc,
                 for r in range(7):
                     d += _D[r] * K[r, i]
                 Xd[i] = X[i] + th * (dy + th1 * (b + th * (c + th1 * hh * d)))
-            _evaluate(t_out[j], Xd, pp, L, cmd, mixc, sc, dXd,
-                      sig, True, held, work, z, Mw, scratch)
+            _evaluate(t_out[j], Xd, pp, ci, cv, cmd, mixc, sc, dXd,
+                      sig, True, held, z, w, up, Mw, F)
             sig_out[j] = sig
             j += 1
         t = t_new
-        X[:] = Xs
-        K[0] = K[6]
+        for i in range(n):
+            X[i] = Xs[i]
+            K[0, i] = K[6, i]
         accepted += 1
         fac = max(0.1, min(5.0, err ** _EXPO / err_old ** _BETA / _SAFE))  # h_new = hh / fac
         if after_rejection:
@@ -408,18 +413,18 @@ def _integrate(X0, t_out, pp, L, cmd, mixc, sc,
         after_rejection = False
         if _diverged(X, sc, t):
             X_end[:] = X
-            _evaluate(t, X, pp, L, cmd, mixc, sc,
-                      K[0], sig, True, held, work, z, Mw, scratch)
+            _evaluate(t, X, pp, ci, cv, cmd, mixc, sc,
+                      K[0], sig, True, held, z, w, up, Mw, F)
             sig_out[j] = sig
             return j + 1, accepted, rejected, 1, t
         if lands:
             if is_sample[stop]:
-                _sample_controller(t, X, L, z, Ado, Bdo, Adi, Bdi,
+                _sample_controller(t, X, ci, cv, z, w, Ado, Bdo, Adi, Bdi,
                                    cmd, sc, held, pending, delay)
             # Also refreshes K[0]: a sample changes the held commands and the
             # controller states.
-            _evaluate(t, X, pp, L, cmd, mixc, sc, K[0], sig, True,
-                      held, work, z, Mw, scratch)
+            _evaluate(t, X, pp, ci, cv, cmd, mixc, sc, K[0], sig, True,
+                      held, z, w, up, Mw, F)
             sig_out[stop] = sig
             j = stop + 1
             stop = _next_stop(j, is_sample)
@@ -448,7 +453,9 @@ def _matrices(sys: control.StateSpace):
 def _controller_matrix(Ao, Bo, Co, Do, Ai, Bi, Ci, Di):
     """The two controller blocks as one sparse matrix (compressed rows) for the
     compiled loop: columns ``z = [x_outer, u_outer, x_inner, u_inner]``, rows
-    ``[y_outer, y_inner, dx_outer, dx_inner]``.
+    ``[y_outer, y_inner, dx_outer, dx_inner]``.  Returns ``ci`` (int64:
+    ``[no, ni, nrows, rowptr (nrows + 1), cols]``) and ``cv`` (the values): plain
+    arrays, not a tuple, since numba counts references to tuple items atomically.
 
     The blocks' ``A, B, C, D`` are mostly zeros (about 20 % filled); the sparse
     product costs a third of the dense one in the right-hand side.
@@ -464,10 +471,10 @@ def _controller_matrix(Ao, Bo, Co, Do, Ai, Bi, Ci, Di):
             row[col + M.shape[1]:col + M.shape[1] + N.shape[1]] = N[k]
             rows.append(row)
     dense = np.array(rows).reshape(-1, width)
-    rowptr = np.concatenate([[0], np.cumsum(np.count_nonzero(dense, axis=1))]).astype(np.int64)
-    cols = np.nonzero(dense)[1].astype(np.int64)
-    vals = _f64(dense[dense != 0])
-    return rowptr, cols, vals, np.array([no, ni], dtype=np.int64)
+    rowptr = np.concatenate([[0], np.cumsum(np.count_nonzero(dense, axis=1))])
+    cols = np.nonzero(dense)[1]
+    ci = np.concatenate([[no, ni, dense.shape[0]], rowptr, cols]).astype(np.int64)
+    return ci, _f64(dense[dense != 0])
 
 
 def _time_grid(duration: float, output_dt: float) -> np.ndarray:
@@ -515,7 +522,7 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     p = ctrl.params
     Ao, Bo, Co, Do = _matrices(ctrl.outer)
     Ai, Bi, Ci, Di = _matrices(ctrl.inner)
-    L = _controller_matrix(Ao, Bo, Co, Do, Ai, Bi, Ci, Di)
+    ci, cv = _controller_matrix(Ao, Bo, Co, Do, Ai, Bi, Ci, Di)
     cmd = np.array([ctrl.command_mass, p.g])
     mixc = np.array([p.k_T, p.k_Q, p.d, p.omega_min, p.omega_max, 1.0 if saturate else 0.0])
     svec = _scenario_vector(sc)
@@ -553,7 +560,7 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
         chunk = np.empty((b - a + 1, _NSIG))
         flags = is_sample[a:b + 1].copy()
         flags[0] = flags[0] and a == 0  # a chunk's first point was sampled by the last chunk
-        k, acc, rej, status, t_stop = _integrate(X, t_out[a:b + 1], pp, L, cmd, mixc, svec,
+        k, acc, rej, status, t_stop = _integrate(X, t_out[a:b + 1], pp, ci, cv, cmd, mixc, svec,
                                                  rtol, atol, h0, hmin, max_steps, chunk,
                                                  X_end, counts, flags, Ado, Bdo, Adi, Bdi,
                                                  held, pending, computation_delay)
