@@ -1,9 +1,10 @@
 """Speed and accuracy of the two simulation engines, from one process.
 
 1. The fast engine at its default tolerance (rtol 1e-8, atol 1e-10: the setting
-   of the report and the CLI) on the paper's two 200 s scenarios: median and
-   minimum over repeats of the integration time and of the whole ``simulate``
-   call, steps, right-hand-side evaluations and the time per evaluation.
+   of the report and the CLI) on the paper's two 200 s scenarios, nine rounds over
+   the four cases: median and minimum of the integration time, median of the whole
+   ``simulate`` call, steps, right-hand-side evaluations and the median time per
+   evaluation.
 2. Fast vs python-control engine at tight tolerance (rtol 1e-9, atol 1e-11):
    wall times, the ratio, and the largest position difference.
 3. A batch of runs on one thread vs two (the compiled integrator releases the GIL).
@@ -12,8 +13,9 @@ The machine is shared: the load average is printed before and after, and the
 medians are the figures to quote (the minimum shows what the code does when
 nothing else runs).
 
-    python benchmarks/bench_simulation.py            # full (python-control runs ~1-3 min each)
+    python benchmarks/bench_simulation.py            # full (python-control runs ~2-4 min each)
     python benchmarks/bench_simulation.py --quick    # 20 s scenarios
+    python benchmarks/bench_simulation.py --fast-only   # parts 1 and 3 (no python-control)
 """
 
 import os
@@ -45,26 +47,43 @@ def _times(fn, repeats):
     return total, integration, out
 
 
-def main(quick: bool) -> None:
+def main(quick: bool, reference: bool = True) -> None:
     duration = 20.0 if quick else None
     simulate("torque-step", duration=0.5)  # compile / load the numba cache
     print(f"start: {_load()}")
 
-    print("\n1. Fast engine, default tolerance (rtol 1e-8, atol 1e-10), 9 repeats")
+    print("\n1. Fast engine, default tolerance (rtol 1e-8, atol 1e-10), 9 rounds")
+    # Round-robin over the cases, so that a slow spell of the shared machine falls on
+    # all of them alike instead of on whichever case was running.
+    runs = {case: ([], []) for case in CASES}
+    last = {}
+    for _ in range(9):
+        for scenario, controller in CASES:
+            t0 = time.perf_counter()
+            r = simulate(scenario, controller=controller, duration=duration)
+            runs[scenario, controller][0].append(time.perf_counter() - t0)
+            runs[scenario, controller][1].append(r.meta["wall_time_s"])
+            last[scenario, controller] = r
     print(f"{'scenario':<12} {'controller':<16} {'integrate med/min [s]':>22} "
           f"{'simulate() med [s]':>19} {'x real time':>11} {'steps':>7} {'rejected':>8} "
           f"{'RHS evals':>9} {'ns/eval':>8}")
-    for scenario, controller in CASES:
-        total, integ, r = _times(lambda s=scenario, c=controller: simulate(
-            s, controller=c, duration=duration), 9)
+    for (scenario, controller), (total, integ) in runs.items():
+        r = last[scenario, controller]
         steps = r.meta["accepted_steps"] + r.meta["rejected_steps"]
         evals = 6 * steps + r.t.size  # six stages per step (FSAL) + one per output sample
         med = statistics.median(integ)
         print(f"{scenario:<12} {controller:<16} {med:12.3f} / {min(integ):.3f}  "
               f"{statistics.median(total):19.3f} {r.t[-1] / med:11.0f} "
               f"{r.meta['accepted_steps']:7d} {r.meta['rejected_steps']:8d} {evals:9d} "
-              f"{min(integ) / evals * 1e9:8.0f}")
+              f"{med / evals * 1e9:8.0f}")
 
+    if reference:
+        _reference(duration)
+    _batch(duration)
+    print(f"\nend: {_load()}")
+
+
+def _reference(duration) -> None:
     print("\n2. Fast vs python-control at matched tolerance (rtol 1e-9, atol 1e-11)")
     print(f"{'scenario':<12} {'controller':<16} {'fast med [s]':>12} "
           f"{'python-control [s]':>18} {'ratio':>7} {'max |dpos| [m]':>15}")
@@ -80,6 +99,8 @@ def main(quick: bool) -> None:
         print(f"{scenario:<12} {controller:<16} {t_fast:12.3f} {t_ref:18.2f} "
               f"{t_ref / t_fast:7.0f} {dpos:15.2e}")
 
+
+def _batch(duration) -> None:
     jobs = [dict(scenario="hover-arm", controller=c, duration=duration)
             for c in ("baseline", "dob") * 4]
 
@@ -92,8 +113,7 @@ def main(quick: bool) -> None:
     t2 = statistics.median(batch(2) for _ in range(3))
     print(f"\n3. Batch of {len(jobs)} runs: 1 thread {t1:.2f} s, 2 threads {t2:.2f} s "
           f"(speed-up {t1 / t2:.2f}x on this 2-core machine)")
-    print(f"\nend: {_load()}")
 
 
 if __name__ == "__main__":
-    main("--quick" in sys.argv)
+    main("--quick" in sys.argv, reference="--fast-only" not in sys.argv)
