@@ -52,7 +52,7 @@ import numba
 import numpy as np
 from scipy.signal import tf2ss
 
-from qarm_ctrl.linear.transfer import AXES, q_filter, transfer_functions
+from qarm_ctrl.linear.transfer import AXES, force_transfer_functions, q_filter
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
 
 __all__ = [
@@ -432,8 +432,8 @@ def inner_loop(params: QuadArmParams, gains: ControllerGains, config: Controller
                                                measurement=config.observer_measurement,
                                                command=f"{_TORQUE[axis]}_com"))
     if feedforward:
-        tfs = transfer_functions(params, gains, q1=config.design_q1)
-        blocks.append(force_feedforward(tfs.G_d, gains))
+        blocks.append(force_feedforward(force_transfer_functions(params, q1=config.design_q1),
+                                        gains))
     else:
         ignore = ["fe_x", "fe_y"]
     inputs = ["phi_d", "theta_d", "psi_d", "phi", "theta", "psi", "wx", "wy", "wz",

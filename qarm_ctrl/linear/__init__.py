@@ -5,6 +5,7 @@ from qarm_ctrl.linear.transfer import (
     AXES,
     Coupling,
     TransferFunctions,
+    force_transfer_functions,
     minimal_realization,
     nominal_model,
     q_filter,
@@ -14,6 +15,7 @@ from qarm_ctrl.linear.transfer import (
 from qarm_ctrl.linear.trim import hover_trim
 
 __all__ = [
-    "hover_trim", "linearize_hover", "transfer_functions", "TransferFunctions", "Coupling",
+    "hover_trim", "linearize_hover", "transfer_functions", "force_transfer_functions",
+    "TransferFunctions", "Coupling",
     "q_filter", "nominal_model", "siso_transfer", "minimal_realization", "AXES",
 ]

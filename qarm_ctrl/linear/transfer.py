@@ -51,6 +51,7 @@ __all__ = [
     "TransferFunctions",
     "Coupling",
     "transfer_functions",
+    "force_transfer_functions",
     "q_filter",
     "nominal_model",
     "siso_transfer",
@@ -329,6 +330,30 @@ def _ratio(a: control.TransferFunction, b: control.TransferFunction, name: str):
     return control.tf(ratio.num[0][0], ratio.den[0][0], name=name)
 
 
+def _axis_transfers(plant: control.StateSpace, axis: str):
+    """G (torque -> angle) and G_d (end-effector force -> equivalent torque) of one axis."""
+    angle, torque, force = _ANGLE[axis], _TORQUE[axis], _FORCE[axis]
+    G = siso_transfer(plant, angle, torque, name=f"G_{axis}")
+    gd = _ratio(siso_transfer(plant, angle, force), G, f"G_d_{axis}")
+    G_d = control.tf(*_coeffs(gd), inputs=[force], outputs=[f"{torque}_eq"],
+                     name=f"G_d_{axis}")
+    return G, G_d
+
+
+def force_transfer_functions(params: QuadArmParams | None = None, *,
+                             q1: float = -math.pi / 2) -> dict[str, control.TransferFunction]:
+    """``G_d`` per axis alone (what the force feed-forward needs): the end-effector
+    force seen as an equivalent attitude torque, as in :func:`transfer_functions`.
+
+    Examples
+    --------
+    >>> round(_dc(force_transfer_functions()["roll"]), 4)   # lever arm of fe_y [m]
+    0.4083
+    """
+    plant = linearize_hover(params or QuadArmParams(), q1=q1, joint="locked")
+    return {axis: _axis_transfers(plant, axis)[1] for axis in AXES}
+
+
 def transfer_functions(
     params: QuadArmParams | None = None,
     gains: ControllerGains | None = None,
@@ -385,17 +410,13 @@ def transfer_functions(
     G, G_n, Q, G_d, J = {}, {}, {}, {}, {}
     for axis in AXES:
         angle, torque = _ANGLE[axis], _TORQUE[axis]
-        G[axis] = siso_transfer(plant, angle, torque, name=f"G_{axis}")
+        G[axis], G_d[axis] = _axis_transfers(plant, axis)
         J[axis] = _double_integrator_inertia(G[axis])
         G_n[axis] = control.tf(*_coeffs(nominal_model(nominal[axis])), inputs=[torque],
                                outputs=[angle], name=f"G_n_{axis}")
         q = q_filter(getattr(gains, _BANDWIDTH[axis]), q_order, q_relative_degree)
         Q[axis] = control.tf(*_coeffs(q), inputs=[f"{torque}_dis"],
                              outputs=[f"{torque}_hat"], name=f"Q_{axis}")
-        force = _FORCE[axis]
-        gd = _ratio(siso_transfer(plant, angle, force), G[axis], f"G_d_{axis}")
-        G_d[axis] = control.tf(*_coeffs(gd), inputs=[force], outputs=[f"{torque}_eq"],
-                               name=f"G_d_{axis}")
 
     force_to_position = {
         "x": siso_transfer(plant, "x", "fe_x", name="x<-fe_x"),
