@@ -214,3 +214,17 @@ def test_output_times_do_not_change_the_solution():
     for name in ("x", "theta", "wy", "tau_y_cmd", "omega_1", "tau_j"):
         scale = np.abs(coarse[name]).max()
         np.testing.assert_allclose(fine[name][::4], coarse[name], rtol=0, atol=1e-11 * scale)
+
+
+def test_progress_reports_advance_and_do_not_change_the_run():
+    # With a callback the run goes in 50 chunks (a step lands on each chunk's end and
+    # the next chunk keeps the step size): same trajectory at the tolerance's level.
+    calls = []
+    plain = simulate("hover-arm", controller="dob", duration=20.0)
+    chunked = simulate("hover-arm", controller="dob", duration=20.0,
+                       progress=lambda t, t_end: calls.append((t, t_end)))
+    assert len(calls) == 50 and calls[-1] == (20.0, 20.0)
+    assert all(b[0] > a[0] for a, b in zip(calls, calls[1:]))
+    assert abs(chunked.meta["accepted_steps"] - plain.meta["accepted_steps"]) < 100
+    np.testing.assert_allclose(chunked["x"], plain["x"], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(chunked["theta"], plain["theta"], rtol=0, atol=1e-10)

@@ -300,8 +300,9 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
     shorten the steps.
 
     Returns (number of samples written, accepted steps, rejected steps, status,
-    time reached) with status 0 = completed, 1 = diverged (non-finite state,
-    attitude or position bound), 3 = the step budget ``max_steps`` (accepted plus
+    time reached, next step size: the next chunk starts with it) with status
+    0 = completed, 1 = diverged (non-finite state, attitude or position bound),
+    3 = the step budget ``max_steps`` (accepted plus
     rejected, over the whole run: ``counts[1]``) is spent.  A step at the minimum
     size ``hmin`` is accepted even if it fails the error test (counted in
     ``counts[0]``): where the loop chatters in rotor saturation the error test
@@ -349,7 +350,7 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
             _evaluate(t, X, pp, ci, cv, cmd, mixc, sc,
                       K[0], sig, True, held, z, w, up, Mw, F)
             sig_out[j] = sig
-            return j + 1, accepted, rejected, 3, t
+            return j + 1, accepted, rejected, 3, t, h
         for s in range(1, 7):
             for i in range(n):
                 Xs[i] = X[i]
@@ -416,7 +417,7 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
             _evaluate(t, X, pp, ci, cv, cmd, mixc, sc,
                       K[0], sig, True, held, z, w, up, Mw, F)
             sig_out[j] = sig
-            return j + 1, accepted, rejected, 1, t
+            return j + 1, accepted, rejected, 1, t, h
         if lands:
             if is_sample[stop]:
                 _sample_controller(t, X, ci, cv, z, w, Ado, Bdo, Adi, Bdi,
@@ -429,7 +430,7 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
             j = stop + 1
             stop = _next_stop(j, is_sample)
     X_end[:] = X
-    return m, accepted, rejected, 0, t
+    return m, accepted, rejected, 0, t, h
 
 
 def _scenario_vector(sc: Scenario) -> np.ndarray:
@@ -560,10 +561,9 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
         chunk = np.empty((b - a + 1, _NSIG))
         flags = is_sample[a:b + 1].copy()
         flags[0] = flags[0] and a == 0  # a chunk's first point was sampled by the last chunk
-        k, acc, rej, status, t_stop = _integrate(X, t_out[a:b + 1], pp, ci, cv, cmd, mixc, svec,
-                                                 rtol, atol, h0, hmin, max_steps, chunk,
-                                                 X_end, counts, flags, Ado, Bdo, Adi, Bdi,
-                                                 held, pending, computation_delay)
+        k, acc, rej, status, t_stop, h0 = _integrate(
+            X, t_out[a:b + 1], pp, ci, cv, cmd, mixc, svec, rtol, atol, h0, hmin, max_steps,
+            chunk, X_end, counts, flags, Ado, Bdo, Adi, Bdi, held, pending, computation_delay)
         sig_out[a:a + k] = chunk[:k]
         written = a + k
         accepted += acc
