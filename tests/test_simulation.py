@@ -86,9 +86,10 @@ def test_divergence_stops_the_run_and_keeps_the_histories(tmp_path):
     # The paper's theta_d = arctan(ax/(az + g)) jumps by pi when az + g changes sign,
     # so such a run may end as a collapsed step instead: either way it stops there.
     assert " at t = " in r.message and "pitch" in r.message
-    assert r.t[-1] == pytest.approx(r.diverged_at)
-    assert np.all(np.isfinite(r["theta"]))
-    assert r.metrics["diverged_at"] == r.diverged_at
+    # It stops at the first sample past the bound (80 degrees), not later or earlier.
+    assert np.degrees(np.abs(r["theta"][-1])) > 80.0
+    assert np.degrees(np.max(np.abs(r["theta"][:-1]))) < 80.0
+    assert np.all(np.diff(r.t) > 0) and np.all(np.isfinite(r["theta"]))
     paths = r.save(tmp_path)
     assert {p.suffix for p in paths} == {".json", ".csv", ".npz"}
     assert not list(tmp_path.glob(".*"))        # no temporary files left behind
@@ -224,7 +225,57 @@ def test_progress_reports_advance_and_do_not_change_the_run():
     chunked = simulate("hover-arm", controller="dob", duration=20.0,
                        progress=lambda t, t_end: calls.append((t, t_end)))
     assert len(calls) == 50 and calls[-1] == (20.0, 20.0)
-    assert all(b[0] > a[0] for a, b in zip(calls, calls[1:]))
+    assert all(np.diff([c[0] for c in calls]) > 0)
     assert abs(chunked.meta["accepted_steps"] - plain.meta["accepted_steps"]) < 100
     np.testing.assert_allclose(chunked["x"], plain["x"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(chunked["theta"], plain["theta"], rtol=0, atol=1e-10)
+
+
+def test_a_right_hand_side_that_blows_up_is_a_divergence_not_a_stall():
+    # A stage that overflows gives a non-finite error estimate: no step size passes the
+    # test, so the run must stop as diverged at once, not spend the step budget.
+    r = simulate("torque-step", controller="baseline", duration=5.0, saturate=False,
+                 overrides={"disturbance.torque": [0.0, 1e200, 0.0]})
+    assert r.diverged and r.meta["rejected_steps"] < 10
+    assert "right-hand side is not finite" in r.message
+
+
+@pytest.mark.parametrize("sample_time", [None, 0.01])
+def test_a_spent_step_budget_stops_with_increasing_times(sample_time):
+    for max_steps in (1, 4, 17, 39):
+        r = simulate("position-step", duration=0.3, max_steps=max_steps,
+                     sample_time=sample_time)
+        assert np.all(np.diff(r.t) > 0), (max_steps, r.t[-3:])
+        if r.meta["status"] == 3:
+            assert "step budget of" in r.message and r.t[-1] < 0.3
+            assert r.meta["accepted_steps"] + r.meta["rejected_steps"] == max_steps
+            assert np.all(np.isfinite(r["x"]))
+
+
+def test_dense_output_is_fourth_order_accurate():
+    # Shampine's continuous extension on y' = A y, against the exact solution: one DP5
+    # step from y0 with the engine's tableau, the interpolant at interior points.  Its
+    # error is O(h^5) per step (a cubic Hermite interpolant, _D = 0, gives O(h^4)).
+    from scipy.linalg import expm
+
+    from qarm_ctrl.simulation.engine import _A, _C, _dense_output
+
+    A = np.array([[-0.5, 2.0], [-2.0, -0.5]])
+    y0 = np.array([1.0, 0.3])
+    errs = []
+    for h in (0.1, 0.05, 0.025):
+        K = np.zeros((7, 2))
+        K[0] = A @ y0
+        for s in range(1, 7):
+            K[s] = A @ (y0 + h * _A[s, :s] @ K[:s])
+        y1 = y0 + h * _A[6, :6] @ K[:6]
+        assert _C[6] == 1.0
+        worst = 0.0
+        for th in (0.25, 0.5, 0.8):
+            out = np.empty(2)
+            _dense_output(y0, y1, K, h, th, out)
+            worst = max(worst, np.max(np.abs(out - expm(A * th * h) @ y0)))
+        errs.append(worst)
+    ratios = np.array(errs[:-1]) / np.array(errs[1:])
+    assert np.all((ratios > 26) & (ratios < 40)), ratios      # 2^5 = 32
+    assert errs[-1] < 1e-8

@@ -288,6 +288,34 @@ def _next_stop(j, is_sample):  # pragma: no cover - compiled
     return j
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _dense_output(X, Xs, K, hh, th, out):  # pragma: no cover - compiled
+    """The state at ``t + th * hh`` inside a DP5 step from X to Xs with stages K:
+    Shampine's fourth-order continuous extension (Hairer's DOPRI5 ``CONTD5``)."""
+    th1 = 1.0 - th
+    for i in range(X.size):
+        dy = Xs[i] - X[i]
+        b = hh * K[0, i] - dy
+        c = dy - hh * K[6, i] - b
+        d = 0.0
+        for r in range(7):
+            d += _D[r] * K[r, i]
+        out[i] = X[i] + th * (dy + th1 * (b + th * (c + th1 * hh * d)))
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _stop_sample(j, t, X, t_out, sig_out, X_end, pp, ci, cv, cmd, mixc, sc, dX, sig, held,
+                 z, w, up, Mw, F):  # pragma: no cover - compiled
+    """A run stopping early at t in state X: the last sample, unless the output at t
+    is already written (a step landed there); returns the number of samples written."""
+    X_end[:] = X
+    if j > 0 and t_out[j - 1] >= t:
+        return j
+    _evaluate(t, X, pp, ci, cv, cmd, mixc, sc, dX, sig, True, held, z, w, up, Mw, F)
+    sig_out[j] = sig
+    return j + 1
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
                rtol, atol, h0, hmin, max_steps, sig_out, X_end, counts,
@@ -301,8 +329,8 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
 
     Returns (number of samples written, accepted steps, rejected steps, status,
     time reached, next step size: the next chunk starts with it) with status
-    0 = completed, 1 = diverged (non-finite state, attitude or position bound),
-    3 = the step budget ``max_steps`` (accepted plus
+    0 = completed, 1 = diverged (non-finite state or derivative, attitude or
+    position bound), 3 = the step budget ``max_steps`` (accepted plus
     rejected, over the whole run: ``counts[1]``) is spent.  A step at the minimum
     size ``hmin`` is accepted even if it fails the error test (counted in
     ``counts[0]``): where the loop chatters in rotor saturation the error test
@@ -346,11 +374,8 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
             hh = t_stop - t
         counts[1] += 1
         if counts[1] > max_steps:
-            X_end[:] = X
-            _evaluate(t, X, pp, ci, cv, cmd, mixc, sc,
-                      K[0], sig, True, held, z, w, up, Mw, F)
-            sig_out[j] = sig
-            return j + 1, accepted, rejected, 3, t, h
+            return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, ci, cv, cmd, mixc, sc,
+                                 dXd, sig, held, z, w, up, Mw, F), accepted, rejected, 3, t, h)
         for s in range(1, 7):
             for i in range(n):
                 Xs[i] = X[i]
@@ -374,6 +399,9 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
         for i in range(n):
             q = Ek[i] / (atol + rtol * max(abs(X[i]), abs(Xs[i])))
             err += q * q
+        if not math.isfinite(err):  # a stage blew up: no step size would pass
+            return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, ci, cv, cmd, mixc, sc,
+                                 dXd, sig, held, z, w, up, Mw, F), accepted, rejected, 1, t, h)
         err = max(math.sqrt(err / n), 1e-10)  # (0.0 ** -0.2 would raise)
         forced = err > 1.0 and hh <= hmin
         if forced:
@@ -386,16 +414,7 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
         t_new = t_stop if lands else t + hh
         # Outputs strictly inside the step, from the continuous extension.
         while j < stop and t_out[j] <= t_new:
-            th = (t_out[j] - t) / hh
-            th1 = 1.0 - th
-            for i in range(n):
-                dy = Xs[i] - X[i]
-                b = hh * K[0, i] - dy
-                c = dy - hh * K[6, i] - b
-                d = 0.0
-                for r in range(7):
-                    d += _D[r] * K[r, i]
-                Xd[i] = X[i] + th * (dy + th1 * (b + th * (c + th1 * hh * d)))
+            _dense_output(X, Xs, K, hh, (t_out[j] - t) / hh, Xd)
             _evaluate(t_out[j], Xd, pp, ci, cv, cmd, mixc, sc, dXd,
                       sig, True, held, z, w, up, Mw, F)
             sig_out[j] = sig
@@ -413,11 +432,8 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
         err_old = max(err, 1e-4)
         after_rejection = False
         if _diverged(X, sc, t):
-            X_end[:] = X
-            _evaluate(t, X, pp, ci, cv, cmd, mixc, sc,
-                      K[0], sig, True, held, z, w, up, Mw, F)
-            sig_out[j] = sig
-            return j + 1, accepted, rejected, 1, t, h
+            return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, ci, cv, cmd, mixc, sc,
+                                 dXd, sig, held, z, w, up, Mw, F), accepted, rejected, 1, t, h)
         if lands:
             if is_sample[stop]:
                 _sample_controller(t, X, ci, cv, z, w, Ado, Bdo, Adi, Bdi,
@@ -781,6 +797,11 @@ def simulate(
         message = (f"diverged at t = {t[-1]:.2f} s: roll {math.degrees(sig[-1, 3]):.1f} deg, "
                    f"pitch {math.degrees(sig[-1, 4]):.1f} deg, position "
                    f"({sig[-1, 0]:.2f}, {sig[-1, 1]:.2f}, {sig[-1, 2]:.2f}) m")
+        within = (np.all(np.isfinite(sig[-1, :14]))
+                  and max(abs(sig[-1, 3]), abs(sig[-1, 4])) <= DIVERGENCE_ANGLE
+                  and np.max(np.abs(sig[-1, 0:3] - sig[-1, 14:17])) <= DIVERGENCE_POSITION)
+        if within:  # the state is fine: the derivative there was not
+            message += " (the right-hand side is not finite there: an input out of range?)"
     else:
         message = "completed"
     if meta.get("forced_steps"):
