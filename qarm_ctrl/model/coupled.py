@@ -3,7 +3,8 @@ r"""Exact coupled forward dynamics of the quadrotor with its arm (compiled).
 The equations :math:`M(q)\,\dot u = F(q, u, \text{inputs})` come from Kane's
 method (:mod:`qarm_ctrl.model.derivation`, generated into ``_kane_code.py``);
 here they are solved for the accelerations (a 7x7 Cholesky factorisation; with
-the joint acceleration imposed, a 3x3 Schur complement) and completed with the kinematic equations (ZYX Euler rates,
+the joint acceleration imposed, a 3x3 Schur complement) and completed with the
+kinematic equations (ZYX Euler rates,
 :math:`\dot\Theta = W(\phi, \theta)\,\omega`, NOTES section 5).  The whole
 vehicle is solved at once, so the arm's reaction on the quadrotor is exact and
 there is no algebraic loop (NOTES section 3).
