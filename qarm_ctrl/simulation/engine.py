@@ -334,7 +334,8 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
     rejected, over the whole run: ``counts[1]``) is spent.  A step at the minimum
     size ``hmin`` is accepted even if it fails the error test (counted in
     ``counts[0]``): where the loop chatters in rotor saturation the error test
-    would otherwise shrink the step without end.
+    would otherwise shrink the step without end.  ``counts[2] = 1`` marks a
+    divergence found as a non-finite derivative (the state itself still finite).
     """
     n = X0.size
     m = t_out.size
@@ -400,6 +401,7 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
             q = Ek[i] / (atol + rtol * max(abs(X[i]), abs(Xs[i])))
             err += q * q
         if not math.isfinite(err):  # a stage blew up: no step size would pass
+            counts[2] = 1
             return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, ci, cv, cmd, mixc, sc,
                                  dXd, sig, held, z, w, up, Mw, F), accepted, rejected, 1, t, h)
         err = max(math.sqrt(err / n), 1e-10)  # (0.0 ** -0.2 would raise)
@@ -570,7 +572,7 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     written = 1
     status = 0
     h0 = 1e-3
-    counts = np.zeros(2, dtype=np.int64)
+    counts = np.zeros(3, dtype=np.int64)
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
         if b <= a:
             continue
@@ -596,7 +598,8 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     keep[-1] = True
     return sig_out[:written][keep], t[keep], status, {"accepted_steps": accepted,
                                           "rejected_steps": rejected,
-                                          "forced_steps": int(counts[0]), "hmin": hmin}
+                                          "forced_steps": int(counts[0]), "hmin": hmin,
+                                          "nonfinite_derivative": bool(counts[2])}
 
 
 def _python_control_system(ctrl: PaperController, *,
@@ -797,10 +800,7 @@ def simulate(
         message = (f"diverged at t = {t[-1]:.2f} s: roll {math.degrees(sig[-1, 3]):.1f} deg, "
                    f"pitch {math.degrees(sig[-1, 4]):.1f} deg, position "
                    f"({sig[-1, 0]:.2f}, {sig[-1, 1]:.2f}, {sig[-1, 2]:.2f}) m")
-        within = (np.all(np.isfinite(sig[-1, :14]))
-                  and max(abs(sig[-1, 3]), abs(sig[-1, 4])) <= DIVERGENCE_ANGLE
-                  and np.max(np.abs(sig[-1, 0:3] - sig[-1, 14:17])) <= DIVERGENCE_POSITION)
-        if within:  # the state is fine: the derivative there was not
+        if meta.get("nonfinite_derivative"):
             message += " (the right-hand side is not finite there: an input out of range?)"
     else:
         message = "completed"
