@@ -226,7 +226,11 @@ def test_progress_reports_advance_and_do_not_change_the_run():
                        progress=lambda t, t_end: calls.append((t, t_end)))
     assert len(calls) == 50 and calls[-1] == (20.0, 20.0)
     assert all(np.diff([c[0] for c in calls]) > 0)
-    assert abs(chunked.meta["accepted_steps"] - plain.meta["accepted_steps"]) < 100
+    # 47 extra steps (accepted + rejected) over 50 landings; 117 when each chunk
+    # restarted at 1 ms.
+    steps = {k: r.meta["accepted_steps"] + r.meta["rejected_steps"]
+             for k, r in (("plain", plain), ("chunked", chunked))}
+    assert 0 <= steps["chunked"] - steps["plain"] < 80
     np.testing.assert_allclose(chunked["x"], plain["x"], rtol=0, atol=1e-10)
     np.testing.assert_allclose(chunked["theta"], plain["theta"], rtol=0, atol=1e-10)
 
