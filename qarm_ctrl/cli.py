@@ -16,10 +16,10 @@ import tomllib
 from collections.abc import Sequence
 from pathlib import Path
 
-from qarm_ctrl.linear.transfer import AXES, transfer_functions
-from qarm_ctrl.linear.trim import hover_trim
-from qarm_ctrl.model.coupled import INPUT_NAMES
 from qarm_ctrl.params import QuadArmParams, describe
+
+# The heavy stages (python-control, numba kernels) are imported where a command needs
+# them, so that ``qarm-ctrl --help`` and ``--version`` answer at once.
 
 __all__ = ["main", "model_summary", "trim_summary", "linearize_summary"]
 
@@ -30,17 +30,10 @@ class UserError(Exception):
     """A mistake in the user's input: reported in one line, exit status 2."""
 
 
-def _load_params(path: str | None) -> QuadArmParams:
-    if path is None:
-        return QuadArmParams()
-    try:
-        return QuadArmParams.from_toml(path)
-    except ValueError as exc:
-        raise UserError(str(exc)) from None
-
-
 def model_summary(params: QuadArmParams) -> str:
     """Plain-text summary of the vehicle model and its parameters."""
+    from qarm_ctrl.model.coupled import INPUT_NAMES
+
     lines = [
         "qarm_ctrl model: quadrotor + single-joint arm, exact coupled dynamics "
         "(Kane's method; 7 degrees of freedom, 14 states)",
@@ -61,6 +54,9 @@ def model_summary(params: QuadArmParams) -> str:
 
 
 def _trim_dict(params: QuadArmParams, q1: float) -> dict:
+    from qarm_ctrl.linear.trim import hover_trim
+    from qarm_ctrl.model.coupled import INPUT_NAMES
+
     op = hover_trim(params, q1=q1)
     return {
         "q1": q1,
@@ -92,6 +88,8 @@ def _tf_dict(tf) -> dict:
 
 def linearize_summary(params: QuadArmParams, q1: float, as_json: bool) -> str:
     """G, G_n, Q, G_d per axis and the neglected couplings, as text or JSON."""
+    from qarm_ctrl.linear.transfer import AXES, transfer_functions
+
     tfs = transfer_functions(params, q1=q1)
     if not as_json:
         lines = [tfs.summary(), ""]
@@ -151,15 +149,53 @@ class _Progress:
             print(file=sys.stderr)
 
 
-def _simulate(args: argparse.Namespace, params: QuadArmParams) -> tuple[str, int]:
-    from qarm_ctrl.simulation import load_scenario, simulate
+# -- the design a command works on ------------------------------------------------------
+
+_DESIGN_PREFIXES = ("name", "description", "controller", "arm_angles_deg", "params.", "gains.",
+                    "config.", "requirements.")
+
+
+def _is_design_key(key: str) -> bool:
+    return any(key == p or (p.endswith(".") and key.startswith(p)) for p in _DESIGN_PREFIXES)
+
+
+def _design(args: argparse.Namespace, *, default: str = "hover", scenario_keys: bool = False):
+    """The design of a command: ``--design FILE`` (else the paper's ``default`` design),
+    then ``--params FILE``, then the design keys of ``--set``.
+
+    Returns ``(design, scenario_overrides, explicit)``: the ``--set`` keys that are not
+    design keys (for ``simulate``), and whether the user changed the design at all.
+    """
+    from qarm_ctrl.design import Design
+
+    sets = list(getattr(args, "set", None) or [])
+    design_sets = [(k, v) for k, v in sets if _is_design_key(k)]
+    other = {k: v for k, v in sets if not _is_design_key(k)}
+    if other and not scenario_keys:
+        raise UserError(f"cannot set {next(iter(other))!r}: not a design key (params.*, "
+                        "gains.*, config.*, requirements.*, name, description, controller, "
+                        "arm_angles_deg)")
+    path = getattr(args, "design", None)
+    explicit = bool(path or args.params or design_sets)
+    design = Design.from_toml(path) if path else Design.paper(default)
+    if args.params:
+        design = design.replace(params=QuadArmParams.from_toml(args.params))
+    if design_sets:
+        design = design.replace(*[x for kv in design_sets for x in kv])
+    return design, other, explicit
+
+
+def _simulate(args: argparse.Namespace) -> tuple[str, int]:
+    from qarm_ctrl.simulation import load_scenario
 
     scenario = load_scenario(args.scenario)
-    overrides = dict(args.set or [])
-    progress = _Progress(f"{scenario.name} / {args.controller}")
-    result = simulate(scenario, controller=args.controller, params=params,
-                      duration=args.duration, engine=args.engine, overrides=overrides,
-                      progress=progress)
+    design, overrides, _ = _design(
+        args, default="force" if scenario.gains == "paper-force" else "hover",
+        scenario_keys=True)
+    controller = args.controller or design.controller
+    progress = _Progress(f"{scenario.name} / {controller}")
+    result = design.simulate(scenario, controller=controller, duration=args.duration,
+                             engine=args.engine, overrides=overrides, progress=progress)
     progress.done()
     out = Path(args.out)
     paths = result.save(out)
@@ -168,15 +204,16 @@ def _simulate(args: argparse.Namespace, params: QuadArmParams) -> tuple[str, int
 
         matplotlib.use("Agg")
         fig = result.plot()
+        fig = getattr(fig, "figure", fig)
         png = out / f"{paths[0].stem}.png"
         fig.savefig(png, dpi=120)
         paths.append(png)
     if args.json:
         text = json.dumps({"message": result.message, "metrics": result.metrics,
-                           "files": [str(p) for p in paths]}, indent=2)
+                           "design": design.name, "files": [str(p) for p in paths]}, indent=2)
     else:
-        lines = [f"{scenario.name} with {args.controller} ({args.engine} engine): "
-                 f"{result.message}"]
+        lines = [f"{scenario.name} with {controller}, design {design.name!r} "
+                 f"({args.engine} engine): {result.message}"]
         lines += [f"  {k:<20} {v:.6g}" if isinstance(v, float) else f"  {k:<20} {v}"
                   for k, v in result.metrics.items()]
         lines += [f"  wrote {p}" for p in paths]
@@ -184,45 +221,112 @@ def _simulate(args: argparse.Namespace, params: QuadArmParams) -> tuple[str, int
     return text, (3 if result.meta.get("status") else 0)
 
 
-def _report(definition: str | None, out: str | None, params: QuadArmParams) -> str:
+def _report(args: argparse.Namespace) -> str:
     from qarm_ctrl.report import build_report, stderr_progress
 
-    result = build_report(definition, out_dir=out, progress=stderr_progress, params=params)
+    design, _, explicit = _design(args)
+    result = build_report(getattr(args, "definition", None), out_dir=getattr(args, "out", None),
+                          progress=stderr_progress, design=design if explicit else None)
     return (f"design report written ({result.pages} PDF pages, {result.elapsed:.1f} s):\n"
             f"  {result.html}\n  {result.pdf}\n  {result.json}")
 
 
-def _reproduce(args: argparse.Namespace, params: QuadArmParams) -> str:
+def _reproduce(args: argparse.Namespace) -> str:
     from qarm_ctrl.simulation.reproduce import reproduce_table5
 
+    design, _, _ = _design(args)
     print("running both scenarios with the paper's controllers ...", file=sys.stderr)
-    rep = reproduce_table5(params, alternatives=not args.quick)
+    rep = reproduce_table5(design.params, alternatives=not args.quick)
     return rep.to_json() if args.json else rep.table()
 
 
-def _margins(args: argparse.Namespace, params: QuadArmParams) -> str:
-    from qarm_ctrl.analysis import allmargin
-    from qarm_ctrl.controller.blocks import ControllerConfig, paper_controller
-    from qarm_ctrl.controller.loops import ANALYSIS_POINTS, loop_transfer
-    from qarm_ctrl.params import gains_preset
+def _gains_argument(text: str):
+    """A gain preset name, or a TOML file of ControllerGains fields."""
+    from qarm_ctrl.params import GAIN_PRESETS, ControllerGains, gains_preset
 
+    if text in GAIN_PRESETS:
+        return gains_preset(text)
+    if text.endswith(".toml") or Path(text).is_file():
+        return ControllerGains.from_toml(text)
+    raise UserError(f"unknown gain preset {text!r}; available: {', '.join(GAIN_PRESETS)} "
+                    "(or a .toml file of ControllerGains fields)")
+
+
+def _margins(args: argparse.Namespace) -> str:
+    import dataclasses
+
+    from qarm_ctrl.controller.loops import ANALYSIS_POINTS
+
+    design, _, _ = _design(args)
     points = args.point or list(ANALYSIS_POINTS)
     unknown = [p for p in points if p not in ANALYSIS_POINTS]
     if unknown:
         raise UserError(f"unknown analysis point {unknown[0]!r}; available: "
                         f"{', '.join(ANALYSIS_POINTS)}")
-    try:
-        gains = gains_preset(args.gains)
-        ctrl = paper_controller(params, gains, variant=args.controller,
-                                config=ControllerConfig(derivative=args.derivative))
-    except ValueError as exc:
-        raise UserError(str(exc)) from None
-    results = {p: allmargin(loop_transfer(p, ctrl=ctrl, q1=args.q1)) for p in points}
+    if args.gains:
+        design = design.replace(gains=_gains_argument(args.gains))
+    if args.controller:
+        design = design.replace(controller=args.controller)
+    if args.derivative:
+        design = design.replace(config=dataclasses.replace(design.config,
+                                                           derivative=args.derivative))
+    results = {p: design.margins(p, q1=args.q1) for p in points}
     if args.json:
         return json.dumps({p: m.to_dict() for p, m in results.items()}, indent=2)
-    head = (f"loop-at-a-time margins, controller {args.controller}, gains {args.gains}, "
-            f"derivative on the {args.derivative}, q1 = {args.q1:.4f} rad")
+    head = (f"loop-at-a-time margins, design {design.name!r}, controller {design.controller}, "
+            f"derivative on the {design.config.derivative}, q1 = {args.q1:.4f} rad")
     return head + "\n\n" + "\n\n".join(f"[{p}]\n{m.table()}" for p, m in results.items())
+
+
+def _design_command(args: argparse.Namespace) -> tuple[str, int]:
+    from qarm_ctrl.design import Design
+
+    if args.design_command == "new":
+        source = args.from_
+        if source in ("paper-hover", "paper-force"):
+            design = Design.paper(source.removeprefix("paper-"))
+        else:
+            design = Design.from_toml(source)
+        if args.set:
+            design = design.replace(*[x for kv in args.set for x in kv])
+        text = design.to_toml()
+        if args.output is None:
+            return text.rstrip("\n"), 0
+        path = Path(args.output)
+        if path.exists() and not args.force:
+            raise UserError(f"{path} exists; use --force to overwrite it")
+        if path.is_dir() or not path.parent.is_dir():
+            raise UserError(f"cannot write {str(path)!r}: "
+                            + ("it is a folder" if path.is_dir() else "no such folder "
+                               f"{str(path.parent)!r}"))
+        design.write_toml(path)
+        return f"wrote {path} (design {design.name!r}; edit it, then: qarm-ctrl design check " \
+               f"{path})", 0
+    # check
+    design = Design.from_toml(args.file)
+    if args.set:
+        design = design.replace(*[x for kv in args.set for x in kv])
+    print(f"checking design {design.name!r} at {len(design.arm_angles_deg)} arm angles ...",
+          file=sys.stderr)
+    result = design.check()
+    if args.json:
+        return json.dumps(result.to_dict(), indent=2), (0 if result.passed else 1)
+    head = [f"design {design.name!r}: {design.description}".rstrip(": "),
+            f"  controller {design.controller}; derivative on the {design.config.derivative}; "
+            f"Q order {design.config.q_order}; observer bandwidths g_1 {design.gains.g_1:g}, "
+            f"g_2 {design.gains.g_2:g}, g_3 {design.gains.g_3:g} rad/s", ""]
+    return "\n".join(head) + result.table(), (0 if result.passed else 1)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("qarm-ctrl")
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree
+        from qarm_ctrl import __version__
+
+        return __version__
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -232,18 +336,33 @@ def _parser() -> argparse.ArgumentParser:
         "With no subcommand: render the paper-reproduction design report (HTML + PDF) "
         "into reports/out.",
     )
-    parser.add_argument("--params", metavar="FILE",
-                        help="TOML file of QuadArmParams fields (absent keys keep Table 2 values)")
+    parser.add_argument("--version", action="version", version=f"{PROG} {_version()}")
+    design_options = argparse.ArgumentParser(add_help=False)
+    design_options.add_argument(
+        "--design", metavar="FILE", default=argparse.SUPPRESS,
+        help="design file (TOML; see 'qarm-ctrl design new'); default: the paper's design")
+    design_options.add_argument(
+        "--params", metavar="FILE", default=argparse.SUPPRESS,
+        help="TOML file of QuadArmParams fields (absent keys keep Table 2 values)")
+    design_options.add_argument(
+        "--set", action="append", type=_setting, metavar="KEY=VALUE", default=argparse.SUPPRESS,
+        help="change a design key (gains.g_2=10, config.q_order=2, params.m_2=0.44)"
+             "; for simulate also a scenario key (arm.q1=0)")
+    for action in design_options._actions:  # the top level takes them too (no subcommand)
+        parser._add_action(action)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
 
-    p_model = sub.add_parser(
+    def command(name: str, **kw) -> argparse.ArgumentParser:
+        return sub.add_parser(name, parents=[design_options], **kw)
+
+    p_model = command(
         "model", help="print the model summary and parameters",
         description="Print the model summary and every parameter with unit and source.",
         epilog="example: qarm-ctrl model --json",
     )
     p_model.add_argument("--json", action="store_true", help="print the parameters as JSON")
 
-    p_trim = sub.add_parser(
+    p_trim = command(
         "trim", help="hover trim: inputs that hold the vehicle level and still",
         description="Hover trim at a given arm angle: thrust, body torques and joint torque.",
         epilog="example: qarm-ctrl trim --q1 0   (arm pointing forward)",
@@ -252,7 +371,7 @@ def _parser() -> argparse.ArgumentParser:
                         help="joint angle in rad (default -pi/2: arm hanging)")
     p_trim.add_argument("--json", action="store_true", help="print the trim as JSON")
 
-    p_lin = sub.add_parser(
+    p_lin = command(
         "linearize", help="transfer functions G, G_n, Q, G_d at hover and the couplings",
         description="Linearise about hover with the arm at q1 and print the observer design's "
         "transfer functions per axis and the couplings the per-axis picture neglects.",
@@ -262,37 +381,40 @@ def _parser() -> argparse.ArgumentParser:
                        help="joint angle in rad (default -pi/2: arm hanging)")
     p_lin.add_argument("--json", action="store_true", help="print as JSON")
 
-    p_marg = sub.add_parser(
+    p_marg = command(
         "margins", help="gain, phase, delay and disk margins at every analysis point",
         description="Loop-at-a-time margins at each analysis point (T, tau_x, tau_y, tau_z, "
         "ax, ay, az) with every other loop closed.",
-        epilog="example: qarm-ctrl margins --controller dob --point tau_y --json",
+        epilog="example: qarm-ctrl margins --design designs/paper-hover.toml --set gains.g_2=10 "
+        "--point tau_y --json",
     )
-    p_marg.add_argument("--controller", default="dob",
-                        help="baseline, dob, feedforward or dob+feedforward (default dob)")
-    p_marg.add_argument("--gains", default="paper-hover",
-                        help="gain preset: paper-hover (Table 3) or paper-force (Table 4)")
-    p_marg.add_argument("--derivative", default="error", choices=["error", "measurement"],
-                        help="attitude-PID derivative placement (default error)")
+    p_marg.add_argument("--controller", default=None,
+                        help="baseline, dob, feedforward or dob+feedforward (default: the "
+                             "design's)")
+    p_marg.add_argument("--gains", default=None, metavar="PRESET|FILE",
+                        help="gain preset (paper-hover: Table 3, paper-force: Table 4) or a "
+                             "TOML file of gains (default: the design's)")
+    p_marg.add_argument("--derivative", default=None, choices=["error", "measurement"],
+                        help="attitude-PID derivative placement (default: the design's)")
     p_marg.add_argument("--point", action="append", metavar="POINT",
                         help="analysis point (repeatable; default all)")
     p_marg.add_argument("--q1", type=_angle, default=-math.pi / 2, metavar="RAD",
                         help="arm angle of the linearisation (default -pi/2)")
     p_marg.add_argument("--json", action="store_true", help="print as JSON")
 
-    p_sim = sub.add_parser(
+    p_sim = command(
         "simulate", help="nonlinear closed-loop simulation of a scenario",
         description="Simulate a scenario on the full nonlinear model; writes histories "
-        "(JSON, CSV, npz) and metrics to --out, optionally a plot.",
+        "(JSON, CSV, npz) and metrics to --out, optionally a plot. Without --design the "
+        "paper's design for the scenario (hover-arm: Table 3, force-track: Table 4).",
         epilog="example: qarm-ctrl simulate hover-arm --controller dob --set arm.ddq1=0.01 "
-        "--duration 60 --plot",
+        "--set gains.g_2=10 --duration 60 --plot",
     )
     p_sim.add_argument("scenario", help="hover-arm, force-track, position-step, torque-step "
                        "or a scenario .toml file")
-    p_sim.add_argument("--controller", default="dob",
-                       help="baseline, dob, feedforward or dob+feedforward (default dob)")
-    p_sim.add_argument("--set", action="append", type=_setting, metavar="KEY=VALUE",
-                       help="scenario override, e.g. arm.q1=0 or force.end=[0,0.3,0]")
+    p_sim.add_argument("--controller", default=None,
+                       help="baseline, dob, feedforward or dob+feedforward (default: the "
+                            "design's)")
     p_sim.add_argument("--duration", type=_angle, metavar="S", help="override the duration [s]")
     p_sim.add_argument("--engine", default="fast", choices=["fast", "python-control"])
     p_sim.add_argument("--out", default="reports/out/simulations", metavar="DIR",
@@ -300,7 +422,7 @@ def _parser() -> argparse.ArgumentParser:
     p_sim.add_argument("--plot", action="store_true", help="also write a PNG of the histories")
     p_sim.add_argument("--json", action="store_true", help="print the metrics as JSON")
 
-    p_rep = sub.add_parser(
+    p_rep = command(
         "reproduce", help="the paper's Table 5 side by side with this model, and its claims",
         description="Run both scenarios with the paper's controllers and print every Table 5 "
         "entry (paper vs model) and every claim of the text with its verdict.",
@@ -310,7 +432,7 @@ def _parser() -> argparse.ArgumentParser:
     p_rep.add_argument("--quick", action="store_true",
                        help="skip the reruns under the paper's open choices")
 
-    p_report = sub.add_parser(
+    p_report = command(
         "report", help="render the HTML + PDF design report (the default command)",
         description="Render a design report: a self-contained HTML file and a PDF of the same "
         "content. With no REPORT.toml: the paper-reproduction report.",
@@ -321,30 +443,62 @@ def _parser() -> argparse.ArgumentParser:
     p_report.add_argument("--out", metavar="DIR", default=None,
                           help="output folder (default reports/out)")
 
-    for p in (p_model, p_trim, p_lin, p_marg, p_sim, p_rep, p_report):
-        p.add_argument("--params", metavar="FILE", default=argparse.SUPPRESS,
-                       help="TOML file of QuadArmParams fields")
+    p_design = sub.add_parser(
+        "design", help="write a design file, or check one against its requirements",
+        description="Design files: 'new' writes a commented template to start from; 'check' "
+        "judges every requirement at every analysis point over the design's arm angles "
+        "(exit status 1 when one fails: usable in a CI of your own).",
+        epilog="example: qarm-ctrl design new --from paper-hover -o my.toml && "
+        "qarm-ctrl design check my.toml",
+    )
+    dsub = p_design.add_subparsers(dest="design_command", metavar="ACTION", required=True)
+    p_new = dsub.add_parser(
+        "new", help="write a commented design file",
+        description="Write a commented design file (every key with its unit and meaning).",
+        epilog="example: qarm-ctrl design new --from paper-force --set gains.g_2=10 -o f.toml",
+    )
+    p_new.add_argument("--from", dest="from_", default="paper-hover", metavar="SOURCE",
+                       help="paper-hover (default), paper-force or a design file")
+    p_new.add_argument("-o", "--output", metavar="FILE", default=None,
+                       help="file to write (default: print to stdout)")
+    p_new.add_argument("--force", action="store_true", help="overwrite an existing file")
+    p_new.add_argument("--set", action="append", type=_setting, metavar="KEY=VALUE",
+                       help="change a design key, e.g. gains.g_2=10")
+    p_check = dsub.add_parser(
+        "check", help="judge a design's requirements over its arm angles",
+        description="Print the design and each requirement's verdict at every analysis point, "
+        "worst case over the design's arm angles and where it binds; exit 1 if one fails.",
+        epilog="example: qarm-ctrl design check designs/paper-hover.toml --json",
+    )
+    p_check.add_argument("file", metavar="DESIGN.toml")
+    p_check.add_argument("--set", action="append", type=_setting, metavar="KEY=VALUE",
+                         help="change a design key first, e.g. gains.g_2=10")
+    p_check.add_argument("--json", action="store_true", help="print as JSON")
     return parser
 
 
 def _run(args: argparse.Namespace) -> tuple[str, int]:
-    params = _load_params(args.params)
+    for name in ("params", "design", "set"):
+        if not hasattr(args, name):
+            setattr(args, name, None)
     try:
+        if args.command == "design":
+            return _design_command(args)
         if args.command == "simulate":
-            return _simulate(args, params)
+            return _simulate(args)
         if args.command == "reproduce":
-            return _reproduce(args, params), 0
+            return _reproduce(args), 0
         if args.command == "margins":
-            return _margins(args, params), 0
+            return _margins(args), 0
         if args.command in ("report", None):
-            return _report(getattr(args, "definition", None), getattr(args, "out", None),
-                           params), 0
-        return _run_static(args, params), 0
+            return _report(args), 0
+        return _run_static(args), 0
     except ValueError as exc:  # a user's mistake reaching the library's validation
         raise UserError(str(exc)) from None
 
 
-def _run_static(args: argparse.Namespace, params: QuadArmParams) -> str:
+def _run_static(args: argparse.Namespace) -> str:
+    params = _design(args)[0].params
     if args.command == "model":
         if args.json:
             return json.dumps(params.to_dict(), indent=2)

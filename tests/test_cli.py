@@ -18,8 +18,9 @@ def test_main_job_renders_the_default_report(monkeypatch, capsys, tmp_path):
     class Out:
         html, pdf, json, pages, elapsed = tmp_path / "r.html", tmp_path / "r.pdf", "j", 3, 1.0
 
-    def fake(definition, *, out_dir, progress, params):
+    def fake(definition, *, out_dir, progress, design):
         calls.append((definition, out_dir))
+        assert design is None  # the paper-reproduction report, unchanged
         return Out()
 
     monkeypatch.setattr(report, "build_report", fake)
@@ -27,6 +28,31 @@ def test_main_job_renders_the_default_report(monkeypatch, capsys, tmp_path):
     assert calls == [(None, None)] and "r.html" in capsys.readouterr().out
     assert main(["report", "my.toml", "--out", "d"]) == 0
     assert calls[-1] == ("my.toml", "d")
+
+
+def test_version_and_design_keys_on_every_command(capsys, tmp_path):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0 and "qarm-ctrl 0." in capsys.readouterr().out
+    assert main(["model", "--json", "--set", "params.m_2=0.44"]) == 0
+    assert json.loads(capsys.readouterr().out)["m_2"] == 0.44
+    assert main(["margins", "--point", "tau_y", "--json"]) == 0
+    base = json.loads(capsys.readouterr().out)["tau_y"]
+    assert main(["margins", "--point", "tau_y", "--json", "--set", "gains.g_2=10"]) == 0
+    fast = json.loads(capsys.readouterr().out)["tau_y"]
+    assert fast["phase_margin"] != base["phase_margin"]
+    gains = tmp_path / "g.toml"
+    gains.write_text("g_2 = 10.0\n")
+    assert main(["margins", "--point", "tau_y", "--json", "--gains", str(gains)]) == 0
+    assert json.loads(capsys.readouterr().out)["tau_y"] == fast
+    design = tmp_path / "d.toml"
+    design.write_text("[gains]\ng_2 = 10.0\n")
+    assert main(["margins", "--point", "tau_y", "--json", "--design", str(design)]) == 0
+    assert json.loads(capsys.readouterr().out)["tau_y"] == fast
+    assert main(["trim", "--set", "gains.kp_tehta=1"]) == 2
+    assert "unknown key 'gains.kp_tehta'" in capsys.readouterr().err
+    assert main(["trim", "--set", "arm.q1=1"]) == 2
+    assert "not a design key" in capsys.readouterr().err
 
 
 def test_model_prints_summary_and_trim(capsys):
@@ -58,7 +84,7 @@ def test_linearize_prints_transfer_functions(capsys):
 
 
 @pytest.mark.parametrize("command", ["model", "trim", "linearize", "margins", "simulate",
-                                     "reproduce", "report"])
+                                     "reproduce", "report", "design"])
 def test_every_subcommand_has_help_with_an_example(command, capsys):
     with pytest.raises(SystemExit) as exc:
         main([command, "--help"])

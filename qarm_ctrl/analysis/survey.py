@@ -140,12 +140,21 @@ from qarm_ctrl.analysis.sensitivity import state_space_response
 from qarm_ctrl.controller.blocks import VARIANTS, ControllerConfig, paper_controller
 from qarm_ctrl.controller.loops import ANALYSIS_POINTS, closed_loop
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
+from qarm_ctrl.requirements import (
+    REQUIREMENT_LABELS,
+    RequirementCheck,
+    Requirements,
+    _one_sided,
+    db,
+    json_safe,
+)
 
 __all__ = [
     "PLANT_INPUT_POINTS",
     "Requirements",
     "RequirementCheck",
     "SurveyRow",
+    "WorstCase",
     "MarginSurvey",
     "margin_survey",
     "MimoDiskMargins",
@@ -170,37 +179,6 @@ _EPS = float(np.finfo(float).eps)
 # --------------------------------------------------------------------------------------
 # Small helpers
 # --------------------------------------------------------------------------------------
-def _db(g: float) -> float:
-    if math.isnan(g):
-        return math.nan
-    if g <= 0:
-        return -math.inf
-    return math.inf if math.isinf(g) else 20.0 * math.log10(g)
-
-
-def _json(x):
-    """A JSON-safe number: inf as "inf"/"-inf", nan as None (LoopMargins.to_dict's rule)."""
-    if isinstance(x, bool | str) or x is None:
-        return x
-    if isinstance(x, int | np.integer):
-        return int(x)
-    x = float(x)
-    if math.isnan(x):
-        return None
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return x
-
-
-def _number(value, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise ValueError(f"Requirements.{what} = {value!r}: must be a real number")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"Requirements.{what} = {value!r}: must be finite")
-    return v
-
-
 def _frozen(a, dtype=float) -> np.ndarray:
     out = np.array(a, dtype=dtype)
     out.setflags(write=False)
@@ -222,260 +200,6 @@ def _unstable_count(poles: np.ndarray) -> int:
 # --------------------------------------------------------------------------------------
 # Requirements
 # --------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class RequirementCheck:
-    """The verdict on one requirement for one loop.
-
-    Attributes
-    ----------
-    name : str
-        ``"stable"``, ``"gain_margin"``, ``"gain_reduction_margin"``,
-        ``"phase_margin"``, ``"delay_margin"`` or ``"max_sensitivity"``.
-    passed : bool
-    value : float
-        What was measured, in the unit of the requirement (dB, deg, s, -); for
-        ``"stable"`` the largest real part of the closed-loop poles [1/s].
-    limit : float
-        The requirement (same unit); nan for ``"stable"``.
-    reason : str
-        One line saying why it passed or failed.
-    """
-
-    name: str
-    passed: bool
-    value: float
-    limit: float
-    reason: str
-
-    def to_dict(self) -> dict:
-        """JSON-able dict (inf as ``"inf"``, nan as ``None``)."""
-        return {"name": self.name, "passed": self.passed, "value": _json(self.value),
-                "limit": _json(self.limit), "reason": self.reason}
-
-
-@dataclass(frozen=True)
-class Requirements:
-    r"""Stability-margin requirements of one loop at one analysis point.
-
-    Defaults are the customary classical figures of flight-control practice
-    (:math:`\pm 6` dB, 45°) plus a peak-sensitivity and a delay requirement.
-
-    Attributes
-    ----------
-    gain_margin_db : float
-        Required gain-*increase* margin [dB], ``> 0``: the smallest margin above
-        0 dB over all phase crossovers must be at least this (6 dB: the loop gain
-        may double).
-    gain_reduction_margin_db : float or None
-        Required gain-*reduction* margin [dB], ``< 0``, or ``None`` to report it
-        without judging it.  A conditionally stable loop (one with a phase crossover
-        where :math:`|L| > 1`, e.g. a PID around a double integrator with a small
-        :math:`k_p`) goes unstable if its gain *drops*; the largest margin below
-        0 dB must be at most this (-6 dB: the loop gain may halve).  Default
-        ``-6.0``: a control engineer reads "6 dB gain margin" as :math:`\pm 6` dB,
-        because actuator effectiveness, battery voltage and mass errors move the loop
-        gain both ways; one-sided requirements hide exactly the conditionally stable
-        loops.
-    phase_margin_deg : float
-        Required phase margin [deg], in (0, 180): :math:`\min |PM|` over all gain
-        crossovers.
-    max_sensitivity : float
-        Largest allowed :math:`M_s = \|S\|_\infty` [-], ``> 1``.  (:math:`M_s \le 2`
-        alone guarantees :math:`GM \ge 6` dB, a reduction margin below -3.5 dB and
-        :math:`PM \ge 29°`.)
-    delay_margin_s : float
-        Required delay margin [s], ``>= 0``.
-
-    Raises
-    ------
-    ValueError
-        Naming the field, if a value is not a finite number of the right sign.
-
-    Examples
-    --------
-    >>> Requirements().gain_margin_db, Requirements(phase_margin_deg=30).phase_margin_deg
-    (6.0, 30.0)
-    >>> Requirements(max_sensitivity=0.5)  # doctest: +ELLIPSIS
-    Traceback (most recent call last):
-    ...
-    ValueError: Requirements.max_sensitivity = 0.5: must be > 1 ...
-    """
-
-    gain_margin_db: float = 6.0
-    gain_reduction_margin_db: float | None = -6.0
-    phase_margin_deg: float = 45.0
-    max_sensitivity: float = 2.0
-    delay_margin_s: float = 0.020
-
-    def __post_init__(self) -> None:
-        gm = _number(self.gain_margin_db, "gain_margin_db")
-        if gm <= 0:
-            raise ValueError(f"Requirements.gain_margin_db = {self.gain_margin_db!r}: must be "
-                             "> 0 dB (a gain-increase margin)")
-        if self.gain_reduction_margin_db is not None:
-            gr = _number(self.gain_reduction_margin_db, "gain_reduction_margin_db")
-            if gr >= 0:
-                raise ValueError(
-                    f"Requirements.gain_reduction_margin_db = "
-                    f"{self.gain_reduction_margin_db!r}: must be < 0 dB (a gain-reduction "
-                    "margin), or None to report it without a requirement")
-        pm = _number(self.phase_margin_deg, "phase_margin_deg")
-        if not 0 < pm < 180:
-            raise ValueError(f"Requirements.phase_margin_deg = {self.phase_margin_deg!r}: "
-                             "must be in (0, 180) degrees")
-        ms = _number(self.max_sensitivity, "max_sensitivity")
-        if ms <= 1:
-            raise ValueError(f"Requirements.max_sensitivity = {self.max_sensitivity!r}: must "
-                             "be > 1 (M_s >= 1 for every loop that rolls off, S(inf) = 1)")
-        dm = _number(self.delay_margin_s, "delay_margin_s")
-        if dm < 0:
-            raise ValueError(f"Requirements.delay_margin_s = {self.delay_margin_s!r}: must be "
-                             ">= 0 s")
-        # Store plain floats whatever numeric type was given.
-        object.__setattr__(self, "gain_margin_db", gm)
-        if self.gain_reduction_margin_db is not None:
-            object.__setattr__(self, "gain_reduction_margin_db", gr)
-        object.__setattr__(self, "phase_margin_deg", pm)
-        object.__setattr__(self, "max_sensitivity", ms)
-        object.__setattr__(self, "delay_margin_s", dm)
-
-    def check(self, margins: LoopMargins, max_sensitivity: float, *,
-              stable: bool | None = None, max_pole_real: float = math.nan
-              ) -> tuple[RequirementCheck, ...]:
-        """Judge one loop.
-
-        Parameters
-        ----------
-        margins : LoopMargins
-            Or any object with ``gain_margin, gm_frequency, phase_margin,
-            pm_frequency, delay_margin, dm_frequency`` arrays and ``stable``.
-        max_sensitivity : float
-            :math:`M_s` [-] (nan if unknown, which fails).
-        stable : bool, optional
-            Closed-loop verdict overriding ``margins.stable`` (the survey passes the
-            verdict from the closed loop's poles).
-        max_pole_real : float
-            Largest real part of the closed-loop poles [1/s], for the message.
-
-        Returns
-        -------
-        tuple of RequirementCheck
-            ``stable``, ``gain_margin``, ``gain_reduction_margin``, ``phase_margin``,
-            ``delay_margin``, ``max_sensitivity``, in that order.
-        """
-        ok = bool(margins.stable if stable is None else stable)
-        up, w_up, lo, w_lo = _one_sided(margins)
-        pm = np.asarray(margins.phase_margin, float)
-        pm_w = np.asarray(margins.pm_frequency, float)
-        dm = np.asarray(margins.delay_margin, float)
-        dm_w = np.asarray(margins.dm_frequency, float)
-        out = [RequirementCheck(
-            "stable", ok, float(max_pole_real), math.nan,
-            "closed loop stable" if ok else
-            "closed loop UNSTABLE: the margins are distances to the boundary, not guarantees")]
-        unstable = "closed loop unstable"
-
-        # Gain increase.
-        need = self.gain_margin_db
-        v = _db(up)
-        if not ok:
-            out.append(RequirementCheck("gain_margin", False, v, need, unstable))
-        elif math.isinf(up):
-            out.append(RequirementCheck("gain_margin", True, v, need,
-                                        "no phase crossover with |L| < 1: any gain increase"))
-        else:
-            p = v >= need
-            out.append(RequirementCheck(
-                "gain_margin", p, v, need,
-                f"GM {v:+.2f} dB at {w_up:.4g} rad/s {'>=' if p else '<'} {need:g} dB"))
-
-        # Gain reduction.
-        need_r = self.gain_reduction_margin_db
-        v = _db(lo)
-        limit = math.nan if need_r is None else need_r
-        if need_r is None:
-            text = ("no gain-reduction crossover" if lo == 0 else
-                    f"gain-reduction margin {v:+.2f} dB at {w_lo:.4g} rad/s (reported only)")
-            out.append(RequirementCheck("gain_reduction_margin", ok, v, limit,
-                                        text if ok else unstable))
-        elif not ok:
-            out.append(RequirementCheck("gain_reduction_margin", False, v, limit, unstable))
-        elif lo == 0:
-            out.append(RequirementCheck("gain_reduction_margin", True, v, limit,
-                                        "no phase crossover with |L| > 1: any gain reduction"))
-        else:
-            p = v <= need_r
-            out.append(RequirementCheck(
-                "gain_reduction_margin", p, v, limit,
-                f"gain-reduction margin {v:+.2f} dB at {w_lo:.4g} rad/s "
-                f"{'<=' if p else '>'} {need_r:g} dB"
-                + ("" if p else " (conditionally stable: a gain drop destabilises)")))
-
-        # Phase.
-        need = self.phase_margin_deg
-        if pm.size == 0:
-            out.append(RequirementCheck("phase_margin", ok, math.inf, need,
-                                        "no gain crossover" if ok else unstable))
-        else:
-            i = int(np.argmin(np.abs(pm)))
-            v = float(abs(pm[i]))
-            if not ok:
-                out.append(RequirementCheck("phase_margin", False, v, need, unstable))
-            else:
-                p = v >= need
-                lead = " (a phase lead)" if pm[i] < 0 else ""
-                out.append(RequirementCheck(
-                    "phase_margin", p, v, need,
-                    f"|PM| {v:.2f} deg{lead} at {pm_w[i]:.4g} rad/s "
-                    f"{'>=' if p else '<'} {need:g} deg"))
-
-        # Delay.
-        need = self.delay_margin_s
-        if dm.size == 0:
-            out.append(RequirementCheck("delay_margin", ok, math.inf, need,
-                                        "no gain crossover: no delay destabilises"
-                                        if ok else unstable))
-        else:
-            i = int(np.argmin(dm))
-            v = float(dm[i])
-            if not ok:
-                out.append(RequirementCheck("delay_margin", False, v, need, unstable))
-            else:
-                p = v >= need
-                out.append(RequirementCheck(
-                    "delay_margin", p, v, need,
-                    f"DM {1e3 * v:.4g} ms at {dm_w[i]:.4g} rad/s "
-                    f"{'>=' if p else '<'} {1e3 * need:g} ms"))
-
-        # Peak sensitivity.
-        need = self.max_sensitivity
-        ms = float(max_sensitivity)
-        if not ok or math.isnan(ms):
-            out.append(RequirementCheck("max_sensitivity", False, ms, need,
-                                        unstable if not ok else "M_s unknown"))
-        else:
-            p = ms <= need
-            out.append(RequirementCheck("max_sensitivity", p, ms, need,
-                                        f"Ms {ms:.3f} {'<=' if p else '>'} {need:g}"))
-        return tuple(out)
-
-
-def _one_sided(margins) -> tuple[float, float, float, float]:
-    """(smallest GM >= 1, its frequency, largest GM < 1, its frequency); inf/0 if none."""
-    gm = np.asarray(margins.gain_margin, float)
-    w = np.asarray(margins.gm_frequency, float)
-    up_mask, lo_mask = gm >= 1.0, gm < 1.0
-    up, w_up = math.inf, math.nan
-    if up_mask.any():
-        i = np.nonzero(up_mask)[0][np.argmin(gm[up_mask])]
-        up, w_up = float(gm[i]), float(w[i])
-    lo, w_lo = 0.0, math.nan
-    if lo_mask.any():
-        i = np.nonzero(lo_mask)[0][np.argmax(gm[lo_mask])]
-        lo, w_lo = float(gm[i]), float(w[i])
-    return up, w_up, lo, w_lo
-
-
 # --------------------------------------------------------------------------------------
 # Survey rows and result
 # --------------------------------------------------------------------------------------
@@ -578,14 +302,58 @@ class SurveyRow:
             if f.name in ("checks", "margins"):
                 continue
             v = getattr(self, f.name)
-            out[f.name] = [_json(x) for x in v] if isinstance(v, tuple) else _json(v)
+            out[f.name] = [json_safe(x) for x in v] if isinstance(v, tuple) else json_safe(v)
         out["passed"] = self.passed
         out["checks"] = {c.name: c.to_dict() for c in self.checks}
         return out
 
 
-_ABBREV = {"stable": "unstable", "gain_margin": "GM", "gain_reduction_margin": "GM-",
-           "phase_margin": "PM", "delay_margin": "DM", "max_sensitivity": "Ms"}
+_ABBREV = REQUIREMENT_LABELS
+
+# Which way is worse, per requirement: the check's value that binds over a set of loops.
+_WORSE_IS_LOWER = {"gain_margin": True, "gain_reduction_margin": False, "phase_margin": True,
+                   "delay_margin": True, "max_sensitivity": False, "stable": False}
+
+
+@dataclass(frozen=True)
+class WorstCase:
+    """The binding loop of one requirement at one analysis point over a set of arm angles.
+
+    Attributes
+    ----------
+    point, requirement : str
+    passed : bool
+        The requirement holds at *every* arm angle surveyed.
+    value, limit : float
+        The worst value over the angles and the requirement (units of
+        :class:`~qarm_ctrl.requirements.RequirementCheck`).
+    q1 : float
+        The arm angle where it binds [rad] (the first failing angle's worst, else the
+        closest to the limit).
+    failed_angles : tuple of float
+        Every angle where it fails [rad].
+    n_angles : int
+    reason : str
+        The binding check's reason.
+    """
+
+    point: str
+    requirement: str
+    passed: bool
+    value: float
+    limit: float
+    q1: float
+    failed_angles: tuple[float, ...]
+    n_angles: int
+    reason: str
+
+    def to_dict(self) -> dict:
+        """JSON-able dict (angles also in degrees)."""
+        return {"point": self.point, "requirement": self.requirement, "passed": self.passed,
+                "value": json_safe(self.value), "limit": json_safe(self.limit),
+                "q1": self.q1, "q1_deg": math.degrees(self.q1),
+                "failed_angles_deg": [math.degrees(q) for q in self.failed_angles],
+                "n_angles": self.n_angles, "reason": self.reason}
 
 
 def _fmt(x: float, spec: str, width: int) -> str:
@@ -650,6 +418,41 @@ class MarginSurvey:
             raise KeyError(f"{len(found)} rows for gains={gains!r}, controller={controller!r}, "
                            f"derivative={derivative!r}, q1={q1!r}, point={point!r}")
         return found[0]
+
+    def worst_case(self) -> tuple[WorstCase, ...]:
+        """Per analysis point and requirement, the binding loop over the arm angles.
+
+        A requirement holds only if it holds at every angle of the rows (one gain set,
+        controller and derivative placement expected: select first otherwise).
+
+        Raises
+        ------
+        ValueError
+            If the rows mix designs (gain sets, controllers or derivative placements).
+        """
+        designs = {(r.gains, r.controller, r.derivative) for r in self.rows}
+        if len(designs) > 1:
+            raise ValueError(f"worst_case() needs the rows of one design; these hold "
+                             f"{len(designs)}: select(gains=..., controller=..., "
+                             "derivative=...) first")
+        out = []
+        points = list(dict.fromkeys(r.point for r in self.rows))
+        for point in points:
+            rows = [r for r in self.rows if r.point == point]
+            for name in (c.name for c in rows[0].checks):
+                checks = [(r.q1, r.check(name)) for r in rows]
+                failing = [(q, c) for q, c in checks if not c.passed]
+                pool = failing or checks
+
+                def key(item, name=name):
+                    v = item[1].value
+                    v = -math.inf if math.isnan(v) and _WORSE_IS_LOWER[name] else v
+                    v = math.inf if math.isnan(v) else v
+                    return v if _WORSE_IS_LOWER[name] else -v
+                q, c = min(pool, key=key)
+                out.append(WorstCase(point, name, not failing, c.value, c.limit, q,
+                                     tuple(q for q, _ in failing), len(checks), c.reason))
+        return tuple(out)
 
     def failure_counts(self) -> dict[str, int]:
         """Number of rows failing each requirement."""
@@ -954,11 +757,11 @@ def _survey_closed_loop(label, ctrl, q1, points, requirements) -> list[SurveyRow
             gains=label, controller=ctrl.variant, derivative=ctrl.config.derivative,
             q1=float(q1), point=p, stable=stable, unstable_poles=n_bad, max_pole_real=max_re,
             gm_db=lm.binding_gain_margin_db, gm_frequency=lm.binding_gm_frequency,
-            gm_increase_db=_db(up), gm_increase_frequency=w_up,
-            gm_reduction_db=_db(lo), gm_reduction_frequency=w_lo,
+            gm_increase_db=db(up), gm_increase_frequency=w_up,
+            gm_reduction_db=db(lo), gm_reduction_frequency=w_lo,
             pm_deg=lm.binding_phase_margin, pm_frequency=lm.binding_pm_frequency,
             dm_s=lm.binding_delay_margin, dm_frequency=lm.binding_dm_frequency,
-            disk_alpha=float(alpha), disk_gain_db=(_db(g_lo), _db(g_hi)),
+            disk_alpha=float(alpha), disk_gain_db=(db(g_lo), db(g_hi)),
             disk_phase_deg=float(dpm), disk_frequency=float(w_disk), ms=ms,
             ms_frequency=w_ms, n_gain_crossovers=int(lm.phase_margin.size),
             n_phase_crossovers=int(lm.gain_margin.size), checks=checks, margins=lm))
@@ -975,6 +778,7 @@ def margin_survey(
     points: Sequence[str] = tuple(ANALYSIS_POINTS),
     requirements: Requirements | None = None,
     config: ControllerConfig | None = None,
+    labels: Sequence[str] | None = None,
 ) -> MarginSurvey:
     r"""Loop-at-a-time margins at every analysis point, for every design combination.
 
@@ -1003,6 +807,9 @@ def margin_survey(
     config : ControllerConfig, optional
         Other structural choices; its ``derivative`` is replaced by each of
         ``derivatives``.
+    labels : sequence of str, optional
+        The rows' labels of the gain sets (one per entry of ``gains``); by default a
+        preset's name, else ``gains[i]``.
 
     Returns
     -------
@@ -1033,6 +840,11 @@ def margin_survey(
     gain_sets = [_gains(g, j) for j, g in enumerate(gains)]
     if not gain_sets:
         raise ValueError("gains: need at least one")
+    if labels is not None:
+        labels = [str(x) for x in labels]
+        if len(labels) != len(gain_sets):
+            raise ValueError(f"labels: {len(labels)} given for {len(gain_sets)} gain sets")
+        gain_sets = [(lab, g) for lab, (_, g) in zip(labels, gain_sets, strict=True)]
     controllers = _choices(controllers, VARIANTS, "controllers")
     derivatives = _choices(derivatives, _DERIVATIVES, "derivatives")
     points = _choices(points, tuple(ANALYSIS_POINTS), "points")
@@ -1128,7 +940,7 @@ class MimoDiskMargins:
         if a == 0:
             return (0.0, 0.0), 0.0
         (lo, hi), phase = _disk_intercepts(a, self.skew)
-        return (_db(lo), _db(hi)), float(phase)
+        return (db(lo), db(hi)), float(phase)
 
     def summary(self) -> str:
         """A plain-text summary."""

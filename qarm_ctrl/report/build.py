@@ -29,6 +29,7 @@ import numpy as np
 
 from qarm_ctrl.analysis import allmargin, loop_sensitivities, robustness_map
 from qarm_ctrl.controller import loop_transfer
+from qarm_ctrl.design import Design
 from qarm_ctrl.linear import hover_trim, transfer_functions
 from qarm_ctrl.model.coupled import INPUT_NAMES
 from qarm_ctrl.params import GAIN_PRESETS, QuadArmParams, gains_preset
@@ -542,6 +543,7 @@ def build_report(
     out_dir: str | os.PathLike | None = None,
     progress: Callable[[int, int, str], None] | None = None,
     params: QuadArmParams | None = None,
+    design: Design | None = None,
 ) -> ReportOutput:
     """Compute and render a design report as HTML, PDF and JSON, written atomically.
 
@@ -559,6 +561,9 @@ def build_report(
         :func:`stderr_progress` prints ``[3/11] trim...``.
     params : QuadArmParams, optional
         Vehicle parameters (Table 2 by default).
+    design : Design, optional
+        The design to report on; today its vehicle parameters are used (the report's
+        gains and controllers still come from the definition).
 
     Returns
     -------
@@ -574,6 +579,10 @@ def build_report(
     """
     t0 = time.perf_counter()
     d = _definition(definition)
+    if design is not None:
+        if params is not None:
+            raise TypeError("build_report(): give either design or params, not both")
+        params = design.params
     ctx = _Context(d, params or QuadArmParams())
     if ctx.params != QuadArmParams():
         ctx.numbers["note"] = "non-default vehicle parameters"

@@ -1,0 +1,711 @@
+"""A design as one value: the vehicle, the controller, its requirements and where it is judged.
+
+:class:`Design` is what the analysis, the simulation, the report and the command line
+take: ``design.margins("tau_y")``, ``design.simulate("hover-arm")``,
+``design.report()``.  It reads and writes one TOML file (``designs/*.toml`` ship the
+paper's two designs) and changes by dotted keys (``design.replace("gains.g_2", 10.0)``).
+See ``docs/design.md`` for the file format, key by key.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from qarm_ctrl.controller.blocks import VARIANTS, ControllerConfig
+from qarm_ctrl.params import GAIN_PRESETS, ControllerGains, QuadArmParams, gains_preset
+from qarm_ctrl.requirements import Requirements
+
+if TYPE_CHECKING:  # pragma: no cover
+    import control
+
+    from qarm_ctrl.analysis.margins import LoopMargins
+    from qarm_ctrl.analysis.robustness import RobustnessMap
+    from qarm_ctrl.analysis.sensitivity import LoopSensitivity
+    from qarm_ctrl.analysis.survey import MarginSurvey, WorstCase
+    from qarm_ctrl.report.build import ReportOutput
+    from qarm_ctrl.simulation.result import SimulationResult
+
+__all__ = ["Design", "DesignCheck", "DEFAULT_ARM_ANGLES_DEG", "NOMINAL_Q1", "design_arguments"]
+
+#: The arm angle of the analysis when none is given [rad]: hanging straight down, the
+#: pose both of the paper's scenarios start in and the observer's design point.
+NOMINAL_Q1 = -math.pi / 2
+#: The arm's whole range, every 15 degrees: the angles a design is judged at by default
+#: (``hover-arm`` turns the arm through all of them).
+DEFAULT_ARM_ANGLES_DEG = tuple(float(a) for a in range(-180, 180, 15))
+
+_TOP = ("name", "description", "controller", "arm_angles_deg")
+_SECTIONS = ("params", "gains", "config", "requirements")
+
+# ControllerConfig fields: (TOML type check, unit, meaning) for the file and its errors.
+_CONFIG_DOC = {
+    "derivative": ("-", "attitude-PID derivative on the 'error' (filtered command "
+                        "derivative minus the gyro rate) or the 'measurement' "
+                        "(docs/assumptions.md, 14)"),
+    "derivative_filter": ("s", "time constant of the command-derivative filter "
+                               "(derivative = 'error' only)"),
+    "command_mass": ("-", "mass in the thrust command T_d: 'total' or 'quadrotor' "
+                          "(docs/assumptions.md, 10)"),
+    "observer_measurement": ("-", "the observer inverts the body 'rate' (gyro) or the "
+                                  "Euler 'angle' (docs/assumptions.md, 11)"),
+    "q_order": ("-", "order of the observer's Q filter"),
+    "q_relative_degree": ("-", "relative degree of Q (absent: equal to q_order)"),
+    "nominal_inertia": ("kg m^2", "observer's nominal inertias [roll, pitch, yaw] "
+                                  "(absent: the bare quadrotor's I_x, I_y, I_z)"),
+    "design_q1": ("rad", "arm angle at which the feed-forward's G_d is derived"),
+}
+_REQUIREMENT_DOC = {
+    "gain_margin_db": ("dB", "gain-increase margin >= this"),
+    "gain_reduction_margin_db": ("dB", "gain-reduction margin <= this ('off': report only)"),
+    "phase_margin_deg": ("deg", "|phase margin| >= this"),
+    "max_sensitivity": ("-", "peak sensitivity Ms <= this"),
+    "delay_margin_s": ("s", "delay margin >= this"),
+}
+_PAPER = {
+    "hover": dict(name="paper-hover", gains="paper-hover", controller="dob",
+                  description="The reference paper's hover design: Table 2 vehicle, Table 3 "
+                              "gains, PID + disturbance observer (scenario 1)."),
+    "force": dict(name="paper-force", gains="paper-force", controller="dob+feedforward",
+                  description="The reference paper's force design: Table 2 vehicle, Table 4 "
+                              "gains, PID + disturbance observer + force feed-forward "
+                              "(scenario 2)."),
+}
+
+
+def _fields(cls) -> tuple[str, ...]:
+    return tuple(f.name for f in dataclasses.fields(cls))
+
+
+def _allowed(section: str) -> tuple[str, ...]:
+    return {"params": _fields(QuadArmParams), "gains": ("preset",) + _fields(ControllerGains),
+            "config": _fields(ControllerConfig), "requirements": _fields(Requirements)}[section]
+
+
+def _unknown(key: str, allowed: Iterable[str], source: str) -> ValueError:
+    """The error for an unknown key: the closest allowed ones, and the keys of its section."""
+    import difflib
+
+    allowed = list(allowed)
+    section = key.partition(".")[0] + "."
+    near = difflib.get_close_matches(key, allowed, n=3, cutoff=0.6)
+    same = [a for a in allowed if a.startswith(section)] if "." in key else []
+    if same:
+        listed = f"allowed in [{section[:-1]}]: {', '.join(same)}"
+    else:
+        listed = "allowed: " + ", ".join(dict.fromkeys(
+            a.partition(".")[0] + (".*" if "." in a else "") for a in allowed))
+    hint = f" (did you mean {' or '.join(map(repr, near))}?)" if near else ""
+    return ValueError(f"{source}: unknown key {key!r}{hint}; {listed}")
+
+
+def _all_keys() -> tuple[str, ...]:
+    return _TOP + tuple(f"{s}.{k}" for s in _SECTIONS for k in _allowed(s) if k != "preset")
+
+
+# -- ControllerConfig and Requirements as TOML tables ----------------------------------------
+
+def _config_from_dict(values: Mapping[str, Any], source: str) -> ControllerConfig:
+    allowed = _fields(ControllerConfig)
+    for k in values:
+        if k not in allowed:
+            raise _unknown(f"config.{k}", [f"config.{a}" for a in allowed], source)
+    v = dict(values)
+    for k in ("q_order", "q_relative_degree"):
+        if k in v and (isinstance(v[k], bool) or not isinstance(v[k], int) or v[k] < 1):
+            raise ValueError(f"{source}: config.{k} = {v[k]!r}: must be an integer >= 1")
+    if "q_relative_degree" in v and v["q_relative_degree"] > v.get("q_order", 1):
+        raise ValueError(f"{source}: config.q_relative_degree = {v['q_relative_degree']!r}: "
+                         f"must be <= config.q_order = {v.get('q_order', 1)!r}")
+    for k in ("derivative_filter", "design_q1"):
+        if k in v and (isinstance(v[k], bool) or not isinstance(v[k], int | float)):
+            raise ValueError(f"{source}: config.{k} = {v[k]!r}: must be a number "
+                             f"[{_CONFIG_DOC[k][0]}]")
+        if k in v:
+            v[k] = float(v[k])
+    if "nominal_inertia" in v and v["nominal_inertia"] is not None:
+        J = v["nominal_inertia"]
+        ok = (isinstance(J, list | tuple) and len(J) == 3
+              and all(isinstance(j, int | float) and not isinstance(j, bool)
+                      and math.isfinite(j) and j > 0 for j in J))
+        if not ok:
+            raise ValueError(f"{source}: config.nominal_inertia = {J!r}: must be three "
+                             "positive inertias [roll, pitch, yaw] in kg m^2")
+        v["nominal_inertia"] = tuple(float(j) for j in J)
+    try:
+        return ControllerConfig(**v)
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{source}: {exc}") from None
+
+
+def _requirements_from_dict(values: Mapping[str, Any], source: str) -> Requirements:
+    allowed = _fields(Requirements)
+    for k in values:
+        if k not in allowed:
+            raise _unknown(f"requirements.{k}", [f"requirements.{a}" for a in allowed], source)
+    v = dict(values)
+    if v.get("gain_reduction_margin_db") in ("off", None):
+        if "gain_reduction_margin_db" in v:
+            v["gain_reduction_margin_db"] = None
+    elif isinstance(v.get("gain_reduction_margin_db"), str):
+        raise ValueError(f"{source}: requirements.gain_reduction_margin_db = "
+                         f"{v['gain_reduction_margin_db']!r}: must be a number of dB < 0 "
+                         "or 'off'")
+    try:
+        return Requirements(**v)
+    except ValueError as exc:
+        raise ValueError(f"{source}: {exc}") from None
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in value) + "]"
+    raise TypeError(f"no TOML form for {value!r}")  # pragma: no cover
+
+
+def _line(key: str, value: Any, unit: str, doc: str) -> str:
+    text = f"{key} = {_toml_value(value)}"
+    return f"{text:<40} # [{unit}] {doc}" if unit else f"{text:<40} # {doc}"
+
+
+# -- the design ----------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Design:
+    """A control design: vehicle, controller, requirements, and the arm angles it is judged at.
+
+    A frozen value (like python-control's ``OperatingPoint``): analysis and simulation
+    take it; :meth:`replace` returns a new, validated design.
+
+    Attributes
+    ----------
+    name : str
+        Short name (used in file names and report titles).
+    description : str
+        One paragraph for the report.
+    params : QuadArmParams
+        The vehicle (paper, Table 2, by default).
+    gains : ControllerGains
+        PID, observer and feed-forward gains (paper, Table 3, by default).
+    config : ControllerConfig
+        Structural choices of the controller (derivative placement, Q order, nominal
+        model, ...).
+    controller : {"baseline", "dob", "feedforward", "dob+feedforward"}
+        Which of the observer and the feed-forward are active.
+    requirements : Requirements
+        Stability-margin requirements at every analysis point.
+    arm_angles_deg : tuple of float
+        Arm angles the design is judged at [deg]; the arm's whole range every 15
+        degrees by default (:data:`DEFAULT_ARM_ANGLES_DEG`).
+
+    Examples
+    --------
+    >>> d = Design.paper("hover")
+    >>> d.controller, d.gains.g_2
+    ('dob', 3.0)
+    >>> d.replace("gains.g_2", 10.0).gains.g_2
+    10.0
+    >>> d.replace("gains.kp_tehta", 1.0)  # doctest: +ELLIPSIS
+    Traceback (most recent call last):
+    ...
+    ValueError: Design.replace(): unknown key 'gains.kp_tehta'; allowed: gains.kp_x, ...
+    """
+
+    name: str = "paper-hover"
+    description: str = ""
+    params: QuadArmParams = field(default_factory=QuadArmParams)
+    gains: ControllerGains = field(default_factory=lambda: gains_preset("paper-hover"))
+    config: ControllerConfig = field(default_factory=ControllerConfig)
+    controller: str = "dob"
+    requirements: Requirements = field(default_factory=Requirements)
+    arm_angles_deg: tuple[float, ...] = DEFAULT_ARM_ANGLES_DEG
+
+    def __post_init__(self) -> None:
+        for attr, cls in (("params", QuadArmParams), ("gains", ControllerGains),
+                          ("config", ControllerConfig), ("requirements", Requirements)):
+            if not isinstance(getattr(self, attr), cls):
+                raise ValueError(f"Design.{attr} = {getattr(self, attr)!r}: must be a "
+                                 f"{cls.__name__}")
+        if not isinstance(self.name, str) or not self.name.strip():
+            raise ValueError(f"Design.name = {self.name!r}: must be a non-empty string")
+        if not isinstance(self.description, str):
+            raise ValueError(f"Design.description = {self.description!r}: must be a string")
+        if self.controller not in VARIANTS:
+            raise ValueError(f"Design.controller = {self.controller!r}: must be one of "
+                             f"{', '.join(VARIANTS)}")
+        angles = self.arm_angles_deg
+        if isinstance(angles, str) or not isinstance(angles, Iterable):
+            raise ValueError(f"Design.arm_angles_deg = {angles!r}: must be a list of angles "
+                             "[deg]")
+        try:
+            angles = tuple(float(a) for a in angles)
+        except (TypeError, ValueError):
+            raise ValueError(f"Design.arm_angles_deg = {self.arm_angles_deg!r}: must be "
+                             "numbers [deg]") from None
+        if not angles or not all(math.isfinite(a) for a in angles):
+            raise ValueError(f"Design.arm_angles_deg = {self.arm_angles_deg!r}: must be at "
+                             "least one finite angle [deg]")
+        object.__setattr__(self, "arm_angles_deg", angles)
+
+    # -- construction ----------------------------------------------------------------------
+    @classmethod
+    def paper(cls, which: str = "hover") -> Design:
+        """The reference paper's design: ``"hover"`` (Tables 2, 3; PID + observer) or
+        ``"force"`` (Tables 2, 4; PID + observer + feed-forward).
+
+        Raises
+        ------
+        ValueError
+            For another name.
+        """
+        if which not in _PAPER:
+            raise ValueError(f"Design.paper({which!r}): must be one of "
+                             f"{', '.join(map(repr, _PAPER))}")
+        spec = _PAPER[which]
+        return cls(name=spec["name"], description=spec["description"],
+                   gains=gains_preset(spec["gains"]), controller=spec["controller"])
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "input") -> Design:
+        """Build from the nested mapping of a design file (absent keys keep the paper's
+        values; ``[gains] preset = "paper-force"`` starts from a preset).
+
+        Raises
+        ------
+        ValueError
+            Naming the dotted key, for an unknown key (with the allowed ones) or a bad
+            value.
+        """
+        for k, v in data.items():
+            if k not in _TOP + _SECTIONS:
+                raise _unknown(k, _TOP + _SECTIONS, source)
+            if k in _SECTIONS and not isinstance(v, Mapping):
+                raise ValueError(f"{source}: {k!r} must be a table ([{k}])")
+            if k not in _SECTIONS and isinstance(v, Mapping):
+                raise ValueError(f"{source}: {k!r} is a value, not a table")
+        params_d = dict(data.get("params", {}))
+        gains_d = dict(data.get("gains", {}))
+        for k in params_d:
+            if k not in _allowed("params"):
+                raise _unknown(f"params.{k}", [f"params.{a}" for a in _allowed("params")],
+                               source)
+        for k in gains_d:
+            if k not in _allowed("gains"):
+                raise _unknown(f"gains.{k}", [f"gains.{a}" for a in _allowed("gains")],
+                               source)
+        preset = gains_d.pop("preset", "paper-hover")
+        if preset not in GAIN_PRESETS:
+            raise ValueError(f"{source}: gains.preset = {preset!r}: must be one of "
+                             f"{', '.join(GAIN_PRESETS)}")
+        try:
+            params = QuadArmParams.from_dict(params_d, source=source)
+            gains = ControllerGains.from_dict({**gains_preset(preset).to_dict(), **gains_d},
+                                              source=source)
+        except ValueError as exc:
+            raise ValueError(str(exc).replace("QuadArmParams.", "params.")
+                             .replace("ControllerGains.", "gains.")) from None
+        config = _config_from_dict(data.get("config", {}), source)
+        requirements = _requirements_from_dict(data.get("requirements", {}), source)
+        top = {k: data[k] for k in _TOP if k in data}
+        try:
+            return cls(params=params, gains=gains, config=config,
+                       requirements=requirements, **top)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {exc}") from None
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> Design:
+        """Read a design file (see ``docs/design.md``).
+
+        Raises
+        ------
+        ValueError
+            If the file cannot be read, is not TOML, or holds an unknown key or a bad
+            value (the message names the file and the dotted key).
+        """
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except OSError as exc:
+            raise ValueError(f"cannot read design file {str(path)!r}: "
+                             f"{exc.strerror or exc}") from None
+        return cls.from_toml_string(text, source=str(path))
+
+    @classmethod
+    def from_toml_string(cls, text: str, *, source: str = "<string>") -> Design:
+        """Like :meth:`from_toml`, from TOML text."""
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ValueError(f"{source}: not valid TOML: {exc}") from None
+        return cls.from_dict(data, source=source)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The nested mapping of the design file (every value explicit)."""
+        config = {}
+        for f in dataclasses.fields(self.config):
+            v = getattr(self.config, f.name)
+            if v is not None:
+                config[f.name] = list(v) if isinstance(v, tuple) else v
+        req = self.requirements
+        requirements = {f.name: getattr(req, f.name) for f in dataclasses.fields(req)}
+        if requirements["gain_reduction_margin_db"] is None:
+            requirements["gain_reduction_margin_db"] = "off"
+        return {"name": self.name, "description": self.description,
+                "controller": self.controller, "arm_angles_deg": list(self.arm_angles_deg),
+                "params": self.params.to_dict(), "gains": self.gains.to_dict(),
+                "config": config, "requirements": requirements}
+
+    def to_toml(self) -> str:
+        """The design file: every value, each commented with its unit and meaning.
+
+        ``Design.from_toml_string(d.to_toml()) == d`` for every design ``d``.
+        """
+        out = [
+            f"# qarm_ctrl design {self.name!r}. Every key is optional: an absent key keeps the",
+            "# paper's value (Table 2 vehicle, Table 3 gains). See docs/design.md.",
+            _line("name", self.name, "", "short name: file names, report titles"),
+            _line("description", self.description, "", "one paragraph for the report"),
+            _line("controller", self.controller, "",
+                  "baseline | dob | feedforward | dob+feedforward"),
+            _line("arm_angles_deg", list(self.arm_angles_deg), "deg",
+                  "arm angles the design is judged at"),
+            "",
+            "[params]  # the vehicle: QuadArmParams",
+        ]
+        for f in dataclasses.fields(self.params):
+            out.append(_line(f.name, getattr(self.params, f.name), f.metadata["unit"],
+                             f"{f.metadata['doc']} ({f.metadata['source']})"))
+        out += ["", "[gains]  # ControllerGains; 'preset = \"paper-force\"' starts from Table 4"]
+        for f in dataclasses.fields(self.gains):
+            out.append(_line(f.name, getattr(self.gains, f.name), f.metadata["unit"],
+                             f"{f.metadata['doc']} ({f.metadata['source']})"))
+        out += ["", "[config]  # ControllerConfig: structure where the paper is silent"]
+        for f in dataclasses.fields(self.config):
+            v = getattr(self.config, f.name)
+            unit, doc = _CONFIG_DOC[f.name]
+            if v is None:
+                out.append(f"# {f.name} = ...{'':<28} # [{unit}] {doc}")
+            else:
+                out.append(_line(f.name, list(v) if isinstance(v, tuple) else v, unit, doc))
+        out += ["", "[requirements]  # at every analysis point and arm angle"]
+        for k, v in self.to_dict()["requirements"].items():
+            unit, doc = _REQUIREMENT_DOC[k]
+            out.append(_line(k, v, unit, doc))
+        return "\n".join(out) + "\n"
+
+    def write_toml(self, path: str | Path) -> Path:
+        """Write :meth:`to_toml` to ``path`` atomically (a temporary file, then a rename)."""
+        import os
+        import tempfile
+
+        path = Path(path)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
+                                   dir=path.parent if str(path.parent) else ".")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(self.to_toml())
+            os.chmod(tmp, 0o666 & ~_umask())
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        return path
+
+    # -- dotted keys -----------------------------------------------------------------------
+    @staticmethod
+    def keys() -> tuple[str, ...]:
+        """Every dotted key a design has (``"gains.g_2"``, ``"params.m_2"``, ``"name"``, ...)."""
+        return _all_keys()
+
+    def get(self, key: str) -> Any:
+        """The value at a dotted key.
+
+        Raises
+        ------
+        ValueError
+            For an unknown key.
+        """
+        section, _, name = key.partition(".")
+        if not name and section in _TOP:
+            return getattr(self, section)
+        if section in _SECTIONS and name in _allowed(section) and name != "preset":
+            return getattr(getattr(self, section), name)
+        raise _unknown(key, _all_keys(), "Design.get()")
+
+    def replace(self, *pairs: Any, **changes: Any) -> Design:
+        """A new, validated design with some values changed.
+
+        ``design.replace("params.m_2", 0.44, "gains.g_2", 10.0)``, or
+        ``design.replace(**{"params.m_2": 0.44})``, or whole objects:
+        ``design.replace(params=QuadArmParams(m_2=0.44), name="heavy")``.
+
+        Raises
+        ------
+        ValueError
+            For an unknown dotted key (naming it and the allowed ones), an odd number of
+            positional arguments, or a value that breaks validation.
+        """
+        if len(pairs) % 2:
+            raise ValueError("Design.replace(): positional arguments come in key, value "
+                             f"pairs; got {len(pairs)}")
+        items = list(zip(pairs[::2], pairs[1::2], strict=True)) + list(changes.items())
+        whole: dict[str, Any] = {}
+        nested: dict[str, dict[str, Any]] = {s: {} for s in _SECTIONS}
+        for key, value in items:
+            if not isinstance(key, str):
+                raise ValueError(f"Design.replace(): key {key!r} must be a string")
+            section, _, name = key.partition(".")
+            if not name and section in _TOP + _SECTIONS:
+                whole[section] = value
+            elif section in _SECTIONS and name in _allowed(section) and name != "preset":
+                nested[section][name] = value
+            else:
+                raise _unknown(key, _all_keys(), "Design.replace()")
+        if any(nested.values()):
+            data = self.to_dict()
+            for s in _SECTIONS:
+                if s in whole:
+                    data[s] = (_section_dict(self.replace(**{s: whole.pop(s)}), s))
+                data[s].update(nested[s])
+            for k in list(whole):
+                data[k] = whole.pop(k)
+            return Design.from_dict(data, source="Design.replace()")
+        try:
+            return dataclasses.replace(self, **whole)
+        except ValueError as exc:
+            raise ValueError(f"Design.replace(): {exc}") from None
+
+    # -- analysis ---------------------------------------------------------------------------
+    def _q1(self, q1: float | None) -> float:
+        return NOMINAL_Q1 if q1 is None else float(q1)
+
+    def controller_blocks(self):
+        """The controller's blocks (:func:`~qarm_ctrl.controller.blocks.paper_controller`)."""
+        from qarm_ctrl.controller.blocks import paper_controller
+
+        return paper_controller(self.params, self.gains, variant=self.controller,
+                                config=self.config)
+
+    def closed_loop(self, q1: float | None = None, *, open_at: str | None = None
+                    ) -> control.LinearICSystem:
+        """The linear closed loop at hover with the arm at ``q1`` [rad] (hanging by default),
+        optionally open at one analysis point (:func:`~qarm_ctrl.controller.loops.closed_loop`).
+        """
+        from qarm_ctrl.controller.loops import closed_loop
+
+        return closed_loop(ctrl=self.controller_blocks(), q1=self._q1(q1), open_at=open_at)
+
+    def loop(self, point: str, q1: float | None = None) -> control.StateSpace:
+        """The loop transfer at an analysis point, every other loop closed
+        (:func:`~qarm_ctrl.controller.loops.loop_transfer`)."""
+        from qarm_ctrl.controller.loops import loop_transfer
+
+        return loop_transfer(point, ctrl=self.controller_blocks(), q1=self._q1(q1))
+
+    def margins(self, point: str | None = None, q1: float | None = None
+                ) -> LoopMargins | dict[str, LoopMargins]:
+        """:func:`~qarm_ctrl.analysis.margins.allmargin` at one analysis point, or a dict of
+        every point's margins when ``point`` is None."""
+        from qarm_ctrl.analysis.margins import allmargin
+        from qarm_ctrl.controller.loops import ANALYSIS_POINTS, loop_transfer
+
+        ctrl = self.controller_blocks()
+        points = list(ANALYSIS_POINTS) if point is None else [point]
+        out = {p: allmargin(loop_transfer(p, ctrl=ctrl, q1=self._q1(q1))) for p in points}
+        return out if point is None else out[point]
+
+    def survey(self, *, points: Iterable[str] | None = None,
+               arm_angles_deg: Iterable[float] | None = None) -> MarginSurvey:
+        """Margins at every analysis point and arm angle against the requirements
+        (:func:`~qarm_ctrl.analysis.survey.margin_survey`)."""
+        from qarm_ctrl.analysis.survey import margin_survey
+        from qarm_ctrl.controller.loops import ANALYSIS_POINTS
+
+        angles = self.arm_angles_deg if arm_angles_deg is None else tuple(arm_angles_deg)
+        return margin_survey(params=self.params, gains=(self.gains,),
+                             controllers=(self.controller,),
+                             derivatives=(self.config.derivative,),
+                             q1s=tuple(math.radians(a) for a in angles),
+                             points=tuple(ANALYSIS_POINTS) if points is None else tuple(points),
+                             requirements=self.requirements, config=self.config,
+                             labels=(self.name,))
+
+    def check(self, *, points: Iterable[str] | None = None) -> DesignCheck:
+        """Each requirement at each analysis point, worst case over :attr:`arm_angles_deg`."""
+        survey = self.survey(points=points)
+        return DesignCheck(self, survey.worst_case(), survey)
+
+    def sensitivity(self, point: str, q1: float | None = None, **options) -> LoopSensitivity:
+        """Loop-at-a-time sensitivities at an analysis point
+        (:func:`~qarm_ctrl.analysis.sensitivity.loop_sensitivities`)."""
+        from qarm_ctrl.analysis.sensitivity import loop_sensitivities
+
+        return loop_sensitivities(point, params=self.params, gains=self.gains,
+                                  controller=self.controller, config=self.config,
+                                  q1=self._q1(q1), **options)
+
+    def robustness_map(self, axis: str = "pitch", **options) -> RobustnessMap:
+        """The observer's robustness map for one axis
+        (:func:`~qarm_ctrl.analysis.robustness.robustness_map`)."""
+        from qarm_ctrl.analysis.robustness import robustness_map
+
+        return robustness_map(axis, params=self.params, gains=self.gains, config=self.config,
+                              **options)
+
+    # -- simulation and report ------------------------------------------------------------------
+    def simulate(self, scenario, **options) -> SimulationResult:
+        """Run a nonlinear scenario with this design (:func:`~qarm_ctrl.simulation.simulate`;
+        ``options`` as there, e.g. ``duration=20.0`` or ``controller="baseline"``)."""
+        from qarm_ctrl.simulation.engine import simulate
+
+        options.setdefault("controller", self.controller)
+        for k in ("params", "gains", "config"):
+            if k in options:
+                raise TypeError(f"Design.simulate() got {k!r}: change the design instead "
+                                f"(design.replace({k}=...))")
+        return simulate(scenario, params=self.params, gains=self.gains, config=self.config,
+                        **options)
+
+    def report(self, out: str | Path | None = None, **options) -> ReportOutput:
+        """Render the design report (HTML + PDF + JSON) into ``out``
+        (:func:`~qarm_ctrl.report.build_report`)."""
+        from qarm_ctrl.report.build import build_report
+
+        return build_report(options.pop("definition", None), out_dir=out, design=self,
+                            **options)
+
+
+def _section_dict(design: Design, section: str) -> dict[str, Any]:
+    return design.to_dict()[section]
+
+
+def _umask() -> int:
+    import os
+
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@dataclass(frozen=True)
+class DesignCheck:
+    """A design's requirements judged at every analysis point over its arm angles.
+
+    Attributes
+    ----------
+    design : Design
+    worst : tuple of WorstCase
+        Per analysis point and requirement, the binding arm angle.
+    survey : MarginSurvey
+        Every loop (point x angle).
+    """
+
+    design: Design
+    worst: tuple[WorstCase, ...]
+    survey: MarginSurvey = field(repr=False)
+
+    @property
+    def passed(self) -> bool:
+        """Every requirement holds at every point and arm angle."""
+        return all(w.passed for w in self.worst)
+
+    def failures(self) -> tuple[WorstCase, ...]:
+        """The (point, requirement) pairs that fail somewhere."""
+        return tuple(w for w in self.worst if not w.passed)
+
+    def table(self) -> str:
+        """Plain text: one line per analysis point and requirement, the worst case and where."""
+        from qarm_ctrl.requirements import REQUIREMENT_NAMES
+
+        n = len(self.design.arm_angles_deg)
+        lo, hi = min(self.design.arm_angles_deg), max(self.design.arm_angles_deg)
+        lines = [f"design {self.design.name!r} ({self.design.controller}): requirements at "
+                 f"every analysis point, worst over {n} arm angles {lo:g}..{hi:g} deg",
+                 f"{'point':<6} {'requirement':<22} {'verdict':<8} {'worst':>12} "
+                 f"{'limit':>10} {'at q1':>8}  fails at q1 [deg]"]
+        units = {"gain_margin": ("dB", 1.0, "+.2f"), "gain_reduction_margin": ("dB", 1.0, "+.2f"),
+                 "phase_margin": ("deg", 1.0, ".1f"), "delay_margin": ("ms", 1e3, ".2f"),
+                 "max_sensitivity": ("", 1.0, ".2f"), "stable": ("1/s", 1.0, "+.3g")}
+        order = {name: k for k, name in enumerate(REQUIREMENT_NAMES)}
+        points = list(dict.fromkeys(w.point for w in self.worst))
+        grid = self.design.arm_angles_deg
+        for w in sorted(self.worst, key=lambda w: (points.index(w.point),
+                                                   order.get(w.requirement, 99))):
+            unit, scale, spec = units[w.requirement]
+            value = _fmt_value(w.value * scale, spec) + (f" {unit}" if unit else "")
+            limit = "-" if math.isnan(w.limit) else _fmt_value(w.limit * scale, spec)
+            fails = _angle_ranges([math.degrees(q) for q in w.failed_angles], grid)
+            name = "stable (max Re p)" if w.requirement == "stable" else w.requirement
+            lines.append(f"{w.point:<6} {name:<22} {'pass' if w.passed else 'FAIL':<8} "
+                         f"{value:>12} {limit:>10} {math.degrees(w.q1):>8g}  {fails}")
+        n_fail = len(self.failures())
+        lines.append("every requirement holds at every point and arm angle" if self.passed else
+                     f"{n_fail} of {len(self.worst)} (point, requirement) pairs fail")
+        return "\n".join(lines)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-able: the design file's mapping and the worst cases."""
+        return {"design": self.design.to_dict(), "passed": self.passed,
+                "worst": [w.to_dict() for w in self.worst]}
+
+
+def _angle_ranges(angles: list[float], grid: tuple[float, ...]) -> str:
+    """``"all"``, ``"-"`` or runs of neighbouring grid angles: ``"45..135, -90"``."""
+    if not angles:
+        return "-"
+    if len(angles) == len(grid):
+        return "all"
+    index = {round(a, 9): k for k, a in enumerate(grid)}
+    ks = sorted(index.get(round(a, 9), -1) for a in angles)
+    if -1 in ks:  # not on the grid: list them
+        return ", ".join(f"{a:g}" for a in angles)
+    runs, start = [], ks[0]
+    for prev, k in zip(ks, ks[1:] + [None], strict=True):
+        if k != prev + 1:
+            runs.append(f"{grid[start]:g}" if start == prev else f"{grid[start]:g}..{grid[prev]:g}")
+            start = k
+    return ", ".join(runs)
+
+
+def _fmt_value(x: float, spec: str) -> str:
+    if math.isnan(x):
+        return "-"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return format(x, spec)
+
+
+def design_arguments(design_or_params, gains=None, controller: str | None = None,
+                     config: ControllerConfig | None = None):
+    """``(params, gains, controller, config)`` from a :class:`Design` or the loose arguments.
+
+    The analysis functions take either a design (first argument) or ``params, gains,
+    controller, config`` as before; mixing the two is an error.
+
+    Raises
+    ------
+    TypeError
+        If a design is given together with gains, a controller or a config.
+    """
+    if isinstance(design_or_params, Design):
+        if gains is not None or config is not None:
+            raise TypeError("give either a Design or params/gains/config, not both")
+        d = design_or_params
+        return d.params, d.gains, controller or d.controller, d.config
+    return design_or_params, gains, controller, config
