@@ -3,60 +3,78 @@
 The common path needs one import::
 
     import qarm_ctrl as qc
-    p = qc.QuadArmParams()              # Table 2 of the reference paper
-    plant = qc.plant_iosys(p)           # control.NonlinearIOSystem with named signals
-    op = qc.hover_trim(p)               # control.OperatingPoint, arm hanging
-    tfs = qc.transfer_functions(p)      # G, G_n, Q, G_d per axis
-    L = qc.loop_transfer("tau_y", controller="dob")
+    design = qc.Design.from_toml("designs/paper-hover.toml")   # or qc.Design.paper("hover")
+    print(design.margins("tau_y").table())
+    result = design.simulate("hover-arm")
 
-Stages (imports flow down this list, never up): parameters -> model
-(kinematics, Newton-Euler, coupled dynamics) -> linear (trim, linearisation,
-transfer functions) -> controller (mixer, PID, observer, feed-forward, closed
-loops) -> analysis -> simulation -> presentation (plots, reports, CLI).
+Names are imported on first use (PEP 562), so ``import qarm_ctrl`` is quick; the stages
+and how data flows between them are in ``docs/architecture.md``.
 """
 
-from qarm_ctrl.controller import (
-    ANALYSIS_POINTS,
-    VARIANTS,
-    ControllerConfig,
-    allocation_matrix,
-    closed_loop,
-    disturbance_observer,
-    loop_transfer,
-    mix,
-    mixer_iosys,
-    paper_controller,
-    rotor_wrench,
-)
-from qarm_ctrl.linear import hover_trim, linearize_hover, q_filter, transfer_functions
-from qarm_ctrl.model import (
-    STATE_NAMES,
-    end_effector_position,
-    newton_euler_wrench,
-    prescribed_state_derivative,
-    state_derivative,
-)
-from qarm_ctrl.model.plant import plant_iosys
-from qarm_ctrl.params import (
-    GAIN_PRESETS,
-    ControllerGains,
-    QuadArmParams,
-    describe,
-    gains_preset,
-)
+from __future__ import annotations
+
+import importlib
+from typing import Any
 
 __version__ = "0.1.0"
 
-__all__ = [
-    # parameters
-    "QuadArmParams", "ControllerGains", "GAIN_PRESETS", "gains_preset", "describe",
+# Public name -> the module that defines it.  Stages, in the order imports flow:
+# parameters -> model -> linear -> controller -> design -> analysis -> simulation ->
+# presentation (plots, report, CLI).
+_PUBLIC = {
+    # parameters, requirements, design
+    "QuadArmParams": "qarm_ctrl.params", "ControllerGains": "qarm_ctrl.params",
+    "GAIN_PRESETS": "qarm_ctrl.params", "gains_preset": "qarm_ctrl.params",
+    "describe": "qarm_ctrl.params",
+    "Requirements": "qarm_ctrl.requirements", "RequirementCheck": "qarm_ctrl.requirements",
+    "Design": "qarm_ctrl.design", "DesignCheck": "qarm_ctrl.design",
     # model
-    "plant_iosys", "STATE_NAMES", "state_derivative", "prescribed_state_derivative",
-    "newton_euler_wrench", "end_effector_position",
+    "plant_iosys": "qarm_ctrl.model.plant", "STATE_NAMES": "qarm_ctrl.model",
+    "state_derivative": "qarm_ctrl.model",
+    "prescribed_state_derivative": "qarm_ctrl.model",
+    "newton_euler_wrench": "qarm_ctrl.model", "end_effector_position": "qarm_ctrl.model",
     # linear
-    "hover_trim", "linearize_hover", "transfer_functions", "q_filter",
+    "hover_trim": "qarm_ctrl.linear", "linearize_hover": "qarm_ctrl.linear",
+    "transfer_functions": "qarm_ctrl.linear", "q_filter": "qarm_ctrl.linear",
     # controller
-    "mix", "mixer_iosys", "allocation_matrix", "rotor_wrench", "ControllerConfig",
-    "VARIANTS", "paper_controller", "disturbance_observer", "closed_loop", "loop_transfer",
-    "ANALYSIS_POINTS",
-]
+    "mix": "qarm_ctrl.controller", "mixer_iosys": "qarm_ctrl.controller",
+    "allocation_matrix": "qarm_ctrl.controller", "rotor_wrench": "qarm_ctrl.controller",
+    "ControllerConfig": "qarm_ctrl.controller", "VARIANTS": "qarm_ctrl.controller",
+    "paper_controller": "qarm_ctrl.controller",
+    "disturbance_observer": "qarm_ctrl.controller", "closed_loop": "qarm_ctrl.controller",
+    "loop_transfer": "qarm_ctrl.controller", "ANALYSIS_POINTS": "qarm_ctrl.controller",
+    # analysis
+    "allmargin": "qarm_ctrl.analysis", "LoopMargins": "qarm_ctrl.analysis",
+    "margin_survey": "qarm_ctrl.analysis", "MarginSurvey": "qarm_ctrl.analysis",
+    "mimo_disk_margins": "qarm_ctrl.analysis",
+    "loop_sensitivities": "qarm_ctrl.analysis",
+    "disturbance_responses": "qarm_ctrl.analysis", "noise_sensitivity": "qarm_ctrl.analysis",
+    "robustness_map": "qarm_ctrl.analysis", "RobustnessMap": "qarm_ctrl.analysis",
+    "axis_loop": "qarm_ctrl.analysis",
+    # simulation
+    "simulate": "qarm_ctrl.simulation", "SimulationResult": "qarm_ctrl.simulation",
+    "load_scenario": "qarm_ctrl.simulation", "Scenario": "qarm_ctrl.simulation",
+    "reproduce_table5": "qarm_ctrl.simulation.reproduce",
+    # presentation
+    "build_report": "qarm_ctrl.report",
+}
+_SUBPACKAGES = ("params", "requirements", "design", "model", "linear", "controller",
+                "analysis", "simulation", "plots", "report", "cli")
+
+__all__ = list(_PUBLIC)
+
+
+def __getattr__(name: str) -> Any:
+    """Import a public name (or a stage's subpackage) on first use."""
+    if name in _PUBLIC:
+        value = getattr(importlib.import_module(_PUBLIC[name]), name)
+    elif name in _SUBPACKAGES:
+        value = importlib.import_module(f"qarm_ctrl.{name}")
+    else:
+        raise AttributeError(f"module 'qarm_ctrl' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__) | set(_SUBPACKAGES))
