@@ -31,7 +31,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from qarm_ctrl.report.build import ReportOutput
     from qarm_ctrl.simulation.result import SimulationResult
 
-__all__ = ["Design", "DesignCheck", "DEFAULT_ARM_ANGLES_DEG", "NOMINAL_Q1", "design_arguments"]
+__all__ = ["Design", "DesignCheck", "DEFAULT_ARM_ANGLES_DEG", "NOMINAL_Q1", "resolve_design"]
 
 #: The arm angle of the analysis when none is given [rad]: hanging straight down, the
 #: pose both of the paper's scenarios start in and the observer's design point.
@@ -537,14 +537,9 @@ class Design:
         from qarm_ctrl.analysis.survey import margin_survey
         from qarm_ctrl.controller.loops import ANALYSIS_POINTS
 
-        angles = self.arm_angles_deg if arm_angles_deg is None else tuple(arm_angles_deg)
-        return margin_survey(params=self.params, gains=(self.gains,),
-                             controllers=(self.controller,),
-                             derivatives=(self.config.derivative,),
-                             q1s=tuple(math.radians(a) for a in angles),
-                             points=tuple(ANALYSIS_POINTS) if points is None else tuple(points),
-                             requirements=self.requirements, config=self.config,
-                             labels=(self.name,))
+        q1s = None if arm_angles_deg is None else [math.radians(a) for a in arm_angles_deg]
+        return margin_survey(design=self, q1s=q1s,
+                             points=tuple(ANALYSIS_POINTS) if points is None else tuple(points))
 
     def check(self, *, points: Iterable[str] | None = None) -> DesignCheck:
         """Each requirement at each analysis point, worst case over :attr:`arm_angles_deg`."""
@@ -556,9 +551,7 @@ class Design:
         (:func:`~qarm_ctrl.analysis.sensitivity.loop_sensitivities`)."""
         from qarm_ctrl.analysis.sensitivity import loop_sensitivities
 
-        return loop_sensitivities(point, params=self.params, gains=self.gains,
-                                  controller=self.controller, config=self.config,
-                                  q1=self._q1(q1), **options)
+        return loop_sensitivities(point, design=self, q1=self._q1(q1), **options)
 
     def robustness_map(self, axis: str = "pitch", **options) -> RobustnessMap:
         """The observer's robustness map for one axis
@@ -691,21 +684,25 @@ def _fmt_value(x: float, spec: str) -> str:
     return format(x, spec)
 
 
-def design_arguments(design_or_params, gains=None, controller: str | None = None,
-                     config: ControllerConfig | None = None):
-    """``(params, gains, controller, config)`` from a :class:`Design` or the loose arguments.
+def resolve_design(design: Design | None, params=None, gains=None, config=None):
+    """``(params, gains, config)`` from a :class:`Design` or from the loose arguments.
 
-    The analysis functions take either a design (first argument) or ``params, gains,
-    controller, config`` as before; mixing the two is an error.
+    The analysis and simulation functions take ``design=`` or ``params, gains, config`` as
+    before; giving both is an error.  (The controller variant is resolved by each caller:
+    an explicit ``controller=`` wins over the design's.)
 
     Raises
     ------
     TypeError
-        If a design is given together with gains, a controller or a config.
+        If ``design`` is not a Design, or is given with params, gains or config.
     """
-    if isinstance(design_or_params, Design):
-        if gains is not None or config is not None:
-            raise TypeError("give either a Design or params/gains/config, not both")
-        d = design_or_params
-        return d.params, d.gains, controller or d.controller, d.config
-    return design_or_params, gains, controller, config
+    if design is None:
+        return params, gains, config
+    if not isinstance(design, Design):
+        raise TypeError(f"design = {design!r}: must be a qarm_ctrl.Design")
+    given = [n for n, v in (("params", params), ("gains", gains), ("config", config))
+             if v is not None]
+    if given:
+        raise TypeError(f"give either design= or {', '.join(given)}, not both "
+                        "(change the design instead: design.replace(...))")
+    return design.params, design.gains, design.config

@@ -186,3 +186,22 @@ def test_design_check_exit_status_and_new_template(tmp_path):
     strict = subprocess.run(run + ["design", "check", str(path), "--set", "arm_angles_deg=[90]",
                                    "--set", "config.q_order=1"], capture_output=True, text=True)
     assert strict.returncode == 1 and "FAIL" in strict.stdout and "Traceback" not in strict.stderr
+
+
+def test_analysis_functions_take_a_design():
+    from qarm_ctrl.analysis import loop_sensitivities, margin_survey, noise_sensitivity
+
+    d = Design.paper("hover").replace("gains.g_2", 10.0, "controller", "baseline",
+                                      name="fast")
+    r = loop_sensitivities("tau_y", design=d)
+    ref = loop_sensitivities("tau_y", gains=d.gains, controller="baseline")
+    assert r.Ms == pytest.approx(ref.Ms, rel=1e-12)
+    n = noise_sensitivity(design=d.replace(controller="dob"))
+    assert n.controllers == ("baseline", "dob")
+    s = margin_survey(design=d, q1s=[-math.pi / 2], points=["tau_y"])
+    assert [(row.gains, row.controller, row.point) for row in s] == [("fast", "baseline",
+                                                                      "tau_y")]
+    with pytest.raises(TypeError, match="either design= or params"):
+        loop_sensitivities("tau_y", design=d, params=QuadArmParams())
+    with pytest.raises(TypeError, match="must be a qarm_ctrl.Design"):
+        loop_sensitivities("tau_y", design="paper-hover")

@@ -109,6 +109,7 @@ from qarm_ctrl.controller.blocks import (
     paper_controller,
 )
 from qarm_ctrl.controller.loops import ANALYSIS_POINTS, closed_loop
+from qarm_ctrl.design import Design, resolve_design
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
 
 __all__ = [
@@ -446,9 +447,10 @@ def _loop_sensitivity(ctrl: PaperController, point: str, output: str, q1: float,
 def loop_sensitivities(
     point: str,
     *,
+    design: Design | None = None,
     params: QuadArmParams | None = None,
     gains: ControllerGains | str | None = None,
-    controller: str = "dob",
+    controller: str | None = None,
     config: ControllerConfig | None = None,
     q1: float = -math.pi / 2,
     omega=None,
@@ -460,11 +462,15 @@ def loop_sensitivities(
     ----------
     point : str
         One of :data:`~qarm_ctrl.controller.loops.ANALYSIS_POINTS`.
+    design : Design, optional
+        The design to analyse (its params, gains, config and controller), instead of
+        the loose arguments below.
     params : QuadArmParams, optional
         Vehicle parameters (Table 2 by default).
     gains : ControllerGains or str, optional
         Gains or a preset name (``"paper-hover"``, Table 3, by default).
-    controller : {"baseline", "dob", "feedforward", "dob+feedforward"}
+    controller : {"baseline", "dob", "feedforward", "dob+feedforward"}, optional
+        The design's, else ``"dob"``.
     config : ControllerConfig, optional
         Derivative placement etc.
     q1 : float
@@ -488,6 +494,8 @@ def loop_sensitivities(
     >>> round(r.Ms, 3) >= 1.0
     True
     """
+    params, gains, config = resolve_design(design, params, gains, config)
+    controller = controller or (design.controller if design is not None else "dob")
     ctrl = _controller(params, gains, controller, config)
     closed = closed_loop(ctrl=ctrl, q1=q1)
     return _loop_sensitivity(ctrl, point, output or LOOP_OUTPUTS.get(point, ""), q1,
@@ -629,6 +637,7 @@ class DisturbanceResponses:
 
 def disturbance_responses(
     *,
+    design: Design | None = None,
     params: QuadArmParams | None = None,
     gains: ControllerGains | str | None = None,
     controllers: Sequence[str] = ("baseline", "dob", "dob+feedforward"),
@@ -641,7 +650,7 @@ def disturbance_responses(
 
     Parameters
     ----------
-    params, gains, config, q1, omega
+    design, params, gains, config, q1, omega
         As for :func:`loop_sensitivities`.
     controllers : sequence of str
         Variants to compare.
@@ -673,6 +682,7 @@ def disturbance_responses(
     >>> abs(r.dc("baseline", "fe_y", "y")) < 1e-9
     True
     """
+    params, gains, config = resolve_design(design, params, gains, config)
     w = _grid(omega)
     channels = _check_channels(channels)
     ctrls = [_controller(params, gains, c, config) for c in controllers]
@@ -831,9 +841,10 @@ class NoiseSensitivity:
 
 def noise_sensitivity(
     *,
+    design: Design | None = None,
     params: QuadArmParams | None = None,
     gains: ControllerGains | str | None = None,
-    controller: str = "dob",
+    controller: str | None = None,
     config: ControllerConfig | None = None,
     q1: float = -math.pi / 2,
     omega=None,
@@ -843,11 +854,11 @@ def noise_sensitivity(
 
     Parameters
     ----------
-    params, gains, config, q1, omega
+    design, params, gains, config, q1, omega
         As for :func:`loop_sensitivities`.
-    controller : str
-        A variant; the result holds it and its counterpart with the observer toggled
-        (``"dob"`` -> ``("baseline", "dob")``).
+    controller : str, optional
+        A variant (the design's, else ``"dob"``); the result holds it and its
+        counterpart with the observer toggled (``"dob"`` -> ``("baseline", "dob")``).
     channels : sequence of (noise input, output)
         :data:`NOISE_CHANNELS` by default: gyro, angle and horizontal-velocity noise to
         the torque command of the same axis.
@@ -864,6 +875,8 @@ def noise_sensitivity(
     >>> r.high_frequency_gain[:, 1].round(6)      # wy_noise -> tau_y_cmd [N m/(rad/s)]
     array([-8.  , -8.21])
     """
+    params, gains, config = resolve_design(design, params, gains, config)
+    controller = controller or (design.controller if design is not None else "dob")
     if controller not in VARIANTS:
         raise ValueError(f"controller = {controller!r}: must be one of {', '.join(VARIANTS)}")
     w = _grid(omega)

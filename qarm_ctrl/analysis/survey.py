@@ -139,6 +139,7 @@ from qarm_ctrl.analysis.margins import LoopMargins, _disk_intercepts, allmargin
 from qarm_ctrl.analysis.sensitivity import state_space_response
 from qarm_ctrl.controller.blocks import VARIANTS, ControllerConfig, paper_controller
 from qarm_ctrl.controller.loops import ANALYSIS_POINTS, closed_loop
+from qarm_ctrl.design import Design, resolve_design
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
 from qarm_ctrl.requirements import (
     REQUIREMENT_LABELS,
@@ -770,11 +771,12 @@ def _survey_closed_loop(label, ctrl, q1, points, requirements) -> list[SurveyRow
 
 def margin_survey(
     *,
+    design: Design | None = None,
     params: QuadArmParams | None = None,
-    gains: Sequence[ControllerGains | str] = ("paper-hover", "paper-force"),
-    controllers: Sequence[str] = ("baseline", "dob", "dob+feedforward"),
-    derivatives: Sequence[str] = _DERIVATIVES,
-    q1s: Sequence[float] = (-math.pi / 2, -math.pi / 4, 0.0),
+    gains: Sequence[ControllerGains | str] | None = None,
+    controllers: Sequence[str] | None = None,
+    derivatives: Sequence[str] | None = None,
+    q1s: Sequence[float] | None = None,
     points: Sequence[str] = tuple(ANALYSIS_POINTS),
     requirements: Requirements | None = None,
     config: ControllerConfig | None = None,
@@ -789,17 +791,24 @@ def margin_survey(
 
     Parameters
     ----------
+    design : Design, optional
+        Survey one design: its vehicle, gains (labelled with its name), controller,
+        derivative placement, config, requirements and arm angles are the defaults of
+        the arguments below (``params``, ``gains`` and ``config`` may not be given).
     params : QuadArmParams, optional
         Vehicle parameters (Table 2 by default).
-    gains : sequence of ControllerGains or str
+    gains : sequence of ControllerGains or str, optional
         Gain sets; preset names (``"paper-hover"``: Table 3, ``"paper-force"``: Table 4)
-        label their rows, others are labelled ``gains[i]``.
-    controllers : sequence of str
-        Variants (:data:`~qarm_ctrl.controller.blocks.VARIANTS`).
-    derivatives : sequence of str
-        Attitude-PID derivative placements, ``"error"`` and/or ``"measurement"``.
-    q1s : sequence of float
-        Arm angles of the linearisation [rad] (``-pi/2``: hanging; ``0``: horizontal).
+        label their rows, others are labelled ``gains[i]``.  Both presets by default.
+    controllers : sequence of str, optional
+        Variants (:data:`~qarm_ctrl.controller.blocks.VARIANTS`); ``baseline``, ``dob``
+        and ``dob+feedforward`` by default.
+    derivatives : sequence of str, optional
+        Attitude-PID derivative placements, ``"error"`` and/or ``"measurement"`` (both
+        by default).
+    q1s : sequence of float, optional
+        Arm angles of the linearisation [rad] (``-pi/2``: hanging; ``0``: horizontal);
+        ``(-pi/2, -pi/4, 0)`` by default.
     points : sequence of str
         Analysis points (:data:`~qarm_ctrl.controller.loops.ANALYSIS_POINTS`).
     requirements : Requirements, optional
@@ -834,6 +843,17 @@ def margin_survey(
     ('gain_reduction_margin',)
     """
     t0 = time.perf_counter()
+    if design is not None:
+        params, _, config = resolve_design(design, params, gains, config)
+        gains, labels = (design.gains,), (labels or (design.name,))
+        controllers = controllers or (design.controller,)
+        derivatives = derivatives or (design.config.derivative,)
+        q1s = q1s if q1s is not None else tuple(math.radians(a) for a in design.arm_angles_deg)
+        requirements = requirements or design.requirements
+    gains = ("paper-hover", "paper-force") if gains is None else gains
+    controllers = ("baseline", "dob", "dob+feedforward") if controllers is None else controllers
+    derivatives = _DERIVATIVES if derivatives is None else derivatives
+    q1s = (-math.pi / 2, -math.pi / 4, 0.0) if q1s is None else q1s
     requirements = Requirements() if requirements is None else requirements
     if not isinstance(requirements, Requirements):
         raise ValueError(f"requirements = {requirements!r}: must be a Requirements")
