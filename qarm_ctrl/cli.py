@@ -185,9 +185,35 @@ def _design(args: argparse.Namespace, *, default: str = "hover", scenario_keys: 
     return design, other, explicit
 
 
+def _output_dir(path: str | None, option: str = "--out") -> Path | None:
+    """Check (and create) an output folder before any work starts.
+
+    Raises
+    ------
+    UserError
+        If the path names a file, or the folder cannot be created or written to.
+    """
+    if path is None:
+        return None
+    import os
+
+    out = Path(path)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"{option} {path!r} is a file; give a folder for the outputs")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UserError(f"{option} {path!r}: cannot create the folder "
+                        f"({exc.strerror or exc})") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise UserError(f"{option} {path!r}: the folder is not writable")
+    return out
+
+
 def _simulate(args: argparse.Namespace) -> tuple[str, int]:
     from qarm_ctrl.simulation import load_scenario
 
+    _output_dir(args.out)
     scenario = load_scenario(args.scenario)
     design, overrides, _ = _design(
         args, default="force" if scenario.gains == "paper-force" else "hover",
@@ -225,6 +251,7 @@ def _report(args: argparse.Namespace) -> str:
     from qarm_ctrl.report import build_report, stderr_progress
 
     design, _, explicit = _design(args)
+    _output_dir(getattr(args, "out", None))
     result = build_report(getattr(args, "definition", None), out_dir=getattr(args, "out", None),
                           progress=stderr_progress, design=design if explicit else None)
     return (f"design report written ({result.pages} PDF pages, {result.elapsed:.1f} s):\n"
@@ -521,6 +548,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UserError as exc:
         print(f"{PROG}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        # Every writer of the package renders into temporary files and renames them
+        # only when complete, so the previous outputs are intact.
+        print(f"\n{PROG}: interrupted; earlier outputs are left as they were",
+              file=sys.stderr)
+        return 130
     try:
         print(text)
     except BrokenPipeError:  # e.g. piped into `head`: not an error of ours

@@ -265,8 +265,13 @@ class Design:
     # -- construction ----------------------------------------------------------------------
     @classmethod
     def paper(cls, which: str = "hover") -> Design:
-        """The reference paper's design: ``"hover"`` (Tables 2, 3; PID + observer) or
-        ``"force"`` (Tables 2, 4; PID + observer + feed-forward).
+        """The reference paper's design.
+
+        Parameters
+        ----------
+        which : {"hover", "force"}
+            ``"hover"``: Tables 2, 3, PID + observer (scenario 1); ``"force"``: Tables 2,
+            4, PID + observer + feed-forward (scenario 2).
 
         Raises
         ------
@@ -284,6 +289,14 @@ class Design:
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "input") -> Design:
         """Build from the nested mapping of a design file (absent keys keep the paper's
         values; ``[gains] preset = "paper-force"`` starts from a preset).
+
+        Parameters
+        ----------
+        data : mapping
+            Top-level keys and the tables ``params``, ``gains``, ``config``,
+            ``requirements`` (see ``docs/design.md``).
+        source : str
+            Where the data came from, for error messages (a file name).
 
         Raises
         ------
@@ -332,6 +345,10 @@ class Design:
     def from_toml(cls, path: str | Path) -> Design:
         """Read a design file (see ``docs/design.md``).
 
+        Parameters
+        ----------
+        path : str or Path
+
         Raises
         ------
         ValueError
@@ -348,7 +365,14 @@ class Design:
 
     @classmethod
     def from_toml_string(cls, text: str, *, source: str = "<string>") -> Design:
-        """Like :meth:`from_toml`, from TOML text."""
+        """Like :meth:`from_toml`, from TOML text.
+
+        Parameters
+        ----------
+        text : str
+        source : str
+            Named in error messages.
+        """
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:
@@ -410,7 +434,13 @@ class Design:
         return "\n".join(out) + "\n"
 
     def write_toml(self, path: str | Path) -> Path:
-        """Write :meth:`to_toml` to ``path`` atomically (a temporary file, then a rename)."""
+        """Write :meth:`to_toml` to ``path`` atomically (a temporary file, then a rename).
+
+        Parameters
+        ----------
+        path : str or Path
+            The file; its folder must exist.  Created with the user's umask.
+        """
         import os
         import tempfile
 
@@ -436,6 +466,11 @@ class Design:
     def get(self, key: str) -> Any:
         """The value at a dotted key.
 
+        Parameters
+        ----------
+        key : str
+            ``"gains.g_2"``, ``"params.m_2"``, ``"controller"``, ... (:meth:`keys`).
+
         Raises
         ------
         ValueError
@@ -454,6 +489,14 @@ class Design:
         ``design.replace("params.m_2", 0.44, "gains.g_2", 10.0)``, or
         ``design.replace(**{"params.m_2": 0.44})``, or whole objects:
         ``design.replace(params=QuadArmParams(m_2=0.44), name="heavy")``.
+
+        Parameters
+        ----------
+        *pairs
+            Alternating dotted keys and values.
+        **changes
+            Dotted keys (through ``**{...}``), top-level fields or whole objects
+            (``params=``, ``gains=``, ``config=``, ``requirements=``).
 
         Raises
         ------
@@ -504,8 +547,14 @@ class Design:
 
     def closed_loop(self, q1: float | None = None, *, open_at: str | None = None
                     ) -> control.LinearICSystem:
-        """The linear closed loop at hover with the arm at ``q1`` [rad] (hanging by default),
-        optionally open at one analysis point (:func:`~qarm_ctrl.controller.loops.closed_loop`).
+        """The linear closed loop at hover (:func:`~qarm_ctrl.controller.loops.closed_loop`).
+
+        Parameters
+        ----------
+        q1 : float, optional
+            Arm angle of the linearisation [rad]; hanging (:data:`NOMINAL_Q1`) by default.
+        open_at : str, optional
+            An analysis point to leave open.
         """
         from qarm_ctrl.controller.loops import closed_loop
 
@@ -513,15 +562,30 @@ class Design:
 
     def loop(self, point: str, q1: float | None = None) -> control.StateSpace:
         """The loop transfer at an analysis point, every other loop closed
-        (:func:`~qarm_ctrl.controller.loops.loop_transfer`)."""
+        (:func:`~qarm_ctrl.controller.loops.loop_transfer`).
+
+        Parameters
+        ----------
+        point : str
+            One of :data:`~qarm_ctrl.controller.loops.ANALYSIS_POINTS`.
+        q1 : float, optional
+            Arm angle [rad]; hanging by default.
+        """
         from qarm_ctrl.controller.loops import loop_transfer
 
         return loop_transfer(point, ctrl=self.controller_blocks(), q1=self._q1(q1))
 
     def margins(self, point: str | None = None, q1: float | None = None
                 ) -> LoopMargins | dict[str, LoopMargins]:
-        """:func:`~qarm_ctrl.analysis.margins.allmargin` at one analysis point, or a dict of
-        every point's margins when ``point`` is None."""
+        """:func:`~qarm_ctrl.analysis.margins.allmargin` at one analysis point.
+
+        Parameters
+        ----------
+        point : str, optional
+            An analysis point; None gives a dict of every point's margins.
+        q1 : float, optional
+            Arm angle [rad]; hanging by default.
+        """
         from qarm_ctrl.analysis.margins import allmargin
         from qarm_ctrl.controller.loops import ANALYSIS_POINTS, loop_transfer
 
@@ -533,7 +597,15 @@ class Design:
     def survey(self, *, points: Iterable[str] | None = None,
                arm_angles_deg: Iterable[float] | None = None) -> MarginSurvey:
         """Margins at every analysis point and arm angle against the requirements
-        (:func:`~qarm_ctrl.analysis.survey.margin_survey`)."""
+        (:func:`~qarm_ctrl.analysis.survey.margin_survey` with ``design=self``).
+
+        Parameters
+        ----------
+        points : iterable of str, optional
+            Analysis points (all by default).
+        arm_angles_deg : iterable of float, optional
+            Arm angles [deg]; :attr:`arm_angles_deg` by default.
+        """
         from qarm_ctrl.analysis.survey import margin_survey
         from qarm_ctrl.controller.loops import ANALYSIS_POINTS
 
@@ -542,20 +614,42 @@ class Design:
                              points=tuple(ANALYSIS_POINTS) if points is None else tuple(points))
 
     def check(self, *, points: Iterable[str] | None = None) -> DesignCheck:
-        """Each requirement at each analysis point, worst case over :attr:`arm_angles_deg`."""
+        """Each requirement at each analysis point, worst case over :attr:`arm_angles_deg`.
+
+        Parameters
+        ----------
+        points : iterable of str, optional
+            Analysis points (all by default).
+        """
         survey = self.survey(points=points)
         return DesignCheck(self, survey.worst_case(), survey)
 
     def sensitivity(self, point: str, q1: float | None = None, **options) -> LoopSensitivity:
         """Loop-at-a-time sensitivities at an analysis point
-        (:func:`~qarm_ctrl.analysis.sensitivity.loop_sensitivities`)."""
+        (:func:`~qarm_ctrl.analysis.sensitivity.loop_sensitivities`).
+
+        Parameters
+        ----------
+        point : str
+        q1 : float, optional
+            Arm angle [rad]; hanging by default.
+        **options
+            ``omega``, ``output`` as there.
+        """
         from qarm_ctrl.analysis.sensitivity import loop_sensitivities
 
         return loop_sensitivities(point, design=self, q1=self._q1(q1), **options)
 
     def robustness_map(self, axis: str = "pitch", **options) -> RobustnessMap:
         """The observer's robustness map for one axis
-        (:func:`~qarm_ctrl.analysis.robustness.robustness_map`)."""
+        (:func:`~qarm_ctrl.analysis.robustness.robustness_map`).
+
+        Parameters
+        ----------
+        axis : {"roll", "pitch", "yaw"}
+        **options
+            ``ratios``, ``bandwidths``, ``q_orders``, ``delays``, ... as there.
+        """
         from qarm_ctrl.analysis.robustness import robustness_map
 
         return robustness_map(axis, params=self.params, gains=self.gains, config=self.config,
@@ -563,8 +657,16 @@ class Design:
 
     # -- simulation and report ------------------------------------------------------------------
     def simulate(self, scenario, **options) -> SimulationResult:
-        """Run a nonlinear scenario with this design (:func:`~qarm_ctrl.simulation.simulate`;
-        ``options`` as there, e.g. ``duration=20.0`` or ``controller="baseline"``)."""
+        """Run a nonlinear scenario with this design (:func:`~qarm_ctrl.simulation.simulate`).
+
+        Parameters
+        ----------
+        scenario : str or Scenario
+            A shipped scenario name, a scenario file or a :class:`Scenario`.
+        **options
+            As for :func:`~qarm_ctrl.simulation.simulate`, e.g. ``duration=20.0``,
+            ``controller="baseline"`` (the design's controller by default).
+        """
         from qarm_ctrl.simulation.engine import simulate
 
         options.setdefault("controller", self.controller)
@@ -576,8 +678,16 @@ class Design:
                         **options)
 
     def report(self, out: str | Path | None = None, **options) -> ReportOutput:
-        """Render the design report (HTML + PDF + JSON) into ``out``
-        (:func:`~qarm_ctrl.report.build_report`)."""
+        """Render the design report (HTML + PDF + JSON)
+        (:func:`~qarm_ctrl.report.build_report`).
+
+        Parameters
+        ----------
+        out : str or Path, optional
+            Output folder (``reports/out`` by default).
+        **options
+            ``definition``, ``progress`` as there.
+        """
         from qarm_ctrl.report.build import build_report
 
         return build_report(options.pop("definition", None), out_dir=out, design=self,
