@@ -160,13 +160,13 @@ class QuadArmParams(_FlatTomlMixin):
 
     Defaults are the reference paper's Table 2; the link lengths, which the paper
     does not give, follow from Table 2's link inertias read as slender rods
-    (:math:`L = \sqrt{12 I / m}`, NOTES section 6).  All inertias are principal
+    (:math:`L = \sqrt{12 I / m}`, docs/assumptions.md §6).  All inertias are principal
     moments about the body's own centre of mass: the quadrotor's in body axes;
     link 1's with the small moment ``I_z1`` about its long axis (along
     :math:`-z_b`); link 2's in its D-H frame 2, the small moment ``I_x2`` about
     the link's long axis.
 
-    Rotor coefficients (NOTES section 7): with ``rotor_coefficients =
+    Rotor coefficients (docs/assumptions.md §7): with ``rotor_coefficients =
     "nondimensional"`` (default) Table 2's ``k_t`` and ``k_d`` are read as the
     thrust and torque coefficients :math:`C_T, C_Q` of
     :math:`T_i = C_T \rho \pi r^4 \omega_i^2`,
@@ -211,11 +211,13 @@ class QuadArmParams(_FlatTomlMixin):
     r: float = _f(0.195, "m", "Table 2", "propeller radius")
     k_t: float = _f(0.0047, "see rotor_coefficients", "Table 2", "thrust coefficient")
     k_d: float = _f(0.000228, "see rotor_coefficients", "Table 2", "drag-torque coefficient")
-    L_1: float = _f(0.04, "m", "assumption (NOTES 6)", "link 1 length, body origin to joint")
-    L_2: float = _f(0.4, "m", "assumption (NOTES 6)", "link 2 length, joint to end effector")
+    L_1: float = _f(0.04, "m", "assumption (docs/assumptions.md §6)",
+                    "link 1 length, body origin to joint")
+    L_2: float = _f(0.4, "m", "assumption (docs/assumptions.md §6)",
+                    "link 2 length, joint to end effector")
     g: float = _f(9.81, "m/s^2", "assumption", "gravitational acceleration")
     rotor_coefficients: RotorReading = _f(
-        "nondimensional", "-", "assumption (NOTES 7)",
+        "nondimensional", "-", "assumption (docs/assumptions.md §7)",
         "reading of k_t, k_d: 'nondimensional' (C_T, C_Q) or 'dimensional' (N s^2, N m s^2)",
     )
     rho: float = _f(1.225, "kg/m^3", "ISA sea level", "air density (nondimensional reading only)")
@@ -350,7 +352,8 @@ class ControllerGains(_FlatTomlMixin):
     kp_psi: float = _f(5.0, "N m/rad", "Table 3", f"{_ATT}, yaw proportional")
     ki_psi: float = _f(0.8, "N m/(rad s)", "Table 3", f"{_ATT}, yaw integral")
     kd_psi: float = _f(8.0, "N m s/rad", "Table 3", f"{_ATT}, yaw derivative")
-    g_1: float = _f(3.0, "rad/s", "assumption (NOTES 13): = g_2", "observer bandwidth, roll")
+    g_1: float = _f(3.0, "rad/s", "assumption (docs/assumptions.md §13): = g_2",
+                     "observer bandwidth, roll")
     g_2: float = _f(3.0, "rad/s", "Table 3", "observer bandwidth, pitch")
     g_3: float = _f(0.1, "rad/s", "Table 3", "observer bandwidth, yaw")
     K_x: float = _f(1.0, "-", "Table 4", "force feed-forward gain, x")
@@ -375,7 +378,7 @@ class ControllerGains(_FlatTomlMixin):
 #: Named gain sets.  ``"paper-hover"`` is Table 3; ``"paper-force"`` is Table 4,
 #: whose only differences from Table 3 are ``ki_x = 10`` and the feed-forward
 #: gains.  Table 4 lists no observer bandwidths and Table 3 none for roll
-#: (NOTES 13): both presets use ``g_1 = g_2 = 3 rad/s`` and ``g_3 = 0.1 rad/s``
+#: (docs/assumptions.md §13): both presets use ``g_1 = g_2 = 3 rad/s`` and ``g_3 = 0.1 rad/s``
 #: so that a controller with the observer can run in either scenario.  Table 3
 #: lists no feed-forward gains; ``K_x = K_y = 1`` (Table 4) is kept there, unused
 #: by the hover scenario, which has no end-effector force.

@@ -189,7 +189,7 @@ def test_feedforward_cancels_the_force_torque(params):
 
 
 def test_derivative_placement_changes_the_closed_loop(params):
-    # NOTES 14: the two placements give different closed loops.  With Table 3's
+    # docs/assumptions.md §14: the two placements give different closed loops.  With Table 3's
     # gains only the derivative on the error (which adds k_d * d(phi_d)/dt) is
     # stable; on the measurement the x/y cascade has an unstable pair near 2.2 rad/s.
     on_error = closed_loop(params, controller="baseline").poles()

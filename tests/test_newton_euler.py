@@ -168,7 +168,8 @@ def test_end_effector_force_signs(params):
 @pytest.mark.parametrize("p", PARAM_SETS)
 @pytest.mark.parametrize("q1", Q1S)
 def test_constant_joint_acceleration_from_rest(p, q1):
-    """Body held still, arm starting from rest with ddq1 (scenario 1's start, NOTES 16).
+    """Body held still, arm starting from rest with ddq1 (scenario 1's start,
+    docs/assumptions.md §16).
 
     tau_j = (I_y2 + m2 L2^2/4) ddq1 + m2 g L2/2 cos q1;
     n_y = tau_j - m2 ddq1 (L2/2) L1 sin q1 (the extra term: link 2's CoM acceleration

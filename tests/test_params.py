@@ -22,13 +22,15 @@ def test_defaults_are_table_2_and_documented_assumptions(params):
 
 
 def test_link_lengths_fit_table_2_inertias_as_slender_rods(params):
-    # NOTES 6: I = m L^2 / 12 gives 0.039 m and 0.398 m; the defaults round them.
+    # docs/assumptions.md §6: I = m L^2 / 12 gives 0.039 m and 0.398 m; the defaults
+    # round them.
     assert math.sqrt(12 * params.I_x1 / params.m_1) == pytest.approx(params.L_1, rel=0.03)
     assert math.sqrt(12 * params.I_y2 / params.m_2) == pytest.approx(params.L_2, rel=0.01)
 
 
-def test_rotor_readings_match_notes_7(params):
-    # NOTES 7: k_T = C_T rho pi r^4 ~ 2.6e-5 N s^2, k_Q ~ 2.5e-7 N m s^2, ~400 rad/s at hover.
+def test_rotor_readings_match_assumption_7(params):
+    # docs/assumptions.md §7: k_T = C_T rho pi r^4 ~ 2.6e-5 N s^2, k_Q ~ 2.5e-7 N m s^2,
+    # ~400 rad/s at hover.
     assert params.k_T == pytest.approx(2.6e-5, rel=0.01)
     assert params.k_Q == pytest.approx(2.5e-7, rel=0.02)
     assert params.hover_rotor_speed == pytest.approx(400, rel=0.01)

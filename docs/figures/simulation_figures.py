@@ -7,7 +7,8 @@ Writes next to this file:
   feed-forward, observer + feed-forward;
 * ``simulation_kick.png``: the first 0.3 s of scenario 2 (the derivative kick);
 * ``simulation_derivative_measurement.png``: scenario 1 with the attitude
-  derivative on the measurement (NOTES 14), where the y/roll cascade is unstable.
+  derivative on the measurement (docs/assumptions.md §14), where the y/roll cascade
+  is unstable.
 
 Deterministic: every curve comes from ``qarm_ctrl.simulation.simulate`` (fast
 engine, default tolerances) or from ``qarm_ctrl.closed_loop``; matplotlib's Agg

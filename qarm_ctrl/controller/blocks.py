@@ -18,16 +18,16 @@ matrices and the same compiled kernel) with the nonlinear plant and the mixer.
 
 Choices where the paper is silent (see ``docs/assumptions.md``):
 
-* **Mass in the command formulas** (NOTES 10): ``command_mass="total"``
+* **Mass in the command formulas** (docs/assumptions.md §10): ``command_mass="total"``
   (``m_q + m_1 + m_2``, the weight the rotors must carry; default) or
   ``"quadrotor"`` (``m_q``, the paper's formulas read literally).  The angle
   formulas do not depend on it; only ``T_d`` does.
-* **Derivative placement** (NOTES 14): ``derivative="error"`` (default) gives
+* **Derivative placement** (docs/assumptions.md §14): ``derivative="error"`` (default) gives
   :math:`k_d(\dot\phi_d - \dot\phi)` like the paper's position law, with the
   reference's derivative filtered, :math:`s/(\tau_f s + 1)\,\phi_d`, and the
   measured part taken from the gyro's body rate; ``"measurement"`` gives
   :math:`-k_d\,\omega` (no derivative of the command).
-* **Observer** (NOTES 11, 12): built on the measured body rate with
+* **Observer** (docs/assumptions.md §11, §12): built on the measured body rate with
   :math:`G_n = 1/(J_n s)` by default, so the paper's first-order ``Q`` is
   realisable; on the angle it needs ``Q`` of relative degree >= 2.  The
   command is :math:`\tau_{com} = \tau_{des} - \hat\tau_{dis}`; the physical
@@ -88,14 +88,14 @@ class ControllerConfig:
     Attributes
     ----------
     derivative : {"error", "measurement"}
-        Attitude-PID derivative placement (NOTES 14).
+        Attitude-PID derivative placement (docs/assumptions.md §14).
     derivative_filter : float
         Time constant :math:`\\tau_f` [s] of the filtered derivative of the
         attitude command (``derivative="error"`` only).
     command_mass : {"total", "quadrotor"}
-        Mass in :math:`T_d` (NOTES 10).
+        Mass in :math:`T_d` (docs/assumptions.md §10).
     observer_measurement : {"rate", "angle"}
-        What the disturbance observer inverts (NOTES 11).
+        What the disturbance observer inverts (docs/assumptions.md §11).
     q_order, q_relative_degree : int
         Order and relative degree of ``Q`` (default: the paper's first order).
     nominal_inertia : (J_roll, J_pitch, J_yaw) or None
@@ -308,7 +308,7 @@ def disturbance_observer(Q: control.TransferFunction, nominal_inertia: float, *,
                          axis: str = "pitch", measurement: Literal["rate", "angle"] = "rate",
                          command: str | None = None,
                          name: str | None = None) -> control.StateSpace:
-    r"""The disturbance observer of one axis (paper, Fig. 1; NOTES 11, 12).
+    r"""The disturbance observer of one axis (paper, Fig. 1; docs/assumptions.md §11, §12).
 
     With the nominal model :math:`G_n = 1/(J_n s^2)` (torque -> angle) the
     estimate is

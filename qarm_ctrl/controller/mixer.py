@@ -1,7 +1,7 @@
 r"""Control allocation ("mixer"): wrench commands to rotor speeds, with saturation.
 
-Layout and spin directions (NOTES section 8)
---------------------------------------------
+Layout and spin directions (docs/assumptions.md §8)
+---------------------------------------------------
 Body axes x forward, y left, z up; "+" layout with rotor 1 at :math:`(+d, 0, 0)`,
 rotor 2 at :math:`(0, -d, 0)`, rotor 3 at :math:`(-d, 0, 0)`, rotor 4 at
 :math:`(0, +d, 0)`.  Rotor *i* pushes :math:`k_T \omega_i^2` along :math:`+z_b`.
@@ -18,7 +18,7 @@ gives exactly the paper's control inputs (the U1--U4 equations after Table 2):
     U_4 &= k_Q (\omega_1^2 - \omega_2^2 + \omega_3^2 - \omega_4^2) \quad (\tau_z, \text{yaw}),
 
 with :math:`k_T, k_Q` = ``QuadArmParams.k_T, k_Q`` after the chosen reading of
-Table 2's coefficients (NOTES section 7).  The wrench is ordered
+Table 2's coefficients (docs/assumptions.md §7).  The wrench is ordered
 ``U = [T, tau_x, tau_y, tau_z]`` [N, N m, N m, N m].
 
 Saturation policy

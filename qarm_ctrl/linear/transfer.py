@@ -25,7 +25,7 @@ For each attitude axis (``"roll"``, ``"pitch"``, ``"yaw"``):
     vehicle it is the force's lever arm about the system centre of mass
     (a constant).  ``G_d["yaw"]`` maps ``fe_y`` too: with the arm reaching
     forward a sideways force has a yaw lever arm; it vanishes when the arm
-    hangs.  (The paper leaves ``G_d`` undefined, NOTES section 15.)
+    hangs.  (The paper leaves ``G_d`` undefined, docs/assumptions.md §15.)
 
 Also returned: the force -> position transfer functions of the open-loop
 vehicle and the couplings the per-axis picture neglects, each with its size

@@ -5,9 +5,9 @@ method (:mod:`qarm_ctrl.model.derivation`, generated into ``_kane_code.py``);
 here they are solved for the accelerations (a 7x7 Cholesky factorisation; with
 the joint acceleration imposed, a 3x3 Schur complement) and completed with the
 kinematic equations (ZYX Euler rates,
-:math:`\dot\Theta = W(\phi, \theta)\,\omega`, NOTES section 5).  The whole
+:math:`\dot\Theta = W(\phi, \theta)\,\omega`, docs/assumptions.md §5).  The whole
 vehicle is solved at once, so the arm's reaction on the quadrotor is exact and
-there is no algebraic loop (NOTES section 3).
+there is no algebraic loop (docs/assumptions.md §3).
 
 Two forms of the joint:
 

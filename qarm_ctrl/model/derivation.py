@@ -3,7 +3,7 @@
 The reference paper derives the arm's reaction on the quadrotor with a recursive
 Newton--Euler scheme and adds it to the quadrotor's equations.  Used for
 simulation that way, the reaction depends on the very accelerations it produces
-(an algebraic loop, NOTES section 3).  Here the whole vehicle -- quadrotor,
+(an algebraic loop, docs/assumptions.md §3).  Here the whole vehicle -- quadrotor,
 link 1 (rigid with it) and link 2 (on the revolute joint) -- is derived as one
 multibody system with :mod:`sympy.physics.mechanics` (Kane's method), giving
 
@@ -78,7 +78,7 @@ class KaneEquations:
         :math:`F(q, u, \\text{inputs})`.
     qdot : sympy.Matrix, shape (7, 1)
         Kinematic differential equations :math:`\\dot q = f(q, u)` (ZYX Euler
-        rates, NOTES section 5).
+        rates, docs/assumptions.md §5).
     end_effector : sympy.Matrix, shape (3, 1)
         End-effector position in world axes.
     """

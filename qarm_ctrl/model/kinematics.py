@@ -1,7 +1,7 @@
 r"""Kinematics of the quadrotor carrying a single-joint arm.
 
 Frames and conventions (reference paper, "System Description and Dynamics
-Modeling", Table 1; NOTES sections 5 and 9):
+Modeling", Table 1; docs/assumptions.md §5 and §9):
 
 * World frame :math:`\Sigma_g`: z up, gravity :math:`-g e_3`.
 * Body frame :math:`\Sigma_b` at the quadrotor's own centre of mass (without
@@ -9,7 +9,7 @@ Modeling", Table 1; NOTES sections 5 and 9):
   :math:`R = R_z(\psi) R_y(\theta) R_x(\phi)` (:func:`rotation_zyx`).
 * Angular velocity :math:`\omega` in body axes; ZYX Euler-rate kinematics
   :math:`\dot\Theta = W(\phi, \theta)\,\omega` (:func:`euler_rate_matrix`),
-  which the paper omits (NOTES section 5).
+  which the paper omits (docs/assumptions.md §5).
 * Manipulator base frame :math:`\Sigma_{bm}` at the body origin with
   :math:`x_{bm} = x_b`, :math:`z_{bm} = -z_b` (:data:`R_B_BM`), then the
   standard D-H transforms of Table 1 (:func:`dh_transform`,
@@ -17,7 +17,7 @@ Modeling", Table 1; NOTES sections 5 and 9):
   :math:`(0, 0, -L_1)`; the joint axis is :math:`z_1 = -y_b`; the end effector
   sits at :math:`(L_2\cos q_1, 0, -L_1 + L_2\sin q_1)` in body axes, so
   :math:`q_1 = 0` points the arm forward and :math:`q_1 = -\pi/2` hangs it
-  straight down (NOTES section 9).
+  straight down (docs/assumptions.md §9).
 * Link centres of mass at mid-length.  Inertias are principal moments about
   each body's own centre of mass: the quadrotor's and link 1's in body axes,
   link 2's in its D-H frame 2 (:func:`inertia_tensors_body`).
@@ -292,7 +292,7 @@ def euler_rate_matrix(phi: float, theta: float) -> FloatArray:
         0 & s_\phi / c_\theta & c_\phi / c_\theta
         \end{bmatrix}
 
-    The paper does not state this relation (NOTES section 5); near hover
+    The paper does not state this relation (docs/assumptions.md §5); near hover
     :math:`W \approx I`.
 
     Parameters
@@ -545,7 +545,7 @@ def arm_kinematics(state: ArrayLike, params: QuadArmParams) -> ArmKinematics:
     r"""World-axis positions and velocities of the three bodies for a 14-state.
 
     Velocities follow the rigid-body formulas of the paper's outward recursion
-    (NOTES section 1), in world axes with :math:`\Omega = R\,\omega`:
+    (docs/assumptions.md §1), in world axes with :math:`\Omega = R\,\omega`:
 
     .. math::
 

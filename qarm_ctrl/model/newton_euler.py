@@ -1,25 +1,25 @@
 r"""The reference paper's recursive Newton-Euler model of the arm's reaction.
 
 This module implements the recursion of the paper's section "System
-Description and Dynamics Modeling" term by term, corrected where the reading
-notes (``NOTES.md``) found slips:
+Description and Dynamics Modeling" term by term, corrected where it slips
+(``docs/assumptions.md``, items §1--§5):
 
-* NOTES 1 -- velocities and accelerations propagate *outward* (quadrotor ->
+* §1 -- velocities and accelerations propagate *outward* (quadrotor ->
   link 1 -> link 2), forces and moments *inward* (end effector -> link 1 ->
   quadrotor); the paper says "backward" for both.
-* NOTES 2 -- the angular-acceleration recursion is
+* §2 -- the angular-acceleration recursion is
   :math:`\dot\omega_2 = \dot\omega_1 + \ddot q_1 z_1 + \omega_1 \times (\dot q_1 z_1)`
   (the paper's :math:`(\ddot q_1 + \omega_1 \times \dot q_1) z` mixes a scalar and
   a vector).
-* NOTES 3 -- the reaction depends on the quadrotor's own accelerations;
+* §3 -- the reaction depends on the quadrotor's own accelerations;
   :func:`reaction_wrench` takes them as inputs and :func:`quadrotor_residual`
   states the coupled equations as a residual, so nothing here feeds back a
   previous step's acceleration.
-* NOTES 4 -- every vector is in world axes; every moment is about a stated
+* §4 -- every vector is in world axes; every moment is about a stated
   point (:math:`\mu_2` about the joint, :math:`\mu_1` and :math:`n` about the body
   origin = the quadrotor's CoM); :math:`n` is rotated into body axes before it
   enters Euler's equations.
-* NOTES 5 -- attitude kinematics are those of :mod:`qarm_ctrl.model.kinematics`.
+* §5 -- attitude kinematics are those of :mod:`qarm_ctrl.model.kinematics`.
 
 Sign of the end-effector force.  The public input ``fe`` is the force
 *applied to* the end effector by the environment (world axes).  In the paper's
@@ -78,7 +78,7 @@ class ReactionWrench:
         (the quadrotor's CoM), :math:`n = -\mu_1` [N m].
     n_body : ndarray, shape (3,)
         ``n`` in body axes, :math:`R^T n` [N m]; this is what enters Euler's
-        equations of the quadrotor (NOTES 4).
+        equations of the quadrotor (docs/assumptions.md §4).
     tau_j : float
         Joint motor torque the motion requires [N m]: the component of
         :math:`\mu_2` along :math:`z_1` (:math:`= -y_b`).  Positive tau_j drives
@@ -135,7 +135,7 @@ def reaction_wrench(
 ) -> ReactionWrench:
     r"""Reaction wrench of the arm on the quadrotor, by the paper's Newton-Euler recursion.
 
-    Outward (NOTES 1), world axes:
+    Outward (docs/assumptions.md §1), world axes:
 
     .. math::
 
@@ -144,7 +144,7 @@ def reaction_wrench(
                     + \omega_1 \times (\omega_1 \times d_{bm,1}), \\
         \omega_2 &= \omega_1 + \dot q_1 z_1, \quad
         \dot\omega_2 = \dot\omega_1 + \ddot q_1 z_1 + \omega_1 \times (\dot q_1 z_1)
-        \quad \text{(NOTES 2)}.
+        \quad \text{(docs/assumptions.md §2)}.
 
     Inward, with :math:`F_e = -f_e` and :math:`I_i` rotated into world axes:
 
@@ -227,23 +227,23 @@ def reaction_wrench(
     d_2c2 = d_1c2 - d_12
 
     # Inertias about each link's CoM, rotated into world axes (the paper's I_1,
-    # I_2 are used in world-axis equations without saying so; NOTES 4).  Link 1's
-    # principal axes are the body axes (small I_z1 about its long axis z_b): in
-    # D-H frame 1 the long axis is y_1 and z_1 is the joint axis, so reading
+    # I_2 are used in world-axis equations without saying so; docs/assumptions.md
+    # §4).  Link 1's principal axes are the body axes (small I_z1 about its long
+    # axis z_b): in D-H frame 1 the long axis is y_1 and z_1 is the joint axis, so reading
     # Table 2's I_z1 in frame 1 would put the small moment about the wrong axis.
     # Link 2's are those of D-H frame 2 (small I_x2 about the long axis x_2).
     I1 = R @ np.diag([params.I_x1, params.I_y1, params.I_z1]) @ R.T
     I2 = R_g_2 @ np.diag([params.I_x2, params.I_y2, params.I_z2]) @ R_g_2.T
 
-    # Outward recursion (NOTES 1; the paper's velocity/acceleration equations):
+    # Outward recursion (docs/assumptions.md §1; the paper's velocity/acceleration equations):
     # link 1 is rigid with the body, so omega_1 = Omega_q.
     w1 = Omega
     dw1 = dOmega
     dv1 = dV + np.cross(dw1, d_bm1) + np.cross(w1, np.cross(w1, d_bm1))
     w2 = w1 + dq1 * z1
-    dw2 = dw1 + ddq1 * z1 + np.cross(w1, dq1 * z1)  # NOTES 2
+    dw2 = dw1 + ddq1 * z1 + np.cross(w1, dq1 * z1)  # docs/assumptions.md §2
 
-    # Inward recursion (NOTES 1), link 2: the paper's F_2 and mu_2 equations.
+    # Inward recursion (docs/assumptions.md §1), link 2: the paper's F_2 and mu_2 equations.
     # F_2 is the force of link 1 on link 2 at the joint, mu_2 the moment about
     # the joint; g e_3 (z up) enters as a_c - (-g e_3).
     a_c2 = dv1 + np.cross(dw2, d_1c2) + np.cross(w2, np.cross(w2, d_1c2))
@@ -252,7 +252,7 @@ def reaction_wrench(
 
     # Link 1: the paper's F_1 and mu_1 equations; mu_1 is about the body origin,
     # which is the quadrotor's CoM, so n = -mu_1 enters Euler's equations
-    # without a further lever arm (NOTES 4).
+    # without a further lever arm (docs/assumptions.md §4).
     a_c1 = dV + np.cross(dw1, d_bmc1) + np.cross(w1, np.cross(w1, d_bmc1))
     F1 = F2 + m1 * (a_c1 + g * _E3)
     mu1 = (
@@ -343,11 +343,11 @@ def quadrotor_residual(
 
     with :math:`(f, n_b)` from :func:`newton_euler_wrench` evaluated at the
     same ``state_dot``; :math:`r = 0` when the accelerations are consistent
-    (the coupled system of NOTES 3).  The paper's combined equation
+    (the coupled system of docs/assumptions.md §3).  The paper's combined equation
     :math:`[m_q\,0; 0\,I][\dot V; \dot\Omega] + [0; \Omega \times I\Omega] = [F; \tau] + [f; n]`
     omits the quadrotor's weight :math:`-m_q g e_3` (present in its
     "quadrotor alone" equations); it is included here.  The moment is the body-axis
-    :math:`n_b = R^T n` about the quadrotor's CoM (NOTES 4).
+    :math:`n_b = R^T n` about the quadrotor's CoM (docs/assumptions.md §4).
 
     Parameters
     ----------

@@ -201,12 +201,14 @@ def reproduce_table5(params: QuadArmParams | None = None, *, workers: int = 2,
     return Table5Reproduction(tuple(rows), tuple(claims), results, alternatives)
 
 
-#: Choices the paper leaves open (NOTES 9, 10, 14), varied one at a time.
+#: Choices the paper leaves open (docs/assumptions.md §9, §10, §14), varied one at a time.
 ALTERNATIVES = (
     ("as chosen (arm hanging at t=0, total mass, D on error)", {}, {}),
-    ("q1(0) = 0: arm starts pointing forward (NOTES 9)", {"arm.q1": 0.0}, {}),
-    ("T_d with the quadrotor mass m_q (NOTES 10)", {}, {"command_mass": "quadrotor"}),
-    ("attitude derivative on the measurement (NOTES 14)", {}, {"derivative": "measurement"}),
+    ("q1(0) = 0: arm starts pointing forward (docs/assumptions.md §9)", {"arm.q1": 0.0}, {}),
+    ("T_d with the quadrotor mass m_q (docs/assumptions.md §10)", {},
+     {"command_mass": "quadrotor"}),
+    ("attitude derivative on the measurement (docs/assumptions.md §14)", {},
+     {"derivative": "measurement"}),
 )
 
 
