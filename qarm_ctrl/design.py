@@ -47,13 +47,13 @@ _SECTIONS = ("params", "gains", "config", "requirements")
 _CONFIG_DOC = {
     "derivative": ("-", "attitude-PID derivative on the 'error' (filtered command "
                         "derivative minus the gyro rate) or the 'measurement' "
-                        "(docs/assumptions.md, 14)"),
+                        "(docs/assumptions.md §14)"),
     "derivative_filter": ("s", "time constant of the command-derivative filter "
                                "(derivative = 'error' only)"),
     "command_mass": ("-", "mass in the thrust command T_d: 'total' or 'quadrotor' "
-                          "(docs/assumptions.md, 10)"),
+                          "(docs/assumptions.md §10)"),
     "observer_measurement": ("-", "the observer inverts the body 'rate' (gyro) or the "
-                                  "Euler 'angle' (docs/assumptions.md, 11)"),
+                                  "Euler 'angle' (docs/assumptions.md §11)"),
     "q_order": ("-", "order of the observer's Q filter"),
     "q_relative_degree": ("-", "relative degree of Q (absent: equal to q_order)"),
     "nominal_inertia": ("kg m^2", "observer's nominal inertias [roll, pitch, yaw] "

@@ -199,7 +199,7 @@ def section_model(ctx: _Context) -> Section:
     s.blocks.append(Paragraph(
         "A quadrotor carrying a single-joint arm (link 1 fixed below the body, link 2 on "
         "the joint), modelled as one coupled multibody system derived with Kane's method "
-        "and solved with its 7x7 mass matrix (NOTES 3; the paper's Newton-Euler "
+        "and solved with its 7x7 mass matrix (docs/assumptions.md §3; the paper's Newton-Euler "
         "recursion serves as an independent check). States: position x, y, z, ZYX Euler "
         "angles phi, theta, psi, their velocities and the joint angle q1 and rate. Inputs: "
         "thrust T, body torques tau_x, tau_y, tau_z, joint torque tau_j and the force "
@@ -212,7 +212,7 @@ def section_model(ctx: _Context) -> Section:
             ("thrust per rotor per (rad/s)^2, k_T", f"{p.k_T:.6g}", "N s^2"),
             ("drag torque per rotor per (rad/s)^2, k_Q", f"{p.k_Q:.6g}", "N m s^2"),
             ("rotor speed at hover", f"{p.hover_rotor_speed:.6g}", "rad/s"),
-            ("rotor reading (NOTES 7)", p.rotor_coefficients, "-"),
+            ("rotor reading (docs/assumptions.md §7)", p.rotor_coefficients, "-"),
             ("reach L_1 + L_2", f"{p.L_1 + p.L_2:.6g}", "m")]
     s.blocks.append(Table("Derived quantities", ("quantity", "value", "unit"), tuple(rows)))
     ctx.numbers["model"] = {"m_total": p.m_total, "k_T": p.k_T, "k_Q": p.k_Q,
@@ -223,7 +223,7 @@ def section_model(ctx: _Context) -> Section:
 def section_assumptions(ctx: _Context) -> Section:
     s = Section("assumptions", "Conventions and assumptions")
     s.blocks.append(Paragraph(
-        "Every gap and slip of the reference paper (NOTES.md) and how it was decided, as "
+        "Every gap and slip of the reference paper and how it was decided, as "
         "in docs/assumptions.md. Conventions: world z up, body axes x forward, y left, "
         "z up; ZYX Euler angles; q1 = 0 arm forward along +x_b, q1 = -pi/2 hanging; loop "
         "transfers in the negative-feedback convention, L = -(controller side <- plant "
@@ -291,7 +291,7 @@ def section_transfer(ctx: _Context) -> Section:
         f"gains {ctx.definition.observer_loop.gains!r}. G: torque -> angle of the vehicle "
         "(about the system centre of mass); G_n: the observer's nominal model 1/(J_n s^2) "
         "with the bare quadrotor's inertia; Q: the observer filter g/(s + g); G_d: "
-        "end-effector force -> equivalent torque (NOTES 15)."))
+        "end-effector force -> equivalent torque (docs/assumptions.md §15)."))
     rows, numbers = [], {}
     for axis in ("roll", "pitch", "yaw"):
         eqs = []
