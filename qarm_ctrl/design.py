@@ -143,25 +143,6 @@ def _config_from_dict(values: Mapping[str, Any], source: str) -> ControllerConfi
         raise ValueError(f"{source}: {exc}") from None
 
 
-def _requirements_from_dict(values: Mapping[str, Any], source: str) -> Requirements:
-    allowed = _fields(Requirements)
-    for k in values:
-        if k not in allowed:
-            raise _unknown(f"requirements.{k}", [f"requirements.{a}" for a in allowed], source)
-    v = dict(values)
-    if v.get("gain_reduction_margin_db") in ("off", None):
-        if "gain_reduction_margin_db" in v:
-            v["gain_reduction_margin_db"] = None
-    elif isinstance(v.get("gain_reduction_margin_db"), str):
-        raise ValueError(f"{source}: requirements.gain_reduction_margin_db = "
-                         f"{v['gain_reduction_margin_db']!r}: must be a number of dB < 0 "
-                         "or 'off'")
-    try:
-        return Requirements(**v)
-    except ValueError as exc:
-        raise ValueError(f"{source}: {exc}") from None
-
-
 def _toml_value(value: Any) -> str:
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
@@ -333,7 +314,7 @@ class Design:
             raise ValueError(str(exc).replace("QuadArmParams.", "params.")
                              .replace("ControllerGains.", "gains.")) from None
         config = _config_from_dict(data.get("config", {}), source)
-        requirements = _requirements_from_dict(data.get("requirements", {}), source)
+        requirements = Requirements.from_dict(data.get("requirements", {}), source=source)
         top = {k: data[k] for k in _TOP if k in data}
         try:
             return cls(params=params, gains=gains, config=config,
@@ -386,10 +367,7 @@ class Design:
             v = getattr(self.config, f.name)
             if v is not None:
                 config[f.name] = list(v) if isinstance(v, tuple) else v
-        req = self.requirements
-        requirements = {f.name: getattr(req, f.name) for f in dataclasses.fields(req)}
-        if requirements["gain_reduction_margin_db"] is None:
-            requirements["gain_reduction_margin_db"] = "off"
+        requirements = self.requirements.to_dict()
         return {"name": self.name, "description": self.description,
                 "controller": self.controller, "arm_angles_deg": list(self.arm_angles_deg),
                 "params": self.params.to_dict(), "gains": self.gains.to_dict(),

@@ -9,6 +9,7 @@ phase, delay and peak sensitivity); :meth:`Requirements.check` judges one loop's
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -191,6 +192,58 @@ class Requirements:
         object.__setattr__(self, "phase_margin_deg", pm)
         object.__setattr__(self, "max_sensitivity", ms)
         object.__setattr__(self, "delay_margin_s", dm)
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], *, source: str = "input",
+                  prefix: str = "requirements.") -> Requirements:
+        """Build from a TOML table: the field names as keys, ``"off"`` for no
+        gain-reduction requirement; absent keys keep the defaults.
+
+        Parameters
+        ----------
+        values : dict
+        source : str
+            Named in error messages (a file name).
+        prefix : str
+            How the keys are named in error messages.
+
+        Raises
+        ------
+        ValueError
+            Naming the key, for an unknown key (with the allowed ones) or a bad value.
+        """
+        allowed = [f.name for f in dataclasses.fields(cls)]
+        for k in values:
+            if k not in allowed:
+                raise ValueError(f"{source}: unknown key {prefix + k!r}; allowed in "
+                                 f"[{prefix.rstrip('.')}]: "
+                                 + ", ".join(prefix + a for a in allowed))
+        v = dict(values)
+        off = v.get("gain_reduction_margin_db")
+        if off == "off":
+            v["gain_reduction_margin_db"] = None
+        elif isinstance(off, str):
+            raise ValueError(f"{source}: {prefix}gain_reduction_margin_db = {off!r}: must be a "
+                             "number of dB < 0, or 'off'")
+        try:
+            return cls(**v)
+        except ValueError as exc:
+            raise ValueError(f"{source}: {str(exc).replace('Requirements.', prefix)}") from None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The TOML table of :meth:`from_dict` (``"off"`` for no gain-reduction requirement)."""
+        out = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        if out["gain_reduction_margin_db"] is None:
+            out["gain_reduction_margin_db"] = "off"
+        return out
+
+    def summary(self) -> str:
+        """One line: ``GM >= 6 dB, GM- <= -6 dB, |PM| >= 45 deg, DM >= 20 ms, Ms <= 2``."""
+        return (f"GM >= {self.gain_margin_db:g} dB, "
+                + (f"GM- <= {self.gain_reduction_margin_db:g} dB, "
+                   if self.gain_reduction_margin_db is not None else "")
+                + f"|PM| >= {self.phase_margin_deg:g} deg, "
+                f"DM >= {1e3 * self.delay_margin_s:g} ms, Ms <= {self.max_sensitivity:g}")
 
     def check(self, margins: LoopMargins, max_sensitivity: float, *,
               stable: bool | None = None, max_pole_real: float = math.nan
