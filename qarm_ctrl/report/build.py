@@ -482,24 +482,28 @@ def section_table5(ctx: _Context) -> Section:
         return s
     rep = ctx.reproduction()
     s.blocks.append(Paragraph(
-        "The paper's Table 5 next to this model's numbers (exact coupled dynamics, Table 2 "
-        "parameters, Tables 3/4 gains; nothing tuned), then every claim of the paper's "
-        "text with its verdict here."))
+        f"The paper's Table 5 next to this model's numbers (exact coupled dynamics, "
+        f"{rep.vehicle}, Tables 3/4 gains; nothing tuned), then every claim of the paper's "
+        "text with its verdict here. A claim whose runs did not complete is not judged, "
+        "unless the divergence itself decides it."))
 
-    def fmt(v):
-        return v if isinstance(v, str) else _g(v, ".4g")
+    def fmt(v, stop=None):
+        text = v if isinstance(v, str) else _g(v, ".4g")
+        return text if stop is None else f"{text} (truncated: {stop})"
 
-    rows = tuple((r.scenario, r.metric, fmt(r.paper_baseline), fmt(r.model_baseline),
-                  fmt(r.paper_proposed), fmt(r.model_proposed), r.proposed) for r in rep.rows)
+    rows = tuple((r.scenario, r.metric, fmt(r.paper_baseline),
+                  fmt(r.model_baseline, r.baseline_stop), fmt(r.paper_proposed),
+                  fmt(r.model_proposed, r.proposed_stop), r.proposed) for r in rep.rows)
     s.blocks.append(Table("Table 5 comparison",
                           ("scenario", "metric", "paper baseline", "model baseline",
                            "paper proposed", "model proposed", "proposed"),
                           rows, table_id="table5"))
-    crow = tuple(("holds" if c.holds else "DOES NOT HOLD", c.text, c.measured,
-                  c.reason or "-") for c in rep.claims)
+    crow = tuple((c.verdict if c.verdict != "does not hold" else "DOES NOT HOLD", c.text,
+                  c.measured, c.reason or "-") for c in rep.claims)
     s.blocks.append(Table("Claims of the paper and their verdicts",
                           ("verdict", "claim", "measured", "why"), crow,
-                          tuple("pass" if c.holds else "fail" for c in rep.claims),
+                          tuple({"holds": "pass", "does not hold": "fail"}.get(c.verdict, "skip")
+                                for c in rep.claims),
                           ("verdict", "claim", "measured", "why"), "claims"))
     if rep.alternatives:
         arow = tuple((a["choice"], a.get("baseline", "-"), a.get("dob", "-"))
@@ -508,8 +512,12 @@ def section_table5(ctx: _Context) -> Section:
                               "(RMS x error, max pitch)",
                               ("choice", "baseline", "observer"), arow))
     ctx.numbers["table5"] = {"rows": [{k: v for k, v in r.__dict__.items()} for r in rep.rows],
-                             "claims": [c.__dict__ for c in rep.claims],
-                             "alternatives": list(rep.alternatives)}
+                             "claims": [c.to_dict() for c in rep.claims],
+                             "alternatives": list(rep.alternatives),
+                             "vehicle": rep.vehicle,
+                             "explanations": list(rep.explanations)}
+    for text in rep.explanations:
+        s.blocks.append(Paragraph(text))
     return s
 
 
