@@ -279,6 +279,23 @@ def _gains_argument(text: str):
                     "(or a .toml file of ControllerGains fields)")
 
 
+def _angle_range(text: str) -> tuple[float, ...]:
+    """``START:STOP:STEP`` in degrees, STOP included when on the grid: ``-180:180:15``."""
+    parts = text.split(":")
+    try:
+        start, stop, step = (float(p) for p in parts)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected START:STOP:STEP in degrees, e.g. -180:165:15; got {text!r}") from None
+    if not all(math.isfinite(v) for v in (start, stop, step)) or step <= 0 or stop < start:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: need finite START <= STOP and STEP > 0 [deg]")
+    n = int(math.floor((stop - start) / step + 1e-9)) + 1
+    if n > 721:
+        raise argparse.ArgumentTypeError(f"{text!r}: {n} angles; at most 721")
+    return tuple(start + k * step for k in range(n))
+
+
 def _margins(args: argparse.Namespace) -> str:
     import dataclasses
 
@@ -297,6 +314,13 @@ def _margins(args: argparse.Namespace) -> str:
     if args.derivative:
         design = design.replace(config=dataclasses.replace(design.config,
                                                            derivative=args.derivative))
+    if args.q1_range is not None:
+        design = design.replace(arm_angles_deg=args.q1_range)
+        print(f"margins at {len(args.q1_range)} arm angles ...", file=sys.stderr)
+        check = design.check(points=points)
+        if args.json:
+            return json.dumps(check.to_dict(), indent=2)
+        return check.table()
     results = {p: design.margins(p, q1=args.q1) for p in points}
     if args.json:
         return json.dumps({p: m.to_dict() for p, m in results.items()}, indent=2)
@@ -427,6 +451,10 @@ def _parser() -> argparse.ArgumentParser:
                         help="analysis point (repeatable; default all)")
     p_marg.add_argument("--q1", type=_angle, default=-math.pi / 2, metavar="RAD",
                         help="arm angle of the linearisation (default -pi/2)")
+    p_marg.add_argument("--q1-range", type=_angle_range, default=None,
+                        metavar="START:STOP:STEP",
+                        help="sweep the arm angle [deg] instead: each requirement's worst "
+                             "value over the range and where it binds (e.g. -180:165:15)")
     p_marg.add_argument("--json", action="store_true", help="print as JSON")
 
     p_sim = command(

@@ -152,3 +152,15 @@ def test_margins_json(capsys):
     assert main(["margins", "--point", "tau_y", "--json"]) == 0
     data = json.loads(capsys.readouterr().out)
     assert data["tau_y"]["stable"] is True and data["tau_y"]["phase_margin"]
+
+
+def test_margins_over_an_arm_range(capsys):
+    assert main(["margins", "--point", "tau_y", "--q1-range", "60:120:30", "--json"]) == 0
+    data = json.loads(capsys.readouterr().out)
+    worst = {w["requirement"]: w for w in data["worst"]}
+    assert worst["phase_margin"]["q1_deg"] == pytest.approx(90.0)    # the arm up binds
+    assert not worst["phase_margin"]["passed"] and worst["phase_margin"]["value"] < 45
+    assert data["design"]["arm_angles_deg"] == [60.0, 90.0, 120.0]
+    with pytest.raises(SystemExit):
+        main(["margins", "--q1-range", "10:0:5"])
+    assert "START <= STOP" in capsys.readouterr().err
