@@ -30,8 +30,11 @@ class UserError(Exception):
     """A mistake in the user's input: reported in one line, exit status 2."""
 
 
-def model_summary(params: QuadArmParams) -> str:
-    """Plain-text summary of the vehicle model and its parameters."""
+def model_summary(params: QuadArmParams, sources: dict[str, str] | None = None) -> str:
+    """Plain-text summary of the vehicle model and its parameters.
+
+    ``sources``: field name -> where a changed value came from (a file, ``--set``).
+    """
     from qarm_ctrl.model.coupled import INPUT_NAMES
 
     lines = [
@@ -42,7 +45,7 @@ def model_summary(params: QuadArmParams) -> str:
         "  outputs: the states, ee_x ee_y ee_z",
         "",
         "parameters (Table 2 of the reference paper unless marked otherwise):",
-        describe(params),
+        describe(params, sources),
         "",
         f"total mass               {params.m_total:.4f} kg",
         f"rotor coefficients       {params.rotor_coefficients}: "
@@ -179,9 +182,9 @@ def _design(args: argparse.Namespace, *, default: str = "hover", scenario_keys: 
     explicit = bool(path or args.params or design_sets)
     design = Design.from_toml(path) if path else Design.paper(default)
     if args.params:
-        design = design.replace(params=QuadArmParams.from_toml(args.params))
+        design = design.replace(params=QuadArmParams.from_toml(args.params), source=args.params)
     if design_sets:
-        design = design.replace(*[x for kv in design_sets for x in kv])
+        design = design.replace(*[x for kv in design_sets for x in kv], source="--set")
     return design, other, explicit
 
 
@@ -553,11 +556,13 @@ def _run(args: argparse.Namespace) -> tuple[str, int]:
 
 
 def _run_static(args: argparse.Namespace) -> str:
-    params = _design(args)[0].params
+    design = _design(args)[0]
+    params = design.params
     if args.command == "model":
         if args.json:
             return json.dumps(params.to_dict(), indent=2)
-        return model_summary(params) + "\n\n" + trim_summary(params, -math.pi / 2)
+        sources = {k: design.source_of(f"params.{k}") for k in params.to_dict()}
+        return model_summary(params, sources) + "\n\n" + trim_summary(params, -math.pi / 2)
     if args.command == "trim":
         if args.json:
             return json.dumps(_trim_dict(params, args.q1), indent=2)

@@ -193,6 +193,10 @@ class Design:
     arm_angles_deg : tuple of float
         Arm angles the design is judged at [deg]; the arm's whole range every 15
         degrees by default (:data:`DEFAULT_ARM_ANGLES_DEG`).
+    sources : mapping of str to str
+        Where values that differ from the paper came from, by dotted key (a file name,
+        ``"--set"``, ``"Design.replace()"``); not part of the design's value (equality
+        ignores it).  :meth:`source_of` reads it.
 
     Examples
     --------
@@ -215,6 +219,7 @@ class Design:
     controller: str = "dob"
     requirements: Requirements = field(default_factory=Requirements)
     arm_angles_deg: tuple[float, ...] = DEFAULT_ARM_ANGLES_DEG
+    sources: Mapping[str, str] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for attr, cls in (("params", QuadArmParams), ("gains", ControllerGains),
@@ -242,6 +247,7 @@ class Design:
             raise ValueError(f"Design.arm_angles_deg = {self.arm_angles_deg!r}: must be at "
                              "least one finite angle [deg]")
         object.__setattr__(self, "arm_angles_deg", angles)
+        object.__setattr__(self, "sources", dict(self.sources))
 
     # -- construction ----------------------------------------------------------------------
     @classmethod
@@ -263,8 +269,12 @@ class Design:
             raise ValueError(f"Design.paper({which!r}): must be one of "
                              f"{', '.join(map(repr, _PAPER))}")
         spec = _PAPER[which]
-        return cls(name=spec["name"], description=spec["description"],
-                   gains=gains_preset(spec["gains"]), controller=spec["controller"])
+        gains = gains_preset(spec["gains"])
+        table3 = gains_preset("paper-hover")
+        sources = {f"gains.{k}": "Table 4" for k, v in gains.to_dict().items()
+                   if v != getattr(table3, k)}
+        return cls(name=spec["name"], description=spec["description"], gains=gains,
+                   controller=spec["controller"], sources=sources)
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "input") -> Design:
@@ -316,9 +326,17 @@ class Design:
         config = _config_from_dict(data.get("config", {}), source)
         requirements = Requirements.from_dict(data.get("requirements", {}), source=source)
         top = {k: data[k] for k in _TOP if k in data}
+        sources = {f"{s}.{k}": source for s in _SECTIONS for k in data.get(s, {})
+                   if k != "preset"}
+        sources.update({k: source for k in top})
+        if preset != "paper-hover":
+            table3, chosen = gains_preset("paper-hover"), gains_preset(preset)
+            for k, v in chosen.to_dict().items():
+                if v != getattr(table3, k) and k not in gains_d:
+                    sources[f"gains.{k}"] = f"preset {preset!r}"
         try:
             return cls(params=params, gains=gains, config=config,
-                       requirements=requirements, **top)
+                       requirements=requirements, sources=sources, **top)
         except ValueError as exc:
             raise ValueError(f"{source}: {exc}") from None
 
@@ -392,11 +410,11 @@ class Design:
         ]
         for f in dataclasses.fields(self.params):
             out.append(_line(f.name, getattr(self.params, f.name), f.metadata["unit"],
-                             f"{f.metadata['doc']} ({f.metadata['source']})"))
+                             f"{f.metadata['doc']} ({self.source_of('params.' + f.name)})"))
         out += ["", "[gains]  # ControllerGains; 'preset = \"paper-force\"' starts from Table 4"]
         for f in dataclasses.fields(self.gains):
             out.append(_line(f.name, getattr(self.gains, f.name), f.metadata["unit"],
-                             f"{f.metadata['doc']} ({f.metadata['source']})"))
+                             f"{f.metadata['doc']} ({self.source_of('gains.' + f.name)})"))
         out += ["", "[config]  # ControllerConfig: structure where the paper is silent"]
         for f in dataclasses.fields(self.config):
             v = getattr(self.config, f.name)
@@ -461,7 +479,7 @@ class Design:
             return getattr(getattr(self, section), name)
         raise _unknown(key, _all_keys(), "Design.get()")
 
-    def replace(self, *pairs: Any, **changes: Any) -> Design:
+    def replace(self, *pairs: Any, source: str = "Design.replace()", **changes: Any) -> Design:
         """A new, validated design with some values changed.
 
         ``design.replace("params.m_2", 0.44, "gains.g_2", 10.0)``, or
@@ -472,6 +490,9 @@ class Design:
         ----------
         *pairs
             Alternating dotted keys and values.
+        source : str
+            Where the changes come from, recorded in :attr:`sources` for every value that
+            changes (``"--set"``, a file name, ...).
         **changes
             Dotted keys (through ``**{...}``), top-level fields or whole objects
             (``params=``, ``gains=``, ``config=``, ``requirements=``).
@@ -506,11 +527,45 @@ class Design:
                 data[s].update(nested[s])
             for k in list(whole):
                 data[k] = whole.pop(k)
-            return Design.from_dict(data, source="Design.replace()")
-        try:
-            return dataclasses.replace(self, **whole)
-        except ValueError as exc:
-            raise ValueError(f"Design.replace(): {exc}") from None
+            new = Design.from_dict(data, source="Design.replace()")
+        else:
+            try:
+                new = dataclasses.replace(self, **whole)
+            except ValueError as exc:
+                raise ValueError(f"Design.replace(): {exc}") from None
+        sources = dict(self.sources)
+        for key in _all_keys():
+            if new.get(key) != self.get(key):
+                sources[key] = source
+        object.__setattr__(new, "sources", sources)
+        return new
+
+    def source_of(self, key: str) -> str:
+        """Where the value at a dotted key came from: the paper's table (or the documented
+        assumption) when it has the paper's value, else the file, ``--set`` or API call
+        recorded in :attr:`sources`.
+
+        Parameters
+        ----------
+        key : str
+            A dotted key (:meth:`keys`).
+        """
+        value = self.get(key)
+        if value != Design().get(key):
+            return self.sources.get(key, "set in Python")
+        section, _, name = key.partition(".")
+        if section in ("params", "gains"):
+            cls = QuadArmParams if section == "params" else ControllerGains
+            return next(f.metadata["source"] for f in dataclasses.fields(cls)
+                        if f.name == name)
+        return "default"
+
+    def is_paper(self) -> bool:
+        """The vehicle, gains and structure are exactly one of the paper's designs
+        (:meth:`paper`); the name, description, requirements and angles may differ."""
+        return any((self.params, self.gains, self.config) ==
+                   (p.params, p.gains, p.config) for p in (Design.paper("hover"),
+                                                           Design.paper("force")))
 
     # -- analysis ---------------------------------------------------------------------------
     def _q1(self, q1: float | None) -> float:

@@ -404,13 +404,24 @@ def gains_preset(name: str) -> ControllerGains:
         ) from None
 
 
-def describe(obj: QuadArmParams | ControllerGains) -> str:
-    """A plain-text table of every field: name, value, unit, source, meaning."""
+def describe(obj: QuadArmParams | ControllerGains, sources: dict[str, str] | None = None
+             ) -> str:
+    """A plain-text table of every field: name, value, unit, source, meaning.
+
+    Parameters
+    ----------
+    obj : QuadArmParams or ControllerGains
+    sources : dict of str to str, optional
+        Field name -> where its value came from, shown instead of the documented source
+        (e.g. :meth:`qarm_ctrl.design.Design.source_of` for values a file changed).
+    """
+    sources = sources or {}
     rows = [("name", "value", "unit", "source", "meaning")]
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
         rows.append((f.name, f"{value:.6g}" if isinstance(value, float) else str(value),
-                     f.metadata["unit"], f.metadata["source"], f.metadata["doc"]))
+                     f.metadata["unit"], sources.get(f.name, f.metadata["source"]),
+                     f.metadata["doc"]))
     widths = [max(len(r[i]) for r in rows) for i in range(4)]
     return "\n".join(
         "  ".join(c.ljust(w) for c, w in zip(r[:4], widths, strict=True)) + "  " + r[4]

@@ -205,3 +205,25 @@ def test_analysis_functions_take_a_design():
         loop_sensitivities("tau_y", design=d, params=QuadArmParams())
     with pytest.raises(TypeError, match="must be a qarm_ctrl.Design"):
         loop_sensitivities("tau_y", design="paper-hover")
+
+
+def test_values_that_differ_from_the_paper_are_labelled_with_their_source(tmp_path):
+    heavy = Design.from_toml_string("[params]\nm_2 = 0.44\n", source="heavy.toml")
+    assert heavy.source_of("params.m_2") == "heavy.toml"
+    assert heavy.source_of("params.m_q") == "Table 2"
+    assert Design.paper("force").source_of("gains.ki_x") == "Table 4"
+    assert Design.paper("force").source_of("gains.kp_x") == "Table 3"
+    d = heavy.replace("gains.g_2", 10.0, source="--set")
+    assert d.source_of("gains.g_2") == "--set" and d.source_of("params.m_2") == "heavy.toml"
+    assert d == heavy.replace("gains.g_2", 10.0)        # provenance is not the value
+    assert Design(params=QuadArmParams(m_2=0.44)).source_of("params.m_2") == "set in Python"
+    assert "m_2 = 0.44" in heavy.to_toml() and "(heavy.toml)" in heavy.to_toml()
+    assert Design.paper("hover").is_paper() and not heavy.is_paper()
+    # The command line: `model` labels a value from --params with the file, not "Table 2".
+    path = tmp_path / "heavy.toml"
+    path.write_text("m_2 = 0.44\n")
+    out = subprocess.run([sys.executable, "-m", "qarm_ctrl", "model", "--params", str(path),
+                          "--set", "params.m_1=0.02"], capture_output=True, text=True).stdout
+    m2 = next(line for line in out.splitlines() if line.startswith("m_2 "))
+    m1 = next(line for line in out.splitlines() if line.startswith("m_1 "))
+    assert str(path) in m2 and "Table 2" not in m2 and "--set" in m1
