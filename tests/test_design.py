@@ -4,6 +4,7 @@ import dataclasses
 import math
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -54,7 +55,8 @@ def test_round_trip_is_exact_for_every_kind_of_value():
     text = d.to_toml()
     back = Design.from_toml_string(text)
     assert back == d
-    assert back.to_toml() == text
+    # The same file again, up to the comments (which name where changed values came from).
+    assert tomllib.loads(back.to_toml()) == tomllib.loads(text)
     assert back.gains.g_2 == 0.1 + 0.2          # not 0.3: repr keeps every bit
     assert back.requirements.gain_reduction_margin_db is None
 
