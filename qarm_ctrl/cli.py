@@ -15,8 +15,11 @@ import sys
 import tomllib
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from qarm_ctrl.params import QuadArmParams, describe
+if TYPE_CHECKING:  # pragma: no cover
+    from qarm_ctrl.params import QuadArmParams
+
 
 # The heavy stages (python-control, numba kernels) are imported where a command needs
 # them, so that ``qarm-ctrl --help`` and ``--version`` answer at once.
@@ -36,6 +39,7 @@ def model_summary(params: QuadArmParams, sources: dict[str, str] | None = None) 
     ``sources``: field name -> where a changed value came from (a file, ``--set``).
     """
     from qarm_ctrl.model.coupled import INPUT_NAMES
+    from qarm_ctrl.params import describe
 
     lines = [
         "qarm_ctrl model: quadrotor + single-joint arm, exact coupled dynamics "
@@ -57,14 +61,14 @@ def model_summary(params: QuadArmParams, sources: dict[str, str] | None = None) 
 
 
 def _trim_dict(params: QuadArmParams, q1: float) -> dict:
-    from qarm_ctrl.linear.trim import hover_trim
+    from qarm_ctrl.linear.trim import trim_arrays
     from qarm_ctrl.model.coupled import INPUT_NAMES
 
-    op = hover_trim(params, q1=q1)
+    _, inputs, outputs = trim_arrays(params, q1=q1)
     return {
         "q1": q1,
-        "inputs": {name: float(v) for name, v in zip(INPUT_NAMES, op.inputs, strict=True)},
-        "end_effector": dict(zip(("ee_x", "ee_y", "ee_z"), map(float, op.outputs[14:17]),
+        "inputs": {name: float(v) for name, v in zip(INPUT_NAMES, inputs, strict=True)},
+        "end_effector": dict(zip(("ee_x", "ee_y", "ee_z"), map(float, outputs[14:17]),
                                  strict=True)),
     }
 
@@ -170,6 +174,7 @@ def _design(args: argparse.Namespace, *, default: str = "hover", scenario_keys: 
     design keys (for ``simulate``), and whether the user changed the design at all.
     """
     from qarm_ctrl.design import Design
+    from qarm_ctrl.params import QuadArmParams
 
     sets = list(getattr(args, "set", None) or [])
     design_sets = [(k, v) for k, v in sets if _is_design_key(k)]

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from qarm_ctrl.controller.blocks import VARIANTS, ControllerConfig
+from qarm_ctrl.controller.config import VARIANTS, ControllerConfig
 from qarm_ctrl.params import GAIN_PRESETS, ControllerGains, QuadArmParams, gains_preset
 from qarm_ctrl.requirements import Requirements
 

@@ -208,3 +208,16 @@ def test_plant_rejects_bad_arguments(params):
         plant_iosys({"m_q": 1.0})
     with pytest.raises(ValueError, match=r"state must have shape \(14,\)"):
         state_derivative(np.zeros(12), np.zeros(8), params)
+
+
+def test_interpreted_kernel_is_the_compiled_one():
+    # mass_matrix_forcing(compiled=False) runs the generated code as Python (the CLI's
+    # quick trim); it must be the same arithmetic as the compiled kernel.
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        x = rng.normal(size=14)
+        u = rng.normal(size=8)
+        M1, F1 = mass_matrix_forcing(x, u)
+        M2, F2 = mass_matrix_forcing(x, u, compiled=False)
+        np.testing.assert_allclose(M2, M1, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(F2, F1, rtol=1e-13, atol=1e-13)

@@ -1,21 +1,18 @@
 """The linear stage: hover trim, linearisation and the observer design's transfer functions."""
 
-from qarm_ctrl.linear.linearize import linearize_hover
-from qarm_ctrl.linear.transfer import (
-    AXES,
-    Coupling,
-    TransferFunctions,
-    force_transfer_functions,
-    minimal_realization,
-    nominal_model,
-    q_filter,
-    siso_transfer,
-    transfer_functions,
-)
-from qarm_ctrl.linear.trim import hover_trim
+from qarm_ctrl._lazy import attach
 
-__all__ = [
-    "hover_trim", "linearize_hover", "transfer_functions", "force_transfer_functions",
-    "TransferFunctions", "Coupling",
-    "q_filter", "nominal_model", "siso_transfer", "minimal_realization", "AXES",
-]
+# Public name -> the submodule defining it; imported on first use (qarm_ctrl/_lazy.py).
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "hover_trim": "trim",
+    "linearize_hover": "linearize",
+    "transfer_functions": "transfer",
+    "force_transfer_functions": "transfer",
+    "TransferFunctions": "transfer",
+    "Coupling": "transfer",
+    "q_filter": "transfer",
+    "nominal_model": "transfer",
+    "siso_transfer": "transfer",
+    "minimal_realization": "transfer",
+    "AXES": "transfer",
+})

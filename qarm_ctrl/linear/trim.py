@@ -14,13 +14,16 @@ against gravity.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from qarm_ctrl.model.coupled import INPUT_NAMES, mass_matrix_forcing
 from qarm_ctrl.model.kinematics import end_effector_position
 from qarm_ctrl.params import QuadArmParams
+
+if TYPE_CHECKING:  # pragma: no cover
+    import control
 
 __all__ = ["hover_trim", "ACTUATED_INPUTS"]
 
@@ -74,6 +77,23 @@ def hover_trim(
     >>> float(round(op.inputs[4], 6))              # joint torque m_2 g L_2/2
     0.43164
     """
+    import control
+
+    x, u, y = trim_arrays(params, q1=q1, psi=psi, position=position)
+    return control.OperatingPoint(x, u, outputs=y)
+
+
+def trim_arrays(params: QuadArmParams | None = None, *, q1: float = -math.pi / 2,
+                psi: float = 0.0, position=(0.0, 0.0, 0.0)
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`hover_trim` as ``(states, inputs, outputs)`` arrays, without python-control
+    (for the command line's quick ``model`` and ``trim``).
+
+    Parameters
+    ----------
+    params, q1, psi, position
+        As for :func:`hover_trim`.
+    """
     if params is None:
         params = QuadArmParams()
     q1 = _finite(q1, "q1")
@@ -87,12 +107,13 @@ def hover_trim(
     x[5] = psi
     x[12] = q1
     actuated = [INPUT_NAMES.index(n) for n in ACTUATED_INPUTS]
-    _, F0 = mass_matrix_forcing(x, np.zeros(8), params)
+    # Six evaluations: interpreted, they cost less than loading the compiled kernel.
+    _, F0 = mass_matrix_forcing(x, np.zeros(8), params, compiled=False)
     B = np.empty((7, len(actuated)))
     for k, i in enumerate(actuated):
         e = np.zeros(8)
         e[i] = 1.0
-        B[:, k] = mass_matrix_forcing(x, e, params)[1] - F0
+        B[:, k] = mass_matrix_forcing(x, e, params, compiled=False)[1] - F0
     sol, *_ = np.linalg.lstsq(B, -F0, rcond=None)
     residual = np.abs(B @ sol + F0).max()
     scale = params.m_total * params.g * (params.L_1 + params.L_2) + 1.0
@@ -102,4 +123,4 @@ def hover_trim(
     u = np.zeros(8)
     u[actuated] = sol
     y = np.concatenate([x, end_effector_position(x, params)])
-    return control.OperatingPoint(x, u, outputs=y)
+    return x, u, y

@@ -1,43 +1,33 @@
 """The vehicle model: kinematics, the paper's Newton-Euler recursion, the exact
 coupled dynamics (Kane's method, compiled) and the python-control plant."""
 
-from qarm_ctrl.model.coupled import (
-    INPUT_NAMES,
-    PRESCRIBED_INPUT_NAMES,
-    dynamics_jacobians,
-    mass_matrix_forcing,
-    prescribed_state_derivative,
-    state_derivative,
-)
-from qarm_ctrl.model.kinematics import (
-    STATE_NAMES,
-    angular_momentum,
-    arm_kinematics,
-    arm_points,
-    arm_transforms,
-    dh_transform,
-    end_effector_position,
-    euler_rate_matrix,
-    kinetic_energy,
-    linear_momentum,
-    potential_energy,
-    rotation_zyx,
-    system_com,
-)
-from qarm_ctrl.model.newton_euler import (
-    ReactionWrench,
-    newton_euler_wrench,
-    quadrotor_residual,
-    reaction_wrench,
-)
-from qarm_ctrl.model.plant import PLANT_OUTPUT_NAMES, plant_iosys
+from qarm_ctrl._lazy import attach
 
-__all__ = [
-    "STATE_NAMES", "INPUT_NAMES", "PRESCRIBED_INPUT_NAMES", "PLANT_OUTPUT_NAMES",
-    "rotation_zyx", "euler_rate_matrix", "dh_transform", "arm_transforms", "arm_points",
-    "arm_kinematics", "end_effector_position", "system_com", "linear_momentum",
-    "angular_momentum", "kinetic_energy", "potential_energy",
-    "ReactionWrench", "reaction_wrench", "newton_euler_wrench", "quadrotor_residual",
-    "mass_matrix_forcing", "state_derivative", "prescribed_state_derivative",
-    "dynamics_jacobians", "plant_iosys",
-]
+# Public name -> the submodule defining it; imported on first use (qarm_ctrl/_lazy.py).
+__getattr__, __dir__, __all__ = attach(__name__, {
+    "STATE_NAMES": "kinematics",
+    "INPUT_NAMES": "coupled",
+    "PRESCRIBED_INPUT_NAMES": "coupled",
+    "PLANT_OUTPUT_NAMES": "plant",
+    "rotation_zyx": "kinematics",
+    "euler_rate_matrix": "kinematics",
+    "dh_transform": "kinematics",
+    "arm_transforms": "kinematics",
+    "arm_points": "kinematics",
+    "arm_kinematics": "kinematics",
+    "end_effector_position": "kinematics",
+    "system_com": "kinematics",
+    "linear_momentum": "kinematics",
+    "angular_momentum": "kinematics",
+    "kinetic_energy": "kinematics",
+    "potential_energy": "kinematics",
+    "ReactionWrench": "newton_euler",
+    "reaction_wrench": "newton_euler",
+    "newton_euler_wrench": "newton_euler",
+    "quadrotor_residual": "newton_euler",
+    "mass_matrix_forcing": "coupled",
+    "state_derivative": "coupled",
+    "prescribed_state_derivative": "coupled",
+    "dynamics_jacobians": "coupled",
+    "plant_iosys": "plant",
+})

@@ -206,7 +206,8 @@ def _vector(value, n: int, what: str) -> np.ndarray:
     return np.ascontiguousarray(arr)
 
 
-def mass_matrix_forcing(state, inputs, params: QuadArmParams | None = None):
+def mass_matrix_forcing(state, inputs, params: QuadArmParams | None = None, *,
+                        compiled: bool = True):
     """Evaluate Kane's mass matrix ``M`` (7, 7) and forcing ``F`` (7,).
 
     Parameters
@@ -217,11 +218,16 @@ def mass_matrix_forcing(state, inputs, params: QuadArmParams | None = None):
         ``T, tau_x, tau_y, tau_z, tau_j, fe_x, fe_y, fe_z``.
     params : QuadArmParams, optional
         Defaults to the paper's (Table 2).
+    compiled : bool
+        ``False`` runs the same generated code interpreted (about 0.1 ms a call, with
+        identical results): for a handful of evaluations, such as a trim, that is
+        quicker than loading the compiled kernel from numba's cache (seconds).
     """
     M = np.empty((7, 7))
     F = np.empty(7)
-    mass_forcing(_vector(state, 14, "state"), _vector(inputs, 8, "inputs"),
-                 _param_array(params), M, F)
+    kernel = mass_forcing if compiled else mass_forcing.py_func
+    kernel(_vector(state, 14, "state"), _vector(inputs, 8, "inputs"), _param_array(params),
+           M, F)
     return M, F
 
 
