@@ -138,21 +138,30 @@ def _setting(text: str) -> tuple[str, object]:
 
 
 class _Progress:
-    """A one-line progress bar on stderr for long runs."""
+    """A one-line progress bar on stderr (a terminal only) with the elapsed time and an
+    estimate of the time left; called as ``progress(done, total)``."""
 
     def __init__(self, label: str) -> None:
+        import time
+
         self.label = label
         self.shown = -1
+        self.start = time.monotonic()
 
-    def __call__(self, t: float, t_end: float) -> None:
-        pct = int(100 * t / t_end) if t_end > 0 else 100
+    def __call__(self, done: float, total: float) -> None:
+        import time
+
+        pct = int(100 * done / total) if total > 0 else 100
         if pct != self.shown and sys.stderr.isatty():
+            elapsed = time.monotonic() - self.start
+            eta = f", {elapsed * (total - done) / done:.0f} s left" if 0 < done < total else ""
             bar = "#" * (pct // 4)
-            print(f"\r{self.label} [{bar:<25}] {pct:3d}%", end="", file=sys.stderr, flush=True)
+            print(f"\r{self.label} [{bar:<25}] {pct:3d}% ({elapsed:.0f} s{eta})  ", end="",
+                  file=sys.stderr, flush=True)
         self.shown = pct
 
     def done(self) -> None:
-        if sys.stderr.isatty():
+        if sys.stderr.isatty() and self.shown >= 0:
             print(file=sys.stderr)
 
 
@@ -270,8 +279,9 @@ def _reproduce(args: argparse.Namespace) -> str:
     from qarm_ctrl.simulation.reproduce import reproduce_table5
 
     design, _, _ = _design(args)
-    print("running both scenarios with the paper's controllers ...", file=sys.stderr)
-    rep = reproduce_table5(design.params, alternatives=not args.quick)
+    progress = _Progress("Table 5: both scenarios with the paper's controllers")
+    rep = reproduce_table5(design.params, alternatives=not args.quick, progress=progress)
+    progress.done()
     return rep.to_json() if args.json else rep.table()
 
 
@@ -324,8 +334,9 @@ def _margins(args: argparse.Namespace) -> str:
                                                            derivative=args.derivative))
     if args.q1_range is not None:
         design = design.replace(arm_angles_deg=args.q1_range)
-        print(f"margins at {len(args.q1_range)} arm angles ...", file=sys.stderr)
-        check = design.check(points=points)
+        progress = _Progress(f"margins at {len(args.q1_range)} arm angles")
+        check = design.check(points=points, progress=progress)
+        progress.done()
         if args.json:
             return json.dumps(check.to_dict(), indent=2)
         return check.table()
@@ -365,9 +376,9 @@ def _design_command(args: argparse.Namespace) -> tuple[str, int]:
     design = Design.from_toml(args.file)
     if args.set:
         design = design.replace(*[x for kv in args.set for x in kv])
-    print(f"checking design {design.name!r} at {len(design.arm_angles_deg)} arm angles ...",
-          file=sys.stderr)
-    result = design.check()
+    progress = _Progress(f"design {design.name!r}: {len(design.arm_angles_deg)} arm angles")
+    result = design.check(progress=progress)
+    progress.done()
     if args.json:
         return json.dumps(result.to_dict(), indent=2), (0 if result.passed else 1)
     head = [f"design {design.name!r}: {design.description}".rstrip(": "),

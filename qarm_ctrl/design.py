@@ -628,7 +628,7 @@ class Design:
         return out if point is None else out[point]
 
     def survey(self, *, points: Iterable[str] | None = None,
-               arm_angles_deg: Iterable[float] | None = None) -> MarginSurvey:
+               arm_angles_deg: Iterable[float] | None = None, progress=None) -> MarginSurvey:
         """Margins at every analysis point and arm angle against the requirements
         (:func:`~qarm_ctrl.analysis.survey.margin_survey` with ``design=self``).
 
@@ -638,23 +638,27 @@ class Design:
             Analysis points (all by default).
         arm_angles_deg : iterable of float, optional
             Arm angles [deg]; :attr:`arm_angles_deg` by default.
+        progress : callable(done, total), optional
+            Called after each arm angle.
         """
         from qarm_ctrl.analysis.survey import margin_survey
         from qarm_ctrl.controller.loops import ANALYSIS_POINTS
 
         q1s = None if arm_angles_deg is None else [math.radians(a) for a in arm_angles_deg]
-        return margin_survey(design=self, q1s=q1s,
+        return margin_survey(design=self, q1s=q1s, progress=progress,
                              points=tuple(ANALYSIS_POINTS) if points is None else tuple(points))
 
-    def check(self, *, points: Iterable[str] | None = None) -> DesignCheck:
+    def check(self, *, points: Iterable[str] | None = None, progress=None) -> DesignCheck:
         """Each requirement at each analysis point, worst case over :attr:`arm_angles_deg`.
 
         Parameters
         ----------
         points : iterable of str, optional
             Analysis points (all by default).
+        progress : callable(done, total), optional
+            Called after each arm angle.
         """
-        survey = self.survey(points=points)
+        survey = self.survey(points=points, progress=progress)
         return DesignCheck(self, survey.worst_case(), survey)
 
     def sensitivity(self, point: str, q1: float | None = None, **options) -> LoopSensitivity:

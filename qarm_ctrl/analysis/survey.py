@@ -128,7 +128,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 import control
@@ -781,6 +781,7 @@ def margin_survey(
     requirements: Requirements | None = None,
     config: ControllerConfig | None = None,
     labels: Sequence[str] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> MarginSurvey:
     r"""Loop-at-a-time margins at every analysis point, for every design combination.
 
@@ -819,6 +820,8 @@ def margin_survey(
     labels : sequence of str, optional
         The rows' labels of the gain sets (one per entry of ``gains``); by default a
         preset's name, else ``gains[i]``.
+    progress : callable(done, total), optional
+        Called after each closed loop (one per gain set, derivative, controller, angle).
 
     Returns
     -------
@@ -873,6 +876,7 @@ def margin_survey(
         raise ValueError(f"q1s = {q1s!r}: need at least one finite arm angle [rad]")
     base = config or ControllerConfig()
     rows: list[SurveyRow] = []
+    total, done = len(gain_sets) * len(derivatives) * len(controllers) * len(angles), 0
     for label, g in gain_sets:
         for d in derivatives:
             cfg = dataclasses.replace(base, derivative=d)
@@ -880,6 +884,9 @@ def margin_survey(
                 ctrl = paper_controller(params, g, variant=c, config=cfg)
                 for q1 in angles:
                     rows += _survey_closed_loop(label, ctrl, q1, points, requirements)
+                    done += 1
+                    if progress is not None:
+                        progress(done, total)
     return MarginSurvey(tuple(rows), requirements, time.perf_counter() - t0)
 
 

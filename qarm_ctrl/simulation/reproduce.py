@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import math
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
@@ -41,19 +42,38 @@ PAPER_TABLE5 = (
 PROPOSED = {"hover-arm": "dob", "force-track": "dob+feedforward"}
 
 
-def simulate_batch(jobs: list[dict[str, Any]], *, workers: int = 2) -> list[SimulationResult]:
+def simulate_batch(jobs: list[dict[str, Any]], *, workers: int = 2,
+                   progress=None) -> list[SimulationResult]:
     """Run several :func:`simulate` calls on ``workers`` threads.
 
     The compiled integrator releases the GIL (``nogil``), so threads run the
-    simulations on separate cores.  ``jobs`` are keyword-argument dicts for
-    :func:`simulate` (each needs ``scenario``).
+    simulations on separate cores.
+
+    Parameters
+    ----------
+    jobs : list of dict
+        Keyword arguments of :func:`simulate` (each needs ``scenario``).
+    workers : int
+        Threads.
+    progress : callable(done, total), optional
+        Called as each run finishes.
     """
     if workers < 1:
         raise ValueError(f"workers = {workers!r}: must be >= 1")
+    done, lock = [0], threading.Lock()
+
+    def run(job):
+        r = simulate(**job)
+        with lock:
+            done[0] += 1
+            if progress is not None:
+                progress(done[0], len(jobs))
+        return r
+
     if workers == 1 or len(jobs) == 1:
-        return [simulate(**job) for job in jobs]
+        return [run(job) for job in jobs]
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        return list(pool.map(lambda job: simulate(**job), jobs))
+        return list(pool.map(run, jobs))
 
 
 def stop_note(r: SimulationResult) -> str | None:
@@ -221,7 +241,7 @@ def _max_real_pole(gains: str, controller: str, params: QuadArmParams) -> float:
 
 
 def reproduce_table5(params: QuadArmParams | None = None, *, workers: int = 2,
-                     alternatives: bool = True, **options) -> Table5Reproduction:
+                     alternatives: bool = True, progress=None, **options) -> Table5Reproduction:
     """Run the paper's scenarios and compare with Table 5 and the text's claims.
 
     Parameters
@@ -233,6 +253,8 @@ def reproduce_table5(params: QuadArmParams | None = None, *, workers: int = 2,
         Also rerun the hover scenario under the choices the paper leaves open
         (arm pose at t = 0, mass in T_d, derivative placement) to show how far
         they move the numbers.
+    progress : callable(done, total), optional
+        Called as each run finishes (5 runs, 8 more with ``alternatives``).
     **options
         Passed to :func:`simulate` (e.g. ``engine``, ``rtol``, ``config``).
     """
@@ -240,7 +262,13 @@ def reproduce_table5(params: QuadArmParams | None = None, *, workers: int = 2,
     runs = [("hover-arm", "baseline"), ("hover-arm", "dob"), ("force-track", "baseline"),
             ("force-track", "feedforward"), ("force-track", "dob+feedforward")]
     jobs = [dict(scenario=s, controller=c, params=params, **options) for s, c in runs]
-    results = dict(zip(runs, simulate_batch(jobs, workers=workers), strict=True))
+    n_runs = len(runs) + (2 * len(ALTERNATIVES) if alternatives else 0)
+
+    def step(done, _total, offset=0):
+        if progress is not None:
+            progress(offset + done, n_runs)
+
+    results = dict(zip(runs, simulate_batch(jobs, workers=workers, progress=step), strict=True))
 
     rows = []
     for scenario, metric, key, paper_b, paper_p in PAPER_TABLE5:
@@ -265,7 +293,8 @@ def reproduce_table5(params: QuadArmParams | None = None, *, workers: int = 2,
 
     paper = params == QuadArmParams() and "config" not in options
     claims = _claims(results, params, paper=paper)
-    alternatives = _alternatives(params, workers, options) if alternatives else ()
+    alternatives = (_alternatives(params, workers, options,
+                                  lambda d, t: step(d, t, len(runs))) if alternatives else ())
     return Table5Reproduction(tuple(rows), tuple(claims), results, alternatives,
                               _vehicle(params), _divergence_explanations(results, params))
 
@@ -344,7 +373,7 @@ ALTERNATIVES = (
 )
 
 
-def _alternatives(params, workers, options) -> tuple[dict, ...]:
+def _alternatives(params, workers, options, progress=None) -> tuple[dict, ...]:
     from qarm_ctrl.controller.blocks import ControllerConfig
 
     jobs, labels = [], []
@@ -356,8 +385,8 @@ def _alternatives(params, workers, options) -> tuple[dict, ...]:
                              **{k: v for k, v in options.items() if k != "config"}))
             labels.append((label, controller))
     out: dict[str, dict] = {}
-    for (label, controller), r in zip(labels, simulate_batch(jobs, workers=workers),
-                                      strict=True):
+    for (label, controller), r in zip(labels, simulate_batch(jobs, workers=workers,
+                                                             progress=progress), strict=True):
         text = (f"{r.metrics['rms_x_error']:.3g} m, {r.metrics['max_abs_pitch_deg']:.3g} deg"
                 f" (roll {r.metrics['max_abs_roll_deg']:.3g} deg)")
         if r.meta.get("status"):
