@@ -143,18 +143,32 @@ def test_margin_rows_survey_agrees_with_allmargin():
         assert x.failed == y.failed
 
 
-def test_fallback_figures_draw_without_the_plots_module(monkeypatch):
+def test_report_figures_are_the_plots_packages():
+    """One definition, two uses: the report's figure of a loop is the plot function's,
+    drawing the response object of that loop (no fallback drawing of its own)."""
+    import numpy as np
+
     import qarm_ctrl as qc
-    from qarm_ctrl.analysis import allmargin
+    from qarm_ctrl.analysis import allmargin, bode_response, nyquist_response
     from qarm_ctrl.report import figures
 
-    monkeypatch.setattr(figures, "plots_module", lambda: None)
+    assert not hasattr(figures, "plots_module")
     L = qc.loop_transfer("tau_y", controller="dob")
     m = allmargin(L)
-    for draw in (figures.bode, figures.nyquist, figures.nichols):
-        fig = draw(L, m, "t")
-        assert fig.axes and all(ax.lines for ax in fig.axes)
-        fig.clear()
+    fig = figures.bode(L, m, "t")
+    (mag,) = [ln for ln in fig.axes[0].lines if ln.get_gid() == "L-magnitude"]
+    want = bode_response(L, margins=m)
+    np.testing.assert_array_equal(mag.get_xdata(), want.omega)
+    np.testing.assert_array_equal(mag.get_ydata(), want.magnitude_db)
+    assert fig.axes[0].get_title() == "t"
+    fig.clear()
+    fig = figures.nyquist(L, m, "t")
+    r = nyquist_response(L, margins=m)
+    assert fig.axes[0].get_title() == f"t\nN = {r.N}, P = {r.P}, Z = N + P = {r.Z}"
+    fig.clear()
+    fig = figures.nichols(L, m, "t")
+    assert any(ln.get_gid() == "nichols" for ln in fig.axes[0].lines)
+    fig.clear()
 
 
 # -- the default report -----------------------------------------------------------------

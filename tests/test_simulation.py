@@ -108,7 +108,7 @@ def test_result_export_round_trip(tmp_path):
     assert header[:3] == ["t", "x", "y"]
     with pytest.raises(KeyError, match="no signal 'thetta'"):
         r["thetta"]
-    assert r.plot().axes
+    assert np.asarray(r.plot().axes).size      # a Figure's list or a ControlPlot's array
 
 
 def test_metrics_against_hand_values():

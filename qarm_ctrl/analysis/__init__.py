@@ -3,12 +3,23 @@
 The common path::
 
     import qarm_ctrl as qc
-    from qarm_ctrl.analysis import allmargin
-    m = allmargin(qc.loop_transfer("tau_y", controller="dob"))   # every crossover
+    from qarm_ctrl.analysis import allmargin, nyquist_response
+    L = qc.loop_transfer("tau_y", controller="dob")
+    m = allmargin(L)                     # every crossover
     print(m.table())
+    r = nyquist_response(L, margins=m)   # N, P, Z = N + P; r.plot() draws it
 """
 
 from qarm_ctrl.analysis.margins import INTEGRATOR_TOLERANCE, LoopMargins, allmargin
+from qarm_ctrl.analysis.responses import (
+    BodeResponse,
+    NicholsResponse,
+    NyquistResponse,
+    bode_response,
+    nichols_response,
+    nyquist_encirclements,
+    nyquist_response,
+)
 from qarm_ctrl.analysis.robustness import AxisLoop, RobustnessMap, axis_loop, robustness_map
 from qarm_ctrl.analysis.sensitivity import (
     DISTURBANCE_CHANNELS,
@@ -35,6 +46,8 @@ from qarm_ctrl.analysis.survey import (
 
 __all__ = [
     "INTEGRATOR_TOLERANCE", "LoopMargins", "allmargin",
+    "BodeResponse", "NicholsResponse", "NyquistResponse", "bode_response",
+    "nichols_response", "nyquist_response", "nyquist_encirclements",
     "AxisLoop", "RobustnessMap", "axis_loop", "robustness_map",
     "DISTURBANCE_CHANNELS", "NOISE_CHANNELS", "DisturbanceResponses", "LoopSensitivity",
     "NoiseSensitivity", "SensitivityTable", "disturbance_responses", "loop_sensitivities",

@@ -177,7 +177,7 @@ import math
 import warnings
 from dataclasses import dataclass
 from math import comb
-from typing import Literal
+from typing import Any, Literal
 
 import control
 import numpy as np
@@ -188,7 +188,7 @@ from qarm_ctrl.controller.blocks import (
     connect,
     disturbance_observer,
 )
-from qarm_ctrl.linear.transfer import AXES, q_filter
+from qarm_ctrl.linear.transfer import AXES, q_filter, transfer_functions
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
 
 __all__ = ["AxisLoop", "RobustnessMap", "axis_loop", "robustness_map"]
@@ -1111,6 +1111,9 @@ class RobustnessMap:
         :math:`J_n` [kg m^2].
     gains : ControllerGains
     config : ControllerConfig
+    params : QuadArmParams
+        The vehicle the map was computed for (:math:`J_n` comes from it unless
+        ``config.nominal_inertia`` gives it); :meth:`nominal_point` uses it.
     stable : ndarray of bool
         Closed loop asymptotically stable (exact, delay included).
     delay_margin : ndarray
@@ -1132,6 +1135,9 @@ class RobustnessMap:
         NaN otherwise).
     max_abs_pole : ndarray
         Largest modulus of the discrete closed-loop poles [-] (sampled; NaN otherwise).
+    design : object or None
+        The design the map was computed for, when it was computed from one (``None``
+        otherwise).
     """
 
     axis: str
@@ -1145,6 +1151,7 @@ class RobustnessMap:
     nominal_inertia: float
     gains: ControllerGains
     config: ControllerConfig
+    params: QuadArmParams
     stable: np.ndarray
     delay_margin: np.ndarray
     phase_margin: np.ndarray
@@ -1155,6 +1162,7 @@ class RobustnessMap:
     small_gain_delay: np.ndarray
     max_real_pole: np.ndarray
     max_abs_pole: np.ndarray
+    design: Any = None
 
     @property
     def shape(self) -> tuple[int, ...]:
@@ -1188,6 +1196,24 @@ class RobustnessMap:
             raise ValueError(f"name = {name!r}: must be one of {', '.join(_FIELDS)}")
         io, idl, it = self._where(q_order, delay, sample_time)
         return getattr(self, name)[:, :, io, idl, it]
+
+    def nominal_point(self) -> tuple[float, float]:
+        r"""``(J/J_n, g)``: where the vehicle of :attr:`params` sits on the map.
+
+        :math:`J` is its inertia about the system centre of mass with the arm hanging
+        (:func:`~qarm_ctrl.linear.transfer.transfer_functions` of :attr:`params`),
+        :math:`J_n` the map's :attr:`nominal_inertia`, :math:`g` [rad/s] the observer
+        bandwidth of the axis in :attr:`gains` (Table 3's :math:`g_1, g_2, g_3` for
+        the paper's gains).
+
+        Examples
+        --------
+        >>> m = robustness_map("pitch", ratios=[1.0], bandwidths=[3.0])
+        >>> tuple(round(v, 4) for v in m.nominal_point())    # Table 2's vehicle
+        (1.1985, 3.0)
+        """
+        J = float(transfer_functions(self.params).inertia[self.axis])
+        return J / self.nominal_inertia, float(getattr(self.gains, _BANDWIDTH[self.axis]))
 
     def stable_ratio_range(self, bandwidth: float, **where) -> tuple[float, float]:
         """Smallest and largest grid ratio that is stable at the grid bandwidth nearest
@@ -1505,5 +1531,5 @@ def robustness_map(
     return RobustnessMap(
         axis=axis, loop=loop, ratios=_frozen(rat), bandwidths=_frozen(bws), q_orders=orders,
         delays=_frozen(dls), sample_times=sts, computation_delay=bool(computation_delay),
-        nominal_inertia=ax.J_n, gains=ax.gains, config=ax.config,
+        nominal_inertia=ax.J_n, gains=ax.gains, config=ax.config, params=ax.params,
         **{k: _frozen(v) for k, v in res.items()})

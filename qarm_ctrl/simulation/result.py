@@ -148,36 +148,17 @@ class SimulationResult:
         return written
 
     # -- plots ----------------------------------------------------------------------
-    def plot(self, signals=("x", "y", "z", "phi", "theta", "psi"), *, ax=None, errors=True):
-        """Time histories; position signals plotted as errors from the reference.
+    def plot(self, signals=("x", "y", "z", "phi", "theta", "psi"), *, errors: bool = True,
+             ax=None, **kwargs):
+        """Time histories, drawn by :func:`qarm_ctrl.plots.time_history_plot`.
 
-        Returns the matplotlib Figure (neither shown nor saved).
+        Position signals are drawn as errors from the reference (``errors=True``),
+        angles in degrees; ``ax``: one axes per signal.  Further keywords (``labels``,
+        ``fig``, ``title``) are passed on.  Returns its :class:`control.ControlPlot`
+        (neither shown nor saved).
         """
-        import matplotlib.pyplot as plt
+        # The presentation stage sits below this one; imported when asked to draw, as
+        # python-control's response objects do.
+        from qarm_ctrl.plots.time import time_history_plot
 
-        signals = list(signals)
-        if ax is None:
-            fig, axes = plt.subplots(len(signals), 1, sharex=True,
-                                     figsize=(7, 1.6 * len(signals)), squeeze=False)
-            axes = axes[:, 0]
-        else:
-            axes = np.atleast_1d(ax)
-            fig = axes[0].figure
-        for a, name in zip(axes, signals, strict=True):
-            v = self[name]
-            label = name
-            if errors and f"{name}_ref" in self.signals:
-                v = v - self[f"{name}_ref"]
-                label = f"{name} - {name}_ref [m]"
-            elif name in ("phi", "theta", "psi", "q1"):
-                v = np.degrees(v)
-                label = f"{name} [deg]"
-            a.plot(self.t, v, lw=1)
-            a.set_ylabel(label)
-            a.grid(True, alpha=0.3)
-        axes[-1].set_xlabel("t [s]")
-        fig.suptitle(f"{self.scenario}: {self.controller} ({self.engine})")
-        if self.diverged:
-            for a in axes:
-                a.axvline(self.diverged_at, color="r", ls="--", lw=1)
-        return fig
+        return time_history_plot(self, signals, errors=errors, ax=ax, **kwargs)

@@ -1,0 +1,912 @@
+r"""Frequency responses of a SISO loop as data: Bode, Nyquist and Nichols.
+
+Compute, then draw (python-control 0.10's ``*_response`` / ``*_plot`` split): the
+functions here evaluate a loop :math:`L` (``control.TransferFunction`` or
+``control.StateSpace``, e.g. from
+:func:`~qarm_ctrl.controller.loops.loop_transfer`) and return frozen result objects
+that :mod:`qarm_ctrl.plots` draws; nothing here draws.
+
+* :func:`bode_response` -- :class:`BodeResponse`: :math:`L(j\omega)` on a grid that
+  resolves it, magnitude [dB], the phase [deg] unwrapped and anchored at the
+  low-frequency asymptote, and every crossover of
+  :func:`~qarm_ctrl.analysis.margins.allmargin` on the grid.
+* :func:`nichols_response` -- :class:`NicholsResponse`: the same data, with the
+  Nichols chart's critical points and its constant-:math:`|T|` grid.
+* :func:`nyquist_response` -- :class:`NyquistResponse`: the indented Nyquist contour
+  and its image, :math:`N` (clockwise encirclements of :math:`-1`), :math:`P`
+  (open-loop right-half-plane poles), :math:`Z = N + P` (closed-loop right-half-plane
+  poles), checked against the closed-loop eigenvalues that ``allmargin`` counts.
+  :func:`nyquist_encirclements` is the count alone.
+
+Each result's ``plot()`` draws it with the matching function of
+:mod:`qarm_ctrl.plots` and returns a :class:`control.ControlPlot`.
+
+Loop evaluation
+---------------
+The loop is evaluated exactly as :func:`~qarm_ctrl.analysis.margins.allmargin` sees
+it (the same private ``_Loop``: one definition, two uses): vectorised over all
+frequencies (a batched solve of :math:`(sI - A)x = B` for a ``StateSpace``, Horner's
+rule for a ``TransferFunction``), with the poles (zeros) that sit a rounding error off
+the origin moved onto it, and with the margins' loop delay
+:math:`e^{-j\omega\tau}` applied.  The automatic Bode grid spans a decade below the
+slowest to a decade above the fastest characteristic frequency of the loop (and a
+factor 3 beyond every crossover), 100 points a decade plus 48 across each lightly
+damped pole or zero, bisected (vectorised, by rounds) until the phase turns by less
+than 20° and :math:`|L|` by less than a factor :math:`e^{0.3}` between neighbours;
+the crossover frequencies are grid points, so the markers sit on the curves.  The
+grid starts, within three decades above that, where :math:`L` is evaluated to
+:math:`10^{-6}` (the accuracy test of the Nyquist contour, below).
+
+Phase
+    Unwrapped along the grid, then shifted by a multiple of 360° so that it starts
+    within 180° of the low-frequency asymptote :math:`-90^\circ k` (:math:`k` net
+    integrators), :math:`-180^\circ` more when the low-frequency gain
+    :math:`\lim s^k L(s)` is negative (python-control starts the phase in
+    :math:`[-360^\circ, 0]` instead; with seven integrators this puts the curve where
+    the asymptote says it is).  Phase crossovers then lie on the lines
+    :math:`-180^\circ + 360^\circ n`, every one of which the curve crosses is drawn.
+
+Nyquist contour
+    :math:`s = j\omega`, :math:`\omega` from :math:`-\infty` to :math:`\infty`, closed
+    through the right half-plane, with a semicircular indentation
+    :math:`s = \varepsilon e^{j\vartheta}`, :math:`\vartheta` from :math:`-\pi/2` to
+    :math:`\pi/2`, around the :math:`k > 0` integrators, and likewise
+    :math:`s = j\omega_0 + \varepsilon_0 e^{j\vartheta}` around poles on the imaginary
+    axis.  The integrators map the indentation onto a clockwise arc of :math:`k\pi`
+    at radius :math:`\sim\varepsilon^{-k}`.  Default radius, in two steps.  First
+    the preferred :math:`10^{-3}` times the smallest of the loop's characteristic
+    frequencies (pole and zero moduli, the unity-gain frequencies of its low- and
+    high-frequency asymptotes) and of the distances from the indented pole to every
+    other open-loop pole and zero and every closed-loop pole (the eigenvalues
+    ``allmargin`` uses; one sits :math:`|r|` from an open-loop pole of residue
+    :math:`r`, which can be small).  Then, if :math:`L` cannot be evaluated to
+    :math:`10^{-6}` on that arc, widened in steps of :math:`\sqrt{10}` until it can,
+    at most to 0.4 times the distance to the nearest open- or closed-loop pole in the
+    closed right half-plane, and to 0.1 times the fastest characteristic frequency.
+    Only right-half-plane poles inside an indentation would change the count; the
+    widening is needed for non-minimal realisations with a cluster of integrators
+    (``loop_transfer`` with ``derivative="measurement"`` has a five-fold zero
+    eigenvalue), whose batched solve near the origin loses accuracy like
+    :math:`|s|^{-5}`: 1e-2 relative at :math:`|s| = 10^{-3}`, none left at
+    :math:`10^{-5}`.  The accuracy test compares two independent evaluations, the
+    primal solve :math:`C(sI - A)^{-1}B` with the dual :math:`B^T(sI - A)^{-T}C^T`
+    (Horner's rule with the factored form for a ``TransferFunction``); their
+    disagreement tracks the error measured in 60-digit arithmetic.  The radius only
+    places the contour; the count is the winding number.  The upper half of the
+    contour is sampled (40 points a decade, 25 per quarter arc) and bisected until
+    :math:`\arg(1 + L)` and :math:`\arg L` turn by less than 22.5° and :math:`|L|` by
+    less than :math:`e^{0.25}` between neighbours; the lower half is its mirror
+    image (:math:`L(\bar s) = \overline{L(s)}`).
+Encirclements
+    :math:`N` = clockwise winding number of :math:`1 + L` about 0 along the whole
+    closed contour image (the sum of the principal arguments of the ratios of
+    neighbouring samples, indentation arcs and the closing step at
+    :math:`|\omega| = \infty` included), :math:`P` = open-loop poles enclosed
+    (``Re p > 0`` beyond the indentations, hidden modes of a state-space model
+    included), :math:`Z = N + P` = closed-loop poles in the open right half-plane.
+Radial compression
+    :meth:`NyquistResponse.compressed` (what the Nyquist plot draws) puts :math:`L`
+    at the radius :math:`\rho(|L|)` and the angle :math:`\arg L`: ``"rational"``
+    (default) :math:`\rho = 2r/(1 + r)`, which keeps :math:`-1` and the unit circle
+    where they are and maps :math:`|L| = \infty` onto the circle of radius 2, so the
+    integrators' far arc is drawn whole; ``"log"`` :math:`\rho = \log_2(1 + r)` (also
+    fixes :math:`-1` and the unit circle, grows logarithmically); ``"none"``.
+    :math:`\rho` is increasing with :math:`\rho(1) = 1`, so the drawn curve winds
+    around :math:`-1` exactly as :math:`L` does.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import control
+import numpy as np
+
+from qarm_ctrl.analysis.margins import INTEGRATOR_TOLERANCE, LoopMargins, _Loop, allmargin
+
+__all__ = [
+    "BodeResponse",
+    "NicholsResponse",
+    "NyquistResponse",
+    "bode_response",
+    "nichols_response",
+    "nyquist_response",
+    "nyquist_encirclements",
+]
+
+_BODE_PER_DECADE = 100
+_BODE_PHASE_STEP = math.radians(20.0)
+_BODE_LOG_STEP = 0.3
+_NYQ_PER_DECADE = 40
+_NYQ_ARC_POINTS = 25
+_NYQ_STEP = math.pi / 8
+_NYQ_LOG_STEP = 0.25
+_MAX_ROUNDS = 40
+_MAX_POINTS = 400_000
+_INDENT_FACTOR = 1e-3
+_CLOSE_TO_CRITICAL = 1e-8    # min |1 + L| on the contour: a closed-loop pole on it
+_TRUST = 1e-6                # relative agreement of the two evaluations of L required
+_COMPRESSIONS = ("rational", "log", "none")
+_NICHOLS_DB_SPAN = (-60.0, 60.0)    # the |T| grid never reaches beyond these [dB] ...
+_NICHOLS_DB_MIN_SPAN = (-20.0, 20.0)  # ... and always covers these
+
+
+# --------------------------------------------------------------------------------------
+# Small helpers
+# --------------------------------------------------------------------------------------
+def _frozen(values, dtype=float) -> np.ndarray:
+    a = np.array(values, dtype=dtype).reshape(-1)
+    a.setflags(write=False)
+    return a
+
+
+def _db(x) -> np.ndarray:
+    with np.errstate(divide="ignore"):
+        return 20.0 * np.log10(np.abs(x))
+
+
+def _positive(value, what: str) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} = {value!r}: must be a finite number > 0") from None
+    if not (math.isfinite(v) and v > 0):
+        raise ValueError(f"{what} = {value!r}: must be a finite number > 0")
+    return v
+
+
+def _nearest_critical(phase_deg) -> np.ndarray:
+    """The line -180 + 360 n nearest to each phase [deg]."""
+    return -180.0 + 360.0 * np.round((np.asarray(phase_deg, dtype=float) + 180.0) / 360.0)
+
+
+def _sysname(L) -> str:
+    return str(getattr(L, "name", "") or "")
+
+
+# --------------------------------------------------------------------------------------
+# The loop as allmargin sees it
+# --------------------------------------------------------------------------------------
+def _loop_and_margins(L, margins: LoopMargins | None) -> tuple[_Loop, LoopMargins]:
+    if margins is None:
+        margins = allmargin(L)
+    elif not isinstance(margins, LoopMargins):
+        raise TypeError(f"margins must be a LoopMargins (from allmargin(L)); "
+                        f"got {type(margins).__name__}")
+    loop = _Loop(L, margins.delay)  # validates L: SISO, proper, LTI
+    if loop.dt != margins.dt:
+        raise ValueError(f"margins are of a loop with dt = {margins.dt:g} s, L has dt = "
+                         f"{loop.dt:g} s: pass allmargin(L) of this loop")
+    return loop, margins
+
+
+def _evaluate(loop: _Loop, s, *, second: bool = False) -> np.ndarray:
+    r"""L(s) at complex ``s`` (continuous time), integrators snapped, no delay.
+
+    ``second=True`` evaluates it a second, independent way: the dual solve
+    :math:`B^T (sI - A)^{-T} C^T` for a ``StateSpace``, the factored form
+    :math:`k\prod(s - z)/\prod(s - p)` for a ``TransferFunction``.
+    """
+    s = np.asarray(s, dtype=complex).reshape(-1)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        if loop.kind == "tf" and not second:
+            out = np.polyval(loop.num, s) / np.polyval(loop.den, s)
+        elif loop.kind == "tf":
+            z = np.roots(loop.num) if loop.num.size > 1 else np.zeros(0)
+            p = np.where(np.isin(loop.poles, loop._corr_p), 0.0, loop.poles)
+            z = np.where(np.isin(z, loop._corr_z), 0.0, z)
+            out = loop.num[0] * np.prod(s[:, None] - z, axis=1) / np.prod(s[:, None] - p, axis=1)
+            return out          # the snapped integrators are exact factors already
+        else:
+            n = loop.A.shape[0]
+            out = np.full(s.shape, loop.d_inf, dtype=complex)
+            A, B, C = (loop.A.T, loop.C.T, loop.B.T) if second else (loop.A, loop.B, loop.C)
+            if n:
+                eye = np.eye(n)
+                chunk = max(1, 2_000_000 // (n * n))
+                for i in range(0, s.size, chunk):   # chunks bound the (N, n, n) array
+                    si = s[i:i + chunk]
+                    M = si[:, None, None] * eye - A
+                    try:
+                        x = np.linalg.solve(M, np.broadcast_to(B, (si.size, n, 1)))
+                    except np.linalg.LinAlgError:  # a point exactly on a pole: inf there
+                        x = np.stack([_solve_or_inf(Mi, B) for Mi in M])
+                    out[i:i + chunk] = (C @ x)[:, 0, 0] + loop.d_inf
+        for p in loop._corr_p:
+            out = out * ((s - p) / s)
+        for z in loop._corr_z:
+            out = out * (s / (s - z))
+    return out
+
+
+def _discrepancy(loop: _Loop, s) -> np.ndarray:
+    """Relative disagreement of the two evaluations of L(s): a rounding-error estimate.
+
+    Near a cluster of integrators of a non-minimal realisation (the workbench's loops
+    carry several, some with hidden modes) the solve loses accuracy like
+    :math:`|s|^{-k}`; the two evaluations then disagree by about their error.
+    """
+    a, b = _evaluate(loop, s), _evaluate(loop, s, second=True)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.abs(a - b) / np.abs(a)
+    return np.where(np.isfinite(d), d, np.inf)
+
+
+def _trusted(loop: _Loop, candidates: np.ndarray, points) -> int:
+    """Index of the first of the increasing ``candidates`` from which every one is
+    evaluated to :data:`_TRUST`; ``points(c)`` gives the test points of a candidate."""
+    pts = np.stack([points(c) for c in candidates])
+    ok = _discrepancy(loop, pts.ravel()).reshape(pts.shape).max(axis=1) <= _TRUST
+    bad = np.nonzero(~ok)[0]
+    return 0 if bad.size == 0 else min(int(bad[-1]) + 1, candidates.size - 1)
+
+
+def _solve_or_inf(M: np.ndarray, B: np.ndarray) -> np.ndarray:
+    try:
+        return np.linalg.solve(M, B)
+    except np.linalg.LinAlgError:
+        return np.full(B.shape, np.inf + 0j)
+
+
+def _refine(evaluate, u: np.ndarray, Lu: np.ndarray, piece: np.ndarray | None,
+            max_phase: float, max_log: float, *, geometric: bool = False,
+            with_one_plus: bool = False):
+    """Bisect the intervals of ``u`` where L turns or changes too much (vectorised).
+
+    Rounds of bisection, each evaluating every new midpoint at once: geometric
+    midpoints for frequencies (``geometric=True``), arithmetic ones for a parameter.
+    Existing points are never moved.  Intervals between different ``piece`` s are
+    junctions of the contour and never bisected.
+    """
+    piece = np.zeros(u.size, dtype=int) if piece is None else piece
+    for _ in range(_MAX_ROUNDS):
+        if u.size < 2 or u.size > _MAX_POINTS:
+            break
+        a, b = Lu[:-1], Lu[1:]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            bad = (np.abs(np.angle(b / a)) > max_phase) | \
+                  (np.abs(np.log(np.abs(b) / np.abs(a))) > max_log)
+            if with_one_plus:
+                bad |= np.abs(np.angle((1 + b) / (1 + a))) > max_phase
+        width = np.abs(u[1:] - u[:-1])
+        scale = np.abs(u[1:]) if geometric else np.maximum(1.0, np.abs(u[1:]))
+        bad &= (piece[1:] == piece[:-1]) & (width > 1e-10 * scale)
+        if not bad.any():
+            break
+        idx = np.nonzero(bad)[0]
+        um = np.sqrt(u[idx] * u[idx + 1]) if geometric else 0.5 * (u[idx] + u[idx + 1])
+        Lm = evaluate(um, piece[idx])
+        ok = np.isfinite(Lm)
+        if not ok.any():
+            break
+        u = np.insert(u, idx[ok] + 1, um[ok])
+        Lu = np.insert(Lu, idx[ok] + 1, Lm[ok])
+        piece = np.insert(piece, idx[ok] + 1, piece[idx[ok]])
+    return u, Lu, piece
+
+
+# --------------------------------------------------------------------------------------
+# Bode and Nichols: the response on a frequency grid
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _LoopFrequencyResponse:
+    r"""A SISO loop's response on a frequency grid, phase anchored, crossovers indexed.
+
+    Attributes
+    ----------
+    omega : ndarray, shape (n,)
+        Frequencies [rad/s], increasing; every crossover of :attr:`margins` inside the
+        grid's range is one of them.
+    response : ndarray of complex, shape (n,)
+        :math:`L(j\omega)` (:math:`L(e^{j\omega\Delta t})` for a discrete loop) with
+        the integrators snapped to the origin and the margins' loop delay
+        :math:`e^{-j\omega\tau}` applied (module notes).
+    magnitude_db : ndarray, shape (n,)
+        :math:`20\log_{10}|L|` [dB].
+    phase_deg : ndarray, shape (n,)
+        :math:`\angle L` [deg], unwrapped along the grid and anchored at the
+        low-frequency asymptote (module notes).
+    margins : LoopMargins
+        ``allmargin`` of the loop: the crossovers marked on the plots.
+    gc_index : ndarray of int, shape (n_gc,)
+        Index into :attr:`omega` of each gain crossover ``margins.pm_frequency``;
+        ``-1`` where it is not on the grid (outside ``omega``'s range).
+    pc_index : ndarray of int, shape (n_pc,)
+        Index of each phase crossover ``margins.gm_frequency``; ``-1`` for those not
+        on the grid (:math:`\omega = 0`, :math:`\infty`, or outside the range).
+    sysname : str
+        The loop's python-control name.
+    """
+
+    omega: np.ndarray
+    response: np.ndarray
+    magnitude_db: np.ndarray
+    phase_deg: np.ndarray
+    margins: LoopMargins
+    gc_index: np.ndarray
+    pc_index: np.ndarray
+    sysname: str = ""
+
+    @property
+    def magnitude(self) -> np.ndarray:
+        """:math:`|L|` [-]."""
+        return np.abs(self.response)
+
+    @property
+    def dt(self) -> float:
+        """Sample time [s]; 0 for a continuous-time loop."""
+        return self.margins.dt
+
+    @property
+    def delay(self) -> float:
+        """Loop delay [s] included in :attr:`response`."""
+        return self.margins.delay
+
+    @property
+    def integrators(self) -> int:
+        """Net integrators of the loop."""
+        return self.margins.integrators
+
+    @property
+    def gc_critical_phase(self) -> np.ndarray:
+        """The line :math:`-180^\\circ + 360^\\circ n` nearest to the phase at each gain
+        crossover on the grid (``gc_index >= 0``) [deg]: where its phase margin is
+        measured from."""
+        return _nearest_critical(self.phase_deg[self.gc_index[self.gc_index >= 0]])
+
+    @property
+    def pc_critical_phase(self) -> np.ndarray:
+        """The line :math:`-180^\\circ + 360^\\circ n` each phase crossover on the grid
+        (``pc_index >= 0``) lies on [deg]."""
+        return _nearest_critical(self.phase_deg[self.pc_index[self.pc_index >= 0]])
+
+
+def _frequency_data(loop: _Loop, margins: LoopMargins, omega) -> dict:
+    cross = np.concatenate([margins.pm_frequency, margins.gm_frequency])
+    cross = cross[np.isfinite(cross) & (cross > 0)]
+    if omega is None:
+        f = np.asarray(loop.char_freqs, dtype=float)
+        lo, hi = float(f.min()) / 10.0, float(f.max()) * 10.0
+        if cross.size:
+            lo, hi = min(lo, float(cross.min()) / 3.0), max(hi, float(cross.max()) * 3.0)
+        if loop.dt > 0:
+            hi = math.pi / loop.dt
+            lo = min(lo, hi * 1e-3)
+        else:   # start where L is evaluated accurately (see _discrepancy)
+            lows = lo * 10.0 ** np.arange(0.0, 3.01, 0.25)
+            lows = lows[lows < (float(cross.min()) if cross.size else hi) / 3.0]
+            if lows.size:
+                lo = float(lows[_trusted(loop, lows, lambda x: 1j * x * np.array([1.0, 1.5]))])
+        n = int(math.ceil(_BODE_PER_DECADE * math.log10(hi / lo))) + 1
+        parts = [np.geomspace(lo, hi, n)]
+        d = np.asarray(loop.dynamics, dtype=complex)
+        light = (d.imag > 0) & (np.abs(d.real) < 0.3 * np.abs(d))
+        if light.any():
+            wn = np.abs(d[light])
+            zeta = np.maximum(np.abs(d[light].real) / wn, 1e-7)
+            parts.append((wn[:, None] * (1 + zeta[:, None] * np.linspace(-12, 12, 48))
+                          ).ravel())
+        w = np.unique(np.concatenate(parts))
+        w = w[(w >= lo) & (w <= hi)]
+    else:
+        try:
+            w = np.unique(np.asarray(omega, dtype=float).reshape(-1))
+        except (TypeError, ValueError):
+            raise ValueError(f"omega: must be 1-D frequencies [rad/s]; got {omega!r}") from None
+        if w.size < 2 or not np.all(np.isfinite(w)) or np.any(w <= 0):
+            raise ValueError("omega: must hold at least 2 finite, positive frequencies [rad/s]")
+        if loop.dt > 0 and w[-1] > math.pi / loop.dt * (1 + 1e-12):
+            raise ValueError(f"omega: a discrete loop is drawn up to pi/dt = "
+                             f"{math.pi / loop.dt:g} rad/s")
+    w = np.unique(np.concatenate([w, cross[(cross >= w[0]) & (cross <= w[-1])]]))
+    Lw = loop.response(w)
+    ok = np.isfinite(Lw) & (Lw != 0)
+    w, Lw = w[ok], Lw[ok]
+    if omega is None:
+        w, Lw, _ = _refine(lambda x, _p: loop.response(x), w, Lw, None, _BODE_PHASE_STEP,
+                           _BODE_LOG_STEP, geometric=True)
+    phase = np.degrees(np.unwrap(np.angle(Lw)))
+    k = loop.integrators
+    if loop.dt == 0:
+        lf_gain = (Lw[0] * (1j * w[0]) ** k).real
+    else:  # integrators at z = 1: (z - 1) ~ j w dt
+        lf_gain = (Lw[0] * (np.exp(1j * w[0] * loop.dt) - 1) ** k).real
+    target = -90.0 * k - (180.0 if lf_gain < 0 else 0.0)
+    phase = phase - 360.0 * np.round((phase[0] - target) / 360.0)
+
+    def where(freqs):
+        idx = np.searchsorted(w, freqs)
+        idx = np.clip(idx, 0, w.size - 1)
+        hit = np.isfinite(freqs) & (freqs > 0) & (w[idx] == freqs)
+        return _frozen(np.where(hit, idx, -1), dtype=int)
+
+    return dict(omega=_frozen(w), response=_frozen(Lw, dtype=complex),
+                magnitude_db=_frozen(_db(Lw)), phase_deg=_frozen(phase), margins=margins,
+                gc_index=where(margins.pm_frequency), pc_index=where(margins.gm_frequency))
+
+
+@dataclass(frozen=True)
+class BodeResponse(_LoopFrequencyResponse):
+    __doc__ = (r"""Bode data of a SISO loop with every margin of ``allmargin`` on the grid.
+
+    From :func:`bode_response`; drawn by :func:`~qarm_ctrl.plots.bode_margins_plot`
+    (or :meth:`plot`).
+    """ + _LoopFrequencyResponse.__doc__.split("\n", 1)[1])
+
+    @property
+    def critical_phases(self) -> np.ndarray:
+        """The lines :math:`-180^\\circ + 360^\\circ n` [deg] the phase reaches, and those
+        of the crossovers on the grid, increasing: the phase-crossover lines of a Bode
+        plot."""
+        lo, hi = float(np.min(self.phase_deg)), float(np.max(self.phase_deg))
+        levels = set(np.arange(math.ceil((lo + 180) / 360), math.floor((hi + 180) / 360) + 1)
+                     * 360.0 - 180.0)
+        levels |= set(self.gc_critical_phase)
+        levels |= set(self.pc_critical_phase)
+        return np.array(sorted(levels), dtype=float)
+
+    def plot(self, **kwargs) -> control.ControlPlot:
+        """Draw with :func:`~qarm_ctrl.plots.bode_margins_plot` (keywords passed on)."""
+        from qarm_ctrl.plots.loop import bode_margins_plot
+
+        return bode_margins_plot(self, **kwargs)
+
+
+@dataclass(frozen=True)
+class NicholsResponse(_LoopFrequencyResponse):
+    __doc__ = (r"""Nichols data of a SISO loop: gain [dB] against unwrapped phase [deg].
+
+    From :func:`nichols_response`; drawn by :func:`~qarm_ctrl.plots.nichols_plot` (or
+    :meth:`plot`).  The same grid and phase as :class:`BodeResponse`.
+    """ + _LoopFrequencyResponse.__doc__.split("\n", 1)[1])
+
+    @property
+    def critical_phases(self) -> np.ndarray:
+        """Phases [deg] of the critical points :math:`(-180^\\circ + 360^\\circ n, 0\\,
+        \\mathrm{dB})` within 45° of the locus's phase range, and those of the crossovers
+        on the grid (at least one: the nearest to the middle of the range)."""
+        x = self.phase_deg
+        xlo, xhi = float(x.min()), float(x.max())
+        crit = np.arange(math.ceil((xlo - 45 + 180) / 360),
+                         math.floor((xhi + 45 + 180) / 360) + 1)
+        crit = crit * 360.0 - 180.0
+        crit = np.union1d(crit, self.gc_critical_phase)
+        crit = np.union1d(crit, self.pc_critical_phase)
+        if crit.size == 0:
+            crit = _nearest_critical(np.array([0.5 * (xlo + xhi)]))
+        return crit
+
+    def closed_loop_grid(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        r"""The closed-loop gain :math:`|T| = |L/(1+L)|` [dB] over the chart's plane.
+
+        Returns
+        -------
+        phase, gain : ndarray, shape (241, 361)
+            A mesh of open-loop phase [deg] (90° beyond the critical points and the
+            locus) and gain [dB] (the locus's range clipped to ±60 dB, at least
+            ±20 dB).
+        closed_loop_db : ndarray, shape (241, 361)
+            :math:`20\log_{10}|T|` at each point: its contours are the M circles.
+        """
+        x, y = self.phase_deg, self.magnitude_db
+        xlo, xhi = float(x.min()), float(x.max())
+        crit = self.critical_phases
+        fin = y[np.isfinite(y)]
+        ylo = max(float(fin.min()), _NICHOLS_DB_SPAN[0])
+        yhi = min(float(fin.max()), _NICHOLS_DB_SPAN[1])
+        ylo, yhi = min(ylo, _NICHOLS_DB_MIN_SPAN[0]), max(yhi, _NICHOLS_DB_MIN_SPAN[1])
+        xs = np.linspace(min(xlo, crit.min() - 90), max(xhi, crit.max() + 90), 361)
+        ys = np.linspace(ylo, yhi, 241)
+        X, Y = np.meshgrid(xs, ys)
+        Lg = 10 ** (Y / 20) * np.exp(1j * np.radians(X))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            T_db = _db(Lg / (1 + Lg))
+        return X, Y, T_db
+
+    def plot(self, **kwargs) -> control.ControlPlot:
+        """Draw with :func:`~qarm_ctrl.plots.nichols_plot` (keywords passed on)."""
+        from qarm_ctrl.plots.loop import nichols_plot
+
+        return nichols_plot(self, **kwargs)
+
+
+def bode_response(
+    L: control.TransferFunction | control.StateSpace,
+    omega=None,
+    *,
+    margins: LoopMargins | None = None,
+) -> BodeResponse:
+    r"""Frequency response of a SISO loop on a grid that resolves it, margins attached.
+
+    Parameters
+    ----------
+    L : control.TransferFunction or control.StateSpace
+        SISO loop transfer (negative unity feedback), continuous or discrete time.
+    omega : array_like, optional
+        Frequencies [rad/s], used as given (plus the crossover frequencies inside
+        their range); by default the automatic grid of the module notes.
+    margins : LoopMargins, optional
+        ``allmargin(L)`` (computed if not given).  If it was computed with a loop
+        delay, the response includes :math:`e^{-j\omega\tau}`.
+
+    Returns
+    -------
+    BodeResponse
+
+    Examples
+    --------
+    >>> import control
+    >>> r = bode_response(control.tf(25, [1, 10, 10, 10]))     # MATLAB's example
+    >>> i = r.gc_index[0]                                       # the gain crossover
+    >>> round(float(r.omega[i]), 4), bool(abs(r.magnitude_db[i]) < 1e-9)
+    (1.7844, True)
+    >>> round(float(r.phase_deg[i] + 180.0), 4)                 # its phase margin [deg]
+    29.1104
+    """
+    loop, m = _loop_and_margins(L, margins)
+    return BodeResponse(**_frequency_data(loop, m, omega), sysname=_sysname(L))
+
+
+def nichols_response(
+    L: control.TransferFunction | control.StateSpace,
+    omega=None,
+    *,
+    margins: LoopMargins | None = None,
+) -> NicholsResponse:
+    r"""Nichols data of a SISO loop (the grid and phase of :func:`bode_response`).
+
+    Parameters
+    ----------
+    L : control.TransferFunction or control.StateSpace
+        SISO loop transfer (negative unity feedback).
+    omega : array_like, optional
+        Frequencies [rad/s]; as for :func:`bode_response`.
+    margins : LoopMargins, optional
+        ``allmargin(L)`` (computed if not given).
+
+    Returns
+    -------
+    NicholsResponse
+
+    Examples
+    --------
+    >>> import control
+    >>> r = nichols_response(control.tf(25, [1, 10, 10, 10]))
+    >>> r.critical_phases
+    array([-180.])
+    """
+    loop, m = _loop_and_margins(L, margins)
+    return NicholsResponse(**_frequency_data(loop, m, omega), sysname=_sysname(L))
+
+
+# --------------------------------------------------------------------------------------
+# Nyquist
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Contour:
+    """Upper half of the Nyquist contour (s from the origin side up to j*inf)."""
+
+    s: np.ndarray
+    L: np.ndarray
+    indentation: np.ndarray     # bool: the point is on an indentation arc
+    origin_radius: float        # radius of the origin indentation (nan if none)
+    integrators: int
+    N: int
+    P: int
+
+    @property
+    def Z(self) -> int:
+        return self.N + self.P
+
+
+def _contour(loop: _Loop, indent_radius=None) -> _Contour:
+    if loop.dt != 0:
+        raise ValueError("the Nyquist contour here is for continuous-time loops; L is "
+                         f"discrete (dt = {loop.dt:g} s)")
+    f = np.asarray(loop.char_freqs, dtype=float)
+    fmin, fmax = float(f.min()), float(f.max())
+    # What an indentation must not swallow: the other open-loop poles and zeros and the
+    # closed-loop poles (one sits |residue| from an open-loop pole on the axis, which can
+    # be far closer than the loop's own frequencies).  Points within the integrator
+    # tolerance of the centre are the indented pole itself or a hidden (marginal) mode.
+    dyn = np.asarray(loop.dynamics, dtype=complex)
+    k = loop.integrators
+    avoid = np.concatenate([dyn, np.asarray(loop.closed_loop_poles, dtype=complex),
+                            [0j] if k > 0 else []])
+    tiny = INTEGRATOR_TOLERANCE * loop.scale
+
+    def clearance(centre: complex, closed_rhp: bool = False) -> float:
+        pts = avoid[avoid.real >= -tiny] if closed_rhp else avoid
+        d = np.abs(pts - centre)
+        d = d[d > max(tiny, 1e-6 * abs(centre))]
+        return float(d.min()) if d.size else math.inf
+
+    def radius_for(centre: complex, preferred: float) -> float:
+        # Widen the preferred radius until L is evaluated accurately on the arc, but
+        # keep clear of the closed right half-plane's poles (the only ones an
+        # indentation could wrongly exclude from the count).
+        limit = min(0.4 * clearance(centre, closed_rhp=True), 0.1 * fmax)
+        ladder = preferred * 10.0 ** np.arange(0.0, 16.0, 0.5)
+        ladder = np.concatenate([ladder[ladder < limit], [limit]]) if limit > preferred \
+            else np.array([preferred])
+        th = np.linspace(-math.pi / 2, math.pi / 2, 5)
+        return float(ladder[_trusted(loop, ladder, lambda r: centre + r * np.exp(1j * th))])
+
+    if indent_radius is None:
+        eps0 = radius_for(0j, _INDENT_FACTOR * min(fmin, clearance(0j)))
+    else:
+        eps0 = _positive(indent_radius, "indent_radius [rad/s]")
+    # pieces: (is_arc, centre, radius, u0, u1); u = log(w) on the axis, angle on an arc.
+    # The contour always leaves the origin on an arc: around the integrators it is the
+    # indentation; without them L is analytic there and the arc costs nothing, but it
+    # keeps the closing step between -j eps and j eps exact whatever eps is.
+    pieces: list[tuple[bool, complex, float, float, float]] = [
+        (True, 0j, eps0, 0.0, math.pi / 2)]
+    cur = eps0
+    for w0, _mult in loop.axis_poles:
+        eps = radius_for(1j * w0, min(eps0, _INDENT_FACTOR * clearance(1j * w0))) \
+            if indent_radius is None else eps0
+        if not (cur < w0 - eps):
+            raise ValueError(f"indent_radius = {eps:g} rad/s is too large for the pole on "
+                             f"the imaginary axis at {w0:g} rad/s")
+        pieces.append((False, 0j, 0.0, math.log(cur), math.log(w0 - eps)))
+        pieces.append((True, 1j * w0, eps, -math.pi / 2, math.pi / 2))
+        cur = w0 + eps
+    w_hi = max(1e3 * fmax, 10 * cur)
+    pieces.append((False, 0j, 0.0, math.log(cur), math.log(w_hi)))
+    is_arc = np.array([p[0] for p in pieces])
+    centre = np.array([p[1] for p in pieces], dtype=complex)
+    radius = np.array([p[2] for p in pieces], dtype=float)
+
+    def to_s(u, piece):
+        return np.where(is_arc[piece], centre[piece] + radius[piece] * np.exp(1j * u),
+                        1j * np.exp(np.where(is_arc[piece], 0.0, u)))
+
+    us, ids = [], []
+    for i, (arc, _c, _r, u0, u1) in enumerate(pieces):
+        n = _NYQ_ARC_POINTS if arc else max(
+            2, int(math.ceil(_NYQ_PER_DECADE * (u1 - u0) / math.log(10))) + 1)
+        us.append(np.linspace(u0, u1, n))
+        ids.append(np.full(n, i))
+    u, piece = np.concatenate(us), np.concatenate(ids)
+
+    def evaluate(x, p):
+        return _evaluate(loop, to_s(x, p))
+
+    Lu = evaluate(u, piece)
+    ok = np.isfinite(Lu)
+    u, piece, Lu = u[ok], piece[ok], Lu[ok]
+    u, Lu, piece = _refine(evaluate, u, Lu, piece, _NYQ_STEP, _NYQ_LOG_STEP,
+                           with_one_plus=True)
+    s = to_s(u, piece)
+
+    # Winding of 1 + L along the closed image: mirror half, this half, closing step.
+    F = 1.0 + np.concatenate([np.conj(Lu[::-1]), Lu])
+    if np.min(np.abs(F)) < _CLOSE_TO_CRITICAL:
+        raise ValueError("the Nyquist curve passes through -1 (a closed-loop pole on the "
+                         "imaginary axis): the encirclement count is undefined")
+    with np.errstate(invalid="ignore"):
+        turns = np.angle(F[1:] / F[:-1])
+    total = float(turns.sum() + np.angle(F[0] / F[-1]))
+    ccw = total / (2 * math.pi)
+    n_ccw = round(ccw)
+    if abs(ccw - n_ccw) > 0.05:
+        raise RuntimeError(f"Nyquist winding number {ccw:.3f} is not an integer: the "
+                           "contour image could not be resolved")
+    indent = is_arc & ((np.abs(centre) > 0) | (k > 0))   # drawn as indentations
+    return _Contour(s=s, L=Lu, indentation=indent[piece],
+                    origin_radius=eps0 if k > 0 else math.nan, integrators=k,
+                    N=-int(n_ccw), P=int(loop.rhp_poles))
+
+
+def _compress(z: np.ndarray, mode: str) -> np.ndarray:
+    z = np.asarray(z, dtype=complex)
+    if mode == "none":
+        return z
+    r = np.abs(z)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        rho = 2.0 * r / (1.0 + r) if mode == "rational" else np.log2(1.0 + r)
+        rho = np.where(np.isinf(r), 2.0 if mode == "rational" else np.inf, rho)
+        unit = np.where(r > 0, z / np.where(np.isinf(r), 1.0, r), 0.0)
+        unit = np.where(np.isinf(r), np.exp(1j * np.angle(z)), unit)
+    return unit * rho
+
+
+@dataclass(frozen=True)
+class NyquistResponse:
+    r"""The Nyquist contour of a SISO loop, its image and the encirclement count.
+
+    From :func:`nyquist_response`; drawn by :func:`~qarm_ctrl.plots.nyquist_plot` (or
+    :meth:`plot`).  The contour is held for :math:`\operatorname{Im} s \ge 0`; the
+    other half is its mirror image (:math:`L(\bar s) = \overline{L(s)}`).
+
+    Attributes
+    ----------
+    contour : ndarray of complex, shape (n,)
+        Points :math:`s` of the upper half of the indented contour, in the order
+        travelled: the quarter arc :math:`\varepsilon e^{j\vartheta}`,
+        :math:`\vartheta` from 0 to :math:`\pi/2`, then up the imaginary axis (with a
+        semicircle to the right around each pole on it) to :math:`j\omega_{max}`
+        (:math:`10^3` times the fastest characteristic frequency).
+    response : ndarray of complex, shape (n,)
+        :math:`L(s)` on :attr:`contour` (integrators snapped, as ``allmargin``).
+    indentation : ndarray of bool, shape (n,)
+        The point lies on an indentation (around the integrators or an imaginary-axis
+        pole).
+    indent_radius : float
+        Radius :math:`\varepsilon` [rad/s] of the indentation around the origin
+        (``nan`` without integrators).
+    integrators : int
+        Net integrators indented around.
+    encirclements : int
+        :math:`N`, clockwise encirclements of :math:`-1` by the closed image.
+    open_loop_rhp_poles : int
+        :math:`P`, open-loop poles inside the contour (:math:`\operatorname{Re} p > 0`,
+        hidden modes included).
+    margins : LoopMargins
+        ``allmargin`` of the loop (delay-free): its crossovers are marked on the plot,
+        its closed-loop eigenvalue count checks :math:`Z`.
+    gc_response : ndarray of complex, shape (n_gc,)
+        :math:`L(j\omega)` at each gain crossover ``margins.pm_frequency``.
+    sysname : str
+        The loop's python-control name.
+    """
+
+    contour: np.ndarray
+    response: np.ndarray
+    indentation: np.ndarray
+    indent_radius: float
+    integrators: int
+    encirclements: int
+    open_loop_rhp_poles: int
+    margins: LoopMargins
+    gc_response: np.ndarray
+    sysname: str = ""
+
+    @property
+    def closed_loop_rhp_poles(self) -> int:
+        """:math:`Z = N + P`, closed-loop poles in the open right half-plane."""
+        return self.encirclements + self.open_loop_rhp_poles
+
+    N = property(lambda self: self.encirclements, doc=":attr:`encirclements`.")
+    P = property(lambda self: self.open_loop_rhp_poles, doc=":attr:`open_loop_rhp_poles`.")
+    Z = property(lambda self: self.closed_loop_rhp_poles, doc=":attr:`closed_loop_rhp_poles`.")
+    count = property(lambda self: self.encirclements,
+                     doc=":math:`N` (python-control's ``NyquistResponseData.count``).")
+
+    @property
+    def pc_response(self) -> np.ndarray:
+        """:math:`L = -1/GM` at each phase crossover ``margins.gm_frequency`` (on the
+        negative real axis; :math:`-\\infty` for a gain margin of 0)."""
+        with np.errstate(divide="ignore"):
+            return -1.0 / self.margins.gain_margin + 0j
+
+    @property
+    def agrees_with_eigenvalues(self) -> bool | None:
+        """:math:`Z` equals ``margins.unstable_closed_loop_poles`` (the eigenvalues of
+        the closed-loop realisation); ``None`` when ``allmargin`` found closed-loop
+        poles on the imaginary axis (then the count is not comparable)."""
+        if self.margins.marginal_closed_loop_poles:
+            return None
+        return self.margins.unstable_closed_loop_poles == self.closed_loop_rhp_poles
+
+    def compressed(self, mode: str = "rational") -> np.ndarray:
+        """:attr:`response` with its radius compressed (module notes): ``"rational"``
+        :math:`2r/(1+r)`, ``"log"`` :math:`\\log_2(1+r)`, or ``"none"``."""
+        if mode not in _COMPRESSIONS:
+            raise ValueError(f"compression = {mode!r}: must be one of "
+                             f"{', '.join(_COMPRESSIONS)}")
+        return _compress(self.response, mode)
+
+    def plot(self, **kwargs) -> control.ControlPlot:
+        """Draw with :func:`~qarm_ctrl.plots.nyquist_plot` (keywords passed on)."""
+        from qarm_ctrl.plots.nyquist import nyquist_plot
+
+        return nyquist_plot(self, **kwargs)
+
+
+def nyquist_response(
+    L: control.TransferFunction | control.StateSpace,
+    *,
+    margins: LoopMargins | None = None,
+    indent_radius: float | None = None,
+) -> NyquistResponse:
+    r"""The indented Nyquist contour of a SISO loop, its image and :math:`N, P, Z`.
+
+    Parameters
+    ----------
+    L : control.TransferFunction or control.StateSpace
+        Continuous-time SISO loop transfer, negative unity feedback.
+    margins : LoopMargins, optional
+        ``allmargin(L)`` (computed if not given; must be delay-free).
+    indent_radius : float, optional
+        Radius :math:`\varepsilon` [rad/s] of the semicircular indentations around
+        integrators and imaginary-axis poles (default: the module notes).
+
+    Returns
+    -------
+    NyquistResponse
+
+    Raises
+    ------
+    ValueError
+        If ``L`` is discrete or not a SISO LTI loop, if ``margins`` has a delay (a
+        delayed loop's curve spirals into the origin forever), or if the curve passes
+        through :math:`-1` (a closed-loop pole on the imaginary axis).
+
+    Warns
+    -----
+    RuntimeWarning
+        If :math:`Z` disagrees with ``margins.unstable_closed_loop_poles`` (the
+        eigenvalue count of :func:`~qarm_ctrl.analysis.margins.allmargin`).
+
+    Examples
+    --------
+    >>> import control
+    >>> r = nyquist_response(control.tf(2, [1, -1]))     # 2/(s - 1): stabilised
+    >>> r.N, r.P, r.Z, r.agrees_with_eigenvalues
+    (-1, 1, 0, True)
+    """
+    loop, m = _loop_and_margins(L, margins)
+    if m.delay:
+        raise ValueError(f"margins.delay = {m.delay:g} s: the Nyquist response here is of "
+                         "delay-free loops (a delayed loop's curve spirals into the origin "
+                         "forever)")
+    c = _contour(loop, indent_radius)
+    out = NyquistResponse(
+        contour=_frozen(c.s, dtype=complex), response=_frozen(c.L, dtype=complex),
+        indentation=_frozen(c.indentation, dtype=bool), indent_radius=float(c.origin_radius),
+        integrators=int(c.integrators), encirclements=int(c.N),
+        open_loop_rhp_poles=int(c.P), margins=m,
+        gc_response=_frozen(_evaluate(loop, 1j * m.pm_frequency), dtype=complex),
+        sysname=_sysname(L))
+    if out.agrees_with_eigenvalues is False:
+        warnings.warn(f"Nyquist count Z = {out.Z} disagrees with allmargin's "
+                      f"{m.unstable_closed_loop_poles} unstable closed-loop poles",
+                      RuntimeWarning, stacklevel=2)
+    return out
+
+
+def nyquist_encirclements(L: control.TransferFunction | control.StateSpace, *,
+                          indent_radius: float | None = None) -> tuple[int, int, int]:
+    r"""Nyquist count of a SISO loop: encirclements of -1, open- and closed-loop RHP poles.
+
+    The count of :func:`nyquist_response` alone (no margins computed).
+
+    Parameters
+    ----------
+    L : control.TransferFunction or control.StateSpace
+        Continuous-time SISO loop transfer, negative unity feedback.
+    indent_radius : float, optional
+        Radius :math:`\varepsilon` [rad/s] of the semicircular indentations around
+        integrators and imaginary-axis poles (default: the module notes).
+
+    Returns
+    -------
+    N : int
+        Clockwise encirclements of :math:`-1` by :math:`L` along the indented contour
+        (the winding number of :math:`1 + L` about 0, indentation arcs included).
+    P : int
+        Open-loop poles inside the contour (``Re p > 0``; integrators and
+        imaginary-axis poles are indented around, so not counted).
+    Z : int
+        :math:`N + P`, the closed-loop poles in the open right half-plane.
+
+    Raises
+    ------
+    ValueError
+        If ``L`` is discrete or not a SISO LTI loop, or if the curve passes through
+        :math:`-1` (a closed-loop pole on the imaginary axis).
+
+    Examples
+    --------
+    >>> import control
+    >>> nyquist_encirclements(control.tf(2, [1, -1]))       # 2/(s - 1): stabilised
+    (-1, 1, 0)
+    >>> nyquist_encirclements(control.tf(10, [1, 3, 2, 0]))  # 10/(s(s+1)(s+2)), K > 6
+    (2, 0, 2)
+    """
+    c = _contour(_Loop(L, 0.0), indent_radius)
+    return c.N, c.P, c.Z

@@ -1,0 +1,53 @@
+r"""Figures of the workbench's result objects: compute, then draw.
+
+Every ``*_plot`` function draws a result that an analysis or simulation function
+computed (python-control's ``ctrlplot`` split) and returns a
+:class:`control.ControlPlot` -- ``cplt.figure``, ``cplt.axes`` (a 2-D array of
+matplotlib ``Axes``), ``cplt.lines`` (an array of the same shape, each entry the list
+of ``Line2D`` drawn into that axes) and ``cplt.legend`` -- as python-control's own plot
+functions do.  None of them computes anything, calls ``plt.show()`` or writes a file;
+pass ``ax`` to draw into existing axes.  Colours follow the default property cycle by
+position (``C0``, ``C1``, ...), so a figure is the same on every run.
+
+One module per concept:
+
+* :mod:`~qarm_ctrl.plots.loop` -- :func:`bode_margins_plot`, :func:`nichols_plot`: a
+  SISO loop's :class:`~qarm_ctrl.analysis.responses.BodeResponse` /
+  :class:`~qarm_ctrl.analysis.responses.NicholsResponse` with every crossover of
+  :func:`~qarm_ctrl.analysis.margins.allmargin` marked.  Given a system (e.g. from
+  :func:`~qarm_ctrl.controller.loops.loop_transfer`) they compute the response first.
+* :mod:`~qarm_ctrl.plots.nyquist` -- :func:`nyquist_plot` of a
+  :class:`~qarm_ctrl.analysis.responses.NyquistResponse` with its count :math:`N, P,
+  Z`; :func:`nyquist_encirclements` (from :mod:`qarm_ctrl.analysis.responses`) is
+  the count alone.
+* :mod:`~qarm_ctrl.plots.sensitivity` -- :func:`sensitivity_plot`,
+  :func:`disturbance_plot`, :func:`noise_plot`: the result objects of
+  :mod:`qarm_ctrl.analysis.sensitivity`.
+* :mod:`~qarm_ctrl.plots.robustness` -- :func:`robustness_map_plot`: a slice of a
+  :class:`~qarm_ctrl.analysis.robustness.RobustnessMap`.
+* :mod:`~qarm_ctrl.plots.time` -- :func:`time_history_plot`: one or several
+  :class:`~qarm_ctrl.simulation.result.SimulationResult` overlaid.
+
+The numerics behind the loop plots (grids, phase anchoring, the indented Nyquist
+contour and its winding number, radial compression) are described in
+:mod:`qarm_ctrl.analysis.responses`.
+"""
+
+from qarm_ctrl.analysis.responses import nyquist_encirclements
+from qarm_ctrl.plots.loop import bode_margins_plot, nichols_plot
+from qarm_ctrl.plots.nyquist import nyquist_plot
+from qarm_ctrl.plots.robustness import robustness_map_plot
+from qarm_ctrl.plots.sensitivity import disturbance_plot, noise_plot, sensitivity_plot
+from qarm_ctrl.plots.time import time_history_plot
+
+__all__ = [
+    "bode_margins_plot",
+    "nyquist_encirclements",
+    "nyquist_plot",
+    "nichols_plot",
+    "sensitivity_plot",
+    "disturbance_plot",
+    "noise_plot",
+    "robustness_map_plot",
+    "time_history_plot",
+]
