@@ -711,8 +711,10 @@ class Design:
             if k in options:
                 raise TypeError(f"Design.simulate() got {k!r}: change the design instead "
                                 f"(design.replace({k}=...))")
-        return simulate(scenario, params=self.params, gains=self.gains, config=self.config,
-                        **options)
+        result = simulate(scenario, params=self.params, gains=self.gains, config=self.config,
+                          **options)
+        result.meta["design"] = self.to_dict()     # recorded with the outputs
+        return result
 
     def report(self, out: str | Path | None = None, **options) -> ReportOutput:
         """Render the design report (HTML + PDF + JSON)

@@ -229,3 +229,26 @@ def test_values_that_differ_from_the_paper_are_labelled_with_their_source(tmp_pa
     m2 = next(line for line in out.splitlines() if line.startswith("m_2 "))
     m1 = next(line for line in out.splitlines() if line.startswith("m_1 "))
     assert str(path) in m2 and "Table 2" not in m2 and "--set" in m1
+
+
+def test_simulation_outputs_record_what_produced_them(tmp_path):
+    import json
+    import os
+
+    d = Design.paper("hover").replace("gains.g_2", 5.0, name="five")
+    r = d.simulate("torque-step", duration=0.5)
+    stale = tmp_path / ".torque-step_dob.abc123.csv.part"   # left by a killed run
+    stale.write_text("half a file")
+    old = os.umask(0o022)
+    try:
+        paths = r.save(tmp_path)
+    finally:
+        os.umask(old)
+    assert not stale.exists()
+    data = json.loads((tmp_path / "torque-step_dob.json").read_text())
+    assert data["provenance"]["schema_version"] >= 2
+    assert data["provenance"]["packages"]["numpy"]
+    assert data["meta"]["design"]["gains"]["g_2"] == 5.0 and data["meta"]["design"]["name"] == "five"
+    header = (tmp_path / "torque-step_dob.csv").read_text().splitlines()[0]
+    assert header.startswith("t [s],x [m],") and "theta [rad]" in header
+    assert all((p.stat().st_mode & 0o777) == 0o644 for p in paths)

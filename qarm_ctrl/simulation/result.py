@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["SimulationResult", "SIGNALS", "compute_metrics"]
+__all__ = ["SimulationResult", "SIGNALS", "SIGNAL_UNITS", "compute_metrics"]
 
 #: Every recorded signal, in order.  States, references, controller commands,
 #: achieved wrench, rotor speeds, disturbances, joint torque, end effector.
@@ -27,6 +27,27 @@ SIGNALS = (
     "fe_x", "fe_y", "fe_z", "tau_x_dis", "tau_y_dis", "tau_z_dis", "ddq1",
     "tau_j", "ee_x", "ee_y", "ee_z",
 )
+
+
+#: The unit of every signal of :data:`SIGNALS` (angles in rad, as recorded).
+SIGNAL_UNITS = {
+    **dict.fromkeys(("x", "y", "z", "x_ref", "y_ref", "z_ref", "ee_x", "ee_y", "ee_z"), "m"),
+    **dict.fromkeys(("phi", "theta", "psi", "psi_ref", "phi_d", "theta_d", "q1"), "rad"),
+    **dict.fromkeys(("vx", "vy", "vz", "vx_ref", "vy_ref", "vz_ref"), "m/s"),
+    **dict.fromkeys(("wx", "wy", "wz", "dq1"), "rad/s"),
+    **dict.fromkeys(("ax_d", "ay_d", "az_d"), "m/s^2"),
+    **dict.fromkeys(("T_cmd", "T", "fe_x", "fe_y", "fe_z"), "N"),
+    **dict.fromkeys(("tau_x_cmd", "tau_y_cmd", "tau_z_cmd", "tau_x", "tau_y", "tau_z",
+                     "tau_x_dis", "tau_y_dis", "tau_z_dis", "tau_j"), "N m"),
+    **dict.fromkeys(("omega_1", "omega_2", "omega_3", "omega_4"), "rad/s"),
+    "saturated": "-", "ddq1": "rad/s^2",
+}
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _rms(v: np.ndarray) -> float:
@@ -105,26 +126,55 @@ class SimulationResult:
 
     # -- export -------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
-        """JSON-able dict: metadata, metrics and the histories as lists."""
-        return {"scenario": self.scenario, "controller": self.controller, "engine": self.engine,
-                "message": self.message, "diverged_at": self.diverged_at, "meta": self.meta,
-                "metrics": self.metrics, "t": self.t.tolist(),
-                "signals": {k: v.tolist() for k, v in self.signals.items()}}
+        """JSON-able dict: what produced it (:func:`qarm_ctrl.provenance.provenance`, and
+        ``meta["design"]``, ``meta["scenario_definition"]`` where known), metadata, metrics
+        and the histories as lists."""
+        from qarm_ctrl.provenance import provenance
+        from qarm_ctrl.requirements import json_safe
+
+        return json_safe({
+            "provenance": provenance(), "scenario": self.scenario,
+            "controller": self.controller, "engine": self.engine, "message": self.message,
+            "diverged_at": self.diverged_at, "meta": self.meta, "metrics": self.metrics,
+            "units": {k: SIGNAL_UNITS[k] for k in self.signals},
+            "t": self.t.tolist(), "signals": {k: v.tolist() for k, v in self.signals.items()}})
 
     def save(self, directory: str | Path, *, formats: tuple[str, ...] = ("json", "csv", "npz"),
              stem: str | None = None) -> list[Path]:
         """Write histories and metrics to ``directory`` (created if needed).
 
-        Each file is written to a temporary name and renamed, so an interrupted
-        write never leaves a half-written file.  Returns the paths written.
+        Each file is written to a temporary name (``.<stem>.<random>.<fmt>.part``) and
+        renamed, so an interrupted write never leaves a half-written file; temporary
+        files that a killed run left in the folder are removed first.  Files get the
+        user's umask.  The JSON holds everything (provenance, design, scenario, metrics);
+        the CSV header names each column's unit (``x [m]``); the npz holds the histories
+        and a ``provenance`` JSON string.
+
+        Parameters
+        ----------
+        directory : str or Path
+        formats : tuple of {"json", "csv", "npz"}
+        stem : str, optional
+            File name without suffix; ``<scenario>_<controller>`` by default.
+
+        Returns
+        -------
+        list of Path
+            The paths written.
         """
+        bad = [f for f in formats if f not in ("json", "csv", "npz")]
+        if bad:
+            raise ValueError(f"unknown format {bad[0]!r}; use json, csv or npz")
         directory = Path(directory)
         directory.mkdir(parents=True, exist_ok=True)
         stem = stem or f"{self.scenario}_{self.controller}".replace("+", "-")
+        for stale in directory.glob(f".{stem}.*.part"):
+            stale.unlink(missing_ok=True)
+        mode = 0o666 & ~_umask()
         written = []
         for fmt in formats:
             path = directory / f"{stem}.{fmt}"
-            fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{stem}.", suffix=f".{fmt}")
+            fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{stem}.", suffix=f".{fmt}.part")
             os.close(fd)
             try:
                 if fmt == "json":
@@ -132,14 +182,14 @@ class SimulationResult:
                 elif fmt == "csv":
                     with open(tmp, "w", newline="", encoding="utf-8") as fh:
                         w = csv.writer(fh)
-                        w.writerow(["t", *self.signals])
+                        w.writerow(["t [s]", *(f"{k} [{SIGNAL_UNITS[k]}]" for k in self.signals)])
                         cols = np.column_stack([self.t, *self.signals.values()])
                         w.writerows(cols.tolist())
-                elif fmt == "npz":
-                    with open(tmp, "wb") as fh:
-                        np.savez_compressed(fh, t=self.t, **self.signals)
                 else:
-                    raise ValueError(f"unknown format {fmt!r}; use json, csv or npz")
+                    with open(tmp, "wb") as fh:
+                        np.savez_compressed(fh, t=self.t, **self.signals,
+                                            provenance=json.dumps(self.to_dict()["provenance"]))
+                os.chmod(tmp, mode)
                 os.replace(tmp, path)
             finally:
                 if os.path.exists(tmp):
