@@ -39,7 +39,7 @@ def wilson_interval(k: int, n: int, confidence: float = 0.95) -> tuple[float, fl
     Examples
     --------
     >>> lo, hi = wilson_interval(10, 10)
-    >>> round(lo, 3), hi
+    >>> round(lo, 3), round(hi, 12)
     (0.722, 1.0)
     """
     from scipy.stats import norm
