@@ -2,9 +2,7 @@
 
 Independent references: the HTML is parsed with the standard library's
 ``html.parser``; the PDF's text is extracted with ``pypdf`` (not with the renderer that
-wrote it); margin rows of the survey path are checked against the
-``loop_transfer`` + ``allmargin`` path (two formulations of the same loop, 1e-6 dB/deg);
-the shipped TOML and the assumptions are checked against their repository files.
+wrote it); the shipped TOML and the assumptions are checked against their repository files.
 """
 
 from __future__ import annotations
@@ -21,8 +19,6 @@ import pytest
 from qarm_ctrl.report import PAPER_REPRODUCTION_TOML, ReportDefinition, build_report
 from qarm_ctrl.report import build as report_build
 from qarm_ctrl.report.assumptions import ASSUMPTIONS_MARKDOWN
-from qarm_ctrl.report.definition import MarginSpec, RequirementSpec
-from qarm_ctrl.report.margins import margin_rows
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -90,17 +86,17 @@ def test_unknown_key_names_it_and_lists_the_allowed_ones():
         ReportDefinition.from_toml_string("[requirements]\npm = 45\n", source="r.toml")
     msg = str(exc.value)
     assert msg.count("\n") == 0
-    assert "r.toml" in msg and "'pm'" in msg
-    for key in ("pm_deg", "gm_db", "ms", "dm_s"):
+    assert "r.toml" in msg and "'requirements.pm'" in msg
+    for key in ("phase_margin_deg", "gain_margin_db", "max_sensitivity", "delay_margin_s"):
         assert key in msg
     with pytest.raises(ValueError, match="unknown key 'colour'; allowed top-level keys"):
         ReportDefinition.from_toml_string("colour = 1\n")
 
 
 @pytest.mark.parametrize("text, field", [
-    ("[requirements]\npm_deg = 200", "requirements.pm_deg"),
-    ("[requirements]\nms = 0.5", "requirements.ms"),
-    ("[requirements]\ndm_s = 'x'", "requirements.dm_s"),
+    ("[requirements]\nphase_margin_deg = 200", "requirements.phase_margin_deg"),
+    ("[requirements]\nmax_sensitivity = 0.5", "requirements.max_sensitivity"),
+    ("[requirements]\ndelay_margin_s = 'x'", "requirements.delay_margin_s"),
     ("[margins]\ncontrollers = ['pid']", "margins.controllers"),
     ("[margins]\nq1_deg = []", "margins.q1_deg"),
     ("[robustness]\nratios = 1", "robustness.ratios"),
@@ -115,32 +111,11 @@ def test_bad_value_names_the_field(text, field):
 
 
 def test_absent_keys_keep_the_defaults():
-    d = ReportDefinition.from_toml_string("[requirements]\npm_deg = 50\n")
+    d = ReportDefinition.from_toml_string("[requirements]\nphase_margin_deg = 50\n")
     base = ReportDefinition.default()
-    assert d.requirements.pm_deg == 50.0
-    assert d.requirements.gm_db == base.requirements.gm_db
+    assert d.requirements.phase_margin_deg == 50.0
+    assert d.requirements.gain_margin_db == base.requirements.gain_margin_db
     assert d.scenarios == base.scenarios and d.margins == base.margins
-
-
-# -- margins: the two formulations agree ------------------------------------------------
-def test_margin_rows_survey_agrees_with_allmargin():
-    pytest.importorskip("qarm_ctrl.analysis.survey")
-    spec = MarginSpec(gains=("paper-hover",), controllers=("baseline", "dob"),
-                      q1_deg=(-90.0,), points=("tau_y", "ax", "T"))
-    req = RequirementSpec()
-    a = margin_rows(spec, req, use_survey=True)
-    b = margin_rows(spec, req, use_survey=False)
-    assert [r.method for r in a] == ["margin_survey"] * 6
-    assert [r.method for r in b] == ["allmargin"] * 6
-    for x, y in zip(a, b, strict=True):
-        assert (x.gains, x.controller, x.point) == (y.gains, y.controller, y.point)
-        assert x.stable == y.stable
-        for name in ("gm_increase_db", "gm_reduction_db", "pm_deg"):
-            u, v = getattr(x, name), getattr(y, name)
-            assert (math.isinf(u) and u == v) or abs(u - v) < 1e-6, (name, u, v)
-        assert math.isclose(x.dm_s, y.dm_s, rel_tol=1e-6)
-        assert math.isclose(x.ms, y.ms, rel_tol=1e-6)
-        assert x.failed == y.failed
 
 
 def test_report_figures_are_the_plots_packages():

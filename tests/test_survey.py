@@ -401,3 +401,27 @@ def test_the_loop_handed_to_slycot_closes_to_the_same_sensitivity(monkeypatch):
         np.testing.assert_allclose(np.abs(np.diag(S) - 0.5), r.loop_magnitude[k], rtol=1e-7)
         assert np.linalg.svd(S - 0.5 * np.eye(4), compute_uv=False)[0] == pytest.approx(
             r.sigma_max[k], rel=1e-7)
+
+
+def test_survey_rows_agree_with_allmargin_on_loop_transfer():
+    # Two formulations of the same loop: the survey takes every point's loop from one
+    # closed loop (factored transfer functions); here each loop is built on its own with
+    # loop_transfer and measured by allmargin, M_s by loop_sensitivities (1e-6 dB/deg).
+    from qarm_ctrl.analysis import loop_sensitivities
+    from qarm_ctrl.controller.loops import loop_transfer
+    from qarm_ctrl.requirements import _one_sided, db
+
+    s = margin_survey(gains=("paper-hover",), controllers=("baseline", "dob"),
+                      derivatives=("error",), q1s=(-math.pi / 2,), points=("tau_y", "ax", "T"))
+    assert len(s) == 6
+    for r in s:
+        L = loop_transfer(r.point, controller=r.controller, q1=r.q1)
+        m = allmargin(L)
+        up, _, lo, _ = _one_sided(m)
+        assert r.stable == m.stable
+        for mine, theirs in ((r.gm_increase_db, db(up)), (r.gm_reduction_db, db(lo)),
+                             (abs(r.pm_deg), abs(m.binding_phase_margin))):
+            assert (math.isinf(mine) and mine == theirs) or abs(mine - theirs) < 1e-6
+        assert math.isclose(r.dm_s, m.binding_delay_margin, rel_tol=1e-6)
+        ms = loop_sensitivities(r.point, controller=r.controller, q1=r.q1).Ms
+        assert math.isclose(r.ms, ms, rel_tol=1e-6)

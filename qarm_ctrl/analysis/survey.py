@@ -289,6 +289,15 @@ class SurveyRow:
         """Names of the requirements not met."""
         return tuple(c.name for c in self.checks if not c.passed)
 
+    @property
+    def verdict(self) -> str:
+        """``"pass"``, ``"UNSTABLE"`` or ``"FAIL PM,DM"`` (:data:`REQUIREMENT_LABELS`)."""
+        if self.passed:
+            return "pass"
+        if not self.stable:
+            return "UNSTABLE"
+        return "FAIL " + ",".join(REQUIREMENT_LABELS[n] for n in self.failed)
+
     def check(self, name: str) -> RequirementCheck:
         """The verdict on one requirement."""
         for c in self.checks:
@@ -308,8 +317,6 @@ class SurveyRow:
         out["checks"] = {c.name: c.to_dict() for c in self.checks}
         return out
 
-
-_ABBREV = REQUIREMENT_LABELS
 
 # Which way is worse, per requirement: the check's value that binds over a set of loops.
 _WORSE_IS_LOWER = {"gain_margin": True, "gain_reduction_margin": False, "phase_margin": True,
@@ -492,12 +499,8 @@ class MarginSurvey:
                     f"{_fmt(1e3 * r.dm_s, '.4g', 8)} {_fmt(r.disk_alpha, '.3f', 7)} "
                     f"{disk:>14} {_fmt(r.ms, '.2f', 6)} "
                     f"{r.n_gain_crossovers:>2}/{r.n_phase_crossovers:<1}  ")
-            if r.passed:
-                verdict = "pass"
-            elif not r.stable:
-                verdict = f"UNSTABLE (max Re {r.max_pole_real:+.3f})"
-            else:
-                verdict = "FAIL " + ",".join(_ABBREV[n] for n in r.failed)
+            verdict = (f"UNSTABLE (max Re {r.max_pole_real:+.3f})" if not r.stable
+                       else r.verdict)
             lines.append(lead + body + verdict)
         lines.append(f"requirements: GM >= {self.requirements.gain_margin_db:g} dB, "
                      + (f"GM- <= {self.requirements.gain_reduction_margin_db:g} dB, "

@@ -27,7 +27,7 @@ from typing import Any
 import control
 import numpy as np
 
-from qarm_ctrl.analysis import allmargin, loop_sensitivities, robustness_map
+from qarm_ctrl.analysis import allmargin, loop_sensitivities, margin_survey, robustness_map
 from qarm_ctrl.controller import loop_transfer
 from qarm_ctrl.design import Design
 from qarm_ctrl.linear import hover_trim, transfer_functions
@@ -46,7 +46,6 @@ from qarm_ctrl.report.document import (
     render_html,
     render_pdf,
 )
-from qarm_ctrl.report.margins import margin_rows
 
 __all__ = ["build_report", "ReportOutput", "SECTIONS", "stderr_progress", "DEFAULT_OUT_DIR"]
 
@@ -331,12 +330,13 @@ MARGIN_CLASSES = ("gains", "controller", "derivative", "q1_deg", "point", "gm_in
 
 def section_margins(ctx: _Context) -> Section:
     d = ctx.definition
-    req = d.requirements
+    req, spec = d.requirements, d.margins
     s = Section("margins", "Margins at every analysis point")
-    rows = margin_rows(d.margins, req, ctx.params)
-    judged = (f"GM+ >= {req.gm_db:g} dB, "
-              + (f"GM- <= {req.gm_reduction_db:g} dB, " if req.gm_reduction_db < 0 else "")
-              + f"|PM| >= {req.pm_deg:g} deg, DM >= {1e3 * req.dm_s:g} ms, Ms <= {req.ms:g}")
+    rows = margin_survey(params=ctx.params, gains=spec.gains, controllers=spec.controllers,
+                         derivatives=spec.derivatives,
+                         q1s=tuple(math.radians(q) for q in spec.q1_deg), points=spec.points,
+                         requirements=req).rows
+    judged = req.summary()
     s.blocks.append(Paragraph(
         "Loop at a time: each analysis point is broken with every other loop closed "
         "(points T, tau_x, tau_y, tau_z at the plant input; ax, ay, az at the "
@@ -344,10 +344,12 @@ def section_margins(ctx: _Context) -> Section:
         "margin, GM- the largest gain-reduction margin (a conditionally stable loop "
         "fails if the loop gain drops by it), PM the binding phase margin, DM the "
         f"smallest delay margin. Requirements: {judged}; an unstable closed loop fails "
-        f"every requirement. Method: {rows[0].method if rows else '-'}."))
+        "every requirement. Method: margin_survey (one closed loop per combination, "
+        "allmargin at each point)."))
     body, classes = [], []
     for r in rows:
-        body.append((r.gains, r.controller, r.derivative, _g(r.q1_deg, ".0f"), r.point,
+        body.append((r.gains, r.controller, r.derivative, _g(math.degrees(r.q1), ".0f"),
+                     r.point,
                      _g(r.gm_increase_db, ".2f"), _g(r.gm_reduction_db, ".2f"),
                      _g(r.pm_deg, ".1f"), _g(r.pm_frequency, ".4g"), _g(1e3 * r.dm_s, ".4g"),
                      _g(r.ms, ".3f"), r.verdict))
@@ -356,10 +358,9 @@ def section_margins(ctx: _Context) -> Section:
     s.blocks.append(Table(f"Margin table: {len(rows)} loops, {n_fail} fail ({judged})",
                           MARGIN_HEADER, tuple(body), tuple(classes), MARGIN_CLASSES,
                           "margin-table"))
-    ctx.numbers["requirements"] = {"pm_deg": req.pm_deg, "gm_db": req.gm_db,
-                                   "gm_reduction_db": req.gm_reduction_db, "ms": req.ms,
-                                   "dm_s": req.dm_s}
-    ctx.numbers["margins"] = [r.to_dict() for r in rows]
+    ctx.numbers["requirements"] = req.to_dict()
+    ctx.numbers["margins"] = [{**r.to_dict(), "q1_deg": round(math.degrees(r.q1), 9),
+                               "verdict": r.verdict} for r in rows]
     return s
 
 

@@ -12,12 +12,12 @@ Layout::
     title = "..."                 # report title
     description = "..."           # one paragraph under the title
 
-    [requirements]                # pass/fail limits of every margin row
-    pm_deg = 45.0                 # |phase margin| >= [deg]
-    gm_db = 6.0                   # gain-increase margin >= [dB]
-    gm_reduction_db = -6.0        # gain-reduction margin <= [dB] (0: not judged)
-    ms = 2.0                      # peak sensitivity <= [-]
-    dm_s = 0.020                  # delay margin >= [s]
+    [requirements]                # pass/fail limits of every margin row (Requirements)
+    gain_margin_db = 6.0          # gain-increase margin >= [dB]
+    gain_reduction_margin_db = -6.0   # gain-reduction margin <= [dB] ("off": not judged)
+    phase_margin_deg = 45.0       # |phase margin| >= [deg]
+    max_sensitivity = 2.0         # peak sensitivity <= [-]
+    delay_margin_s = 0.020        # delay margin >= [s]
 
     [margins]                     # the loop-at-a-time margin survey
     gains = ["paper-hover", "paper-force"]
@@ -70,11 +70,12 @@ from typing import Any
 
 from qarm_ctrl.controller import ANALYSIS_POINTS, VARIANTS
 from qarm_ctrl.params import GAIN_PRESETS
+from qarm_ctrl.requirements import Requirements
 from qarm_ctrl.simulation.result import SIGNALS
 from qarm_ctrl.simulation.scenarios import load_scenario, scenario_names
 
 __all__ = [
-    "ReportDefinition", "RequirementSpec", "MarginSpec", "ObserverLoopSpec",
+    "ReportDefinition", "MarginSpec", "ObserverLoopSpec",
     "SensitivitySpec", "RobustnessSpec", "ScenarioSpec", "Table5Spec", "OutputSpec",
     "PAPER_REPRODUCTION_TOML",
 ]
@@ -92,11 +93,11 @@ against the requirements below, the observer loop, sensitivity and robustness, a
 two nonlinear scenarios of the paper with its Table 5 side by side."""
 
 [requirements]
-pm_deg = 45.0
-gm_db = 6.0
-gm_reduction_db = -6.0
-ms = 2.0
-dm_s = 0.020
+gain_margin_db = 6.0
+gain_reduction_margin_db = -6.0
+phase_margin_deg = 45.0
+max_sensitivity = 2.0
+delay_margin_s = 0.020
 
 [margins]
 gains = ["paper-hover", "paper-force"]
@@ -218,33 +219,6 @@ def _filename(value: Any, what: str, suffix: str) -> str:
 
 
 # -- sections -----------------------------------------------------------------------
-@dataclass(frozen=True)
-class RequirementSpec:
-    """Pass/fail limits of every loop (``qarm_ctrl.analysis.survey.Requirements``).
-
-    ``gm_reduction_db = 0`` means the gain-reduction margin is reported, not judged.
-    """
-
-    pm_deg: float = 45.0
-    gm_db: float = 6.0
-    gm_reduction_db: float = -6.0
-    ms: float = 2.0
-    dm_s: float = 0.020
-
-    def __post_init__(self) -> None:
-        pm = _number(self.pm_deg, "requirements.pm_deg")
-        if not 0 < pm < 180:
-            raise ValueError(f"requirements.pm_deg = {self.pm_deg!r}: must be in (0, 180)")
-        _positive(self.gm_db, "requirements.gm_db")
-        if _number(self.gm_reduction_db, "requirements.gm_reduction_db") > 0:
-            raise ValueError(f"requirements.gm_reduction_db = {self.gm_reduction_db!r}: "
-                             "must be < 0 dB (or 0: not judged)")
-        if _number(self.ms, "requirements.ms") <= 1:
-            raise ValueError(f"requirements.ms = {self.ms!r}: must be > 1")
-        if _number(self.dm_s, "requirements.dm_s") < 0:
-            raise ValueError(f"requirements.dm_s = {self.dm_s!r}: must be >= 0")
-
-
 @dataclass(frozen=True)
 class MarginSpec:
     """Which loops the margin tables cover."""
@@ -370,7 +344,7 @@ class OutputSpec:
 
 
 _TABLES = {
-    "requirements": RequirementSpec, "margins": MarginSpec, "observer_loop": ObserverLoopSpec,
+    "requirements": Requirements, "margins": MarginSpec, "observer_loop": ObserverLoopSpec,
     "sensitivity": SensitivitySpec, "robustness": RobustnessSpec, "table5": Table5Spec,
     "output": OutputSpec,
 }
@@ -381,6 +355,9 @@ def _table(cls, data: Any, where: str, defaults=None):
     """Build a section dataclass from a TOML table, unknown keys refused by name."""
     if not isinstance(data, dict):
         raise ValueError(f"{where} = {data!r}: must be a table")
+    if cls is Requirements:  # the package's one reading of a [requirements] table
+        base = defaults.to_dict() if defaults is not None else {}
+        return Requirements.from_dict({**base, **data}, source=f"[{where}]")
     allowed = [f.name for f in dataclasses.fields(cls)]
     for key in data:
         if key not in allowed:
@@ -403,8 +380,8 @@ class ReportDefinition:
 
     Examples
     --------
-    >>> d = ReportDefinition.from_toml_string('[requirements]\\npm_deg = 50.0')
-    >>> d.requirements.pm_deg, d.requirements.gm_db
+    >>> d = ReportDefinition.from_toml_string('[requirements]\\nphase_margin_deg = 50.0')
+    >>> d.requirements.phase_margin_deg, d.requirements.gain_margin_db
     (50.0, 6.0)
     >>> ReportDefinition.from_toml_string('[margins]\\nfoo = 1')
     Traceback (most recent call last):
@@ -415,7 +392,7 @@ controllers, derivatives, q1_deg, points
 
     title: str = "qarm_ctrl design report"
     description: str = ""
-    requirements: RequirementSpec = field(default_factory=RequirementSpec)
+    requirements: Requirements = field(default_factory=Requirements)
     margins: MarginSpec = field(default_factory=MarginSpec)
     observer_loop: ObserverLoopSpec = field(default_factory=ObserverLoopSpec)
     sensitivity: SensitivitySpec = field(default_factory=SensitivitySpec)
