@@ -64,7 +64,7 @@ def json_safe(x: Any) -> Any:
         return [json_safe(v) for v in (x.tolist() if isinstance(x, np.ndarray) else x)]
     if isinstance(x, complex | np.complexfloating):
         return {"re": json_safe(x.real), "im": json_safe(x.imag)}
-    return x
+    return str(x)  # anything else (a path, an enum) by its text
 
 
 def _number(value, what: str) -> float:

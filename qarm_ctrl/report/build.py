@@ -46,6 +46,7 @@ from qarm_ctrl.report.document import (
     render_html,
     render_pdf,
 )
+from qarm_ctrl.requirements import json_safe
 
 __all__ = ["build_report", "ReportOutput", "SECTIONS", "stderr_progress", "DEFAULT_OUT_DIR"]
 
@@ -125,27 +126,6 @@ def _g(x: float, spec: str = ".4g") -> str:
     if math.isinf(x):
         return "inf" if x > 0 else "-inf"
     return format(x, spec)
-
-
-def _json(x: Any) -> Any:
-    if isinstance(x, dict):
-        return {str(k): _json(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json(v) for v in x]
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        v = float(x)
-        if math.isnan(v):
-            return None
-        if math.isinf(v):
-            return "inf" if v > 0 else "-inf"
-        return v
-    if x is None or isinstance(x, str):
-        return x
-    return str(x)
 
 
 def _poly(coeffs) -> str:
@@ -619,7 +599,7 @@ def build_report(
         pages = render_pdf(tmp / names.pdf, d.title, d.description, sections, footer)
         ctx.numbers["pdf_pages"] = pages
         (tmp / names.json).write_text(
-            json.dumps(_json(ctx.numbers), indent=1, sort_keys=True) + "\n", encoding="utf-8")
+            json.dumps(json_safe(ctx.numbers), indent=1, sort_keys=True) + "\n", encoding="utf-8")
         times["render"] = time.perf_counter() - ts
         for name in (names.json, names.pdf, names.html):
             os.replace(tmp / name, out / name)
@@ -630,4 +610,4 @@ def build_report(
                     b.figure.clear()
         shutil.rmtree(tmp, ignore_errors=True)
     return ReportOutput(out / names.html, out / names.pdf, out / names.json,
-                        _json(ctx.numbers), pages, time.perf_counter() - t0, times)
+                        json_safe(ctx.numbers), pages, time.perf_counter() - t0, times)

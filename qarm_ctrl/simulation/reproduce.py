@@ -221,13 +221,11 @@ class Table5Reproduction:
         }
 
     def to_json(self) -> str:
-        return json.dumps(self.to_dict(), indent=2, default=_json_default)
+        """:meth:`to_dict` as JSON (nan as null, inf as "inf"), with its provenance."""
+        from qarm_ctrl.provenance import provenance
+        from qarm_ctrl.requirements import json_safe
 
-
-def _json_default(o):
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
+        return json.dumps(json_safe({"provenance": provenance(), **self.to_dict()}), indent=2)
 
 
 def _window_rms(r: SimulationResult, key: str, t0: float, t1: float) -> float:
