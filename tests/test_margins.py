@@ -556,3 +556,280 @@ def test_result_object_is_frozen_and_serialisable():
     for w in np.concatenate([m.gm_frequency, m.pm_frequency]):
         assert f"{w:.8g}" in table
     assert "STABLE" in table and "Disk margin" in table
+
+
+# -- |L(j inf)| >= 1: no delay is tolerated (issue 10, item 7a) ------------------------
+def quasi_polynomial(L, tau):
+    """f(s) = den(s) + num(s) exp(-s tau): its zeros are the closed-loop roots."""
+    num = np.asarray(L.num[0][0], dtype=float)
+    den = np.asarray(L.den[0][0], dtype=float)
+
+    def f(s):
+        s = np.asarray(s, dtype=complex)
+        return np.polyval(den, s) + np.polyval(num, s) * np.exp(-s * tau)
+
+    return f
+
+
+def winding_count(f, path, u0, u1, n0=4001, step=0.3, max_points=2_000_000):
+    """Zeros of the entire function f inside a closed path, by the argument principle.
+
+    ``path(u)`` for ``u`` in [u0, u1] traces the boundary counter-clockwise.  The
+    samples are bisected until arg f turns by less than ``step`` rad between
+    neighbours; the winding number must come out within 0.05 of an integer.
+    """
+    u = np.linspace(u0, u1, n0)
+    F = f(path(u))
+    for _ in range(80):
+        turn = np.abs(np.angle(F[1:] / F[:-1]))
+        bad = np.nonzero(turn > step)[0]
+        if bad.size == 0:
+            break
+        um = 0.5 * (u[bad] + u[bad + 1])
+        u = np.insert(u, bad + 1, um)
+        F = np.insert(F, bad + 1, f(path(um)))
+        assert u.size < max_points
+    total = float(np.sum(np.angle(F[1:] / F[:-1])) + np.angle(F[0] / F[-1]))
+    count = total / (2 * math.pi)
+    assert abs(count - round(count)) < 0.05
+    return int(round(count))
+
+
+def rhp_roots(L, tau, R):
+    """Closed-loop roots of L e^{-s tau} with Re s > 0 and |s| < R (half-disk contour).
+
+    Down the imaginary axis from jR to -jR, then the arc back through R.  With
+    |L(s)| < 1 on and beyond the arc (checked) no root lies outside it.
+    """
+    f = quasi_polynomial(L, tau)
+
+    def path(u):  # u in [0, 2): axis; u in [2, 2 + pi]: arc from -pi/2 to pi/2
+        axis = 1j * R * (1.0 - u)
+        arc = R * np.exp(1j * (u - 2.0 - math.pi / 2))
+        return np.where(u < 2.0, axis, arc)
+
+    theta = np.linspace(-math.pi / 2, math.pi / 2, 2001)
+    assert np.max(np.abs(np.asarray(L(R * np.exp(1j * theta))).reshape(-1))) < 1
+    n_axis = int(min(1_000_000, max(4001, 20 * R * tau / 0.3)))
+    return winding_count(f, path, 0.0, 2.0 + math.pi, n0=n_axis)
+
+
+def test_biproper_loop_has_zero_delay_margin():
+    L = control.tf([2, 0], [1, 1])  # |L(j inf)| = 2
+    m = allmargin(L)
+    assert m.stable  # delay-free: 1 + L = (3 s + 1)/(s + 1)
+    # The gain crossover (|L| = 1 at 1/sqrt(3), PM = -120 deg) is still reported, but
+    # its mod(PM, 360)/w = 7.26 s is not a delay margin: 0, at infinite frequency.
+    assert m.binding_delay_margin == 0.0 and m.binding_dm_frequency == math.inf
+    assert list(m.delay_margin) == [0.0] and list(m.dm_frequency) == [math.inf]
+    assert m.pm_frequency == pytest.approx([1 / math.sqrt(3)], rel=REL)
+    assert m.phase_margin == pytest.approx([-120.0], abs=1e-9)
+    assert not m.delay_tolerant and m.high_frequency_gain == pytest.approx(2.0, rel=1e-15)
+    assert "|L(j inf)| = 2 > 1" in m.delay_margin_note
+    assert m.delay_margin_note in m.table() and "Delay margin 0 s" in m.table()
+    d = m.to_dict()
+    assert d["binding_delay_margin"] == 0.0 and d["binding_dm_frequency"] == "inf"
+    assert d["delay_tolerant"] is False and d["delay_margin_note"] == m.delay_margin_note
+    # Independent: with T = 1e-3 s and 1e-6 s the closed loop (s + 1) + 2 s e^{-sT} = 0
+    # has roots near (ln 2 + j(2k + 1) pi)/T.  (1) Argument principle on the rectangle
+    # 0.5 ln2/T < Re s < 2 ln2/T, |Im s| < 2 pi/T: exactly the k = 0, -1 pair.
+    for tau in (1e-3, 1e-6):
+        f = quasi_polynomial(L, tau)
+        x0, x1, y = 0.5 * math.log(2) / tau, 2 * math.log(2) / tau, 2 * math.pi / tau
+
+        def rect(u, x0=x0, x1=x1, y=y):  # counter-clockwise, u in [0, 4)
+            k, t = np.floor(u), u - np.floor(u)
+            return np.select(
+                [k == 0, k == 1, k == 2],
+                [
+                    x0 - 1j * y + t * (x1 - x0),
+                    x1 + 1j * y * (2 * t - 1),
+                    x1 + 1j * y - t * (x1 - x0),
+                ],
+                x0 + 1j * y * (1 - 2 * t),
+            )
+
+        assert winding_count(f, rect, 0.0, 4.0) == 2
+        # (2) Newton's method from the asymptotic root lands on a root with Re s > 0.
+        root = newton_root(L, tau, (math.log(2) + 1j * math.pi) / tau)
+        assert root.real == pytest.approx(math.log(2) / tau, rel=1e-2) and root.real > 0
+    # (3) A 10th-order Padé approximant of the 1 ms delay: unstable, with a closed-loop
+    # pole pair at the first exact root, (ln 2 + j pi)/T.
+    num, den = control.pade(1e-3, 10)
+    cl = control.feedback(L * control.tf(num, den), 1).poles()
+    assert np.max(cl.real) > 0
+    target = newton_root(L, 1e-3, (math.log(2) + 1j * math.pi) / 1e-3)
+    assert np.min(np.abs(cl - target)) < 1e-3 * abs(target)
+
+
+def test_high_frequency_gain_exactly_one_has_zero_delay_margin():
+    # |L(j inf)| = 1: the delayed loop's high-frequency roots tend to the imaginary axis,
+    # Re s ~ c / (T w^2) with the sign of c set by L's next term: e^{-sT} = -1/L(s)
+    # gives Re s ~ 3/(2 T w^2) > 0 for (s + 2)/(s + 1), -3/(2 T w^2) for (s + 1)/(s + 2).
+    tau = 1e-3
+    for num, den, sign in (([1, 2], [1, 1], +1), ([1, 1], [1, 2], -1)):
+        L = control.tf(num, den)
+        m = allmargin(L)
+        assert m.binding_delay_margin == 0.0 and m.pm_frequency.size == 0
+        assert m.stable and not m.delay_tolerant
+        assert "|L(j inf)| = 1" in m.delay_margin_note
+        reals = []
+        for k in range(4):
+            wk = (2 * k + 1) * math.pi / tau
+            root = newton_root(L, tau, 1j * wk)
+            assert abs(root.imag - wk) < 0.01 * wk
+            assert root.real == pytest.approx(sign * 1.5 / (tau * root.imag**2), rel=0.05)
+            reals.append(root.real)
+        # No exponential stability: the real parts tend to 0 along the chain.
+        assert np.all(np.diff(np.abs(reals)) < 0)
+    # Within the tolerance of 1 (a feedthrough of 1 computed with round-off) as well.
+    L = control.ss(-1.0, 1.0, 1.0, 1.0 - 1e-12)
+    assert not allmargin(L).delay_tolerant
+    assert allmargin(control.tf([0.5, 1.5], [1, 1])).delay_tolerant  # |L(j inf)| = 0.5
+
+
+STRICT_DELAY_CASES = {
+    "matlab-example": control.tf(25, [1, 10, 10, 10]),
+    "resonant-binding-at-3rd": resonant_loop(),
+    "altitude-loop-3-integrators": control.tf([18, 1, 10], [1, 0, 0, 0]),
+    "open-loop-unstable": control.tf(2, [1, -1]),
+    "biproper-|L(inf)|=0.5": control.tf([0.5, 1.5], [1, 1]) * control.tf([1, 4], [1, 2]),
+}
+
+
+@pytest.mark.parametrize("name", list(STRICT_DELAY_CASES))
+def test_delay_margin_is_the_smallest_destabilising_delay(name):
+    """The binding delay margin against a bisection on the exact delay (argument principle).
+
+    T is scanned upward from 1e-4 s (6 points a decade) to the first unstable value,
+    then bisected to 1e-8 relative; the count is the number of zeros of
+    den(s) + num(s) e^{-sT} in the right half-plane, independent of the module.
+    Agreement required: 1e-6 relative.
+    """
+    L = STRICT_DELAY_CASES[name]
+    m = allmargin(L)
+    assert m.stable
+    R = 20 * max(1.0, float(np.max(np.abs(np.concatenate([L.poles(), L.zeros()])))))
+
+    def unstable(tau):
+        return rhp_roots(L, tau, R) > 0
+
+    grid = 10 ** np.arange(-4.0, 2.0, 1 / 6)
+    first = next(i for i, t in enumerate(grid) if unstable(t))
+    assert first > 0
+    lo, hi = grid[first - 1], grid[first]
+    while hi - lo > 1e-8 * hi:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
+    assert m.binding_delay_margin == pytest.approx(0.5 * (lo + hi), rel=1e-6)
+    assert m.delay_tolerant
+
+
+# -- seven integrators in series (issue 10, item 7b) --------------------------------------
+SEVEN_INTEGRATOR_LOOPS = [
+    ("paper-force", "dob", -math.pi / 2, "tau_y"),
+    ("paper-hover", "dob", -math.pi / 4, "tau_x"),
+    ("paper-force", "dob+feedforward", 0.0, "tau_x"),
+    ("paper-hover", "dob", 0.0, "tau_y"),
+]
+
+
+def mp_response(L, mp_dps=60):
+    """L(jw) of the state-space data in mpmath at ``mp_dps`` digits (LU solve)."""
+    import mpmath as mp
+
+    A, B, C, D = (np.asarray(X, dtype=float) for X in (L.A, L.B, L.C, L.D))
+    ctx = mp.MPContext()
+    ctx.dps = mp_dps
+    Am, Bm, Cm = ctx.matrix(A.tolist()), ctx.matrix(B.tolist()), ctx.matrix(C.tolist())
+    eye = ctx.eye(A.shape[0])
+
+    def value(w):
+        x = ctx.lu_solve(ctx.mpc(0, w) * eye - Am, Bm)
+        return complex((Cm * x)[0]) + float(D.reshape(()))
+
+    return value
+
+
+@pytest.fixture(scope="module")
+def seven_integrator_loops():
+    from qarm_ctrl import ControllerConfig, gains_preset, loop_transfer
+
+    cfg = ControllerConfig(derivative="measurement")
+    return {
+        case: loop_transfer(p, gains=gains_preset(g), controller=c, config=cfg, q1=q1)
+        for case in SEVEN_INTEGRATOR_LOOPS
+        for g, c, q1, p in [case]
+    }
+
+
+@pytest.mark.parametrize("case", SEVEN_INTEGRATOR_LOOPS, ids=lambda c: f"{c[0]}-{c[1]}-{c[3]}")
+def test_seven_integrator_loop_crossovers_are_real(seven_integrator_loops, case):
+    """Every crossover confirmed by a 60-digit evaluation of the state-space data.
+
+    The old evaluation (a dense solve of (jwI - A)x = b) returned noise below ~1e-3
+    rad/s on these loops and reported phase crossovers near 1e-5 rad/s with
+    GM ~ 1e-28.  Tolerances: at a reported phase crossover |arg(-L)| <= 1e-9 rad and
+    GM |L| = 1 to 1e-9; at a gain crossover |L| = 1 to 1e-9 and the PM to 1e-7 deg.
+    """
+    L = seven_integrator_loops[case]
+    m = allmargin(L)
+    ref = mp_response(L)
+    assert m.integrators == 7
+    assert np.all(m.gm_frequency >= 1e-3)  # none of the spurious low-frequency ones
+    assert m.gm_frequency.size >= 1
+    for w, g in zip(m.gm_frequency, m.gain_margin, strict=True):
+        v = ref(w)
+        assert abs(np.angle(-v)) <= 1e-9
+        assert g * abs(v) == pytest.approx(1.0, abs=1e-9)
+    for w, pm in zip(m.pm_frequency, m.phase_margin, strict=True):
+        v = ref(w)
+        assert abs(v) == pytest.approx(1.0, abs=1e-9)
+        assert pm == pytest.approx(math.degrees(np.angle(-v)), abs=1e-7)
+    # Below 1e-3 rad/s: arg(-L) of the data, 4 points a decade from the bottom of the
+    # search range, keeps one sign far from 0, and allmargin's response matches it
+    # (phase 1e-9 rad; magnitude within the effect of the data's own eigenvalues
+    # near 0, a +-p pair of round-off size: relative (p/w)^2).
+    lo = m.omega_range[0]
+    w = np.logspace(math.log10(lo), -3, int(4 * (-3 - math.log10(lo))) + 1)
+    v = np.array([ref(x) for x in w])
+    theta = np.angle(-v)
+    assert np.all(np.abs(theta) > 0.1) and np.all(np.sign(theta) == np.sign(theta[0]))
+    from qarm_ctrl.analysis.margins import _Loop
+
+    mine = _Loop(L, 0.0).response(w)
+    np.testing.assert_allclose(np.angle(mine / v), 0.0, atol=1e-9)
+    ev = np.linalg.eigvals(np.asarray(L.A))
+    p = np.max(np.abs(ev[np.abs(ev) < 1e-6]), initial=0.0)
+    assert np.all(np.abs(np.log(np.abs(mine / v))) <= 2 * (p / w) ** 2 + 1e-9)
+    assert m.evaluation == "factored"
+
+
+def test_factored_and_realisation_evaluations_agree(monkeypatch):
+    """On well-conditioned loops the fallback (the realisation itself) gives the same
+    margins as the validated factored form (crossovers 1e-9 relative, disk margin 1e-7)."""
+    from qarm_ctrl.analysis import margins
+
+    rng = np.random.default_rng(3)
+    loops = [
+        control.tf(25, [1, 10, 10, 10]),
+        resonant_loop(),
+        control.tf([1, 0.5, 0.05], [1, 0, 0, 0]),
+    ]
+    for _ in range(6):
+        poles = -(10 ** rng.uniform(-1, 2, 4))
+        zero = -(10 ** rng.uniform(-1, 1))
+        loops.append(control.ss(control.zpk([zero], poles, 10 ** rng.uniform(1, 4))))
+    factored = [allmargin(L) for L in loops]
+    assert all(m.evaluation == "factored" for m in factored)
+    monkeypatch.setattr(margins, "_FACTOR_MATCH", -1.0)  # every check fails: fallback
+    for L, a in zip(loops, factored, strict=True):
+        b = allmargin(L)
+        assert b.evaluation in ("state space", "polynomial")
+        for field in ("gm_frequency", "gain_margin", "pm_frequency", "phase_margin"):
+            np.testing.assert_allclose(getattr(b, field), getattr(a, field), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(b.delay_margin, a.delay_margin, rtol=1e-9)
+        assert b.stable == a.stable
+        assert b.disk_margin == pytest.approx(a.disk_margin, rel=1e-7)
+    assert allmargin(control.tf(3, 1)).evaluation == "polynomial"  # a static gain
+    assert allmargin(control.c2d(control.ss(loops[0]), 0.01)).evaluation == "state space"

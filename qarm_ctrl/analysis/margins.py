@@ -40,9 +40,40 @@ Delay margin
     Answers, "Negative gain and phase margin, yet a stable and robust system", 2013).
     So does this module: the delay margins, like all classical margins, are distances to
     the stability boundary and *guarantee* nothing unless :attr:`LoopMargins.stable`.
-    For a stable nominal loop the smallest of them is the smallest destabilising delay.
+
+    **When the smallest is the smallest destabilising delay.**  For a stable nominal
+    loop that is *strictly proper, or biproper with* :math:`|L(j\infty)| < 1`, the
+    smallest delay margin is the smallest destabilising delay: the roots of
+    :math:`1 + L(s)e^{-sT}` move continuously with :math:`T` from those of the
+    delay-free loop, none comes in from infinity (for large :math:`|s|` in the closed
+    right half-plane :math:`|L e^{-sT}| \le |L| < 1`), so the first to reach the
+    imaginary axis does so at a gain crossover, at the smallest :math:`DM`, and crosses
+    from left to right (Cooke & van den Driessche 1986; Walton & Marshall 1987).
+    ``tests/test_margins.py`` checks it against a bisection on :math:`T` with the exact
+    delay and an argument-principle root count (to 1e-6).
+
+    **A loop with** :math:`|L(j\infty)| \ge 1` **tolerates no delay.**  With any
+    :math:`T > 0` the Nyquist curve of :math:`L(j\omega)e^{-j\omega T}` circles the
+    origin at radius :math:`\to |L(j\infty)|` infinitely often as
+    :math:`\omega \to \infty`; for :math:`|L(j\infty)| > 1` it encircles :math:`-1`
+    and the closed loop (a neutral delay system) has infinitely many roots near
+    :math:`(\ln|L(j\infty)| + j(2k+1)\pi)/T` (for a positive :math:`L(j\infty)`),
+    real part :math:`\ln|L(j\infty)|/T > 0`: e.g. :math:`2s/(s+1)` is unstable with
+    a 1 ms delay (roots at :math:`693 \pm 3142j`), although :math:`PM/\omega` gives
+    7.26 s.  Exactly :math:`|L(j\infty)| = 1` (a real loop: :math:`L(j\infty) = +1`,
+    since :math:`-1` is ill-posed) is decided by the next term of :math:`L`: the chain
+    of roots tends to the imaginary axis, :math:`\operatorname{Re}s \approx
+    c/(T\omega^2)`, from the right for :math:`(s+2)/(s+1)` (:math:`c = 3/2`,
+    unstable) and from the left for :math:`(s+1)/(s+2)` (:math:`c = -3/2`); in both
+    cases the spectral abscissa is 0, no delay leaves the loop *exponentially* stable,
+    and any increase of the high-frequency gain makes it unstable.  The choice made
+    here: a continuous-time loop with :math:`|L(j\infty)| \ge 1 - 10^{-9}` has
+    :attr:`LoopMargins.delay_tolerant` False, every delay margin 0 at frequency
+    ``inf`` (also :attr:`~LoopMargins.binding_delay_margin` when it has no gain
+    crossover), and :attr:`~LoopMargins.delay_margin_note` says why; the phase
+    margins are unchanged.  ``delay > 0`` with such a loop is rejected.
     Discrete loops: seconds as well (MATLAB reports multiples of the sample time:
-    divide by ``dt``).
+    divide by ``dt``); :math:`|L(j\infty)|` has no meaning there.
 Disk margin
     The loop tolerates every multiplicative perturbation :math:`f` of :math:`L` in the
     disk :math:`D(\alpha, \sigma) = \{(1 + \tfrac{1-\sigma}{2}\delta)/(1 -
@@ -76,9 +107,41 @@ Grid
     :math:`0.2/\tau` where a delay turns the phase.  Intervals where the phase of
     :math:`L` or :math:`1+L` turns by more than 45° or :math:`|L|` by more than a factor
     :math:`e^{0.5}` are bisected until they do not (with a delay, the phase of
-    :math:`L` only where :math:`|L| \ge 0.005`).  The response is evaluated once per
-    round, vectorised: a batched solve of :math:`(sI - A)x = B` for a ``StateSpace``
-    (never converted to a transfer function), Horner's rule for a ``TransferFunction``.
+    :math:`L` only where :math:`|L| \ge 0.005`); only the halves of the intervals
+    bisected are tested again.  The response is evaluated once per round, vectorised
+    (next item).  Grid points closer than 1e-12 relative (band grids of repeated
+    poles) are merged.
+Evaluation
+    Continuous time: from the factored form
+    :math:`L(s) = k\,s^{-n}\prod_i(s - z_i)/\prod_j(s - p_j)`, with the :math:`n` net
+    integrators exact (next item), :math:`p_j` the other eigenvalues of :math:`A` (roots
+    of the denominator), :math:`z_i` the other finite zeros (generalised eigenvalues of
+    the system pencil; roots of the numerator), each zero paired with the pole nearest
+    in modulus so that the running product neither overflows nor underflows.  Why not a
+    solve of :math:`(j\omega I - A)x = B`: the workbench's loops have up to seven
+    integrators in series, and a backward-stable solve then has the error of a
+    perturbation :math:`\epsilon\lVert A\rVert` of a seven-fold defective eigenvalue,
+    which moves it by :math:`\sim\epsilon^{1/7}`: at ``tau_y`` (Table 4, observer,
+    derivative on the measurement, arm hanging) the solve is wrong by 9.5e-3 relative
+    at :math:`10^{-3}` rad/s and is noise below :math:`10^{-4}` (checked against a
+    60-digit evaluation of the same state-space data), which gave phase crossovers near
+    :math:`10^{-5}` rad/s with :math:`GM \sim 10^{-28}` and 5-90 s of bisection.  The
+    factored form does not see the defect: the cluster's computed eigenvalues are
+    replaced by exact zeros, and the others are well conditioned.  The gain :math:`k`
+    and the form are checked against the realisation at up to 17 probe frequencies
+    (log-spaced from a decade below the slowest pole or zero to two decades above the
+    fastest pole, zero, closed-loop pole or high-frequency unity-gain frequency, none
+    within 2 % of a pole or zero) where the realisation is accurate: the probes whose
+    estimated rounding error is below 1e-10 (state space: the disagreement of the
+    primal solve :math:`C(sI - A)^{-1}B` with the dual :math:`B^T(sI - A^T)^{-1}C^T`;
+    polynomial: Horner's running error bound).  :math:`k` is the median of the ratios;
+    the form is used when at least 3 probes are trusted and all agree with it to 1e-7
+    (relative); otherwise the realisation is used as before (a batched solve; Horner's
+    rule), and :attr:`LoopMargins.evaluation` says which.  Discrete-time loops and
+    static gains always use the realisation.  On the 252 loops of the survey plus 168
+    more (two more arm angles) the form is always used; against a 60-digit evaluation
+    of the same data every reported crossover holds to 1.5e-11 (``docs/analysis.md``
+    §12).
 Crossovers
     Sign changes of :math:`\ln|L|` and of :math:`\arg(-L)` (excluding the
     :math:`\pm 180^\circ` wrap) bracket the crossovers; each is refined by Brent's method
@@ -142,6 +205,7 @@ References
 
 from __future__ import annotations
 
+import cmath
 import json
 import math
 from dataclasses import dataclass
@@ -168,6 +232,12 @@ _MAX_REFINE_ROUNDS = 60
 _MAX_GRID_POINTS = 20_000
 _ROOT_RESIDUAL = 1e-8
 _MARGINAL_DISTANCE = 1e-9  # |1 + L e^{-sT}| below this on the axis: CL pole on the axis
+#: |L(j inf)| >= 1 - this counts as |L(j inf)| >= 1 (a round-off-level feedthrough of 1).
+_NEUTRAL_TOLERANCE = 1e-9
+_PROBE_TRUST = 1e-10  # estimated relative error of the realisation's value at a probe
+_FACTOR_MATCH = 1e-7  # factored form vs realisation at the trusted probes (relative)
+_MIN_TRUSTED_PROBES = 3
+_PROBES = 17  # candidate probe frequencies for the factored form's check
 
 
 # --------------------------------------------------------------------------------------
@@ -191,7 +261,7 @@ def _json_number(x):
 
 @dataclass(frozen=True)
 class LoopMargins:
-    """Every classical margin of a SISO loop, its stability and its disk margin.
+    r"""Every classical margin of a SISO loop, its stability and its disk margin.
 
     Arrays are read-only, ordered by frequency; an empty array means no crossover of
     that kind.  All frequencies in rad/s.
@@ -238,6 +308,22 @@ class LoopMargins:
         ``"eigenvalues"`` (delay-free) or ``"nyquist"`` (with a delay).
     omega_range : tuple of float
         ``(omega_min, omega_max)`` [rad/s] searched for crossovers.
+    high_frequency_gain : float
+        :math:`|L(j\infty)|` [-], the feedthrough's modulus (0 for a strictly proper
+        loop); nan for a discrete-time loop.
+    delay_tolerant : bool
+        False when no loop delay :math:`T > 0` keeps the closed loop exponentially
+        stable whatever its margins: a continuous-time loop with
+        :math:`|L(j\infty)| \ge 1` (within 1e-9).  Then every :attr:`delay_margin`
+        and :attr:`binding_delay_margin` is 0, at frequency ``inf``, and
+        :attr:`delay_margin_note` says why (module notes, "Delay margin").
+    delay_margin_note : str
+        Why the delay margins are not the :math:`\operatorname{mod}(PM, 360^\circ)/\omega`
+        formula's values; empty when they are.
+    evaluation : str
+        How :math:`L(j\omega)` was evaluated: ``"factored"`` (the validated
+        pole/zero form), ``"state space"`` or ``"polynomial"`` (the realisation itself,
+        the fallback; always for a discrete-time loop or a static gain).
     """
 
     gain_margin: np.ndarray
@@ -259,6 +345,10 @@ class LoopMargins:
     integrators: int
     stability_method: str
     omega_range: tuple[float, float]
+    high_frequency_gain: float = 0.0
+    delay_tolerant: bool = True
+    delay_margin_note: str = ""
+    evaluation: str = ""
 
     # -- binding values ---------------------------------------------------------------
     def _binding_gm_index(self) -> int | None:
@@ -301,12 +391,24 @@ class LoopMargins:
 
     @property
     def binding_delay_margin(self) -> float:
-        """Smallest delay margin [s] over all gain crossovers; inf if none."""
+        r"""Smallest delay margin [s] over all gain crossovers; inf if none.
+
+        0 when the loop is not :attr:`delay_tolerant` (:math:`|L(j\infty)| \ge 1`),
+        with or without a gain crossover.
+        """
+        if not self.delay_tolerant:
+            return 0.0
         return math.inf if self.delay_margin.size == 0 else float(self.delay_margin.min())
 
     @property
     def binding_dm_frequency(self) -> float:
-        """Frequency [rad/s] of :attr:`binding_delay_margin`; nan if none."""
+        """Frequency [rad/s] of :attr:`binding_delay_margin`; nan if none.
+
+        ``inf`` when the loop is not :attr:`delay_tolerant`: the roots a delay brings
+        into the right half-plane come from infinite frequency.
+        """
+        if not self.delay_tolerant:
+            return math.inf
         if self.delay_margin.size == 0:
             return math.nan
         return float(self.dm_frequency[np.argmin(self.delay_margin)])
@@ -349,6 +451,10 @@ class LoopMargins:
             f"at {self.binding_pm_frequency:.6g} rad/s; DM {self.binding_delay_margin:.6g} s "
             f"at {self.binding_dm_frequency:.6g} rad/s"
         )
+        if self.delay_margin_note:
+            lines.append(f"Delay margin 0 s: {self.delay_margin_note}")
+        if self.evaluation:
+            lines.append(f"Evaluation of L(jw): {self.evaluation}")
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
@@ -420,9 +526,13 @@ def _origin_cluster(values: np.ndarray, scale: float) -> np.ndarray:
         return mask
     order = np.argsort(np.abs(values))
     best = 0
-    for k in range(1, values.size + 1):
-        coeffs = np.poly(values[order[:k]] / scale)[1:]
-        if np.all(np.abs(coeffs) <= INTEGRATOR_TOLERANCE):
+    # The monic polynomial of the k smallest, built up one factor at a time (the
+    # convolutions of np.poly, without rebuilding it for every k; plain Python complex
+    # arithmetic, as the arrays are short).
+    c = [1.0 + 0.0j]
+    for k, v in enumerate((np.asarray(values, dtype=complex)[order] / scale).tolist(), 1):
+        c = [c[0]] + [c[i] - v * c[i - 1] for i in range(1, len(c))] + [-v * c[-1]]
+        if all(abs(x) <= INTEGRATOR_TOLERANCE for x in c[1:]):
             best = k
     mask[order[:best]] = True
     return mask
@@ -496,11 +606,13 @@ class _Loop:
             raise ValueError(
                 "L(inf) = -1 (D = -1): the unity feedback loop is ill-posed (1 + D = 0)."
             )
-        if self.delay > 0 and abs(self.d_inf) >= 1:
+        if self.delay > 0 and abs(self.d_inf) >= 1 - _NEUTRAL_TOLERANCE:
             raise ValueError(
                 f"|L(inf)| = {abs(self.d_inf):g} >= 1 with delay = {self.delay:g} s: the "
                 f"closed loop is a neutral delay system with infinitely many crossovers "
-                f"at |L| >= 1; only loops with |L(inf)| < 1 are supported with a delay."
+                f"at |L| >= 1 and no exponential stability for any delay > 0 (allmargin "
+                f"of the delay-free loop reports a delay margin of 0); only loops with "
+                f"|L(inf)| < 1 are supported with a delay."
             )
         self.poles = np.asarray(poles, dtype=complex)
         A, B, C = self._realisation
@@ -513,7 +625,8 @@ class _Loop:
     # -- construction helpers ---------------------------------------------------------
     def _ss_zeros(self) -> np.ndarray:
         n = self.A.shape[0]
-        M = np.block([[self.A, self.B], [self.C, np.array([[self.d_inf]])]])
+        M = np.empty((n + 1, n + 1))  # [[A, B], [C, D]] (np.block costs ~1 ms here)
+        M[:n, :n], M[:n, n:], M[n:, :n], M[n, n] = self.A, self.B, self.C, self.d_inf
         N = np.zeros((n + 1, n + 1))
         N[:n, :n] = np.eye(n)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -591,6 +704,10 @@ class _Loop:
         dyn = np.concatenate([ps[free], zs[~snap_z]])
         dyn = dyn[np.isfinite(dyn) & (np.abs(dyn) > 0)]
         self.dynamics = dyn
+
+        # The factored form k s^-integrators prod(s - z) / prod(s - p), checked against
+        # the realisation where that is well conditioned (module notes, "Evaluation").
+        self._setup_factored(self.poles[free], zeros[~snap_z])
         freqs = list(np.abs(dyn))
         self.w_unity_lf = math.nan
         if self.integrators != 0:
@@ -607,9 +724,139 @@ class _Loop:
         self.char_freqs = [f for f in freqs if math.isfinite(f) and f > 0] or [self.scale]
         self.delay_top = self._delay_grid_top() if self.delay > 0 else math.inf
 
+    def _setup_factored(self, p_free: np.ndarray, z_free: np.ndarray) -> None:
+        """Build and validate the factored form; fall back to the realisation if it fails.
+
+        Sets ``evaluation`` (``"factored"``, or ``"state space"``/``"polynomial"`` for
+        the fallback), ``evaluation_error`` (largest relative mismatch at the trusted
+        probes; nan when not checked) and the private ``_fact_*`` arrays.
+        """
+        self._fact_gain = None
+        self.evaluation = "state space" if self.kind == "ss" else "polynomial"
+        self.evaluation_error = math.nan
+        if self.dt != 0 or (p_free.size + z_free.size == 0 and self.integrators == 0):
+            return  # discrete time, or a static gain: the realisation is exact
+        # Pair each zero with the pole nearest in modulus so that the running product
+        # stays near 1 at both ends of the frequency axis (no overflow at 1e9 rad/s
+        # with forty poles, nor at 1e-9 rad/s with seven integrators).
+        p = p_free[np.argsort(np.abs(p_free), kind="stable")]
+        z = z_free[np.argsort(np.abs(z_free), kind="stable")]
+        m = min(p.size, z.size)
+        self._fact_pair_list = [(complex(a), complex(b)) for a, b in zip(z[:m], p[:m], strict=True)]
+        self._fact_rest_p_list = [complex(x) for x in p[m:]]
+        self._fact_rest_z_list = [complex(x) for x in z[m:]]
+        # Probes: log-spaced over the loop's dynamics, a decade below and two above,
+        # not within 2 % of a pole or zero (where both evaluations lose digits).
+        roots = np.concatenate([p_free, z_free])
+        mags = np.abs(roots[np.abs(roots) > 0])
+        f_lo = float(mags.min()) if mags.size else self.scale
+        f_hi = float(max(mags.max(initial=0.0), self.scale))
+        if math.isfinite(self.w_unity_hf):
+            f_hi = max(f_hi, self.w_unity_hf)
+        w = np.logspace(math.log10(f_lo) - 1.0, math.log10(f_hi) + 2.0, _PROBES)
+        if roots.size:
+            near = np.min(np.abs(1j * w[:, None] - roots[None, :]), axis=1) < 0.02 * w
+            w = w[~near]
+        ref, err = self._native_with_error(w)
+        shape = self._factored_shape(1j * w)
+        ok = np.isfinite(ref) & np.isfinite(shape) & (np.abs(ref) > 0) & (np.abs(shape) > 0)
+        ok &= err <= _PROBE_TRUST
+        if int(ok.sum()) < _MIN_TRUSTED_PROBES:
+            return
+        ratio = ref[ok] / shape[ok]
+        gain = float(np.median(ratio.real))
+        mismatch = np.abs(gain * shape[ok] - ref[ok]) / np.abs(ref[ok])
+        worst = float(mismatch.max())
+        self.evaluation_error = worst
+        if gain == 0 or not worst <= _FACTOR_MATCH:
+            return
+        self._fact_gain = gain
+        self.evaluation = "factored"
+
     # -- evaluation -------------------------------------------------------------------
     def _s(self, w: np.ndarray) -> np.ndarray:
         return 1j * w if self.dt == 0 else np.exp(1j * w * self.dt)
+
+    def _factored_shape(self, s: np.ndarray) -> np.ndarray:
+        """prod(s - z)/prod(s - p) over the free roots, times s^-integrators (no gain).
+
+        One factor at a time, in the same order as :meth:`scalar`'s loop, so that the
+        grid and the refinement see the same function.
+        """
+        s = np.asarray(s, dtype=complex).reshape(-1)
+        out = np.ones(s.shape, dtype=complex)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+            for z, p in self._fact_pair_list:
+                out = out * ((s - z) / (s - p))
+            for p in self._fact_rest_p_list:
+                out = out / (s - p)
+            for z in self._fact_rest_z_list:
+                out = out * (s - z)
+            for _ in range(max(self.integrators, 0)):
+                out = out / s
+            for _ in range(max(-self.integrators, 0)):
+                out = out * s
+        return out
+
+    def _factored_scalar(self, w: float) -> complex:
+        s = complex(0.0, w)
+        out = complex(self._fact_gain)
+        for z, p in self._fact_pair_list:
+            out = out * ((s - z) / (s - p))
+        for p in self._fact_rest_p_list:
+            out = out / (s - p)
+        for z in self._fact_rest_z_list:
+            out = out * (s - z)
+        for _ in range(max(self.integrators, 0)):
+            out = out / s
+        for _ in range(max(-self.integrators, 0)):
+            out = out * s
+        return out
+
+    def _native(self, w: np.ndarray) -> np.ndarray:
+        """The realisation's value (:meth:`raw`) with the snapped roots moved to 0."""
+        return self._corrected(w, self.raw(w))
+
+    def _corrected(self, w: np.ndarray, out: np.ndarray) -> np.ndarray:
+        if self._corr_p.size or self._corr_z.size:
+            s = self._s(w)
+            origin = 0.0 if self.dt == 0 else 1.0
+            with np.errstate(divide="ignore", invalid="ignore"):
+                for p in self._corr_p:
+                    out = out * ((s - p) / (s - origin))
+                for z in self._corr_z:
+                    out = out * ((s - origin) / (s - z))
+        return out
+
+    def _native_with_error(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        r""":meth:`_native` and an estimate of its relative rounding error at ``w``.
+
+        State space: the disagreement of the primal solve :math:`C(sI - A)^{-1}B` with
+        the dual :math:`B^T(sI - A^T)^{-1}C^T` (two backward-stable solves whose
+        errors are independent).  Polynomial: Horner's running error bound
+        :math:`2n\epsilon\sum|a_i||s|^i/|p(s)|` for numerator and denominator.
+        """
+        w = np.asarray(w, dtype=float)
+        primal = self.raw(w)
+        ref = self._corrected(w, primal)
+        s = self._s(w)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            if self.kind == "tf":
+                eps = np.finfo(float).eps
+                err = np.zeros(w.shape)
+                for c in (self.num, self.den):
+                    bound = np.polyval(np.abs(c), np.abs(s))
+                    err = err + 2 * c.size * eps * bound / np.abs(np.polyval(c, s))
+            else:
+                n = self.A.shape[0]
+                M = s[:, None, None] * np.eye(n) - self.A.T
+                try:
+                    x = np.linalg.solve(M, np.broadcast_to(self.C.T, (s.size, n, 1)))
+                    dual = (self.B.T @ x)[:, 0, 0] + self.d_inf
+                except np.linalg.LinAlgError:
+                    dual = np.full(s.shape, np.nan + 0j)
+                err = np.abs(primal - dual) / np.abs(primal)
+        return ref, np.where(np.isfinite(err), err, np.inf)
 
     def raw(self, w: np.ndarray) -> np.ndarray:
         """L at the frequencies ``w`` [rad/s], as the object defines it, vectorised."""
@@ -635,22 +882,30 @@ class _Loop:
         return out
 
     def response(self, w: np.ndarray, *, with_delay: bool = True) -> np.ndarray:
-        """L with integrators snapped to the origin, times the loop delay, at ``w``."""
+        """L with integrators snapped to the origin, times the loop delay, at ``w``.
+
+        From the factored form when it was validated (:attr:`evaluation` is
+        ``"factored"``), else from the realisation with the snapped roots corrected.
+        """
         w = np.asarray(w, dtype=float)
-        out = self.raw(w)
-        if self._corr_p.size or self._corr_z.size:
-            s = self._s(w)
-            origin = 0.0 if self.dt == 0 else 1.0
-            with np.errstate(divide="ignore", invalid="ignore"):
-                for p in self._corr_p:
-                    out = out * ((s - p) / (s - origin))
-                for z in self._corr_z:
-                    out = out * ((s - origin) / (s - z))
+        if getattr(self, "_fact_gain", None) is not None:
+            out = self._fact_gain * self._factored_shape(self._s(w)).reshape(w.shape)
+        else:
+            out = self._native(w)
         if with_delay and self.delay > 0:
             out = out * np.exp(-1j * w * self.delay)
         return out
 
     def scalar(self, w: float) -> complex:
+        """:meth:`response` at one frequency (a scalar loop for the factored form)."""
+        if getattr(self, "_fact_gain", None) is not None:
+            try:
+                out = self._factored_scalar(float(w))
+                if self.delay > 0:
+                    out = out * cmath.exp(complex(0.0, -float(w) * self.delay))
+                return out
+            except (ZeroDivisionError, OverflowError):
+                pass  # exactly on a pole, or out of range: numpy's inf/nan semantics
         return complex(self.response(np.array([w]))[0])
 
     def dc_value(self) -> complex:
@@ -683,6 +938,9 @@ class _Loop:
             n_lin = max(n_lin, 2)
             parts.append(np.linspace(top_lin / n_lin, top_lin, n_lin))
         w = np.unique(np.concatenate(parts))
+        # Repeated poles give band grids that agree to round-off: drop such twins
+        # (they made a local maximum's bracket [w[i-1], w[i+1]] one-sided).
+        w = w[np.concatenate([[True], np.diff(w) > 1e-12 * w[1:]])]
         return w[(w >= lo) & (w <= hi)]
 
     def _delay_grid_top(self) -> float:
@@ -726,18 +984,25 @@ def _solve_or_inf(M: np.ndarray, B: np.ndarray) -> np.ndarray:
 # Algorithms
 # --------------------------------------------------------------------------------------
 def _sample(loop: _Loop, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Evaluate on ``w`` and bisect until phase and magnitude are resolved."""
+    """Evaluate on ``w`` and bisect until phase and magnitude are resolved.
+
+    Rounds of bisection, each evaluating the midpoints of every unresolved interval at
+    once; only the halves of the intervals bisected are tested again.
+    """
     Lw = loop.response(w)
     ok = np.isfinite(Lw)
     w, Lw = w[ok], Lw[ok]
+    if w.size < 2:
+        return w, Lw
     floor = loop.phase_floor
+    all_w, all_L, total = [w], [Lw], w.size
+    wa, wb, a, b = w[:-1], w[1:], Lw[:-1], Lw[1:]
     for _ in range(_MAX_REFINE_ROUNDS):
         # A response that is noisy at round-off level (an ill-conditioned
         # realisation) looks unresolved everywhere; cap the grid rather than
         # doubling it without end.
-        if w.size < 2 or w.size > _MAX_GRID_POINTS:
+        if total > _MAX_GRID_POINTS:
             break
-        a, b = Lw[:-1], Lw[1:]
         with np.errstate(divide="ignore", invalid="ignore"):
             bad = (
                 (
@@ -747,21 +1012,38 @@ def _sample(loop: _Loop, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                 | (np.abs(np.angle((1 + b) / (1 + a))) > math.pi / 4)
                 | (np.abs(np.log(np.abs(b) / np.abs(a))) > 0.5)
             )
-        bad &= (w[1:] - w[:-1]) > 1e-12 * w[1:]
+        bad &= (wb - wa) > 1e-12 * wb
         if not bad.any():
             break
-        idx = np.nonzero(bad)[0]
-        wm = np.sqrt(w[idx] * w[idx + 1])
+        wa, wb, a, b = wa[bad], wb[bad], a[bad], b[bad]
+        wm = np.sqrt(wa * wb)
         Lm = loop.response(wm)
         good = np.isfinite(Lm)
-        w = np.insert(w, idx[good] + 1, wm[good])
-        Lw = np.insert(Lw, idx[good] + 1, Lm[good])
         if not good.any():
             break
-    return w, Lw
+        wa, wb, a, b, wm, Lm = wa[good], wb[good], a[good], b[good], wm[good], Lm[good]
+        all_w.append(wm)
+        all_L.append(Lm)
+        total += wm.size
+        wa, wb = np.concatenate([wa, wm]), np.concatenate([wm, wb])
+        a, b = np.concatenate([a, Lm]), np.concatenate([Lm, b])
+    w, Lw = np.concatenate(all_w), np.concatenate(all_L)
+    order = np.argsort(w, kind="stable")
+    return w[order], Lw[order]
 
 
-def _refine_root(f, a: float, b: float) -> float:
+def _refine_root(f_raw, a: float, b: float) -> float:
+    def f(x):
+        v = f_raw(x)
+        if math.isnan(v):  # exactly on a pole on the axis: step off it
+            v = f_raw(x * (1 + 4 * np.finfo(float).eps))
+        return 0.0 if math.isnan(v) else v  # the caller's residual check rejects it
+
+    fa, fb = f(a), f(b)
+    if fa == 0 or fb == 0 or (fa > 0) == (fb > 0):
+        # The bracket came from the vectorised grid; at round-off level the scalar
+        # evaluation may put an end point on the other side: keep the closer end.
+        return a if abs(fa) <= abs(fb) else b
     return optimize.brentq(f, a, b, xtol=1e-300, rtol=4 * np.finfo(float).eps, maxiter=200)
 
 
@@ -1056,6 +1338,12 @@ def allmargin(
     gc_w = _dedupe(_gain_crossovers(loop, w, Lw))
     pm = np.array([math.degrees(np.angle(-loop.scalar(x))) for x in gc_w], dtype=float)
     dm = np.radians(np.mod(pm, 360.0)) / gc_w if gc_w.size else np.zeros(0)
+    dm_w = gc_w
+    hf_gain = abs(loop.d_inf) if loop.dt == 0 else math.nan
+    tolerant = not (loop.dt == 0 and hf_gain >= 1 - _NEUTRAL_TOLERANCE)
+    note = "" if tolerant else _delay_intolerance_note(hf_gain)
+    if not tolerant:
+        dm, dm_w = np.zeros(gc_w.size), np.full(gc_w.size, math.inf)
 
     # Nominal stability.
     if loop.delay == 0:
@@ -1078,7 +1366,7 @@ def allmargin(
         phase_margin=_frozen_array(pm),
         pm_frequency=_frozen_array(gc_w),
         delay_margin=_frozen_array(dm),
-        dm_frequency=_frozen_array(gc_w),
+        dm_frequency=_frozen_array(dm_w),
         stable=bool(stable),
         unstable_closed_loop_poles=int(unstable),
         marginal_closed_loop_poles=int(marginal),
@@ -1092,4 +1380,28 @@ def allmargin(
         integrators=int(loop.integrators),
         stability_method=method,
         omega_range=(float(w[0]), float(w[-1])),
+        high_frequency_gain=float(hf_gain),
+        delay_tolerant=bool(tolerant),
+        delay_margin_note=note,
+        evaluation=loop.evaluation,
+    )
+
+
+def _delay_intolerance_note(hf_gain: float) -> str:
+    """Why a loop with |L(j inf)| >= 1 has a delay margin of 0 (module notes)."""
+    if hf_gain > 1 + _NEUTRAL_TOLERANCE:
+        return (
+            f"|L(j inf)| = {hf_gain:.6g} > 1: with any delay T > 0 the Nyquist curve of "
+            f"L(jw)exp(-jwT) circles the origin at radius -> |L(j inf)| > 1 infinitely "
+            f"often as w -> inf and encircles -1; the closed loop has infinitely many "
+            f"roots with Re s -> ln|L(j inf)|/T > 0 (the mod(PM, 360)/w formula does not "
+            f"apply)"
+        )
+    return (
+        f"|L(j inf)| = 1 (|L(j inf)| - 1 = {hf_gain - 1:.3g}, tolerance "
+        f"{_NEUTRAL_TOLERANCE:g}): with any delay "
+        f"T > 0 the closed loop has infinitely many roots with Re s -> 0 as |s| -> inf "
+        f"(right of the imaginary axis for some loops, e.g. (s + 2)/(s + 1)), so no delay "
+        f"keeps it exponentially stable and any gain increase at high frequency "
+        f"destabilises it (the mod(PM, 360)/w formula does not apply)"
     )
