@@ -335,9 +335,14 @@ class Requirements:
                     f"|PM| {v:.2f} deg{lead} at {pm_w[i]:.4g} rad/s "
                     f"{'>=' if p else '<'} {need:g} deg"))
 
-        # Delay.
+        # Delay.  A loop that any delay destabilises (|L(j inf)| >= 1) has margin 0.
         need = self.delay_margin_s
-        if dm.size == 0:
+        if not getattr(margins, "delay_tolerant", True):
+            hf = float(getattr(margins, "high_frequency_gain", math.nan))
+            out.append(RequirementCheck("delay_margin", False, 0.0, need,
+                                        f"DM 0: |L(j inf)| = {hf:.4g} >= 1, any delay "
+                                        "destabilises"))
+        elif dm.size == 0:
             out.append(RequirementCheck("delay_margin", ok, math.inf, need,
                                         "no gain crossover: no delay destabilises"
                                         if ok else unstable))

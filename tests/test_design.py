@@ -252,3 +252,12 @@ def test_simulation_outputs_record_what_produced_them(tmp_path):
     header = (tmp_path / "torque-step_dob.csv").read_text().splitlines()[0]
     assert header.startswith("t [s],x [m],") and "theta [rad]" in header
     assert all((p.stat().st_mode & 0o777) == 0o644 for p in paths)
+
+
+def test_a_loop_any_delay_destabilises_fails_the_delay_requirement():
+    import control
+
+    m = allmargin(control.tf([2.0, 0.0], [1.0, 1.0]))      # |L(j inf)| = 2
+    dm = next(c for c in Requirements(delay_margin_s=0.0).check(m, 1.5)
+              if c.name == "delay_margin")
+    assert dm.value == 0.0 and not dm.passed and "any delay destabilises" in dm.reason
