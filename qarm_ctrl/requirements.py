@@ -339,7 +339,7 @@ class Requirements:
         need = self.delay_margin_s
         if not getattr(margins, "delay_tolerant", True):
             hf = float(getattr(margins, "high_frequency_gain", math.nan))
-            out.append(RequirementCheck("delay_margin", False, 0.0, need,
+            out.append(RequirementCheck("delay_margin", ok and need <= 0.0, 0.0, need,
                                         f"DM 0: |L(j inf)| = {hf:.4g} >= 1, any delay "
                                         "destabilises"))
         elif dm.size == 0:

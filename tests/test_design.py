@@ -258,6 +258,8 @@ def test_a_loop_any_delay_destabilises_fails_the_delay_requirement():
     import control
 
     m = allmargin(control.tf([2.0, 0.0], [1.0, 1.0]))      # |L(j inf)| = 2
-    dm = next(c for c in Requirements(delay_margin_s=0.0).check(m, 1.5)
-              if c.name == "delay_margin")
+    dm = next(c for c in Requirements().check(m, 1.5) if c.name == "delay_margin")
     assert dm.value == 0.0 and not dm.passed and "any delay destabilises" in dm.reason
+    loose = next(c for c in Requirements(delay_margin_s=0.0).check(m, 1.5)
+                 if c.name == "delay_margin")
+    assert loose.passed                                     # 0 s >= 0 s: no requirement
