@@ -299,3 +299,45 @@ def test_html_renders_in_headless_chromium(default_report, tmp_path):
 
     pixels = matplotlib.image.imread(shot)
     assert pixels.shape[0] > 100 and pixels.std() > 0.05
+
+
+# -- a design's report --------------------------------------------------------------------
+def test_the_default_definition_becomes_the_designs_report():
+    from qarm_ctrl.design import Design
+    from qarm_ctrl.report.build import _for_design
+
+    d = Design.paper("hover").replace("gains.g_2", 10.0, name="fast observer",
+                                      description="Pitch observer at 10 rad/s.")
+    out = _for_design(ReportDefinition.default(), d, explicit=False)
+    assert out.title == "Design report: fast observer"
+    assert out.description == "Pitch observer at 10 rad/s."
+    assert out.margins.gains == ("design",) and out.observer_loop.gains == "design"
+    assert out.margins.controllers == ("baseline", "dob")
+    assert out.output.html == "fast-observer.html" and out.requirements == d.requirements
+    paper = _for_design(ReportDefinition.default(), Design.paper("hover"), explicit=False)
+    assert paper.title == ReportDefinition.default().title       # the paper's: unchanged
+    mine = ReportDefinition.from_toml_string(QUICK)
+    assert _for_design(mine, d, explicit=True) is mine            # a user's definition
+
+
+def test_a_design_report_analyses_the_design(tmp_path):
+    from qarm_ctrl.design import Design
+
+    d = Design.paper("hover").replace("gains.g_2", 10.0, "params.m_2", 0.3, name="fast",
+                                      source="my.toml")
+    definition = ReportDefinition.from_toml_string(
+        QUICK.replace('gains = ["paper-hover"]', 'gains = ["design"]')
+        + '\n[observer_loop]\ngains = "design"\n')
+    out = d.report(tmp_path, definition=definition)
+    text = out.html.read_text(encoding="utf-8")
+    rows = [r for r in out.numbers["margins"] if r["point"] == "tau_y"
+            and r["controller"] == "dob"]
+    assert rows and all(r["gains"] == "fast" for r in rows)
+    # The observer loop is the design's: its phase margin is allmargin's of design.loop().
+    want = d.margins("tau_y").to_dict()
+    assert out.numbers["observer_loop"]["phase_margin"] == want["phase_margin"]
+    assert out.numbers["parameters"]["m_2"] == 0.3
+    assert "my.toml" in text                      # the footer names where values came from
+    assert ("design 'fast'" in text) or ("design &#x27;fast&#x27;" in text)
+    with pytest.raises(ValueError, match="names gains 'design' but no design"):
+        build_report(definition, out_dir=tmp_path / "none")

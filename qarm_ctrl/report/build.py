@@ -12,6 +12,7 @@ interrupted build leaves the previous report untouched and no temporary files be
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -29,13 +30,14 @@ import numpy as np
 
 from qarm_ctrl.analysis import allmargin, loop_sensitivities, margin_survey, robustness_map
 from qarm_ctrl.controller import loop_transfer
+from qarm_ctrl.controller.config import ControllerConfig
 from qarm_ctrl.design import Design
 from qarm_ctrl.linear import hover_trim, transfer_functions
 from qarm_ctrl.model.coupled import INPUT_NAMES
-from qarm_ctrl.params import GAIN_PRESETS, QuadArmParams, gains_preset
+from qarm_ctrl.params import QuadArmParams, gains_preset
 from qarm_ctrl.report import figures
 from qarm_ctrl.report.assumptions import ASSUMPTIONS_MARKDOWN
-from qarm_ctrl.report.definition import ReportDefinition
+from qarm_ctrl.report.definition import GAIN_LABELS, ReportDefinition
 from qarm_ctrl.report.document import (
     FigureBlock,
     Markdown,
@@ -101,6 +103,26 @@ class _Context:
     params: QuadArmParams
     numbers: dict = field(default_factory=dict)
     table5: Any = None
+    design: Design | None = None
+
+    def gains(self, label: str):
+        """The gains a definition's label names: a preset, or ``"design"``."""
+        if label == "design":
+            if self.design is None:
+                raise ValueError("the report definition names gains 'design' but no design "
+                                 "was given (build_report(design=...), qarm-ctrl report "
+                                 "--design FILE)")
+            return self.design.gains
+        return gains_preset(label)
+
+    def label(self, label: str) -> str:
+        """How a gains label is shown: the design's name for ``"design"``."""
+        return self.design.name if label == "design" and self.design is not None else label
+
+    @property
+    def config(self) -> ControllerConfig:
+        """The controller structure: the design's, else the defaults."""
+        return self.design.config if self.design is not None else ControllerConfig()
 
     def reproduction(self):
         """:func:`reproduce_table5`, run once per build (its runs also serve the scenarios)."""
@@ -211,14 +233,16 @@ def section_assumptions(ctx: _Context) -> Section:
     return s
 
 
-def _field_rows(obj) -> tuple:
+def _field_rows(obj, sources: dict | None = None) -> tuple:
     import dataclasses
 
+    sources = sources or {}
     rows = []
     for f in dataclasses.fields(obj):
         v = getattr(obj, f.name)
         rows.append((f.name, f"{v:.6g}" if isinstance(v, float) else str(v),
-                     f.metadata.get("unit", ""), f.metadata.get("source", ""),
+                     f.metadata.get("unit", ""),
+                     sources.get(f.name, f.metadata.get("source", "")),
                      f.metadata.get("doc", "")))
     return tuple(rows)
 
@@ -226,15 +250,23 @@ def _field_rows(obj) -> tuple:
 def section_parameters(ctx: _Context) -> Section:
     s = Section("parameters", "Parameters")
     head = ("name", "value", "unit", "source", "meaning")
-    s.blocks.append(Table("Vehicle parameters (QuadArmParams)", head, _field_rows(ctx.params)))
+    sources = ({k: ctx.design.source_of(f"params.{k}") for k in ctx.params.to_dict()}
+               if ctx.design is not None else {})
+    s.blocks.append(Table("Vehicle parameters (QuadArmParams)", head,
+                          _field_rows(ctx.params, sources)))
     used = sorted(set(ctx.definition.margins.gains) | {ctx.definition.observer_loop.gains},
-                  key=list(GAIN_PRESETS).index)
+                  key=list(GAIN_LABELS).index)
     for name in used:
-        g = gains_preset(name)
-        s.blocks.append(Table(f"Controller gains, preset {name!r} (ControllerGains)", head,
-                              _field_rows(g)))
+        g = ctx.gains(name)
+        what = (f"design {ctx.label(name)!r}" if name == "design" else f"preset {name!r}")
+        gsources = ({k: ctx.design.source_of(f"gains.{k}") for k in g.to_dict()}
+                    if name == "design" else {})
+        s.blocks.append(Table(f"Controller gains, {what} (ControllerGains)", head,
+                              _field_rows(g, gsources)))
     ctx.numbers["parameters"] = ctx.params.to_dict()
-    ctx.numbers["gains"] = {n: gains_preset(n).to_dict() for n in used}
+    ctx.numbers["gains"] = {ctx.label(n): ctx.gains(n).to_dict() for n in used}
+    if ctx.design is not None:
+        ctx.numbers["design"] = ctx.design.to_dict()
     return s
 
 
@@ -263,13 +295,15 @@ def section_trim(ctx: _Context) -> Section:
 
 def section_transfer(ctx: _Context) -> Section:
     s = Section("transfer", "Transfer functions G, G_n, Q, G_d")
-    gains = gains_preset(ctx.definition.observer_loop.gains)
-    tfs = transfer_functions(ctx.params, gains)
+    gains = ctx.gains(ctx.definition.observer_loop.gains)
+    cfg = ctx.config
+    tfs = transfer_functions(ctx.params, gains, nominal_inertia=cfg.nominal_inertia,
+                             q_order=cfg.q_order, q_relative_degree=cfg.q_relative_degree)
     s.blocks.append(Paragraph(
         f"Linearised at hover with the arm hanging (q1 = {math.degrees(tfs.q1):.0f} deg), "
-        f"gains {ctx.definition.observer_loop.gains!r}. G: torque -> angle of the vehicle "
-        "(about the system centre of mass); G_n: the observer's nominal model 1/(J_n s^2) "
-        "with the bare quadrotor's inertia; Q: the observer filter g/(s + g); G_d: "
+        f"gains {ctx.label(ctx.definition.observer_loop.gains)!r}. G: torque -> angle of "
+        "the vehicle (about the system centre of mass); G_n: the observer's nominal model "
+        "1/(J_n s^2) with the bare quadrotor's inertia; Q: the observer filter g/(s + g); G_d: "
         "end-effector force -> equivalent torque (docs/assumptions.md §15)."))
     rows, numbers = [], {}
     for axis in ("roll", "pitch", "yaw"):
@@ -312,10 +346,11 @@ def section_margins(ctx: _Context) -> Section:
     d = ctx.definition
     req, spec = d.requirements, d.margins
     s = Section("margins", "Margins at every analysis point")
-    rows = margin_survey(params=ctx.params, gains=spec.gains, controllers=spec.controllers,
-                         derivatives=spec.derivatives,
+    rows = margin_survey(params=ctx.params, gains=[ctx.gains(g) for g in spec.gains],
+                         labels=[ctx.label(g) for g in spec.gains],
+                         controllers=spec.controllers, derivatives=spec.derivatives,
                          q1s=tuple(math.radians(q) for q in spec.q1_deg), points=spec.points,
-                         requirements=req).rows
+                         requirements=req, config=ctx.config).rows
     judged = req.summary()
     s.blocks.append(Paragraph(
         "Loop at a time: each analysis point is broken with every other loop closed "
@@ -347,16 +382,16 @@ def section_margins(ctx: _Context) -> Section:
 def section_observer_loop(ctx: _Context) -> Section:
     spec = ctx.definition.observer_loop
     s = Section("observer_loop", "The observer loop: Bode, Nyquist, Nichols")
-    L = loop_transfer(spec.point, ctx.params, gains_preset(spec.gains),
-                      controller=spec.controller)
+    L = loop_transfer(spec.point, ctx.params, ctx.gains(spec.gains),
+                      controller=spec.controller, config=ctx.config)
     m = allmargin(L)
     s.blocks.append(Paragraph(
         f"The loop broken at {spec.point} (controller {spec.controller!r}, gains "
-        f"{spec.gains!r}, arm hanging), every other loop closed: "
+        f"{ctx.label(spec.gains)!r}, arm hanging), every other loop closed: "
         f"loop_transfer({spec.point!r}, controller={spec.controller!r}). Every crossover "
         "and the disk margin:"))
     s.blocks.append(Preformatted(m.table()))
-    what = f"L_{spec.point}, controller {spec.controller}, gains {spec.gains}"
+    what = f"L_{spec.point}, controller {spec.controller}, gains {ctx.label(spec.gains)}"
     s.blocks.append(FigureBlock(f"Bode diagram of {what}, margins marked.",
                                 figures.bode(L, m, f"Bode: {what}")))
     s.blocks.append(FigureBlock(f"Nyquist diagram of {what}.",
@@ -370,10 +405,10 @@ def section_observer_loop(ctx: _Context) -> Section:
 def section_robustness(ctx: _Context) -> Section:
     d = ctx.definition
     sp, rb = d.sensitivity, d.robustness
-    gains = gains_preset(d.observer_loop.gains)
+    gains = ctx.gains(d.observer_loop.gains)
     s = Section("robustness", "Sensitivity and robustness")
-    results = [loop_sensitivities(sp.point, params=ctx.params, gains=gains, controller=c)
-               for c in sp.controllers]
+    results = [loop_sensitivities(sp.point, params=ctx.params, gains=gains, controller=c,
+                                  config=ctx.config) for c in sp.controllers]
     rows = tuple((c, "yes" if r.stable else "NO", _g(r.Ms, ".4g"), _g(r.w_Ms, ".4g"),
                   _g(r.Mt, ".4g"), _g(r.w_Mt, ".4g"))
                  for c, r in zip(sp.controllers, results, strict=True))
@@ -385,7 +420,8 @@ def section_robustness(ctx: _Context) -> Section:
         figures.sensitivity(results, sp.controllers, f"S and T at {sp.point}")))
     rm = robustness_map(rb.axis, ratios=np.geomspace(*rb.ratio_range, rb.ratios),
                         bandwidths=np.geomspace(*rb.bandwidth_range, rb.bandwidths),
-                        delays=(rb.delay_s,), params=ctx.params, gains=gains)
+                        delays=(rb.delay_s,), params=ctx.params, gains=gains,
+                        config=ctx.config)
     s.blocks.append(Paragraph(
         f"Robustness of the {rb.axis} axis (PID + observer) to a wrong nominal inertia "
         "(J/J_n) and to the observer bandwidth g: closed-loop stability and the delay "
@@ -425,19 +461,23 @@ def section_scenarios(ctx: _Context) -> Section:
         "the mixer), per scenario and controller; errors are against the reference."))
     numbers = {}
     shared = {}
-    if ctx.definition.table5.include:
+    design = ctx.design if ctx.design is not None and not ctx.design.is_paper() else None
+    if ctx.definition.table5.include and design is None:
         # Table 5's runs are the paper's scenarios at their own durations: reuse them.
         shared = dict(ctx.reproduction().results)
     for spec in ctx.definition.scenarios:
         sc = load_scenario(spec.name)
         own = math.isclose(spec.run_duration, sc.duration)
         todo = [c for c in spec.controllers if not (own and (spec.name, c) in shared)]
+        with_design = ({} if design is None else
+                       {"gains": design.gains, "config": design.config})
         jobs = [dict(scenario=spec.name, controller=c, params=ctx.params,
-                     duration=spec.run_duration) for c in todo]
+                     duration=spec.run_duration, **with_design) for c in todo]
         ran = dict(zip(todo, simulate_batch(jobs, workers=2) if jobs else [], strict=True))
         results = [ran[c] if c in ran else shared[(spec.name, c)] for c in spec.controllers]
+        gains_used = repr(sc.gains) if design is None else f"design {design.name!r}"
         s.blocks.append(Paragraph(f"{spec.name}: {sc.description} "
-                                  f"(simulated {spec.run_duration:g} s, gains {sc.gains!r})."))
+                                  f"(simulated {spec.run_duration:g} s, gains {gains_used})."))
         rows = tuple((c, *(_g(r.metrics[k], f) for k, _, f in _METRICS), r.message)
                      for c, r in zip(spec.controllers, results, strict=True))
         s.blocks.append(Table(f"Metrics, {spec.name}",
@@ -503,6 +543,43 @@ def section_table5(ctx: _Context) -> Section:
 
 
 # -- the build ----------------------------------------------------------------------
+def _for_design(d: ReportDefinition, design: Design, *, explicit: bool) -> ReportDefinition:
+    """The definition for a design's report.
+
+    A definition the user wrote (``explicit``) is kept: its ``"design"`` gains labels name
+    the design.  The default definition is turned into the design's report: its title and
+    description (unless it is one of the paper's designs), its requirements, and its gains,
+    controller and derivative placement in the margin, observer-loop and sensitivity
+    sections.
+    """
+    if explicit:
+        return d
+    controllers = tuple(dict.fromkeys(("baseline", design.controller)))
+    changes: dict[str, Any] = {
+        "requirements": design.requirements,
+        "margins": dataclasses.replace(d.margins, gains=("design",),
+                                       controllers=controllers,
+                                       derivatives=(design.config.derivative,)),
+        "observer_loop": dataclasses.replace(d.observer_loop, gains="design",
+                                             controller=design.controller),
+        "sensitivity": dataclasses.replace(d.sensitivity, controllers=controllers),
+    }
+    if not design.is_paper():
+        import re
+
+        from qarm_ctrl.report.definition import OutputSpec
+
+        slug = re.sub(r"[^A-Za-z0-9._-]+", "-", design.name).strip("-.") or "design"
+        changes["output"] = OutputSpec(html=f"{slug}.html", pdf=f"{slug}.pdf",
+                                       json=f"{slug}.json")
+        changes["title"] = f"Design report: {design.name}"
+        changes["description"] = (design.description or
+                                  f"Design {design.name!r}: vehicle, gains and controller as "
+                                  "in its design file; the paper's Table 5 is run with this "
+                                  "vehicle and the paper's gains for comparison.")
+    return dataclasses.replace(d, **changes)
+
+
 def _definition(definition) -> ReportDefinition:
     if definition is None:
         return ReportDefinition.default()
@@ -514,14 +591,18 @@ def _definition(definition) -> ReportDefinition:
                      "or None (the paper-reproduction report)")
 
 
-def _footer(d: ReportDefinition) -> str:
+def _footer(d: ReportDefinition, design: Design | None = None) -> str:
     import matplotlib
 
     import qarm_ctrl
 
+    what = "" if design is None else (
+        f"design {design.name!r}"
+        + (f" (values from {', '.join(sorted(set(design.sources.values())))})"
+           if design.sources else "") + ", ")
     return (f"Generated by qarm_ctrl {qarm_ctrl.__version__} (python-control "
             f"{control.__version__}, numpy {np.__version__}, matplotlib "
-            f"{matplotlib.__version__}) from the report definition "
+            f"{matplotlib.__version__}) for {what}from the report definition "
             f"{Path(d.source).name if d.source.endswith('.toml') else d.source}. "
             "Self-contained: no remote resources.")
 
@@ -572,7 +653,8 @@ def build_report(
         if params is not None:
             raise TypeError("build_report(): give either design or params, not both")
         params = design.params
-    ctx = _Context(d, params or QuadArmParams())
+        d = _for_design(d, design, explicit=definition is not None)
+    ctx = _Context(d, params or QuadArmParams(), design=design)
     if ctx.params != QuadArmParams():
         ctx.numbers["note"] = "non-default vehicle parameters"
     out = Path(DEFAULT_OUT_DIR if out_dir is None else out_dir)
@@ -592,7 +674,7 @@ def build_report(
         if progress is not None:
             progress(total, total, "render")
         ts = time.perf_counter()
-        footer = _footer(d)
+        footer = _footer(d, design)
         html_text = render_html(d.title, d.description, sections, footer)
         names = d.output
         (tmp / names.html).write_text(html_text, encoding="utf-8")

@@ -80,6 +80,10 @@ __all__ = [
     "PAPER_REPRODUCTION_TOML",
 ]
 
+#: Gain labels a definition may name: the presets, and ``"design"``, the gains of the
+#: design the report is built for (``build_report(design=...)``, ``--design FILE``).
+GAIN_LABELS = (*GAIN_PRESETS, "design")
+
 #: The paper-reproduction report: the default definition, verbatim the content of the
 #: repository's ``reports/paper-reproduction.toml`` (a test checks they agree).
 PAPER_REPRODUCTION_TOML = '''\
@@ -230,7 +234,7 @@ class MarginSpec:
     points: tuple = tuple(ANALYSIS_POINTS)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "gains", _choices(self.gains, GAIN_PRESETS, "margins.gains"))
+        object.__setattr__(self, "gains", _choices(self.gains, GAIN_LABELS, "margins.gains"))
         object.__setattr__(self, "controllers",
                            _choices(self.controllers, VARIANTS, "margins.controllers"))
         object.__setattr__(self, "derivatives", _choices(
@@ -251,7 +255,7 @@ class ObserverLoopSpec:
     def __post_init__(self) -> None:
         _choice(self.point, tuple(ANALYSIS_POINTS), "observer_loop.point")
         _choice(self.controller, VARIANTS, "observer_loop.controller")
-        _choice(self.gains, GAIN_PRESETS, "observer_loop.gains")
+        _choice(self.gains, GAIN_LABELS, "observer_loop.gains")
 
 
 @dataclass(frozen=True)
