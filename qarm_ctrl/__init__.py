@@ -51,11 +51,18 @@ _PUBLIC = {
     "disturbance_responses": "qarm_ctrl.analysis", "noise_sensitivity": "qarm_ctrl.analysis",
     "robustness_map": "qarm_ctrl.analysis", "RobustnessMap": "qarm_ctrl.analysis",
     "axis_loop": "qarm_ctrl.analysis",
+    "bode_response": "qarm_ctrl.analysis", "nyquist_response": "qarm_ctrl.analysis",
+    "nichols_response": "qarm_ctrl.analysis", "nyquist_encirclements": "qarm_ctrl.analysis",
+    "BodeResponse": "qarm_ctrl.analysis", "NyquistResponse": "qarm_ctrl.analysis",
+    "NicholsResponse": "qarm_ctrl.analysis",
     # simulation
     "simulate": "qarm_ctrl.simulation", "SimulationResult": "qarm_ctrl.simulation",
     "load_scenario": "qarm_ctrl.simulation", "Scenario": "qarm_ctrl.simulation",
     "reproduce_table5": "qarm_ctrl.simulation.reproduce",
     # presentation
+    "bode_margins_plot": "qarm_ctrl.plots", "nyquist_plot": "qarm_ctrl.plots",
+    "nichols_plot": "qarm_ctrl.plots", "sensitivity_plot": "qarm_ctrl.plots",
+    "robustness_map_plot": "qarm_ctrl.plots", "time_history_plot": "qarm_ctrl.plots",
     "build_report": "qarm_ctrl.report",
 }
 _SUBPACKAGES = ("params", "requirements", "design", "model", "linear", "controller",
