@@ -371,7 +371,19 @@ class ControllerGains(_FlatTomlMixin):
 
     @classmethod
     def preset(cls, name: str) -> ControllerGains:
-        """The named preset (see :data:`GAIN_PRESETS`)."""
+        """The named preset (see :data:`GAIN_PRESETS`).
+
+        Parameters
+        ----------
+        name : str
+            A key of :data:`GAIN_PRESETS`: ``"paper-hover"`` (Table 3) or
+            ``"paper-force"`` (Table 4).
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is not a preset; the message lists the presets.
+        """
         return gains_preset(name)
 
 
@@ -390,6 +402,12 @@ GAIN_PRESETS: dict[str, ControllerGains] = {
 
 def gains_preset(name: str) -> ControllerGains:
     """Return the named gain preset.
+
+    Parameters
+    ----------
+    name : str
+        A key of :data:`GAIN_PRESETS`: ``"paper-hover"`` (Table 3) or
+        ``"paper-force"`` (Table 4).
 
     Raises
     ------

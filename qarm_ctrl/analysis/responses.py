@@ -448,7 +448,19 @@ class BodeResponse(_LoopFrequencyResponse):
         return np.array(sorted(levels), dtype=float)
 
     def plot(self, **kwargs) -> control.ControlPlot:
-        """Draw with :func:`~qarm_ctrl.plots.bode_margins_plot` (keywords passed on)."""
+        """Draw with :func:`~qarm_ctrl.plots.bode_margins_plot` (keywords passed on).
+
+        Parameters
+        ----------
+        **kwargs
+            Keywords of :func:`~qarm_ctrl.plots.bode_margins_plot` other than the
+            computation's (``margins``, ``omega``): ``ax``, the magnitude and phase
+            axes to draw into, and ``title``.
+
+        Returns
+        -------
+        control.ControlPlot
+        """
         from qarm_ctrl.plots.loop import bode_margins_plot
 
         return bode_margins_plot(self, **kwargs)
@@ -506,7 +518,20 @@ class NicholsResponse(_LoopFrequencyResponse):
         return X, Y, T_db
 
     def plot(self, **kwargs) -> control.ControlPlot:
-        """Draw with :func:`~qarm_ctrl.plots.nichols_plot` (keywords passed on)."""
+        """Draw with :func:`~qarm_ctrl.plots.nichols_plot` (keywords passed on).
+
+        Parameters
+        ----------
+        **kwargs
+            Keywords of :func:`~qarm_ctrl.plots.nichols_plot` other than the
+            computation's (``margins``, ``omega``): ``m_circles`` (levels of the
+            constant-:math:`|T|` contours [dB]), ``db_limits`` (gain-axis limits [dB]),
+            ``ax`` and ``title``.
+
+        Returns
+        -------
+        control.ControlPlot
+        """
         from qarm_ctrl.plots.loop import nichols_plot
 
         return nichols_plot(self, **kwargs)
@@ -793,15 +818,45 @@ class NyquistResponse:
         return self.margins.unstable_closed_loop_poles == self.closed_loop_rhp_poles
 
     def compressed(self, mode: str = "rational") -> np.ndarray:
-        """:attr:`response` with its radius compressed (module notes): ``"rational"``
-        :math:`2r/(1+r)`, ``"log"`` :math:`\\log_2(1+r)`, or ``"none"``."""
+        """:attr:`response` with its radius compressed (module notes).
+
+        Parameters
+        ----------
+        mode : {"rational", "log", "none"}
+            How a radius :math:`r = |L|` is drawn: ``"rational"`` at
+            :math:`2r/(1+r)` (the whole plane inside radius 2, :math:`-1` and the unit
+            circle in place), ``"log"`` at :math:`\\log_2(1+r)`, ``"none"`` at
+            :math:`r`; the phase is kept.
+
+        Returns
+        -------
+        ndarray of complex, shape (n,)
+
+        Raises
+        ------
+        ValueError
+            If ``mode`` is not one of the three.
+        """
         if mode not in _COMPRESSIONS:
             raise ValueError(f"compression = {mode!r}: must be one of "
                              f"{', '.join(_COMPRESSIONS)}")
         return _compress(self.response, mode)
 
     def plot(self, **kwargs) -> control.ControlPlot:
-        """Draw with :func:`~qarm_ctrl.plots.nyquist_plot` (keywords passed on)."""
+        """Draw with :func:`~qarm_ctrl.plots.nyquist_plot` (keywords passed on).
+
+        Parameters
+        ----------
+        **kwargs
+            Keywords of :func:`~qarm_ctrl.plots.nyquist_plot` other than the
+            computation's (``margins``, ``indent_radius``): ``compression`` (as
+            :meth:`compressed`'s ``mode``), ``arrows`` (arrowheads per branch),
+            ``ax`` and ``title``.
+
+        Returns
+        -------
+        control.ControlPlot
+        """
         from qarm_ctrl.plots.nyquist import nyquist_plot
 
         return nyquist_plot(self, **kwargs)

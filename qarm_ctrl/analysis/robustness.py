@@ -1191,6 +1191,27 @@ class RobustnessMap:
         """One result, shape ``(n_ratio, n_bandwidth)``, at a Q order, delay, sample time.
 
         Defaults: the first Q order and delay, continuous time if on the grid.
+
+        Parameters
+        ----------
+        name : str
+            The result: ``"stable"``, ``"delay_margin"``, ``"phase_margin"``,
+            ``"gain_margin"``, ``"gain_margin_lower"``, ``"gain_margin_upper"``,
+            ``"crossover_frequency"``, ``"small_gain_delay"``, ``"max_real_pole"`` or
+            ``"max_abs_pole"`` (the attributes of the same name).
+        q_order : int, optional
+            Order of Q, one of :attr:`q_orders` (the first by default).
+        delay : float, optional
+            Input delay :math:`\\tau_d` [s]; the nearest of :attr:`delays` is taken (the
+            first by default).
+        sample_time : float, optional
+            Sample time [s]; the nearest sampled entry of :attr:`sample_times` is taken.
+            By default continuous time if the grid has it, else the first entry.
+
+        Raises
+        ------
+        ValueError
+            If ``name`` is not a result or ``q_order`` is not on the grid.
         """
         if name not in _FIELDS:
             raise ValueError(f"name = {name!r}: must be one of {', '.join(_FIELDS)}")
@@ -1217,7 +1238,21 @@ class RobustnessMap:
 
     def stable_ratio_range(self, bandwidth: float, **where) -> tuple[float, float]:
         """Smallest and largest grid ratio that is stable at the grid bandwidth nearest
-        ``bandwidth`` (NaN, NaN if none); ``where`` as for :meth:`sel`."""
+        ``bandwidth`` (NaN, NaN if none).
+
+        Parameters
+        ----------
+        bandwidth : float
+            Q bandwidth :math:`g` [rad/s]; the grid bandwidth nearest it on a log scale
+            is used.
+        **where
+            ``q_order``, ``delay``, ``sample_time``: the slice, as for :meth:`sel`.
+
+        Returns
+        -------
+        low, high : float
+            Inertia ratios :math:`J/J_n` [-].
+        """
         ib = int(np.argmin(np.abs(np.log(self.bandwidths / bandwidth))))
         ok = self.sel("stable", **where)[:, ib]
         if not ok.any():

@@ -400,7 +400,36 @@ class MarginSurvey:
                passed: bool | None = None, failing: str | None = None) -> MarginSurvey:
         """The rows matching every given criterion (``q1`` to 1e-9 rad).
 
-        ``failing`` keeps the rows that fail that requirement (e.g. ``"max_sensitivity"``).
+        A criterion left at ``None`` matches every row.
+
+        Parameters
+        ----------
+        gains : str, optional
+            Gain-table label of the rows (e.g. ``"paper-hover"``, ``"gains[0]"``).
+        controller : str, optional
+            Controller variant (:data:`~qarm_ctrl.controller.blocks.VARIANTS`, e.g.
+            ``"dob"``).
+        derivative : {"error", "measurement"}, optional
+            Attitude-PID derivative placement.
+        q1 : float, optional
+            Arm angle of the linearisation [rad], matched to within 1e-9 rad.
+        point : str, optional
+            Analysis point (:data:`~qarm_ctrl.controller.loops.ANALYSIS_POINTS`).
+        stable : bool, optional
+            Keep the rows whose closed loop is (``True``) or is not (``False``) stable.
+        passed : bool, optional
+            Keep the rows that meet every requirement (``True``) or fail at least one
+            (``False``).
+        failing : str, optional
+            Keep the rows that fail this requirement, by its
+            :class:`~qarm_ctrl.requirements.RequirementCheck` name: ``"stable"``,
+            ``"gain_margin"``, ``"gain_reduction_margin"``, ``"phase_margin"``,
+            ``"delay_margin"`` or ``"max_sensitivity"``.
+
+        Returns
+        -------
+        MarginSurvey
+            The matching rows, same requirements, ``elapsed`` 0.
         """
         def keep(r: SurveyRow) -> bool:
             return ((gains is None or r.gains == gains)
@@ -419,7 +448,26 @@ class MarginSurvey:
 
     def get(self, *, gains: str, controller: str, derivative: str, q1: float,
             point: str) -> SurveyRow:
-        """The single row of one loop."""
+        """The single row of one loop.
+
+        Parameters
+        ----------
+        gains : str
+            Gain-table label of the row (e.g. ``"paper-hover"``).
+        controller : str
+            Controller variant (:data:`~qarm_ctrl.controller.blocks.VARIANTS`).
+        derivative : {"error", "measurement"}
+            Attitude-PID derivative placement.
+        q1 : float
+            Arm angle of the linearisation [rad], matched to within 1e-9 rad.
+        point : str
+            Analysis point (:data:`~qarm_ctrl.controller.loops.ANALYSIS_POINTS`).
+
+        Raises
+        ------
+        KeyError
+            If not exactly one row matches.
+        """
         found = self.select(gains=gains, controller=controller, derivative=derivative,
                             q1=q1, point=point).rows
         if len(found) != 1:

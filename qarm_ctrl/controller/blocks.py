@@ -274,11 +274,39 @@ def disturbance_observer(Q: control.TransferFunction, nominal_inertia: float, *,
     :math:`Q J_n s^k` must be proper: ``Q`` needs relative degree >= k.
     Realised with ``deg Q`` states.
 
+    Parameters
+    ----------
+    Q : control.TransferFunction
+        SISO low-pass filter :math:`Q(s)` of the observer, unit DC gain, e.g.
+        :func:`~qarm_ctrl.linear.transfer.q_filter`; relative degree >= 1 for
+        ``measurement="rate"``, >= 2 for ``"angle"``.
+    nominal_inertia : float
+        :math:`J_n` of the nominal model :math:`G_n = 1/(J_n s^2)`, the inertia about
+        the axis [kg m^2]; must be > 0.
+    axis : {"roll", "pitch", "yaw"}
+        Which axis: fixes the signal names (``wx``/``phi``/``tau_x`` for roll,
+        ``wy``/``theta``/``tau_y`` for pitch, ``wz``/``psi``/``tau_z`` for yaw).
+    measurement : {"rate", "angle"}
+        The observer's measurement :math:`y`: the body rate [rad/s] (input ``wx``,
+        ``wy`` or ``wz``) or the Euler angle [rad] (``phi``, ``theta`` or ``psi``).
+    command : str, optional
+        Name of the torque-command input :math:`\tau_{cmd}` [N m]; ``<torque>_cmd``
+        (e.g. ``tau_y_cmd``) by default.
+    name : str, optional
+        Name of the system; ``dob_<axis>`` by default.
+
+    Returns
+    -------
+    control.StateSpace
+        Inputs ``(measurement, command)``, output ``<torque>_hat``, the estimate
+        :math:`\hat\tau_{dis}` [N m]; states ``dob_<axis>_<i>``.
+
     Raises
     ------
     ValueError
         If ``Q`` is not proper enough for the measurement, naming the relative
-        degree needed.
+        degree needed; if ``axis`` or ``measurement`` is not one of the choices or
+        ``nominal_inertia`` is not positive and finite.
     """
     if axis not in AXES:
         raise ValueError(f"axis = {axis!r}: must be one of {', '.join(AXES)}")

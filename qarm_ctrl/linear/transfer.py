@@ -212,6 +212,8 @@ def q_filter(bandwidth: float, order: int = 1, relative_degree: int | None = Non
         :math:`n \ge 1`.
     relative_degree : int, optional
         :math:`1 \le r \le n`.
+    name : str
+        Name of the returned system.
 
     Examples
     --------

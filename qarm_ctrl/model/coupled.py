@@ -237,6 +237,24 @@ def state_derivative(state, inputs, params: QuadArmParams | None = None) -> np.n
     Rows 6-11 are the linear acceleration of the body origin in world axes and
     the angular acceleration in body axes; row 13 is the joint acceleration.
 
+    Parameters
+    ----------
+    state : array_like, shape (14,)
+        ``x, y, z, phi, theta, psi, vx, vy, vz, wx, wy, wz, q1, dq1``: body-origin
+        position [m] and velocity [m/s] in world axes, ZYX Euler angles [rad], body
+        angular velocity in body axes [rad/s], joint angle [rad] and rate [rad/s].
+    inputs : array_like, shape (8,)
+        ``T, tau_x, tau_y, tau_z, tau_j, fe_x, fe_y, fe_z``: total rotor thrust along
+        +z_b [N], rotor torques about the body axes [N m], joint motor torque [N m]
+        and the force applied to the end effector, world axes [N].
+    params : QuadArmParams, optional
+        Defaults to the paper's (Table 2).
+
+    Returns
+    -------
+    ndarray, shape (14,)
+        d(state)/dt, in the units of ``state`` per second.
+
     Examples
     --------
     Hovering with the arm hanging, thrust equal to the total weight:
@@ -259,9 +277,14 @@ def prescribed_state_derivative(state, inputs, params: QuadArmParams | None = No
 
     Parameters
     ----------
+    state : array_like, shape (14,)
+        ``x, y, z, phi, theta, psi, vx, vy, vz, wx, wy, wz, q1, dq1``, as for
+        :func:`state_derivative` ([m], [m/s], [rad], [rad/s]).
     inputs : array_like, shape (8,)
         ``T, tau_x, tau_y, tau_z, ddq1, fe_x, fe_y, fe_z`` -- ``ddq1`` [rad/s^2]
         replaces the joint torque.
+    params : QuadArmParams, optional
+        Defaults to the paper's (Table 2).
 
     Returns
     -------

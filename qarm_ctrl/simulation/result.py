@@ -203,9 +203,26 @@ class SimulationResult:
         """Time histories, drawn by :func:`qarm_ctrl.plots.time_history_plot`.
 
         Position signals are drawn as errors from the reference (``errors=True``),
-        angles in degrees; ``ax``: one axes per signal.  Further keywords (``labels``,
-        ``fig``, ``title``) are passed on.  Returns its :class:`control.ControlPlot`
-        (neither shown nor saved).
+        angles in degrees.  Returns its :class:`control.ControlPlot` (neither shown nor
+        saved).
+
+        Parameters
+        ----------
+        signals : sequence of str or str
+            Names of :data:`SIGNALS` to draw, one axes each, top to bottom.
+        errors : bool
+            Draw ``x``, ``y``, ``z`` as their errors from the reference, e.g.
+            ``x - x_ref`` [m].
+        ax : sequence of Axes, optional
+            One axes per signal to draw into (new axes by default).
+        **kwargs
+            ``labels`` (legend label), ``fig`` (a figure to draw into instead of
+            ``ax``) and ``title``, passed on to
+            :func:`~qarm_ctrl.plots.time_history_plot`.
+
+        Returns
+        -------
+        control.ControlPlot
         """
         # The presentation stage sits below this one; imported when asked to draw, as
         # python-control's response objects do.

@@ -108,13 +108,39 @@ class Scenario:
 
     # -- exogenous signals ------------------------------------------------------
     def reference(self, t):
-        """Reference position (3, n) and velocity (3, n) at times ``t`` [s]."""
+        """Reference position (3, n) and velocity (3, n) at times ``t`` [s].
+
+        Parameters
+        ----------
+        t : float or array_like of float, shape (n,)
+            Times from the start of the run [s].
+
+        Returns
+        -------
+        position : ndarray, shape (3, n)
+            :math:`r(t)` = ``reference_position + reference_velocity * t`` [m], world axes.
+        velocity : ndarray, shape (3, n)
+            :math:`\\dot r(t)` = ``reference_velocity`` at every time [m/s].
+        """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         p0, v = np.array(self.reference_position), np.array(self.reference_velocity)
         return p0[:, None] + v[:, None] * t, np.repeat(v[:, None], t.size, axis=1)
 
     def force(self, t):
-        """End-effector force (3, n) at times ``t`` [N], linear over :attr:`ramp_time`."""
+        """End-effector force (3, n) at times ``t`` [N], linear over :attr:`ramp_time`.
+
+        Parameters
+        ----------
+        t : float or array_like of float, shape (n,)
+            Times from the start of the run [s].
+
+        Returns
+        -------
+        ndarray, shape (3, n)
+            Force applied to the end effector in world axes [N]: ``force_start`` at
+            t = 0, ``force_end`` at t = :attr:`ramp_time`, linear in ``t`` (continued
+            at the same rate beyond it).
+        """
         t = np.atleast_1d(np.asarray(t, dtype=float))
         f0, f1 = np.array(self.force_start), np.array(self.force_end)
         return f0[:, None] + (f1 - f0)[:, None] * (t / self.ramp_time)
@@ -153,7 +179,29 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], *, source: str = "input") -> Scenario:
-        """Build from the nested TOML layout; unknown keys raise, naming the key."""
+        """Build from the nested TOML layout; unknown keys raise, naming the key.
+
+        Parameters
+        ----------
+        data : dict
+            The scenario as :meth:`to_dict` writes it: top-level ``name`` (required),
+            ``description``, ``duration`` [s], ``gains`` (a preset name) and
+            ``controllers`` (list of variant names), and the tables ``initial``
+            (``position`` [m], ``psi`` [rad]), ``reference`` (``position`` [m],
+            ``velocity`` [m/s], ``psi`` [rad]), ``arm`` (``q1`` [rad], ``dq1``
+            [rad/s], ``ddq1`` [rad/s^2]), ``force`` (``start``, ``end`` [N]) and
+            ``disturbance`` (``torque`` [N m]); vectors are three numbers.  Missing
+            keys keep the :class:`Scenario` defaults.
+        source : str
+            Where the data came from (a file name, ...): prefixes every error message
+            and is kept as :attr:`source`.
+
+        Raises
+        ------
+        ValueError
+            Naming ``source`` and the key, for an unknown key, a missing name or a bad
+            value.
+        """
         for key, value in data.items():
             if key in _SECTIONS:
                 if not isinstance(value, dict):
@@ -201,7 +249,19 @@ class Scenario:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Scenario:
-        """Read a scenario TOML file."""
+        """Read a scenario TOML file.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The file, in the layout of :meth:`from_dict`.
+
+        Raises
+        ------
+        ValueError
+            If the file cannot be read, is not valid TOML, or :meth:`from_dict` rejects
+            its content.
+        """
         path = Path(path)
         try:
             data = tomllib.loads(path.read_text(encoding="utf-8"))
@@ -212,7 +272,21 @@ class Scenario:
         return cls.from_dict(data, source=str(path))
 
     def with_overrides(self, overrides: dict[str, Any]) -> Scenario:
-        """A copy with dotted-key overrides, e.g. ``{"arm.q1": 0.0, "duration": 20}``."""
+        """A copy with dotted-key overrides, e.g. ``{"arm.q1": 0.0, "duration": 20}``.
+
+        Parameters
+        ----------
+        overrides : dict of str to object
+            Key -> new value, the keys those of :meth:`from_dict`: a top-level key
+            other than ``name`` (``"duration"``) or ``"table.key"`` (``"arm.q1"``,
+            ``"force.end"``), values in the units there.  Changing ``duration`` keeps
+            the force ramp's rate (as :meth:`replace`).
+
+        Raises
+        ------
+        ValueError
+            Naming the key, if a key cannot be set or a value is invalid.
+        """
         data = self.to_dict()
         for key, value in overrides.items():
             parts = key.split(".")
@@ -241,6 +315,12 @@ class Scenario:
         Changing ``duration`` keeps the force ramp's rate (``ramp_duration`` is
         pinned to the original duration), so a shortened run is the start of the
         full one.
+
+        Parameters
+        ----------
+        **changes
+            Field name -> new value (the attributes of :class:`Scenario`, in its
+            units), e.g. ``duration=2.0``, ``q1=0.0``.
         """
         if "duration" in changes and self.ramp_duration is None and "ramp_duration" not in changes:
             changes["ramp_duration"] = self.duration
@@ -262,6 +342,13 @@ SCENARIO_NAMES = scenario_names()
 
 def load_scenario(scenario: str | Path | Scenario) -> Scenario:
     """A shipped scenario by name, a scenario TOML file by path, or a Scenario as is.
+
+    Parameters
+    ----------
+    scenario : str, pathlib.Path or Scenario
+        A name of :data:`SCENARIO_NAMES` (``"hover-arm"``, ``"force-track"``, ...),
+        the path of a scenario ``.toml`` file (:meth:`Scenario.from_toml`), or a
+        :class:`Scenario`, returned unchanged.
 
     Raises
     ------
