@@ -1,16 +1,25 @@
 """The README's Python example runs as printed, and its Quick start holds two commands."""
 
 import re
+import shutil
 from pathlib import Path
+
+import pytest
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-def test_readme_python_examples_run():
+@pytest.mark.slow
+def test_readme_python_examples_run(tmp_path, monkeypatch):
+    # As a user would, from a clone: relative paths (designs/, reports/out/) resolve in a
+    # copy of the clone's folders, so the run writes nothing into the repository.
+    shutil.copytree(README.parent / "designs", tmp_path / "designs")
+    monkeypatch.chdir(tmp_path)
     blocks = re.findall(r"```python\n(.*?)```", README.read_text(), re.S)
     assert blocks
     for code in blocks:
         exec(compile(code, "README.md", "exec"), {})
+    assert (tmp_path / "reports" / "out" / "fast-observer" / "fast-observer.pdf").exists()
 
 
 def test_quick_start_has_exactly_two_commands():
