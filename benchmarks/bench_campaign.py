@@ -1,0 +1,152 @@
+"""Campaign speed: per-sample costs and throughput on 1 and 2 workers and a LocalCluster.
+
+    python benchmarks/bench_campaign.py            # N = 16 hover-arm samples (~2-4 min)
+    python benchmarks/bench_campaign.py --n 64
+    python benchmarks/bench_campaign.py --full     # the issue's target: 1,000 samples of
+                                                   # hover-arm (200 s), default executor
+
+Prints medians, ratios and the load average (the machine is shared: read the figures
+with it).  The issue's targets: linear prediction <= 20 ms per sample; 1,000 hover-arm
+samples <= 90 s wall on 2 cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import statistics
+import sys
+import tempfile
+import time
+
+from qarm_ctrl.campaign import evaluate_sample, load_campaign, run_campaign
+from qarm_ctrl.design import Design
+
+CAMPAIGN = """
+name = "bench"
+design = "paper-hover"
+scenario = "hover-arm"
+controllers = ["dob"]
+samples = {n}
+seed = 1
+plan = "lhs"
+[linear]
+enabled = {linear}
+[uncertain."params.m_2"]
+distribution = "uniform"
+low = 0.0
+high = 0.3
+relative = "offset"
+[uncertain."params.I_y"]
+distribution = "uniform"
+low = 0.8
+high = 1.2
+relative = "factor"
+"""
+
+
+def median_time(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def per_sample(repeat: int) -> dict[str, float]:
+    d = Design.paper("hover")
+    d.simulate("hover-arm", duration=0.1)  # compiled code loaded
+    d.closed_loop().poles()
+    q1 = -math.pi / 2
+    out = {
+        "Design.replace (2 keys)": median_time(
+            lambda: d.replace("params.m_2", 0.3, "params.I_y", 0.08), repeat),
+        "closed_loop(q1).poles() (linear stability, 1 angle)": median_time(
+            lambda: d.closed_loop(q1).poles(), repeat),
+        "margins('tau_y', q1) (1 point, 1 angle)": median_time(
+            lambda: d.margins("tau_y", q1), repeat),
+    }
+    walls, integ = [], []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        r = d.simulate("hover-arm")
+        walls.append(time.perf_counter() - t)
+        integ.append(r.meta["wall_time_s"])
+    out["simulate('hover-arm') 200 s, whole call"] = statistics.median(walls)
+    out["  of which integration (meta wall_time_s)"] = statistics.median(integ)
+    out["  of which set-up (interconnections, trim, result)"] = (
+        statistics.median(walls) - statistics.median(integ))
+    c = load_campaign(text=CAMPAIGN.format(n=4, linear="true"))
+    row = c.sample_table()[0]
+    out["evaluate_sample (linear at 1 angle + simulate)"] = median_time(
+        lambda: evaluate_sample(c, 0, "dob", row), repeat)
+    return out
+
+
+def throughput(n: int, linear: bool, dask: bool) -> dict[str, float]:
+    c = load_campaign(text=CAMPAIGN.format(n=n, linear="true" if linear else "false"))
+    out = {}
+    warm = load_campaign(text=CAMPAIGN.format(n=2, linear="false"))
+    with tempfile.TemporaryDirectory() as tmp:
+        run_campaign(warm, out=f"{tmp}/warm", workers=2)  # starts the warm fork server
+        for workers in (1, 2):
+            t = time.perf_counter()
+            r = run_campaign(c, out=f"{tmp}/p{workers}", workers=workers)
+            out[f"process pool, {workers} worker(s)"] = time.perf_counter() - t
+            assert r.complete
+        if dask:
+            from dask.distributed import Client, LocalCluster
+
+            t = time.perf_counter()
+            with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                              dashboard_address=None) as cluster, Client(cluster) as client:
+                run_campaign(warm, client.get_executor(), out=f"{tmp}/dask-warm")
+                t_up = time.perf_counter() - t
+                t = time.perf_counter()
+                run_campaign(c, client.get_executor(), out=f"{tmp}/dask")
+                out["Dask LocalCluster, 2 workers (after start-up)"] = time.perf_counter() - t
+                out["  LocalCluster start-up and warm-up"] = t_up
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=16, help="samples of the throughput runs")
+    ap.add_argument("--repeat", type=int, default=5, help="repeats of the per-sample timings")
+    ap.add_argument("--linear", action="store_true",
+                    help="include the linear prediction in the throughput runs")
+    ap.add_argument("--no-dask", action="store_true", help="skip the LocalCluster run")
+    ap.add_argument("--full", action="store_true",
+                    help="also the 1,000-sample hover-arm campaign on the default executor")
+    args = ap.parse_args()
+    print(f"cores {os.cpu_count()}, load average at start {os.getloadavg()}")
+    print("\nper sample (medians of", args.repeat, "runs):")
+    for k, v in per_sample(args.repeat).items():
+        print(f"  {k:<58} {v * 1e3:9.1f} ms")
+    print(f"\nthroughput: {args.n} hover-arm samples (200 s each), "
+          f"linear {'on (1 angle)' if args.linear else 'off'}:")
+    res = throughput(args.n, args.linear, not args.no_dask)
+    for k, v in res.items():
+        per = "" if k.startswith("  ") else f"  ({v / args.n:.3f} s per sample)"
+        print(f"  {k:<46} {v:8.1f} s{per}")
+    one, two = res["process pool, 1 worker(s)"], res["process pool, 2 worker(s)"]
+    print(f"  speed-up 1 -> 2 workers: {one / two:.2f}")
+    if "Dask LocalCluster, 2 workers (after start-up)" in res:
+        print(f"  speed-up 1 worker -> LocalCluster(2): "
+              f"{one / res['Dask LocalCluster, 2 workers (after start-up)']:.2f}")
+    if args.full:
+        c = load_campaign(text=CAMPAIGN.format(n=1000, linear="false"))
+        with tempfile.TemporaryDirectory() as tmp:
+            t = time.perf_counter()
+            run_campaign(c, out=tmp, progress=True)
+            wall = time.perf_counter() - t
+        print(f"\n1,000 hover-arm samples, default executor ({os.cpu_count()} workers): "
+              f"{wall:.1f} s wall (target 90 s; ratio {wall / 90:.2f})")
+    print(f"\nload average at end {os.getloadavg()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
