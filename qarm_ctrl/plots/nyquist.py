@@ -176,7 +176,8 @@ def nyquist_plot(
     a.set_xlabel(note)
     a.set_ylabel("Im L")
     a.grid(True, alpha=GRID_ALPHA)
-    a.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=3, fontsize=8,
+    # Below the x label (which reaches about -0.12 of the axes height), not over it.
+    a.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2, fontsize=8,
              frameon=False)
 
     check = f"allmargin: {m.unstable_closed_loop_poles} unstable"
