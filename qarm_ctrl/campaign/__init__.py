@@ -3,27 +3,33 @@
 A campaign (a TOML file, ``docs/campaigns.md``) varies dotted keys of a design, a
 scenario and the simulation's options; each sample gets the linear prediction and the
 nonlinear outcome; rows stream to a Parquet dataset, on any
-:class:`concurrent.futures.Executor` (a process pool, Dask).
+:class:`concurrent.futures.Executor` (a process pool, Dask).  Names are imported on first
+use (PEP 562), so ``qarm_ctrl.campaign.cli`` loads without numpy for ``--help``.
 
 >>> from qarm_ctrl.campaign import load_campaign, run_campaign  # doctest: +SKIP
 >>> result = run_campaign(load_campaign("campaigns/ci.toml"), out="out/ci")  # doctest: +SKIP
 >>> result.to_pandas()  # doctest: +SKIP
 """
 
-from qarm_ctrl.campaign.definition import Campaign, Requirement, Uncertain, load_campaign
-from qarm_ctrl.campaign.keys import KeySpace, SampleContext, register_key_space
-from qarm_ctrl.campaign.result import CampaignResult, wilson_interval
-from qarm_ctrl.campaign.run import evaluate_sample, run_campaign
-from qarm_ctrl.campaign.sampling import Distribution
+import importlib
 
-__all__ = ["Campaign", "CampaignResult", "Distribution", "KeySpace", "Requirement",
-           "SampleContext", "Uncertain", "evaluate_sample", "load_campaign",
-           "register_key_space", "run_campaign", "wilson_interval", "worst_case_search"]
+_WHERE = {
+    "Campaign": "definition", "Requirement": "definition", "Uncertain": "definition",
+    "load_campaign": "definition", "KeySpace": "keys", "SampleContext": "keys",
+    "register_key_space": "keys", "CampaignResult": "result", "wilson_interval": "result",
+    "evaluate_sample": "run", "run_campaign": "run", "Distribution": "sampling",
+    "worst_case_search": "worst", "WorstCase": "worst",
+}
+__all__ = sorted(_WHERE)
 
 
 def __getattr__(name):
-    if name == "worst_case_search":
-        from qarm_ctrl.campaign.worst import worst_case_search
-
-        return worst_case_search
+    if name in _WHERE:
+        value = getattr(importlib.import_module(f"qarm_ctrl.campaign.{_WHERE[name]}"), name)
+        globals()[name] = value
+        return value
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + __all__)
