@@ -548,6 +548,10 @@ def _parser() -> argparse.ArgumentParser:
     p_check.add_argument("--set", action="append", type=_setting, metavar="KEY=VALUE",
                          help="change a design key first, e.g. gains.g_2=10")
     p_check.add_argument("--json", action="store_true", help="print as JSON")
+
+    from qarm_ctrl.campaign import cli as campaign_cli  # light: no numpy until run
+
+    campaign_cli.add_parser(sub, design_options)
     return parser
 
 
@@ -558,6 +562,10 @@ def _run(args: argparse.Namespace) -> tuple[str, int]:
     try:
         if args.command == "design":
             return _design_command(args)
+        if args.command == "campaign":
+            from qarm_ctrl.campaign import cli as campaign_cli
+
+            return campaign_cli.run(args)
         if args.command == "simulate":
             return _simulate(args)
         if args.command == "reproduce":
