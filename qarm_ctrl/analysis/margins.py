@@ -1,206 +1,12 @@
 r"""Classical and disk stability margins of a SISO loop, at every crossover.
 
-:func:`allmargin` is the workbench's counterpart of MATLAB's ``allmargin`` [1]_ for a
-SISO loop transfer :math:`L` (a python-control ``TransferFunction`` or ``StateSpace``)
-in negative unity feedback, closed loop :math:`L/(1+L)`, optionally with a pure loop
-delay :math:`e^{-s\tau}` applied exactly in the frequency domain (no Padé).  It returns
-a frozen :class:`LoopMargins`: every gain, phase and delay margin with its crossover
-frequency, the nominal stability verdict, and the disk margin of Seiler, Packard and
-Gahinet [2]_.
+:func:`allmargin` is the workbench's counterpart of MATLAB's ``allmargin`` for a SISO
+loop transfer (python-control ``TransferFunction`` or ``StateSpace``, optionally with an
+exact loop delay); it returns a frozen :class:`LoopMargins` with every gain, phase and
+delay margin, the nominal stability verdict and the disk margin.
 
-Definitions
------------
-Phase crossover
-    :math:`\omega > 0` where :math:`\angle L(j\omega) = -180^\circ \pmod{360^\circ}`,
-    i.e. :math:`L(j\omega)` lies on the negative real axis.  Gain margin
-    :math:`GM = 1/|L(j\omega)|` (absolute ratio; :math:`GM < 1` is a gain-*reduction*
-    margin).  The ends of the Nyquist curve also count when they are finite points of
-    the negative real axis: :math:`\omega = 0` when :math:`L(0)` is finite and negative
-    (e.g. :math:`2/(s-1)`, as MATLAB reports), :math:`\omega = \infty` when a biproper
-    delay-free loop has :math:`L(\infty) < 0`, and :math:`\omega = \pi/\Delta t` (the
-    Nyquist frequency) for a discrete loop.  A limit that is only approached (the phase
-    of a PD-controlled double integrator tends to :math:`-180^\circ` as
-    :math:`\omega \to 0` while :math:`|L| \to \infty`) is *not* a crossover: such a loop
-    has no phase crossover and an infinite gain margin.  MATLAB reports a gain margin of
-    0 at :math:`\omega = 0` in that case; this module departs from it on purpose.
-Gain crossover
-    :math:`\omega > 0` where :math:`|L(j\omega)| = 1`.  Phase margin
-    :math:`PM = 180^\circ + \angle L(j\omega)`, wrapped to :math:`(-180^\circ, 180^\circ]`
-    (MATLAB's convention, [1]_ and the ``margin`` page).
-Delay margin
-    At each gain crossover, the smallest extra delay :math:`\tau \ge 0` with
-    :math:`L(j\omega)e^{-j\omega\tau} = -1`:
-
-    .. math:: DM = \frac{\operatorname{mod}(PM, 360^\circ)}{\omega}\cdot\frac{\pi}{180^\circ}
-              \quad [\mathrm{s}].
-
-    This is MATLAB's ``DelayMargin``.  MATLAB applies the same formula whatever the
-    nominal stability: a loop reported ``Stable: 0`` with :math:`PM = -0.6556^\circ` at
-    0.2805 rad/s gets :math:`DM = 359.3444^\circ/0.2805 \cdot \pi/180 = 22.36` s (MATLAB
-    Answers, "Negative gain and phase margin, yet a stable and robust system", 2013).
-    So does this module: the delay margins, like all classical margins, are distances to
-    the stability boundary and *guarantee* nothing unless :attr:`LoopMargins.stable`.
-
-    **When the smallest is the smallest destabilising delay.**  For a stable nominal
-    loop that is *strictly proper, or biproper with* :math:`|L(j\infty)| < 1`, the
-    smallest delay margin is the smallest destabilising delay: the roots of
-    :math:`1 + L(s)e^{-sT}` move continuously with :math:`T` from those of the
-    delay-free loop, none comes in from infinity (for large :math:`|s|` in the closed
-    right half-plane :math:`|L e^{-sT}| \le |L| < 1`), so the first to reach the
-    imaginary axis does so at a gain crossover, at the smallest :math:`DM`, and crosses
-    from left to right (Cooke & van den Driessche 1986; Walton & Marshall 1987).
-    ``tests/test_margins.py`` checks it against a bisection on :math:`T` with the exact
-    delay and an argument-principle root count (to 1e-6).
-
-    **A loop with** :math:`|L(j\infty)| \ge 1` **tolerates no delay.**  With any
-    :math:`T > 0` the Nyquist curve of :math:`L(j\omega)e^{-j\omega T}` circles the
-    origin at radius :math:`\to |L(j\infty)|` infinitely often as
-    :math:`\omega \to \infty`; for :math:`|L(j\infty)| > 1` it encircles :math:`-1`
-    and the closed loop (a neutral delay system) has infinitely many roots near
-    :math:`(\ln|L(j\infty)| + j(2k+1)\pi)/T` (for a positive :math:`L(j\infty)`),
-    real part :math:`\ln|L(j\infty)|/T > 0`: e.g. :math:`2s/(s+1)` is unstable with
-    a 1 ms delay (roots at :math:`693 \pm 3142j`), although :math:`PM/\omega` gives
-    7.26 s.  Exactly :math:`|L(j\infty)| = 1` (a real loop: :math:`L(j\infty) = +1`,
-    since :math:`-1` is ill-posed) is decided by the next term of :math:`L`: the chain
-    of roots tends to the imaginary axis, :math:`\operatorname{Re}s \approx
-    c/(T\omega^2)`, from the right for :math:`(s+2)/(s+1)` (:math:`c = 3/2`,
-    unstable) and from the left for :math:`(s+1)/(s+2)` (:math:`c = -3/2`); in both
-    cases the spectral abscissa is 0, no delay leaves the loop *exponentially* stable,
-    and any increase of the high-frequency gain makes it unstable.  The choice made
-    here: a continuous-time loop with :math:`|L(j\infty)| \ge 1 - 10^{-9}` has
-    :attr:`LoopMargins.delay_tolerant` False, every delay margin 0 at frequency
-    ``inf`` (also :attr:`~LoopMargins.binding_delay_margin` when it has no gain
-    crossover), and :attr:`~LoopMargins.delay_margin_note` says why; the phase
-    margins are unchanged.  ``delay > 0`` with such a loop is rejected.
-    Discrete loops: seconds as well (MATLAB reports multiples of the sample time:
-    divide by ``dt``); :math:`|L(j\infty)|` has no meaning there.
-Disk margin
-    The loop tolerates every multiplicative perturbation :math:`f` of :math:`L` in the
-    disk :math:`D(\alpha, \sigma) = \{(1 + \tfrac{1-\sigma}{2}\delta)/(1 -
-    \tfrac{1+\sigma}{2}\delta) : |\delta| < \alpha\}` ([2]_, eq. for the skewed disk),
-    with the largest such :math:`\alpha`
-
-    .. math:: \alpha_{\max} = 1 \Big/ \Big\| S + \frac{\sigma - 1}{2} \Big\|_\infty,
-              \qquad S = \frac{1}{1 + L}.
-
-    Derivation (the check of [2]_'s formula): :math:`1 + Lf = 0` with
-    :math:`f = (1 + a\delta)/(1 - b\delta)`, :math:`a = (1-\sigma)/2`,
-    :math:`b = (1+\sigma)/2`, gives :math:`\delta = -(1+L)/(aL - b)` and
-    :math:`(aL - b)/(1 + L) = aT - bS = a - S` since :math:`a + b = 1`, :math:`S + T = 1`.
-    For :math:`\sigma = 0` this is :math:`\alpha = 1/\|S - \tfrac12\|_\infty =
-    2/\|S - T\|_\infty` (note the factor 2).  The disk's real-axis intercepts give the
-    guaranteed gain interval :math:`[g_{\min}, g_{\max}] = [(1 - a\alpha)/(1 + b\alpha),
-    (1 + a\alpha)/(1 - b\alpha)]` (:math:`g_{\max} = \infty` when :math:`b\alpha \ge 1`;
-    :math:`g_{\min}` is clipped at 0), and its intersection with the unit circle the
-    phase margin :math:`\arccos\frac{1 + g_{\min}g_{\max}}{g_{\min} + g_{\max}}`
-    (:math:`2\arctan(\alpha/2)` for :math:`\sigma = 0`).  An unstable nominal loop has
-    :math:`\alpha = 0`.
-
-Numerics
---------
-Grid
-    Log-spaced, 60 points a decade, from :math:`10^{-3}` times the slowest to
-    :math:`10^{3}` times the fastest characteristic frequency of the loop (pole and zero
-    moduli, the asymptotic unity-gain frequencies of the low- and high-frequency
-    asymptotes, :math:`1/\tau`), plus 48 points across each lightly damped
-    (:math:`\zeta < 0.3`) pole or zero, plus a linear grid of spacing
-    :math:`0.2/\tau` where a delay turns the phase.  Intervals where the phase of
-    :math:`L` or :math:`1+L` turns by more than 45° or :math:`|L|` by more than a factor
-    :math:`e^{0.5}` are bisected until they do not (with a delay, the phase of
-    :math:`L` only where :math:`|L| \ge 0.005`); only the halves of the intervals
-    bisected are tested again.  The response is evaluated once per round, vectorised
-    (next item).  Grid points closer than 1e-12 relative (band grids of repeated
-    poles) are merged.
-Evaluation
-    Continuous time: from the factored form
-    :math:`L(s) = k\,s^{-n}\prod_i(s - z_i)/\prod_j(s - p_j)`, with the :math:`n` net
-    integrators exact (next item), :math:`p_j` the other eigenvalues of :math:`A` (roots
-    of the denominator), :math:`z_i` the other finite zeros (generalised eigenvalues of
-    the system pencil; roots of the numerator), each zero paired with the pole nearest
-    in modulus so that the running product neither overflows nor underflows.  Why not a
-    solve of :math:`(j\omega I - A)x = B`: the workbench's loops have up to seven
-    integrators in series, and a backward-stable solve then has the error of a
-    perturbation :math:`\epsilon\lVert A\rVert` of a seven-fold defective eigenvalue,
-    which moves it by :math:`\sim\epsilon^{1/7}`: at ``tau_y`` (Table 4, observer,
-    derivative on the measurement, arm hanging) the solve is wrong by 9.5e-3 relative
-    at :math:`10^{-3}` rad/s and is noise below :math:`10^{-4}` (checked against a
-    60-digit evaluation of the same state-space data), which gave phase crossovers near
-    :math:`10^{-5}` rad/s with :math:`GM \sim 10^{-28}` and 5-90 s of bisection.  The
-    factored form does not see the defect: the cluster's computed eigenvalues are
-    replaced by exact zeros, and the others are well conditioned.  The gain :math:`k`
-    and the form are checked against the realisation at up to 17 probe frequencies
-    (log-spaced from a decade below the slowest pole or zero to two decades above the
-    fastest pole, zero, closed-loop pole or high-frequency unity-gain frequency, none
-    within 2 % of a pole or zero) where the realisation is accurate: the probes whose
-    estimated rounding error is below 1e-10 (state space: the disagreement of the
-    primal solve :math:`C(sI - A)^{-1}B` with the dual :math:`B^T(sI - A^T)^{-1}C^T`;
-    polynomial: Horner's running error bound).  :math:`k` is the median of the ratios;
-    the form is used when at least 3 probes are trusted and all agree with it to 1e-7
-    (relative); otherwise the realisation is used as before (a batched solve; Horner's
-    rule), and :attr:`LoopMargins.evaluation` says which.  Discrete-time loops and
-    static gains always use the realisation.  On the 252 loops of the survey plus 168
-    more (two more arm angles) the form is always used; against a 60-digit evaluation
-    of the same data every reported crossover holds to 1.5e-11 (``docs/analysis.md``
-    §12).
-Crossovers
-    Sign changes of :math:`\ln|L|` and of :math:`\arg(-L)` (excluding the
-    :math:`\pm 180^\circ` wrap) bracket the crossovers; each is refined by Brent's method
-    on the exact response to a relative :math:`4\epsilon` in :math:`\omega`, then
-    checked (residual below :math:`10^{-8}`).  With a delay there are infinitely many
-    phase crossovers; those with :math:`GM \le 100` (40 dB) are reported, up to the top
-    of the linear grid: where :math:`|L|` has fallen below 0.01 for good, or, for a
-    biproper loop (:math:`0 < |L(\infty)| < 1`, whose crossovers go on forever with
-    :math:`GM \to 1/|L(\infty)|`), up to 100 times its fastest characteristic
-    frequency.
-Integrators a hair off the origin
-    Poles computed from a realisation or a polynomial land near, not on, the origin
-    (python-control issue #784): a state-space pole at :math:`+4\cdot10^{-14}`
-    and its transfer-function twin at :math:`-1.6\cdot10^{-10}` in #784.  Left alone,
-    they wrap the phase near :math:`\omega \to 0` (a spurious gain margin of ~0) and
-    change the count of right-half-plane poles the Nyquist criterion needs.  Rule: the
-    :math:`k` poles of smallest modulus are exact integrators when their monic
-    polynomial, in :math:`s/\Omega`, differs from :math:`(s/\Omega)^k` by at most
-    :data:`INTEGRATOR_TOLERANCE` :math:`= 10^{-8}` in every coefficient; the largest such
-    :math:`k` is taken.  :math:`\Omega`, the loop scale, is the largest modulus among the
-    open- and closed-loop poles (the closed loop carries the gain: a PD-controlled
-    double integrator's open-loop poles are all ~0).  For one pole the rule is
-    :math:`|p| \le 10^{-8}\,\Omega`; for a cluster it also accepts the
-    :math:`\sqrt{\epsilon}`-size splitting of a perturbed double integrator
-    (±1.5e-8 Ω).  The cost: a genuinely slow mode whose poles are symmetric about the
-    origin and below ~1e-4 Ω beside an integrator would be absorbed.  Zeros get the same
-    rule (zeros beyond :math:`10^{8}\,\Omega`, from round-off in leading coefficients,
-    are treated as at infinity).  Snapped poles and zeros are moved to the origin in the
-    evaluated response by an exact factor :math:`\prod (s - p)/s`.  Discrete loops: the
-    same rule on :math:`\ln(z)/\Delta t`.
-Stability
-    Delay-free: eigenvalues of the closed-loop state matrix
-    :math:`A - B(1 + D)^{-1}C` of a state-space realisation of :math:`L` (the model's own
-    for a ``StateSpace``; the controllable canonical form, which keeps every root of the
-    denominator, for a ``TransferFunction``), never roots of a characteristic
-    polynomial formed from coefficients.  Closed-loop poles within
-    :math:`10^{-8}\,\Omega` of the imaginary axis (or at the origin by the cluster rule)
-    are *marginal* and make the loop not stable, so the verdict does not flip with the
-    sign of a rounding error.  A pole–zero pair cancelling at the origin is such a
-    marginal (hidden) mode.
-    With a delay: the Nyquist criterion :math:`Z = P + N` on the exact
-    :math:`1 + L(j\omega)e^{-j\omega\tau}`, :math:`P` the open-loop poles with
-    :math:`\operatorname{Re} p > 10^{-8}\Omega`, the contour indented to the right of
-    imaginary-axis poles (the origin's contributes :math:`-k\pi`), the argument
-    accumulated over the adaptively refined grid (every step below 45°) and doubled by
-    conjugate symmetry.  The criterion sees the transfer function only; :math:`P` comes
-    from all eigenvalues, so hidden unstable modes still count.
-Discrete time
-    Supported without a delay (fold a delay into :math:`L` as :math:`z^{-d}`):
-    frequencies :math:`0 < \omega \le \pi/\Delta t`, stability from
-    :math:`|\lambda(A_{cl})|`.  A discrete loop with unspecified sample time
-    (``dt=True``) is rejected.
-
-References
-----------
-.. [1] MathWorks, Control System Toolbox, ``allmargin`` and ``margin`` reference pages
-   (GainMargin, GMFrequency, PhaseMargin, PMFrequency, DelayMargin, DMFrequency, Stable).
-.. [2] P. Seiler, A. Packard, P. Gahinet, "An Introduction to Disk Margins [Lecture
-   Notes]", IEEE Control Systems Magazine 40(5):78-95, 2020.
+See docs/analysis.md, section '13. `allmargin`: definitions and numerics (`margins.py`)'
+(and §12 for the corrections of issue 10, item 7).
 """
 
 from __future__ import annotations
@@ -218,7 +24,7 @@ __all__ = ["INTEGRATOR_TOLERANCE", "LoopMargins", "allmargin"]
 
 #: Relative tolerance [-] under which poles (zeros) count as exact integrators
 #: (differentiators) and closed-loop poles as on the imaginary axis; relative to the
-#: loop scale (the largest open- or closed-loop pole modulus).  See the module notes.
+#: loop scale (the largest open- or closed-loop pole modulus).  See docs/analysis.md §13.2.
 INTEGRATOR_TOLERANCE = 1e-8
 
 _POINTS_PER_DECADE = 60
@@ -272,7 +78,7 @@ class LoopMargins:
         Gain margin [-] (absolute ratio, ``1/|L|``) at each phase crossover.
     gm_frequency : ndarray, shape (n_pc,)
         Phase-crossover frequencies [rad/s]; may hold ``0``, ``pi/dt`` or ``inf`` for
-        the ends of the Nyquist curve (see the module notes).
+        the ends of the Nyquist curve (see docs/analysis.md §13.1).
     phase_margin : ndarray, shape (n_gc,)
         Phase margin [deg] in (-180, 180] at each gain crossover.
     pm_frequency : ndarray, shape (n_gc,)
@@ -316,7 +122,7 @@ class LoopMargins:
         stable whatever its margins: a continuous-time loop with
         :math:`|L(j\infty)| \ge 1` (within 1e-9).  Then every :attr:`delay_margin`
         and :attr:`binding_delay_margin` is 0, at frequency ``inf``, and
-        :attr:`delay_margin_note` says why (module notes, "Delay margin").
+        :attr:`delay_margin_note` says why (docs/analysis.md §13.1, "Delay margin").
     delay_margin_note : str
         Why the delay margins are not the :math:`\operatorname{mod}(PM, 360^\circ)/\omega`
         formula's values; empty when they are.
@@ -516,7 +322,7 @@ def _origin_cluster(values: np.ndarray, scale: float) -> np.ndarray:
 
     The ``k`` values of smallest modulus qualify when the monic polynomial they form,
     in ``s/scale``, has every coefficient below ``INTEGRATOR_TOLERANCE``; the largest
-    qualifying ``k`` is returned (see the module notes).
+    qualifying ``k`` is returned (see docs/analysis.md §13.2).
     """
     mask = np.zeros(values.size, dtype=bool)
     if values.size == 0:
@@ -706,7 +512,7 @@ class _Loop:
         self.dynamics = dyn
 
         # The factored form k s^-integrators prod(s - z) / prod(s - p), checked against
-        # the realisation where that is well conditioned (module notes, "Evaluation").
+        # the realisation where that is well conditioned (docs/analysis.md §13.2, "Evaluation").
         self._setup_factored(self.poles[free], zeros[~snap_z])
         freqs = list(np.abs(dyn))
         self.w_unity_lf = math.nan
@@ -1193,7 +999,7 @@ def _disk(loop: _Loop, w, Lw, skew: float) -> tuple[float, tuple[float, float], 
 
 
 def _disk_intercepts(alpha: float, skew: float) -> tuple[tuple[float, float], float]:
-    """Gain interval and phase margin [deg] of the disk D(alpha, skew) (module notes)."""
+    """Gain interval and phase margin [deg] of the disk D(alpha, skew) (docs/analysis.md §13.1)."""
     a = 0.5 * (1.0 - skew)
     b = 0.5 * (1.0 + skew)
     if math.isinf(alpha):
@@ -1388,7 +1194,7 @@ def allmargin(
 
 
 def _delay_intolerance_note(hf_gain: float) -> str:
-    """Why a loop with |L(j inf)| >= 1 has a delay margin of 0 (module notes)."""
+    """Why a loop with |L(j inf)| >= 1 has a delay margin of 0 (docs/analysis.md §12.1)."""
     if hf_gain > 1 + _NEUTRAL_TOLERANCE:
         return (
             f"|L(j inf)| = {hf_gain:.6g} > 1: with any delay T > 0 the Nyquist curve of "

@@ -1,98 +1,13 @@
 r"""Frequency responses of a SISO loop as data: Bode, Nyquist and Nichols.
 
-Compute, then draw (python-control 0.10's ``*_response`` / ``*_plot`` split): the
-functions here evaluate a loop :math:`L` (``control.TransferFunction`` or
-``control.StateSpace``, e.g. from
-:func:`~qarm_ctrl.controller.loops.loop_transfer`) and return frozen result objects
-that :mod:`qarm_ctrl.plots` draws; nothing here draws.
+:func:`bode_response`, :func:`nichols_response` and :func:`nyquist_response` (with
+:func:`nyquist_encirclements`) evaluate a loop :math:`L` exactly as
+:func:`~qarm_ctrl.analysis.margins.allmargin` sees it and return frozen result objects
+(:class:`BodeResponse`, :class:`NicholsResponse`, :class:`NyquistResponse`) whose
+``plot()`` draws them with :mod:`qarm_ctrl.plots`; nothing here draws.
 
-* :func:`bode_response` -- :class:`BodeResponse`: :math:`L(j\omega)` on a grid that
-  resolves it, magnitude [dB], the phase [deg] unwrapped and anchored at the
-  low-frequency asymptote, and every crossover of
-  :func:`~qarm_ctrl.analysis.margins.allmargin` on the grid.
-* :func:`nichols_response` -- :class:`NicholsResponse`: the same data, with the
-  Nichols chart's critical points and its constant-:math:`|T|` grid.
-* :func:`nyquist_response` -- :class:`NyquistResponse`: the indented Nyquist contour
-  and its image, :math:`N` (clockwise encirclements of :math:`-1`), :math:`P`
-  (open-loop right-half-plane poles), :math:`Z = N + P` (closed-loop right-half-plane
-  poles), checked against the closed-loop eigenvalues that ``allmargin`` counts.
-  :func:`nyquist_encirclements` is the count alone.
-
-Each result's ``plot()`` draws it with the matching function of
-:mod:`qarm_ctrl.plots` and returns a :class:`control.ControlPlot`.
-
-Loop evaluation
----------------
-The loop is evaluated exactly as :func:`~qarm_ctrl.analysis.margins.allmargin` sees
-it (the same private ``_Loop``: one definition, two uses): vectorised over all
-frequencies (a batched solve of :math:`(sI - A)x = B` for a ``StateSpace``, Horner's
-rule for a ``TransferFunction``), with the poles (zeros) that sit a rounding error off
-the origin moved onto it, and with the margins' loop delay
-:math:`e^{-j\omega\tau}` applied.  The automatic Bode grid spans a decade below the
-slowest to a decade above the fastest characteristic frequency of the loop (and a
-factor 3 beyond every crossover), 100 points a decade plus 48 across each lightly
-damped pole or zero, bisected (vectorised, by rounds) until the phase turns by less
-than 20° and :math:`|L|` by less than a factor :math:`e^{0.3}` between neighbours;
-the crossover frequencies are grid points, so the markers sit on the curves.  The
-grid starts, within three decades above that, where :math:`L` is evaluated to
-:math:`10^{-6}` (the accuracy test of the Nyquist contour, below).
-
-Phase
-    Unwrapped along the grid, then shifted by a multiple of 360° so that it starts
-    within 180° of the low-frequency asymptote :math:`-90^\circ k` (:math:`k` net
-    integrators), :math:`-180^\circ` more when the low-frequency gain
-    :math:`\lim s^k L(s)` is negative (python-control starts the phase in
-    :math:`[-360^\circ, 0]` instead; with seven integrators this puts the curve where
-    the asymptote says it is).  Phase crossovers then lie on the lines
-    :math:`-180^\circ + 360^\circ n`, every one of which the curve crosses is drawn.
-
-Nyquist contour
-    :math:`s = j\omega`, :math:`\omega` from :math:`-\infty` to :math:`\infty`, closed
-    through the right half-plane, with a semicircular indentation
-    :math:`s = \varepsilon e^{j\vartheta}`, :math:`\vartheta` from :math:`-\pi/2` to
-    :math:`\pi/2`, around the :math:`k > 0` integrators, and likewise
-    :math:`s = j\omega_0 + \varepsilon_0 e^{j\vartheta}` around poles on the imaginary
-    axis.  The integrators map the indentation onto a clockwise arc of :math:`k\pi`
-    at radius :math:`\sim\varepsilon^{-k}`.  Default radius, in two steps.  First
-    the preferred :math:`10^{-3}` times the smallest of the loop's characteristic
-    frequencies (pole and zero moduli, the unity-gain frequencies of its low- and
-    high-frequency asymptotes) and of the distances from the indented pole to every
-    other open-loop pole and zero and every closed-loop pole (the eigenvalues
-    ``allmargin`` uses; one sits :math:`|r|` from an open-loop pole of residue
-    :math:`r`, which can be small).  Then, if :math:`L` cannot be evaluated to
-    :math:`10^{-6}` on that arc, widened in steps of :math:`\sqrt{10}` until it can,
-    at most to 0.4 times the distance to the nearest open- or closed-loop pole in the
-    closed right half-plane, and to 0.1 times the fastest characteristic frequency.
-    Only right-half-plane poles inside an indentation would change the count; the
-    widening is needed for non-minimal realisations with a cluster of integrators
-    (``loop_transfer`` with ``derivative="measurement"`` has a five-fold zero
-    eigenvalue), whose batched solve near the origin loses accuracy like
-    :math:`|s|^{-5}`: 1e-2 relative at :math:`|s| = 10^{-3}`, none left at
-    :math:`10^{-5}`.  The accuracy test compares two independent evaluations, the
-    primal solve :math:`C(sI - A)^{-1}B` with the dual :math:`B^T(sI - A)^{-T}C^T`
-    (Horner's rule with the factored form for a ``TransferFunction``); their
-    disagreement tracks the error measured in 60-digit arithmetic.  The radius only
-    places the contour; the count is the winding number.  The upper half of the
-    contour is sampled (40 points a decade, 25 per quarter arc) and bisected until
-    :math:`\arg(1 + L)` and :math:`\arg L` turn by less than 22.5° and :math:`|L|` by
-    less than :math:`e^{0.25}` between neighbours; the lower half is its mirror
-    image (:math:`L(\bar s) = \overline{L(s)}`).
-Encirclements
-    :math:`N` = clockwise winding number of :math:`1 + L` about 0 along the whole
-    closed contour image (the sum of the principal arguments of the ratios of
-    neighbouring samples, indentation arcs and the closing step at
-    :math:`|\omega| = \infty` included), :math:`P` = open-loop poles enclosed
-    (``Re p > 0`` beyond the indentations, hidden modes of a state-space model
-    included), :math:`Z = N + P` = closed-loop poles in the open right half-plane.
-Radial compression
-    :meth:`NyquistResponse.compressed` (what the Nyquist plot draws) puts :math:`L`
-    at the radius :math:`\rho(|L|)` and the angle :math:`\arg L`: ``"rational"``
-    (default) :math:`\rho = 2r/(1 + r)`, which keeps :math:`-1` and the unit circle
-    where they are and maps :math:`|L| = \infty` onto the circle of radius 2, so the
-    integrators' far arc is drawn whole; ``"log"`` :math:`\rho = \log_2(1 + r)` (also
-    fixes :math:`-1` and the unit circle, grows logarithmically); ``"none"``.
-    :math:`\rho` is increasing with :math:`\rho(1) = 1`, so the drawn curve winds
-    around :math:`-1` exactly as :math:`L` does.
+See docs/analysis.md, section '17. Frequency responses: Bode, Nyquist, Nichols
+(`responses.py`)'.
 """
 
 from __future__ import annotations
@@ -302,12 +217,12 @@ class _LoopFrequencyResponse:
     response : ndarray of complex, shape (n,)
         :math:`L(j\omega)` (:math:`L(e^{j\omega\Delta t})` for a discrete loop) with
         the integrators snapped to the origin and the margins' loop delay
-        :math:`e^{-j\omega\tau}` applied (module notes).
+        :math:`e^{-j\omega\tau}` applied (docs/analysis.md §17).
     magnitude_db : ndarray, shape (n,)
         :math:`20\log_{10}|L|` [dB].
     phase_deg : ndarray, shape (n,)
         :math:`\angle L` [deg], unwrapped along the grid and anchored at the
-        low-frequency asymptote (module notes).
+        low-frequency asymptote (docs/analysis.md §17).
     margins : LoopMargins
         ``allmargin`` of the loop: the crossovers marked on the plots.
     gc_index : ndarray of int, shape (n_gc,)
@@ -551,7 +466,7 @@ def bode_response(
         SISO loop transfer (negative unity feedback), continuous or discrete time.
     omega : array_like, optional
         Frequencies [rad/s], used as given (plus the crossover frequencies inside
-        their range); by default the automatic grid of the module notes.
+        their range); by default the automatic grid of docs/analysis.md §17.
     margins : LoopMargins, optional
         ``allmargin(L)`` (computed if not given).  If it was computed with a loop
         delay, the response includes :math:`e^{-j\omega\tau}`.
@@ -818,7 +733,7 @@ class NyquistResponse:
         return self.margins.unstable_closed_loop_poles == self.closed_loop_rhp_poles
 
     def compressed(self, mode: str = "rational") -> np.ndarray:
-        """:attr:`response` with its radius compressed (module notes).
+        """:attr:`response` with its radius compressed (docs/analysis.md §17).
 
         Parameters
         ----------
@@ -878,7 +793,7 @@ def nyquist_response(
         ``allmargin(L)`` (computed if not given; must be delay-free).
     indent_radius : float, optional
         Radius :math:`\varepsilon` [rad/s] of the semicircular indentations around
-        integrators and imaginary-axis poles (default: the module notes).
+        integrators and imaginary-axis poles (default: docs/analysis.md §17).
 
     Returns
     -------
@@ -936,7 +851,7 @@ def nyquist_encirclements(L: control.TransferFunction | control.StateSpace, *,
         Continuous-time SISO loop transfer, negative unity feedback.
     indent_radius : float, optional
         Radius :math:`\varepsilon` [rad/s] of the semicircular indentations around
-        integrators and imaginary-axis poles (default: the module notes).
+        integrators and imaginary-axis poles (default: docs/analysis.md §17).
 
     Returns
     -------

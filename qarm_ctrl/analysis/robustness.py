@@ -1,174 +1,13 @@
 r"""Robustness maps of one attitude axis with the paper's PID and disturbance observer.
 
-The object of study is one attitude axis as the controller blocks build it
-(:mod:`qarm_ctrl.controller.blocks`): the rigid-body plant
-:math:`G(s) = 1/(J s^2)` (torque -> angle; the body rate is the angle rate on one
-axis), the axis's attitude PID (:func:`~qarm_ctrl.controller.blocks.attitude_pid`)
-and the disturbance observer
-(:func:`~qarm_ctrl.controller.blocks.disturbance_observer`) built on the nominal
-inertia :math:`J_n` with :math:`Q` from :func:`~qarm_ctrl.linear.transfer.q_filter`,
-the command being :math:`\tau_{cmd} = \tau_{des} - \hat\tau_{dis}` (NOTES 11, 12).
-The true inertia is :math:`J = \rho J_n`: :math:`\rho` is the *inertia ratio*
-(:math:`\rho \approx 1.20` for pitch with the arm hanging, 1.28 for roll).  A pure
-delay :math:`e^{-s\tau_d}` sits between :math:`\tau_{cmd}` and the plant; optionally
-the controller runs at a sample time :math:`T_s` (PID and observer discretised with
-ZOH, the plant discretised exactly with ZOH, optionally one sample of computation
-delay).
+:func:`axis_loop` builds one attitude axis (rigid plant on a true inertia
+:math:`J = \rho J_n`, the axis's PID, the disturbance observer on :math:`J_n`, an input
+delay) from the controller blocks; :func:`robustness_map` evaluates its stability and
+margins over a grid of inertia ratio, Q bandwidth, Q order, delay and sample time
+(:class:`RobustnessMap`).
 
-:func:`axis_loop` is the reference: python-control blocks interconnected by name.
-:func:`robustness_map` evaluates a grid over (inertia ratio, Q bandwidth, Q order,
-delay, sample time) with stacked arrays and batched eigenvalue problems.
-
-The loop
---------
-Broken at the plant input (negative-feedback convention, :math:`\tau_{cmd} = -L\,u`):
-with :math:`C(s) = k_p + k_i/s + k_d s` (the PID's feedback part; the derivative
-placement of NOTES 14 only changes how the *reference* enters) and
-:math:`Q = n_Q/d_Q`,
-
-.. math::
-
-    \tau_{cmd} = -\frac{C(s) + Q(s) J_n s^2}{1 - Q(s)}\,\theta
-    \quad\Longrightarrow\quad
-    L(s) = \frac{C(s) + Q(s) J_n s^2}{(1 - Q(s))\,J s^2}
-         = \frac{(k_d s^2 + k_p s + k_i)\,d_Q + J_n s^3 n_Q}{J s^3 (d_Q - n_Q)}.
-
-The rate-based observer (:math:`Q J_n s` on :math:`\omega`) and the angle-based one
-(:math:`Q J_n s^2` on :math:`\theta`) give the same :math:`L` in continuous time
-(:math:`\omega = s\theta`); they differ once sampled.  ``derivative="error"`` and
-``"measurement"`` give the same :math:`L` and the same closed-loop poles except the
-derivative filter's :math:`-1/\tau_f`, which the reference alone drives (it is
-included in ``max_real_pole``).  So the stability maps of the two placements are
-identical; only the reference response differs.
-
-Definitions (the conventions of :mod:`qarm_ctrl.analysis.margins`)
------------------------------------------------------------------
-* Phase margin [deg], wrapped to (-180, 180], at each gain crossover
-  :math:`|L(j\omega_c)| = 1`; the map reports the one closest to 0 (python-control's
-  and MATLAB's binding choice).
-* Gain margin :math:`1/|L(j\omega_{pc})|` at each crossing of the negative real axis.
-  The loop has up to four integrators, so there are gain-*reduction* margins (< 1) as
-  well as gain-increase margins (> 1): ``gain_margin_lower`` is the largest margin
-  below 1 (0 if none), ``gain_margin_upper`` the smallest above 1 (inf if none); the
-  closed loop stays stable for every gain factor strictly between them (the Nyquist
-  plot crosses the negative real axis nowhere in between), and ``gain_margin`` is the
-  binding one, the closer to 1 in dB.  With a delay there are infinitely many phase
-  crossovers; those with a margin above 100 (40 dB) are not resolved, as in
-  :func:`~qarm_ctrl.analysis.margins.allmargin`.
-* Delay margin [s]: the smallest *extra* delay, beyond the grid point's own
-  :math:`\tau_d`, that destabilises the loop; 0 where the loop is unstable, inf when
-  no delay can.
-
-Exact delay (Nyquist; Cooke and van den Driessche, Walton and Marshall)
----------------------------------------------------------------------
-For :math:`1 + L(s)e^{-s\tau} = 0` with :math:`L = N/D` strictly proper (a retarded
-quasi-polynomial :math:`D(s) + N(s)e^{-s\tau}`), roots cross the imaginary axis only at
-the gain crossovers :math:`\omega_i` (:math:`|N(j\omega_i)| = |D(j\omega_i)|`), at
-the delays :math:`\tau_{i,k} = (\operatorname{mod}(PM_i, 2\pi) + 2\pi k)/\omega_i`,
-:math:`k = 0, 1, \dots`, and they cross to the right iff
-:math:`F'(\omega_i) > 0` with :math:`F = |D(j\omega)|^2 - |N(j\omega)|^2`, i.e. iff
-:math:`|L|` *decreases* through 1 (K. L. Cooke, P. van den Driessche, Funkcialaj
-Ekvacioj 29:77-90, 1986; K. Walton, J. E. Marshall, IEE Proc. D 134(2):101-107, 1987).
-The number of right-half-plane roots at delay :math:`\tau` is therefore
-
-.. math::
-
-    Z(\tau) = Z(0) + 2\sum_i \operatorname{sgn}F'(\omega_i)\,
-              \#\{k \ge 0 : \tau_{i,k} < \tau\},
-
-exactly, with :math:`Z(0)` from the delay-free eigenvalues and the gain crossovers
-all found as the positive real roots of the polynomial :math:`F` in
-:math:`\omega^2` (batched companion eigenvalues, Newton-polished).  A loop stable at
-:math:`\tau_d` stays stable for every extra delay below its delay margin and is
-unstable just beyond it (the first crossing after a stable interval is always
-destabilising).  Stability switches further on (re-stabilisation) are counted too.
-The rightmost root of the quasi-polynomial is not computed: ``max_real_pole`` is NaN
-where :math:`\tau_d > 0`.
-
-Sampled loops
--------------
-The controller (PID feedback part and observer, with its internal
-:math:`\tau_{cmd}` loop closed) is discretised with ZOH (batched matrix exponential of
-the augmented matrix, valid for its integrators), the double integrator exactly with
-ZOH, and the delay :math:`\tau_d + T_s\cdot` (computation delay) :math:`= dT_s +
-\epsilon` exactly with the modified z-transform (input buffer of past samples and the
-split :math:`\Gamma_0(\epsilon), \Gamma_1(\epsilon)`; K. J. Åström, B. Wittenmark,
-*Computer-Controlled Systems*, 3rd ed., ch. 2, sampling a system with a time
-delay).  Stability and ``max_abs_pole`` come from the discrete closed-loop
-eigenvalues; margins from
-:math:`L_d(e^{j\omega T_s})`, :math:`0 < \omega \le \pi/T_s`.  The delay margin of a
-sampled loop is :math:`\min \operatorname{mod}(PM_i, 2\pi)/\omega_i` over the
-destabilising crossovers: exact for extra delays that are whole samples
-(:math:`z^{-k}` rotates the Nyquist curve by :math:`k\omega T_s`), the usual
-interpolation in between (MATLAB reports it in samples).
-
-Analytic checks (each verified in ``tests/test_robustness.py``)
----------------------------------------------------------------
-1. **The observer loop alone** on a rigid inertia, rate-based, first-order :math:`Q`
-   (``loop="dob"``): :math:`u = \tau_{des} - \hat\tau`,
-   :math:`\hat\tau = Q(J_n s\omega - u)`, :math:`J s\omega = u + d` give
-   :math:`u = (1 + g/s)\,\tau_{des} - gJ_n\,\omega`: the observer is rate feedback
-   :math:`gJ_n\omega` plus an integrator on :math:`\tau_{des}`.  With
-   :math:`\tau_{des} = 0`, :math:`d \to \omega` is :math:`1/(Js + gJ_n)`: one pole at
-   :math:`-gJ_n/J = -g/\rho`, stable for every :math:`\rho > 0`.  (The observer's
-   realisation adds a mode at :math:`s = 0`, the integrator on :math:`\tau_{des}`,
-   neither excited by :math:`d` nor seen in :math:`\omega`; ``loop="dob"`` reports the
-   input-output loop.)  This is the first-order case of the condition of H. Shim and
-   N. H. Jo, "An almost necessary and sufficient condition for robust stability of
-   closed-loop systems with disturbance observer", Automatica 45(1):296-299, 2009: for
-   a large Q bandwidth the fast dynamics have the characteristic polynomial
-   :math:`s^\nu + a_{\nu-1}s^{\nu-1} + \dots + a_1 s + (\beta/\beta_n)\,a_0`
-   (:math:`\nu` the plant's relative degree, :math:`a_i` the coefficients of Q's
-   denominator in :math:`\tau s`, :math:`\beta/\beta_n` the ratio of the plant's and
-   the nominal model's high-frequency gains, here :math:`J_n/J`), here
-   :math:`s + 1/\rho`, Hurwitz for every :math:`\rho > 0`.  With the binomial Q of
-   order and relative degree :math:`n` the observer loop's polynomial (in :math:`s/g`) is
-   :math:`(s + 1)^n - 1 + 1/\rho`: Hurwitz for every :math:`\rho` when :math:`n = 2`,
-   only for :math:`\rho > 1/9` when :math:`n = 3` (Routh), so a third-order Q on the rate
-   does not tolerate a vehicle much lighter than its nominal model.
-   *Does it extend to the full PID + observer axis with Table 3's gains?*  Not by the
-   theorem (its bandwidth is not "large"), but by computation: the characteristic
-   polynomial is :math:`(s + g)(Js^3 + k_d s^2 + k_p s + k_i) + g(J_n - J)s^3`, Routh-
-   Hurwitz stable for every :math:`\rho` below about 224 (pitch; 197 for roll; at
-   g = 3 rad/s), so for every :math:`\rho` in 0.2-5 at every bandwidth of the default
-   map (0.3-300 rad/s), both derivative placements, without delay in continuous time.
-   What limits the axis is delay and sampling, not the inertia error: the crossover
-   sits near :math:`(k_d + gJ_n)/J` (about 98 rad/s for pitch at
-   :math:`\rho = 1.2`), so the delay margin is about
-   :math:`(\pi/2)\,\rho J_n/(k_d + gJ_n)` and a delay :math:`\tau_d` sets a *lower*
-   bound on :math:`\rho` that grows with g.
-2. **The delay bound.**  Small-gain theorem (G. Zames, IEEE TAC 11(2), 1966) on the
-   multiplicative perturbation :math:`e^{-s\tau} - 1`, :math:`|e^{-j\omega\tau} - 1|
-   = 2|\sin(\omega\tau/2)| \le \omega\tau`: a loop stable at :math:`\tau_d`, with
-   complementary sensitivity :math:`T = L_{\tau_d}/(1 + L_{\tau_d})`, stays stable for
-   every extra delay :math:`\tau < 1/\sup_\omega \omega|T(j\omega)|` (sufficient
-   only; the map's ``small_gain_delay``).  For the observer loop alone,
-   :math:`T = gJ_n/(Js + gJ_n)`, :math:`\sup \omega|T| = gJ_n/J`: the bound is
-   :math:`g\tau < J/J_n = \rho` (:math:`g\tau < 1` at :math:`\rho = 1`, the usual
-   statement), while the exact delay margin of :math:`gJ_n e^{-s\tau}/(Js)` is
-   :math:`g\tau < (\pi/2)\rho` (crossover :math:`g/\rho`, phase margin 90°): the
-   small-gain bound is conservative by :math:`\pi/2`.  The trade-off of observer
-   bandwidth against delay for velocity-based observers is the subject of
-   E. Sariyildiz and K. Ohnishi, "Stability and robustness of disturbance-observer-based
-   motion control systems", IEEE Trans. Ind. Electron. 62(1):414-422, 2015 (and "A
-   guide to design disturbance observer", J. Dyn. Syst. Meas. Control 136(2):021011,
-   2014); the bounds above are derived here, not quoted.
-3. **At** :math:`\rho = 1` (:math:`G = G_n`) the observer leaves the nominal
-   reference response unchanged: the characteristic polynomial factors as
-   :math:`d_Q\,(Js^3 + k_d s^2 + k_p s + k_i)` and the reference-to-angle transfer
-   equals the baseline PID loop's (the observer's poles, :math:`-g`, cancel).  This is
-   the nominal-performance recovery property (H. Shim, G. Park, Y. Joo, J. Back,
-   N. H. Jo, "Yet another tutorial of disturbance observer: robust stabilization and
-   recovery of nominal performance", Control Theory Technol. 14(3):237-249, 2016).
-
-Examples
---------
->>> m = robustness_map("pitch", ratios=[0.5, 1.0, 2.0], bandwidths=[3.0])
->>> bool(m.stable.all())
-True
->>> L = axis_loop("pitch", ratio=1.2)
->>> L.loop.nstates    # plant 2, PID integral and derivative filter 2, observer 1
-5
+See docs/analysis.md, section '16. The single-axis robustness map: loop, delay,
+sampling (`robustness.py`)'; the results are in section '8. Observer robustness'.
 """
 
 from __future__ import annotations
@@ -468,7 +307,7 @@ def _controller(ax: _Axis, g: np.ndarray, n: int, r: int):
 
     ``pid+dob``: states (PID integral, observer), inputs (angle, rate).
     ``dob``: the observer loop alone, input the rate, reduced by the integrator on
-    tau_des that it cannot excite (see the module notes).
+    tau_des that it cannot excite (see docs/analysis.md §16.5, check 1).
     """
     nq, dq = _q_coeffs(g, n, r)
     rows = g.shape[0]
@@ -1088,8 +927,7 @@ class RobustnessMap:
     r"""Stability and margins of one attitude axis over a parameter grid.
 
     Every result array has shape ``(n_ratio, n_bandwidth, n_q_order, n_delay,
-    n_sample_time)`` and is read-only.  Definitions are in the module notes of
-    :mod:`qarm_ctrl.analysis.robustness`.
+    n_sample_time)`` and is read-only.  Definitions are in docs/analysis.md §16.
 
     Attributes
     ----------
@@ -1394,6 +1232,9 @@ def axis_loop(axis: str = "pitch", *, params: QuadArmParams | None = None,
     >>> ax = axis_loop("pitch", ratio=1.0)
     >>> bool(np.all(control.poles(ax.closed_loop).real < 0))
     True
+    >>> L = axis_loop("pitch", ratio=1.2)
+    >>> L.loop.nstates    # plant 2, PID integral and derivative filter 2, observer 1
+    5
     """
     ax = _setup(axis, params, gains, config, loop)
     rho = _positive(ratio, "ratio")
@@ -1520,7 +1361,7 @@ def robustness_map(
     (batched ``np.linalg.eigvals``), gain and phase crossovers as the positive real
     roots of polynomials in :math:`\omega^2` (batched companion eigenvalues), the
     small-gain bound from a (grid x frequency) array.  Delays reuse the
-    delay-independent gain crossovers (exact crossing counting, module notes); only the
+    delay-independent gain crossovers (exact crossing counting, docs/analysis.md §16.3); only the
     gain margins of delayed loops need a (grid x frequency) search.  Sampled loops:
     stacked discrete closed-loop matrices, and the frequency response of the controller
     computed once per bandwidth on the unit circle, then scaled by :math:`1/J`.
@@ -1531,6 +1372,9 @@ def robustness_map(
     >>> m.shape
     (1, 1, 1, 2, 1)
     >>> bool(m.delay_margin[0, 0, 0, 0, 0] > m.delay_margin[0, 0, 0, 1, 0])
+    True
+    >>> m = robustness_map("pitch", ratios=[0.5, 1.0, 2.0], bandwidths=[3.0])
+    >>> bool(m.stable.all())
     True
     """
     ax = _setup(axis, params, gains, config, loop)

@@ -1,94 +1,12 @@
 r"""Sensitivity functions, disturbance and noise responses of the paper's closed loop.
 
-Everything here is computed on the linear closed loop of
-:func:`~qarm_ctrl.controller.loops.closed_loop` (the vehicle linearised at hover
-with the arm locked at ``q1``, and the same controller blocks the nonlinear
-simulation runs) and returned as frozen result objects; nothing is drawn.
+On the linear closed loop of :func:`~qarm_ctrl.controller.loops.closed_loop`, returned
+as frozen result objects: :func:`loop_sensitivities` (:math:`L, S, T`, the gang of four
+and :math:`M_s, M_t` at one analysis point), :func:`disturbance_responses`,
+:func:`noise_sensitivity` and :func:`sensitivity_table`.
 
-* :func:`loop_sensitivities` -- at one analysis point, loop-at-a-time with every
-  other loop closed: :math:`L`, :math:`S`, :math:`T`, the gang of four, the peaks
-  :math:`M_s = \|S\|_\infty`, :math:`M_t = \|T\|_\infty` and the margins they
-  guarantee.
-* :func:`disturbance_responses` -- reaction torque and end-effector force to
-  attitude and position, per controller variant.
-* :func:`noise_sensitivity` -- gyro, angle and velocity noise to the torque
-  commands, with and without the observer; high-frequency gains and RMS torque.
-* :func:`sensitivity_table` -- :math:`M_s, M_t` per analysis point, controller
-  variant, gain table and derivative placement, with a stability verdict.
-
-Definitions
------------
-Analysis point
-    Each point of :data:`~qarm_ctrl.controller.loops.ANALYSIS_POINTS` is a summing
-    block :math:`u_p = u_c + d`: controller side :math:`u_c` (``tau_y_cmd``,
-    ``ax_d``, ...), plant side :math:`u_p` (``tau_y``, ``ax``, ...), and the
-    disturbance input :math:`d` (``tau_y_dis``, ``ax_dis``, ...).  With the point
-    open and every other loop closed, :math:`u_c = -L\,u_p` (the negative-feedback
-    convention of :func:`~qarm_ctrl.controller.loops.loop_transfer`).
-Sensitivity and complementary sensitivity at the point
-    Closing :math:`u_p = u_c + d` gives :math:`u_p = -L u_p + d`, so
-
-    .. math::
-
-        S = \frac{1}{1 + L} = \frac{u_p}{d}, \qquad
-        T = \frac{L}{1 + L} = 1 - S = -\frac{u_c}{d}.
-
-    :math:`S` is the *input* sensitivity at the point (how much of an injected
-    torque or acceleration disturbance reaches the plant), :math:`T` the fraction
-    the loop cancels.  This is MATLAB's ``getSensitivity``/``getCompSensitivity``
-    at a point, loop-at-a-time.
-Gang of four at a break point
-    The loop at a point is SISO only *at the point*: from :math:`u_p` it runs
-    through the plant and back through several measurements (for ``tau_y``: pitch,
-    pitch rate, and via the x loop ``x``, ``vx``), so :math:`L` has no unique
-    plant-times-controller split.  This module splits it through one *loop
-    output* :math:`y` (:data:`LOOP_OUTPUTS`: the angle for a torque point, the
-    position for an acceleration point, ``z`` for the thrust):
-
-    .. math::
-
-        P = \frac{y}{u_p}\Big|_{\text{point open}}, \qquad
-        C = \frac{L}{P}\quad\text{(so that } L = PC \text{ exactly)},
-
-    :math:`P` with every other loop closed, :math:`C` the *effective* controller
-    seen through :math:`y`.  The gang of four is python-control's
-    (``gangof4_response(P, C)``) for this pair:
-
-    .. math::
-
-        S = \frac{1}{1+PC},\quad PS = \frac{y}{d},\quad
-        CS = \frac{T}{P},\quad T = \frac{PC}{1+PC},
-
-    of which :math:`S`, :math:`T` and :math:`PS` (the closed-loop response of
-    the loop output to the disturbance at the point, since :math:`y = P u_p = PS\,d`)
-    are physical closed-loop maps.  :math:`CS = -u_c/n` for an output disturbance
-    :math:`n` referred to :math:`y` *through the plant* (:math:`n = P d'`); it is
-    the response of :math:`u_c` to noise on the measurement of :math:`y` only when
-    the loop reads the plant through :math:`y` alone, which no loop here does (the
-    physical noise maps are in :func:`noise_sensitivity`).
-Guaranteed margins
-    :math:`|1 + L(j\omega)| \ge 1/M_s` for every :math:`\omega`.  At a phase
-    crossover :math:`L = -a` this gives :math:`|1 - a| \ge 1/M_s`: a gain
-    increase margin :math:`GM \ge M_s/(M_s - 1)` and a gain reduction margin
-    :math:`GM \le M_s/(M_s + 1)`; at a gain crossover :math:`|1 + L| =
-    2\sin(PM/2)`, so :math:`PM \ge 2\arcsin(1/(2M_s))`.  With :math:`M_t`:
-    :math:`GM \ge 1 + 1/M_t`, :math:`PM \ge 2\arcsin(1/(2M_t))`.  They hold at
-    every crossover, stable open loop or not.
-
-Numerics
---------
-Frequency responses are evaluated vectorised, :math:`C(j\omega I - A)^{-1}B + D`
-by a batched solve over all frequencies, on the state-space interconnection
-(never a transfer function).  Peaks (:math:`\|\cdot\|_\infty`) are searched on
-the caller's grid, extended at 100 points a decade to reach a decade below the
-slowest and a decade above the fastest closed-loop pole, plus 25 points across each
-closed-loop pole with damping < 0.5, the five largest local maxima refined
-by bounded scalar optimisation in :math:`\ln\omega` to :math:`10^{-10}`, and
-compared with the exact limits at :math:`\omega = 0` (the closed loop's DC gain)
-and :math:`\omega\to\infty` (its feed-through).  A closed loop with a pole at
-:math:`\operatorname{Re} s \ge -10^{-9}\max(1, |s|_{\max})` is *not stable*;
-then peaks, DC gains and RMS values are ``nan`` (a frequency response of an
-unstable loop is no steady-state gain) and :attr:`stable` says why.
+See docs/analysis.md, section '15. Sensitivity functions at an analysis point
+(`sensitivity.py`)'; results in sections '5. Sensitivity peaks' to '7. Noise'.
 """
 
 from __future__ import annotations
@@ -259,7 +177,7 @@ def _is_stable(poles: np.ndarray) -> bool:
 
 
 def _search_grid(omega: np.ndarray, poles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The caller's grid, extended to span the closed-loop dynamics (module notes).
+    """The caller's grid, extended to span the closed-loop dynamics (docs/analysis.md §15.2).
 
     Returns the grid and the indices of ``omega`` in it.
     """

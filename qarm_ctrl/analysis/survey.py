@@ -1,126 +1,15 @@
 r"""Margin survey of the paper's design, and the MIMO disk margin at the plant input.
 
 :func:`margin_survey` opens every analysis point of
-:func:`~qarm_ctrl.controller.loops.closed_loop` one at a time, with every other loop
-closed, for each combination of gain table, controller variant, derivative placement
-and arm angle, and judges the loop against a set of :class:`Requirements`.
-:func:`mimo_disk_margins` breaks the four plant inputs (``T, tau_x, tau_y, tau_z``)
-*simultaneously* and bounds the multiloop disk margin.
+:func:`~qarm_ctrl.controller.loops.closed_loop` one at a time (every other loop closed)
+for each combination of gain table, controller variant, derivative placement and arm
+angle, and judges each loop against :class:`Requirements` (a :class:`MarginSurvey` of
+:class:`SurveyRow`); :func:`mimo_disk_margins` breaks several points simultaneously and
+bounds the multiloop disk margin.
 
-Definitions
------------
-Loop at a point
-    Each analysis point is a summing block :math:`u_p = u_c + d` (plant side
-    :math:`u_p`, controller side :math:`u_c`, disturbance :math:`d`).  With every
-    point closed, let :math:`G_i = u_{c,i} \leftarrow d_i`.  Opening point :math:`i`
-    alone gives :math:`u_{c,i} = -L_i u_{p,i}` (the convention of
-    :func:`~qarm_ctrl.controller.loops.loop_transfer`), and closing it again
-    :math:`G_i = -L_i/(1 + L_i)`, so
-
-    .. math:: L_i = -\frac{G_i}{1 + G_i}, \qquad S_i = \frac{1}{1 + L_i} = 1 + G_i .
-
-    The survey builds the closed loop **once** per combination and takes every
-    :math:`L_i` from it by this identity, in the closed loop's own state coordinates
-    (with :math:`G_i = (A, b, c, d)`: :math:`A_L = A - bc/(1+d)`, :math:`B_L = b/(1+d)`,
-    :math:`C_L = -c/(1+d)`, :math:`D_L = -d/(1+d)`; exactly the open-loop state matrix
-    of the interconnection with point :math:`i` left out).  Entries of :math:`A_L` at
-    the round-off level of that subtraction are reset to the exact zeros of the open
-    loop, and states that are *structurally* disconnected from the point (no path of
-    non-zero entries from :math:`b`, or to :math:`c`) are dropped: exact (no
-    tolerance), removing only modes the loop transfer cannot see, whose stability is
-    judged with the rest of the closed loop, from its poles.  The loop then goes to
-    :func:`~qarm_ctrl.analysis.margins.allmargin` as a transfer function built from its
-    poles, zeros and gain (:func:`_loop_transfer_function` says why: up to seven
-    integrators in series make a dense state-space frequency response noise at low
-    frequency).  ``tests/test_survey.py`` checks the result against
-    ``allmargin(loop_transfer(...))``.
-Stability
-    The closed loop of the combination (all points closed) is stable when every
-    eigenvalue of its state matrix has :math:`\operatorname{Re} p <
-    -10^{-9}\max(1, |p|_{\max})` (the tolerance of
-    :mod:`qarm_ctrl.analysis.sensitivity`).  One verdict serves all points of the
-    combination.  ``allmargin``'s own verdict on a loop sees only the modes of that
-    loop; where the closed loop is stable and ``allmargin`` disagrees, the survey
-    raises ``RuntimeError`` (a numerical inconsistency, not a result).  For an
-    unstable closed loop the classical margins are still reported, as distances to
-    the stability boundary; they guarantee nothing and every requirement fails.
-Gain margins
-    ``allmargin`` returns every phase crossover.  :math:`GM > 1` there is a
-    gain-*increase* margin; :math:`GM < 1` (a phase crossover where :math:`|L| > 1`,
-    typical of a conditionally stable loop with several integrators) a
-    gain-*reduction* margin.  The row reports the *binding* one (closest to 0 dB,
-    MATLAB ``margin``'s choice) and both one-sided margins: the smallest above 1
-    (``gm_increase``, inf if none) and the largest below 1 (``gm_reduction``, 0 =
-    :math:`-\infty` dB if none).  The loop stays stable for every static gain factor
-    strictly between them.
-Phase margin
-    Judged as :math:`\min_i |PM_i|` over every gain crossover: the phase change, lag
-    or lead, that puts :math:`L(j\omega_c)` on :math:`-1`.  The row reports the
-    binding (closest to 0) margin with its sign.
-Delay margin
-    The smallest ``allmargin`` delay margin, :math:`\operatorname{mod}(PM, 360°)/\omega_c`
-    over every crossover.  For a stable loop this is the exact smallest destabilising
-    delay (the first crossing of a stable quasi-polynomial is destabilising; see
-    :mod:`qarm_ctrl.analysis.robustness`).
-Disk margin and :math:`M_s`
-    Balanced (skew 0) disk margin :math:`\alpha = 1/\|S - \tfrac12\|_\infty` with its
-    guaranteed gain interval and phase (Seiler, Packard, Gahinet 2020), and
-    :math:`M_s = \|S\|_\infty`, :math:`S = 1/(1 + L) = 1 + G_i`.  :math:`M_s` is
-    the peak of :math:`|1 + G_i(j\omega)|` on the closed loop's own grid (100 points a
-    decade from :math:`\min(10^{-3}, 0.01|p|_{\min})` to
-    :math:`\max(10^{3}, 100|p|_{\max})` over the closed-loop poles, 25 points across
-    every closed-loop pole with damping < 0.5, the ends
-    :math:`\omega = 0` and :math:`\infty` exactly, and the three largest local maxima
-    refined by three rounds of 21-point zooming, a factor 10 each).  The disk margin
-    is ``allmargin``'s, cross-checked by the same peak search of
-    :math:`|S - \tfrac12|`; the *smaller* :math:`\alpha` is reported, since both
-    searches can only under-estimate a supremum.
-MIMO disk margin (:func:`mimo_disk_margins`)
-    Perturb the loops at the chosen points simultaneously and independently,
-    :math:`u_p = F u_c` with :math:`F = \operatorname{diag}(f_1, \dots, f_m)` and
-    every :math:`f_k` in the disk :math:`D(\alpha, \sigma)` of
-    :mod:`qarm_ctrl.analysis.margins`.  With :math:`a = (1 - \sigma)/2`,
-    :math:`F = (I + a\Delta)(I - b\Delta)^{-1}` and :math:`\det(I + LF) =
-    \det(I + L)\det(I - (S - aI)\Delta)`, so the multiloop disk margin is
-
-    .. math::
-
-        \alpha_\mu = 1 \Big/ \sup_\omega
-        \mu_\Delta\big(S(j\omega) + \tfrac{\sigma - 1}{2} I\big),
-        \qquad \Delta = \operatorname{diag}(\delta_1, \dots, \delta_m),
-        \ \delta_k \in \mathbb{C}
-
-    (Seiler et al. 2020, "Multiple-input/multiple-output systems").  Three numbers,
-    each a *lower* bound on :math:`\alpha_\mu` on the evaluated frequencies:
-
-    * ``alpha_unstructured`` :math:`= 1/\sup_\omega \bar\sigma(S + \tfrac{\sigma-1}{2}I)`:
-      the exact disk margin for a *full* complex :math:`\Delta` (perturbations that
-      may couple the channels), hence conservative for independent channels since
-      :math:`\mu_\Delta \le \bar\sigma`;
-    * ``alpha_scaled`` :math:`= 1/\sup_\omega \inf_D \bar\sigma(D M D^{-1})`,
-      :math:`D` positive diagonal: the classical D-scaled upper bound on
-      :math:`\mu` (Doyle 1982; exact for up to three scalar blocks, an upper bound
-      for four), minimised in :math:`\log D`, where :math:`\bar\sigma(e^X M e^{-X})`
-      is convex (Sezginer and Overton, IEEE TAC 35(2):229-230, 1990).  Any
-      :math:`D` gives a valid bound, so an inexact minimiser only loosens it;
-    * ``alpha_mu``: python-control's ``disk_margins`` (SLICOT ``AB13MD`` upper bound
-      on :math:`\mu`), where slycot is installed; ``None`` otherwise.
-
-    Every :math:`\alpha` is at most every loop-at-a-time disk margin at the same
-    points: a perturbation of one loop is a diagonal :math:`\Delta` with one entry,
-    and :math:`\bar\sigma(DMD^{-1}) \ge |M_{kk}|`.  The survey's frequency set
-    contains each loop's refined peak, so this holds exactly for the reported
-    numbers.  For a decoupled (diagonal) loop all three equal the smallest SISO
-    disk margin.
-
-References
-----------
-.. [1] P. Seiler, A. Packard, P. Gahinet, "An Introduction to Disk Margins [Lecture
-   Notes]", IEEE Control Systems Magazine 40(5):78-95, 2020.
-.. [2] J. C. Doyle, "Analysis of feedback systems with structured uncertainties",
-   IEE Proc. D 129(6):242-250, 1982.
-.. [3] R. S. Sezginer, M. L. Overton, "The largest singular value of e^X A e^-X is
-   convex on convex sets of commuting matrices", IEEE TAC 35(2):229-230, 1990.
+See docs/analysis.md, section '14. The survey: loops, verdicts, MIMO disk margin
+(`survey.py`)'; requirements and results in sections '2. Requirements' to '4. What the
+margins say'.
 """
 
 from __future__ import annotations
@@ -583,7 +472,7 @@ class _Channels:
 
 
 def _grid(poles: np.ndarray, omega=None, extra=()) -> np.ndarray:
-    """Frequencies spanning the dynamics (module notes), or the user's.
+    """Frequencies spanning the dynamics (docs/analysis.md §14), or the user's.
 
     ``poles`` are the closed-loop poles; ``extra`` more characteristic frequencies
     (e.g. open-loop pole moduli) the grid must span.
@@ -616,7 +505,7 @@ def _grid(poles: np.ndarray, omega=None, extra=()) -> np.ndarray:
 def _peaks(f, w: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per column of ``F = f(w)`` (shape (n_w, n_col), real >= 0): (sup, argsup).
 
-    The largest local maxima of each column are zoomed in on (module notes); ``f``
+    The largest local maxima of each column are zoomed in on (docs/analysis.md §14); ``f``
     maps a 1-D array of frequencies to an (n, n_col) array.
     """
     n_col = F.shape[1]
@@ -839,7 +728,7 @@ def margin_survey(
     For each gain set, derivative placement and controller variant the controller is
     built once (:func:`~qarm_ctrl.controller.blocks.paper_controller`); for each arm
     angle the closed loop is built once (:func:`~qarm_ctrl.controller.loops.closed_loop`)
-    and every point's loop transfer taken from it (module notes).
+    and every point's loop transfer taken from it (docs/analysis.md §14).
 
     Parameters
     ----------
@@ -946,7 +835,7 @@ def margin_survey(
 # --------------------------------------------------------------------------------------
 @dataclass(frozen=True, eq=False)
 class MimoDiskMargins:
-    r"""Multiloop disk margin of loops broken simultaneously (module notes).
+    r"""Multiloop disk margin of loops broken simultaneously (docs/analysis.md §14).
 
     Every ``alpha`` is a lower bound on the true multiloop disk margin
     :math:`\alpha_\mu` (on the evaluated frequencies); 0 if the closed loop is
@@ -1211,7 +1100,7 @@ def mimo_disk_margins(
     skew : float
         Disk skew :math:`\sigma` (0: balanced).
     omega : array_like, optional
-        Frequencies [rad/s] instead of the automatic grid (module notes).
+        Frequencies [rad/s] instead of the automatic grid (docs/analysis.md §14).
     scaled : bool
         Compute the D-scaled bound (a few hundred small SVDs per frequency near the
         peak).
