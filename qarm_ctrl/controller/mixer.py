@@ -1,105 +1,13 @@
 r"""Control allocation ("mixer"): wrench commands to rotor speeds, with saturation.
 
-Layout and spin directions (docs/assumptions.md §8)
----------------------------------------------------
-Body axes x forward, y left, z up; "+" layout with rotor 1 at :math:`(+d, 0, 0)`,
-rotor 2 at :math:`(0, -d, 0)`, rotor 3 at :math:`(-d, 0, 0)`, rotor 4 at
-:math:`(0, +d, 0)`.  Rotor *i* pushes :math:`k_T \omega_i^2` along :math:`+z_b`.
-Rotors 1 and 3 spin clockwise seen from above (spin vector :math:`-z_b`), rotors 2
-and 4 counter-clockwise; the drag reaction on the body is :math:`k_Q \omega_i^2`
-opposite to the spin vector.  Summing :math:`r_i \times F_i` and the reactions
-gives exactly the paper's control inputs (the U1--U4 equations after Table 2):
+:func:`mix` maps a wrench request ``U = [T, tau_x, tau_y, tau_z]`` to the four rotor
+speeds of the "+" layout (a :class:`MixResult`: speeds, achieved wrench, ``saturated``),
+keeping roll/pitch torque first, then thrust, then yaw; :func:`mix_kernel` is the
+compiled scalar kernel it and :func:`mixer_iosys` share, :func:`allocation_matrix` and
+:func:`rotor_wrench` the forward allocation U1-U4.
 
-.. math::
-
-    U_1 &= k_T \textstyle\sum_i \omega_i^2, &
-    U_2 &= d k_T (\omega_4^2 - \omega_2^2) \quad (\tau_x, \text{roll}), \\
-    U_3 &= d k_T (\omega_3^2 - \omega_1^2) \quad (\tau_y, \text{pitch}), &
-    U_4 &= k_Q (\omega_1^2 - \omega_2^2 + \omega_3^2 - \omega_4^2) \quad (\tau_z, \text{yaw}),
-
-with :math:`k_T, k_Q` = ``QuadArmParams.k_T, k_Q`` after the chosen reading of
-Table 2's coefficients (docs/assumptions.md §7).  The wrench is ordered
-``U = [T, tau_x, tau_y, tau_z]`` [N, N m, N m, N m].
-
-Saturation policy
------------------
-Each rotor's squared speed :math:`s_i = \omega_i^2` must lie in the box
-:math:`[lo, hi] = [\omega_{min}^2, \omega_{max}^2]`, of width
-:math:`W = \omega_{max}^2 - \omega_{min}^2`.  Write the request as a collective
-:math:`m = U_1/(4 k_T)`, a pitch part :math:`p = U_3/(2 d k_T)`, a roll part
-:math:`r = U_2/(2 d k_T)` and a yaw part :math:`y = U_4/(4 k_Q)`, so that
-
-.. math::
-
-    s_1 = m - p + y, \quad s_2 = m - r - y, \quad s_3 = m + p + y, \quad s_4 = m + r - y.
-
-The priority is roll/pitch torque, then collective thrust, then yaw: attitude
-authority is kept, yaw gives way first.
-
-1. If the unsaturated :math:`s` is inside the box it is used unchanged.
-2. If the roll/pitch spread alone, :math:`2\max(|p|, |r|)`, exceeds :math:`W`,
-   no collective can realise it: :math:`p` and :math:`r` are scaled by the same
-   factor :math:`W / (2\max(|p|,|r|))` (the direction of the roll/pitch torque
-   vector is kept) and the yaw is set to zero.
-3. Otherwise roll and pitch are kept exactly.  The yaw may only be scaled,
-   :math:`t = \lambda y` with :math:`\lambda \in [0, 1]`, and must keep the spread
-   :math:`\max\bigl(2\max(|p|,|r|),\ |p| + |r| + 2|t|\bigr)` within :math:`W`.
-4. Thrust before yaw: the collective is the value nearest the request :math:`m`
-   for which *some* such :math:`\lambda` puts all four :math:`s_i` in the box; then
-   :math:`\lambda` is the largest that fits at that collective.  Both are closed
-   form: with :math:`a = |p|, b = |r|` rotors 1, 3 need
-   :math:`m + t \in [lo + a, hi - a]` and rotors 2, 4 need
-   :math:`m - t \in [lo + b, hi - b]`, so the reachable collectives are
-   :math:`[\min_t \bigl(lo + \max(a - t, b + t)\bigr),\
-   \max_t \bigl(hi - \max(a + t, b - t)\bigr)]` over the allowed :math:`t`,
-   the request is clipped to that interval, and :math:`t` is then clipped to the
-   interval the two conditions leave at the chosen collective.
-5. A final clip of each :math:`s_i` to the box removes round-off only.
-
-What is preserved, therefore:
-
-* **roll/pitch torque** ``(tau_x, tau_y)``: exactly, whenever some collective
-  and yaw could realise it; otherwise its *direction* is kept and its magnitude
-  is reduced to the largest that fits (yaw is then zero);
-* **thrust** ``T``: exactly unless the (kept or scaled) roll/pitch torque fits at
-  that level with no yaw between zero and the request; then moved to the nearest
-  level where it fits.  A yaw request is never paid for with thrust;
-* **yaw torque** ``tau_z``: exactly if it fits beside the roll/pitch torque and
-  the thrust; otherwise reduced in magnitude (never sign-flipped, never created
-  when not requested) to the largest that fits.
-
-Note the difference from fitting the yaw to the spread alone and then shifting
-the collective: that sequence keeps more yaw but moves the thrust to make room
-for it.  With the default parameters (:math:`k_Q/k_T \approx 9.5` mm) yaw is the
-axis that saturates first, near 0.16 N m at hover, and a saturated yaw command
-would then raise the thrust by up to 60 % (16.5 N to 26.3 N at hover).
-
-The achieved wrench is computed from the final speeds.  ``saturated`` is true when
-the request lies outside what the speed limits allow, i.e. when the policy changed
-some :math:`s_i` by more than :math:`10^{-12}` relative to the problem's scale
-(:math:`\omega_{max}^2 + |m| + |p| + |r| + |y|`); smaller changes are round-off.
-
-With ``saturate=False`` no limit is applied: the achieved wrench is the request,
-and a rotor whose :math:`s_i` is negative (it would have to reverse) is reported
-with the signed speed :math:`\omega_i = -\sqrt{-s_i}`, so that
-:math:`\omega_i |\omega_i| = s_i`.  ``saturated`` then flags a request that the
-limits *would* have changed.
-
-The scalar kernel :func:`mix_kernel` implements the policy without allocating and
-can be called from other compiled (numba) code; :func:`mix` and
-:func:`mixer_iosys` wrap it, so the analysis and the simulation share one
-definition.
-
-Examples
---------
->>> from qarm_ctrl.params import QuadArmParams
->>> p = QuadArmParams()
->>> res = mix([p.m_total * p.g, 0.0, 0.0, 0.0], p)
->>> bool(np.allclose(res.omega, p.hover_rotor_speed)), res.saturated
-(True, False)
->>> res = mix([p.m_total * p.g, 0.0, 0.0, 1.0e3], p)   # far too much yaw
->>> res.saturated, bool(np.isclose(res.U[0], p.m_total * p.g)), round(float(res.U[3]), 3)
-(True, True, 0.156)
+See docs/controller.md, section '7. The mixer's saturation policy' (the layout and the
+allocation: docs/conventions.md, section '6. Rotors').
 """
 
 from __future__ import annotations
@@ -145,7 +53,7 @@ class MixResult:
     ----------
     omega : ndarray, shape (4,)
         Rotor speeds [rad/s], rotors 1..4.  Within ``[omega_min, omega_max]``
-        when the mixer saturates; see the module notes for ``saturate=False``.
+        when the mixer saturates; ``saturate=False``: docs/controller.md §7.3.
     U : ndarray, shape (4,)
         Achieved wrench ``[T, tau_x, tau_y, tau_z]`` [N, N m, N m, N m],
         computed from ``omega`` (the request itself when ``saturate=False``).
@@ -222,7 +130,7 @@ def _rotor_squares(U1, U2, U3, U4, k_T, k_Q, d):  # pragma: no cover - compiled
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def mix_kernel(U1, U2, U3, U4, k_T, k_Q, d, omega_min, omega_max):  # pragma: no cover - compiled
-    """Saturating mixer on scalars (the policy of the module notes); no allocation.
+    """Saturating mixer on scalars (the policy of docs/controller.md §7); no allocation.
 
     Parameters
     ----------
@@ -343,7 +251,7 @@ def _kernel_constants(params: QuadArmParams | None) -> tuple[float, float, float
 def mix(
     U: ArrayLike, params: QuadArmParams | None = None, *, saturate: bool = True
 ) -> MixResult:
-    """Rotor speeds for a wrench command, with the saturation policy of the module notes.
+    """Rotor speeds for a wrench command, with the saturation policy of docs/controller.md §7.
 
     Parameters
     ----------
@@ -364,6 +272,17 @@ def mix(
     ------
     ValueError
         If ``U`` does not have shape (4,) or is not finite.
+
+    Examples
+    --------
+    >>> from qarm_ctrl.params import QuadArmParams
+    >>> p = QuadArmParams()
+    >>> res = mix([p.m_total * p.g, 0.0, 0.0, 0.0], p)
+    >>> bool(np.allclose(res.omega, p.hover_rotor_speed)), res.saturated
+    (True, False)
+    >>> res = mix([p.m_total * p.g, 0.0, 0.0, 1.0e3], p)   # far too much yaw
+    >>> res.saturated, bool(np.isclose(res.U[0], p.m_total * p.g)), round(float(res.U[3]), 3)
+    (True, True, 0.156)
     """
     u = np.asarray(U, dtype=float)
     if u.shape != (4,):
