@@ -1,62 +1,15 @@
 """What a design report contains: :class:`ReportDefinition`, read from a TOML file.
 
-A definition is a small TOML file (the shipped ones live in the repository's
-``reports/`` folder).  Every key is optional; an absent key keeps the default of
-:data:`PAPER_REPRODUCTION_TOML`, the paper-reproduction report, which is also what
-``build_report()`` renders with no argument.  An unknown key raises
-:class:`ValueError` naming it and listing the allowed keys; a bad value raises
-:class:`ValueError` naming the field.
+:class:`ReportDefinition` (built with :meth:`ReportDefinition.from_toml`,
+:meth:`~ReportDefinition.from_toml_string` or :meth:`~ReportDefinition.default`) holds
+one validated section value per table: :class:`~qarm_ctrl.requirements.Requirements`,
+:class:`MarginSpec`, :class:`ObserverLoopSpec`, :class:`SensitivitySpec`,
+:class:`RobustnessSpec`, :class:`ScenarioSpec`, :class:`Table5Spec` and
+:class:`OutputSpec`; absent keys keep the paper-reproduction report
+(:data:`PAPER_REPRODUCTION_TOML`), unknown keys and bad values raise :class:`ValueError`
+naming them.
 
-Layout::
-
-    title = "..."                 # report title
-    description = "..."           # one paragraph under the title
-
-    [requirements]                # pass/fail limits of every margin row (Requirements)
-    gain_margin_db = 6.0          # gain-increase margin >= [dB]
-    gain_reduction_margin_db = -6.0   # gain-reduction margin <= [dB] ("off": not judged)
-    phase_margin_deg = 45.0       # |phase margin| >= [deg]
-    max_sensitivity = 2.0         # peak sensitivity <= [-]
-    delay_margin_s = 0.020        # delay margin >= [s]
-
-    [margins]                     # the loop-at-a-time margin survey
-    gains = ["paper-hover", "paper-force"]
-    controllers = ["baseline", "dob", "dob+feedforward"]
-    derivatives = ["error"]
-    q1_deg = [-90.0, 0.0]         # arm angles of the linearisation [deg]
-    points = ["T", "tau_x", "tau_y", "tau_z", "ax", "ay", "az"]
-
-    [observer_loop]               # Bode, Nyquist, Nichols of one loop
-    point = "tau_y"
-    controller = "dob"
-    gains = "paper-hover"
-
-    [sensitivity]                 # |S|, |T| at one point, per controller
-    point = "tau_y"
-    controllers = ["baseline", "dob"]
-
-    [robustness]                  # (J/J_n, g) map of one axis
-    axis = "pitch"
-    ratios = 41                   # grid size along J/J_n
-    bandwidths = 41               # grid size along g
-    ratio_range = [0.2, 5.0]
-    bandwidth_range = [0.3, 300.0]   # [rad/s]
-    delay_s = 0.0
-
-    [[scenarios]]                 # nonlinear runs with time histories
-    name = "hover-arm"
-    controllers = ["baseline", "dob"]
-    duration = 200.0              # [s]; absent: the scenario's own
-    signals = ["x", "z", "theta"] # time histories drawn
-
-    [table5]
-    include = true                # the paper's Table 5 side by side
-    alternatives = true           # also the choices the paper leaves open
-
-    [output]
-    html = "paper-reproduction.html"
-    pdf = "paper-reproduction.pdf"
-    json = "paper-reproduction.json"
+See docs/report.md, section '2. The tables' (and '1. Reading rules').
 """
 
 from __future__ import annotations
