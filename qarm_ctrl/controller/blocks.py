@@ -1,43 +1,17 @@
 r"""The paper's controller as python-control blocks, one definition for two uses.
 
-The controller is a cascade (paper, section "Position Controller Design"):
+The cascade of the paper (section "Position Controller Design") as named-signal blocks:
+:func:`position_pid`, the attitude-command law (:func:`attitude_command_kernel`, compiled,
+wrapped by :func:`attitude_command_iosys`, linearised exactly by
+:func:`attitude_command_linear`), :func:`attitude_pid`, :func:`disturbance_observer`,
+:func:`force_feedforward` and the torque sum in :func:`inner_loop`;
+:func:`paper_controller` assembles them into a :class:`PaperController` for one
+variant and :class:`ControllerConfig`.  The linear analysis and the nonlinear
+simulation run the same blocks.
 
-.. code-block:: text
-
-    refs, x, v --> [position PID] --ax_d, ay_d, az_d--> (analysis points) --ax, ay, az-->
-    [attitude command: T_d, phi_d, theta_d (nonlinear, paper's formulas)] -->
-    [attitude PID] --tau_des--> (-) [disturbance observer] --tau_com--> (+) [force feed-forward]
-    --tau_cmd--> (analysis points) --> mixer --> plant
-
-Every dynamic block is a :class:`control.StateSpace` with named signals; the
-attitude-command law is one compiled function (:func:`attitude_command_kernel`)
-wrapped as a :class:`control.NonlinearIOSystem`, with its exact linearisation
-about hover.  The linear analysis interconnects these blocks with the
-linearised plant; the nonlinear simulation runs the *same* blocks (their
-matrices and the same compiled kernel) with the nonlinear plant and the mixer.
-
-Choices where the paper is silent (see ``docs/assumptions.md``):
-
-* **Mass in the command formulas** (docs/assumptions.md §10): ``command_mass="total"``
-  (``m_q + m_1 + m_2``, the weight the rotors must carry; default) or
-  ``"quadrotor"`` (``m_q``, the paper's formulas read literally).  The angle
-  formulas do not depend on it; only ``T_d`` does.
-* **Derivative placement** (docs/assumptions.md §14): ``derivative="error"`` (default) gives
-  :math:`k_d(\dot\phi_d - \dot\phi)` like the paper's position law, with the
-  reference's derivative filtered, :math:`s/(\tau_f s + 1)\,\phi_d`, and the
-  measured part taken from the gyro's body rate; ``"measurement"`` gives
-  :math:`-k_d\,\omega` (no derivative of the command).
-* **Observer** (docs/assumptions.md §11, §12): built on the measured body rate with
-  :math:`G_n = 1/(J_n s)` by default, so the paper's first-order ``Q`` is
-  realisable; on the angle it needs ``Q`` of relative degree >= 2.  The
-  command is :math:`\tau_{com} = \tau_{des} - \hat\tau_{dis}`; the physical
-  disturbance is not something the controller adds.  The observer reads
-  :math:`\tau_{com}`, before the feed-forward is added, so the two never
-  compensate the same force twice.
-* **Feed-forward sign**: :math:`\tau_{ff} = -K\,G_d(s)\,F_{ext}` with ``G_d``
-  the force's equivalent torque (:mod:`qarm_ctrl.linear.transfer`), so that it
-  cancels the force's effect on the attitude.  The feed-forward assumes the
-  force is known in world axes and yaw stays near zero (both scenarios).
+See docs/controller.md, section '2. The blocks' (the cascade: '1. The cascade'; the
+choices where the paper is silent: '3. Choices where the paper is silent
+(`ControllerConfig`)').
 """
 
 from __future__ import annotations
