@@ -1,39 +1,15 @@
 r"""The reference paper's recursive Newton-Euler model of the arm's reaction.
 
-This module implements the recursion of the paper's section "System
-Description and Dynamics Modeling" term by term, corrected where it slips
-(``docs/assumptions.md``, items §1--§5):
+The recursion of the paper's section "System Description and Dynamics Modeling", term
+by term and corrected where it slips (docs/assumptions.md §1-§5):
+:func:`reaction_wrench` returns the arm's wrench on the quadrotor and the joint torque
+for given quadrotor accelerations, :func:`quadrotor_residual` states the coupled
+equations as a residual, and :func:`newton_euler_wrench` evaluates the wrench on a
+state and its derivative.
+The end-effector force input ``fe`` is the force *on* the end effector (the paper's
+:math:`F_e = -f_e`).
 
-* §1 -- velocities and accelerations propagate *outward* (quadrotor ->
-  link 1 -> link 2), forces and moments *inward* (end effector -> link 1 ->
-  quadrotor); the paper says "backward" for both.
-* §2 -- the angular-acceleration recursion is
-  :math:`\dot\omega_2 = \dot\omega_1 + \ddot q_1 z_1 + \omega_1 \times (\dot q_1 z_1)`
-  (the paper's :math:`(\ddot q_1 + \omega_1 \times \dot q_1) z` mixes a scalar and
-  a vector).
-* §3 -- the reaction depends on the quadrotor's own accelerations;
-  :func:`reaction_wrench` takes them as inputs and :func:`quadrotor_residual`
-  states the coupled equations as a residual, so nothing here feeds back a
-  previous step's acceleration.
-* §4 -- every vector is in world axes; every moment is about a stated
-  point (:math:`\mu_2` about the joint, :math:`\mu_1` and :math:`n` about the body
-  origin = the quadrotor's CoM); :math:`n` is rotated into body axes before it
-  enters Euler's equations.
-* §5 -- attitude kinematics are those of :mod:`qarm_ctrl.model.kinematics`.
-
-Sign of the end-effector force.  The public input ``fe`` is the force
-*applied to* the end effector by the environment (world axes).  In the paper's
-:math:`F_2` and :math:`\mu_2` formulas :math:`F_e` enters as the force the end
-effector exerts *on* the environment (the usual :math:`f_{n+1}` of the
-Newton-Euler recursion), so here :math:`F_e = -f_e`.
-
-Geometry of the recursion (world axes, :math:`R` body -> world):
-:math:`d_{bm,1} = R^g_{bm}[0, 0, L_1]^T` (body origin -> joint),
-:math:`d_{bm,c1} = \tfrac12 d_{bm,1}`, :math:`d_{1,c1} = d_{bm,c1} - d_{bm,1}`
-(joint -> link-1 CoM), :math:`d_{1,2} = R^g_1 [L_2 c_{q1}, L_2 s_{q1}, 0]^T`
-(joint -> end effector), :math:`d_{1,c2} = \tfrac12 d_{1,2}`,
-:math:`d_{2,c2} = d_{1,c2} - d_{1,2}` (end effector -> link-2 CoM), and
-:math:`z_1 = R^g_{bm} R^{bm}_1 [0, 0, 1]^T`.
+See docs/model.md, section '2. The paper's Newton–Euler recursion, as implemented'.
 """
 
 from __future__ import annotations
@@ -217,7 +193,7 @@ def reaction_wrench(
     R_g_2 = R_g_1 @ A2[:3, :3]
     z1 = R_g_1 @ _E3  # z_1 = R^g_bm R^bm_1 [0, 0, 1]^T (paper, omega_2 recursion)
 
-    # Displacement vectors (module docstring); the paper defines d_bm,1 and
+    # Displacement vectors (docs/model.md §2); the paper defines d_bm,1 and
     # d_bm,c1 = d_bm,1 / 2 and leaves the others implicit.
     d_bm1 = R_g_bm @ np.array([0.0, 0.0, params.L_1])  # = R^g_bm (A1 translation)
     d_bmc1 = 0.5 * d_bm1
