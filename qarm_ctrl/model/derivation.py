@@ -1,37 +1,15 @@
 """Symbolic derivation of the exact coupled equations of motion (Kane's method).
 
-The reference paper derives the arm's reaction on the quadrotor with a recursive
-Newton--Euler scheme and adds it to the quadrotor's equations.  Used for
-simulation that way, the reaction depends on the very accelerations it produces
-(an algebraic loop, docs/assumptions.md §3).  Here the whole vehicle -- quadrotor,
-link 1 (rigid with it) and link 2 (on the revolute joint) -- is derived as one
-multibody system with :mod:`sympy.physics.mechanics` (Kane's method), giving
+:func:`derive_equations` derives the whole vehicle (quadrotor, link 1, link 2 on the
+revolute joint) as one multibody system with :mod:`sympy.physics.mechanics`, giving
+``M(q) du/dt = F(q, u, inputs)`` in the plant's own states (a
+:class:`KaneEquations`), with no algebraic loop (docs/assumptions.md §3);
+:func:`generate_module_source` and :func:`generate_jacobian_source` print it as the
+generated modules ``_kane_code.py`` (numba) and ``_kane_jacobian.py``, which
+``python -m qarm_ctrl.model.derivation`` rewrites.
 
-.. math::
-
-    M(q)\\,\\dot u = F(q, u, \\text{inputs}),
-
-with generalised coordinates :math:`q = (x, y, z, \\phi, \\theta, \\psi, q_1)`
-and generalised speeds :math:`u = (v_x, v_y, v_z, \\omega_x, \\omega_y,
-\\omega_z, \\dot q_1)` -- exactly the plant's states, so no change of variables
-is needed at run time.  The 7x7 mass matrix is solved numerically (Cholesky),
-which keeps the generated code small.
-
-Code generation path
---------------------
-:func:`generate_module_source` turns ``M`` and ``F`` into straight-line Python
-(common subexpressions eliminated) in ``_kane_code.py``, decorated with
-``numba.njit``.  The compiled kernel evaluates ``M`` and ``F`` in well under a
-microsecond, is callable from other compiled code (the simulator's integrator
-loop) with no Python overhead, and is cached on disk after its first
-compilation.  Plain NumPy lambdification costs tens of microseconds per call and
-cannot be inlined into a compiled loop; C code through a compiler toolchain
-would be as fast but adds a build step to installation.  The generated file is
-committed (deriving takes a few seconds); ``python -m qarm_ctrl.model.derivation``
-rewrites it, and a test re-derives the equations and compares them with the
-generated kernel numerically.
-
-Conventions are those of ``docs/conventions.md``.
+See docs/model.md, section '3. The exact coupled model (Kane's method)' (subsections
+'Equations' and 'Code generation and compilation').
 """
 
 from __future__ import annotations
