@@ -1,35 +1,16 @@
 r"""The transfer functions of the paper's observer design, from the linearisation.
 
-For each attitude axis (``"roll"``, ``"pitch"``, ``"yaw"``):
+:func:`transfer_functions` returns, per attitude axis (``"roll"``, ``"pitch"``,
+``"yaw"``), the actual torque -> angle dynamics ``G`` of the locked-joint hover
+linearisation, the observer's nominal model ``G_n`` (:func:`nominal_model`), its filter
+``Q`` (:func:`q_filter`) and the force -> equivalent torque ``G_d`` (also
+:func:`force_transfer_functions`), with the open-loop force -> position paths and the
+neglected couplings (:class:`TransferFunctions`, :class:`Coupling`);
+:func:`clean_transfer`, :func:`minimal_realization` and :func:`siso_transfer` are the
+numerical helpers.
 
-``G``
-    The actual torque -> angle dynamics of the vehicle linearised at hover with
-    the arm held at ``q1`` (arm inertia and centre-of-mass offset included).
-    For a rigid vehicle this is :math:`1/(J s^2)` with :math:`J` the moment of
-    inertia about the *system* centre of mass: the thrust passes through the
-    body origin and, tilted with the body, adds no moment about that point
-    beyond what the trim cancels.
-``G_n``
-    The nominal model the disturbance observer is built on:
-    :math:`1/(J_n s^2)` with :math:`J_n` the bare quadrotor's inertia
-    (``I_x, I_y, I_z``, Table 2) unless a nominal inertia is given.  The
-    difference between ``G`` and ``G_n`` is what the observer must tolerate.
-``Q``
-    The observer's low-pass filter: :math:`g/(s+g)` (the paper's, first order)
-    by default; :func:`q_filter` gives higher-order binomial filters.
-``G_d``
-    The end-effector force -> equivalent body torque: the torque that, applied
-    by the rotors, produces the same attitude response as the force,
-    :math:`G_d = G_{\text{angle} \leftarrow F} / G_{\text{angle} \leftarrow \tau}`.
-    ``G_d["roll"]`` maps ``fe_y``, ``G_d["pitch"]`` maps ``fe_x``; for a rigid
-    vehicle it is the force's lever arm about the system centre of mass
-    (a constant).  ``G_d["yaw"]`` maps ``fe_y`` too: with the arm reaching
-    forward a sideways force has a yaw lever arm; it vanishes when the arm
-    hangs.  (The paper leaves ``G_d`` undefined, docs/assumptions.md §15.)
-
-Also returned: the force -> position transfer functions of the open-loop
-vehicle and the couplings the per-axis picture neglects, each with its size
-(:class:`Coupling`).
+See docs/linear.md, section '2. The transfer functions at a glance' (and sections 3-8,
+one per transfer function).
 """
 
 from __future__ import annotations
@@ -273,7 +254,7 @@ class TransferFunctions:
     Attributes
     ----------
     G, G_n, Q, G_d : dict of str -> control.TransferFunction
-        Keyed ``"roll"``, ``"pitch"``, ``"yaw"`` (see the module notes).
+        Keyed ``"roll"``, ``"pitch"``, ``"yaw"`` (docs/linear.md §2-§6).
     force_to_position : dict of str -> control.TransferFunction
         ``"x"``: ``fe_x -> x``; ``"y"``: ``fe_y -> y`` of the open-loop vehicle.
     couplings : dict of str -> Coupling
