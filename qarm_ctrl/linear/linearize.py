@@ -1,23 +1,12 @@
 r"""Linearisation of the coupled model about hover.
 
-The Jacobians are exact: they come from the symbolic model
-(:func:`qarm_ctrl.model.coupled.dynamics_jacobians`), not from finite
-differences.  The linear model is in deviation variables about the trim of
-:func:`~qarm_ctrl.linear.trim.hover_trim` (python-control's convention for
-:func:`control.linearize`): :math:`\delta\dot x = A\,\delta x + B\,\delta u`,
-:math:`\delta y = C\,\delta x + D\,\delta u`.
+:func:`linearize_hover` returns the coupled Kane model linearised about the trim of
+:func:`~qarm_ctrl.linear.trim.hover_trim` as a named-signal ``control.StateSpace`` in
+deviation variables, with exact Jacobians (not finite differences) and the joint
+``"locked"`` (the paper's setting), ``"free"`` or closed by a PD ``"servo"``.
 
-Three treatments of the joint:
-
-``"locked"``
-    The joint is held at ``q1`` by an ideal servo (the paper's setting): ``q1``,
-    ``dq1`` and ``tau_j`` drop out; 12 states, 7 inputs.
-``"free"``
-    The joint is torque-driven: all 14 states and 8 inputs.
-``"servo"``
-    A PD joint servo ``tau_j = tau_j0 + k_p (q1_ref - q1) - k_d dq1`` closes the
-    joint loop; the input ``tau_j`` is replaced by the joint reference
-    ``q1_ref``; 14 states, 8 inputs.
+See docs/linear.md, section '1. Linearisation about hover' (the joint treatments:
+'Three treatments of the joint').
 """
 
 from __future__ import annotations
@@ -56,7 +45,7 @@ def linearize_hover(
     q1 : float
         Joint angle of the trim [rad] (``-pi/2``: arm hanging).
     joint : {"locked", "free", "servo"}
-        Treatment of the joint (see the module notes).
+        Treatment of the joint (docs/linear.md §1, 'Three treatments of the joint').
     servo_gains : (k_p, k_d), optional
         Joint PD gains [N m/rad, N m s/rad]; required for ``joint="servo"``.
     name : str
