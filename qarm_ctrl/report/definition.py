@@ -41,7 +41,7 @@ GAIN_LABELS = (*GAIN_PRESETS, "design")
 #: repository's ``reports/paper-reproduction.toml`` (a test checks they agree).
 PAPER_REPRODUCTION_TOML = '''\
 # The paper-reproduction design report: qarm-ctrl report (no argument) renders this.
-# Every key is optional; see qarm_ctrl/report/definition.py for the layout.
+# Every key is optional; docs/report.md describes every table and key.
 title = "Quadrotor with a single-joint arm: reproduction of the reference paper"
 description = """\
 Exact coupled model, Table 2 parameters and the Tables 3/4 gains, used as they are: \
