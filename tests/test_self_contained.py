@@ -69,7 +69,6 @@ def test_the_pattern_catches_every_spelling_and_spares_the_new_citations():
         assert not FORBIDDEN.search(good), good
 
 
-@pytest.mark.xfail(strict=False, reason="files being edited by other engineers")
 def test_no_tracked_file_refers_to_the_paper_or_notes_outside_the_repository():
     hits = _offending_lines(_tracked_files())
     assert not hits, ("these lines refer to files outside the repository; cite the "
