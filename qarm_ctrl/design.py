@@ -689,8 +689,7 @@ class Design:
         """
         from qarm_ctrl.analysis.robustness import robustness_map
 
-        return robustness_map(axis, params=self.params, gains=self.gains, config=self.config,
-                              **options)
+        return robustness_map(axis, design=self, **options)
 
     # -- simulation and report ------------------------------------------------------------------
     def simulate(self, scenario, **options) -> SimulationResult:

@@ -263,3 +263,12 @@ def test_a_loop_any_delay_destabilises_fails_the_delay_requirement():
     loose = next(c for c in Requirements(delay_margin_s=0.0).check(m, 1.5)
                  if c.name == "delay_margin")
     assert loose.passed                                     # 0 s >= 0 s: no requirement
+
+
+def test_a_robustness_map_keeps_its_design():
+    heavy = Design.paper("hover").replace("params.m_2", 0.44, name="heavy")
+    m = heavy.robustness_map("pitch", ratios=[1.0, 2.0], bandwidths=[3.0])
+    assert m.design is heavy and m.params == heavy.params
+    ref = __import__("qarm_ctrl").robustness_map("pitch", ratios=[1.0, 2.0], bandwidths=[3.0],
+                                                 params=heavy.params)
+    assert (m.delay_margin == ref.delay_margin).all()

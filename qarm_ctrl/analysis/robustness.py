@@ -1327,6 +1327,7 @@ def robustness_map(
     gains: ControllerGains | None = None,
     config: ControllerConfig | None = None,
     loop: Literal["pid+dob", "dob"] = "pid+dob",
+    design=None,
 ) -> RobustnessMap:
     r"""Stability, delay, phase and gain margins over a grid of one axis's parameters.
 
@@ -1349,6 +1350,9 @@ def robustness_map(
         As for :func:`axis_loop`.
     loop : {"pid+dob", "dob"}
         The axis, or the observer loop alone (analytic check 1 and 2).
+    design : Design, optional
+        Map this design's axis (its params, gains and config; not with those three).
+        The map keeps it (:attr:`RobustnessMap.design`).
 
     Returns
     -------
@@ -1377,6 +1381,9 @@ def robustness_map(
     >>> bool(m.stable.all())
     True
     """
+    from qarm_ctrl.design import resolve_design
+
+    params, gains, config = resolve_design(design, params, gains, config)
     ax = _setup(axis, params, gains, config, loop)
     rat = _vector(np.geomspace(0.2, 5, 41) if ratios is None else ratios, "ratios")
     bws = _vector(np.geomspace(0.3, 300, 41) if bandwidths is None else bandwidths,
@@ -1411,4 +1418,4 @@ def robustness_map(
         axis=axis, loop=loop, ratios=_frozen(rat), bandwidths=_frozen(bws), q_orders=orders,
         delays=_frozen(dls), sample_times=sts, computation_delay=bool(computation_delay),
         nominal_inertia=ax.J_n, gains=ax.gains, config=ax.config, params=ax.params,
-        **{k: _frozen(v) for k, v in res.items()})
+        design=design, **{k: _frozen(v) for k, v in res.items()})
