@@ -28,8 +28,19 @@ def test_fast_engine_matches_python_control(scenario, controller):
     np.testing.assert_array_equal(ref.t, fast.t)
     for name in ("x", "y", "z"):
         np.testing.assert_allclose(fast[name], ref[name], atol=1e-9)
-    for name in ("phi", "theta", "q1", "tau_y_cmd", "T", "tau_j", "ee_x"):
+    # (tau_y is the achieved torque on the body: the mixer's plus the external one.)
+    for name in ("phi", "theta", "q1", "tau_y_cmd", "T", "tau_y", "omega_1", "tau_j", "ee_x"):
         np.testing.assert_allclose(fast[name], ref[name], atol=1e-7, rtol=1e-7)
+
+
+def test_engines_agree_without_saturation():
+    # saturate=False: the same unsaturating mixer in both engines, rotor speeds included.
+    kw = dict(controller="baseline", duration=0.5, rtol=1e-10, atol=1e-12, saturate=False)
+    ref = simulate("torque-step", engine="python-control", **kw)
+    fast = simulate("torque-step", **kw)
+    assert np.all(fast["omega_1"] > 300.0) and not np.any(fast["saturated"])
+    for name in ("theta", "tau_y", "omega_1", "omega_2", "omega_3", "omega_4", "saturated"):
+        np.testing.assert_allclose(fast[name], ref[name], atol=1e-7, rtol=1e-9)
 
 
 def test_feedforward_engines_agree_under_a_force():
@@ -105,7 +116,7 @@ def test_result_export_round_trip(tmp_path):
     npz = np.load(paths[".npz"])
     np.testing.assert_array_equal(npz["theta"], r["theta"])
     header = paths[".csv"].read_text().splitlines()[0].split(",")
-    assert header[:3] == ["t", "x", "y"]
+    assert [h.split(" [")[0] for h in header[:3]] == ["t", "x", "y"]   # (units follow)
     with pytest.raises(KeyError, match="no signal 'thetta'"):
         r["thetta"]
     assert np.asarray(r.plot().axes).size      # a Figure's list or a ControlPlot's array

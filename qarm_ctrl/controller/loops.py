@@ -2,7 +2,10 @@ r"""Closed loops of the linearised vehicle with the paper's controller, with ana
 
 :func:`closed_loop` interconnects, by signal name, the locked-joint
 linearisation of the vehicle (:func:`~qarm_ctrl.linear.linearize.linearize_hover`)
-with the blocks of :func:`~qarm_ctrl.controller.blocks.paper_controller`.
+with the blocks of :func:`~qarm_ctrl.controller.blocks.paper_controller`.  The
+blocks and the connection rule are :func:`~qarm_ctrl.controller.wiring.closed_loop_wiring`'s,
+the same wiring the simulation engines run with the nonlinear plant, command
+law and mixer.
 
 Analysis (loop-break) points sit where a loop can be opened one at a time
 with all the others closed:
@@ -29,57 +32,28 @@ from __future__ import annotations
 import math
 
 import control
-import numpy as np
 
 from qarm_ctrl.controller.blocks import (
     VARIANTS,
     ControllerConfig,
     PaperController,
-    connect,
     paper_controller,
 )
-from qarm_ctrl.linear.linearize import linearize_hover
+from qarm_ctrl.controller.wiring import (
+    ANALYSIS_POINTS,
+    FORCE_INPUTS,
+    MEASURED,
+    REFERENCE_INPUTS,
+    closed_loop_wiring,
+)
 from qarm_ctrl.params import ControllerGains, QuadArmParams
 
-__all__ = ["ANALYSIS_POINTS", "REFERENCE_INPUTS", "MEASURED", "closed_loop", "loop_transfer"]
+__all__ = ["ANALYSIS_POINTS", "REFERENCE_INPUTS", "FORCE_INPUTS", "MEASURED", "closed_loop",
+           "loop_transfer"]
 
-#: Analysis point -> (controller-side signal, plant-side signal).
-ANALYSIS_POINTS = {
-    "T": ("T_cmd", "T"),
-    "tau_x": ("tau_x_cmd", "tau_x"),
-    "tau_y": ("tau_y_cmd", "tau_y"),
-    "tau_z": ("tau_z_cmd", "tau_z"),
-    "ax": ("ax_d", "ax"),
-    "ay": ("ay_d", "ay"),
-    "az": ("az_d", "az"),
-}
-REFERENCE_INPUTS = ("x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref", "vz_ref", "psi_ref")
-FORCE_INPUTS = ("fe_x", "fe_y", "fe_z")
-
-
-MEASURED = ("x", "y", "z", "phi", "theta", "psi", "vx", "vy", "vz", "wx", "wy", "wz")
-
-
-def _sensors() -> control.StateSpace:
-    n = len(MEASURED)
-    return control.ss(np.zeros((0, 0)), np.zeros((0, 2 * n)), np.zeros((n, 0)),
-                      np.hstack([np.eye(n), np.eye(n)]),
-                      inputs=list(MEASURED) + [f"{s}_noise" for s in MEASURED],
-                      outputs=[f"{s}_meas" for s in MEASURED], name="sensors")
-
-
-def _reading_measurements(block: control.StateSpace) -> control.StateSpace:
-    """A copy of a controller block whose measured inputs are the sensor outputs."""
-    inputs = [f"{s}_meas" if s in MEASURED else s for s in block.input_labels]
-    return control.ss(block.A, block.B, block.C, block.D, inputs=inputs,
-                      outputs=block.output_labels, states=block.state_labels, name=block.name)
-
-
-def _point_block(point: str) -> control.StateSpace:
-    ctrl_side, plant_side = ANALYSIS_POINTS[point]
-    return control.ss(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((1, 0)), [[1.0, 1.0]],
-                      inputs=[ctrl_side, f"{point}_dis"], outputs=[plant_side],
-                      name=f"ap_{point}")
+#: The controller signals every closed loop reports besides the plant's outputs.
+CONTROLLER_OUTPUTS = ("T_cmd", "tau_x_cmd", "tau_y_cmd", "tau_z_cmd", "ax_d", "ay_d", "az_d",
+                      "phi_d", "theta_d")
 
 
 def closed_loop(
@@ -123,24 +97,13 @@ def closed_loop(
         if controller not in VARIANTS:
             raise ValueError(f"controller = {controller!r}: must be one of {', '.join(VARIANTS)}")
         ctrl = paper_controller(params, gains, variant=controller, config=config)
-    if open_at is not None and open_at not in ANALYSIS_POINTS:
-        raise ValueError(f"open_at = {open_at!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
-    plant = linearize_hover(ctrl.params, q1=q1, joint="locked", name="plant")
-    closed = [p for p in ANALYSIS_POINTS if p != open_at]
-    blocks = [plant, _sensors()]
-    blocks += [_reading_measurements(b) for b in (ctrl.outer, ctrl.command_linear, ctrl.inner)]
-    blocks += [_point_block(p) for p in closed]
-    inputs = [*REFERENCE_INPUTS, *FORCE_INPUTS] + [f"{p}_dis" for p in closed] \
-        + [f"{s}_noise" for s in MEASURED]
-    outputs = list(plant.output_labels) + ["T_cmd", "tau_x_cmd", "tau_y_cmd", "tau_z_cmd",
-                                          "ax_d", "ay_d", "az_d", "phi_d", "theta_d"]
+    wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1, open_at=open_at)
+    outputs = list(wiring.block("plant").outputs) + list(CONTROLLER_OUTPUTS)
     if open_at is not None:
-        ctrl_side, plant_side = ANALYSIS_POINTS[open_at]
-        inputs.append(plant_side)
+        ctrl_side = ANALYSIS_POINTS[open_at][0]
         if ctrl_side not in outputs:
             outputs.append(ctrl_side)
-    name = f"closed_loop_{ctrl.variant}" + (f"_open_{open_at}" if open_at else "")
-    return connect(blocks, inputs=inputs, outputs=outputs, name=name)
+    return wiring.interconnect(outputs)
 
 
 def loop_transfer(point: str, params: QuadArmParams | None = None,
@@ -153,6 +116,24 @@ def loop_transfer(point: str, params: QuadArmParams | None = None,
     \\text{plant side})` as a state-space model, so that the loop closed at the
     point is stable exactly when :math:`1 + L` has no zeros in the right half plane
     given L's unstable poles (negative-feedback convention).
+
+    Parameters
+    ----------
+    point : str
+        One of :data:`ANALYSIS_POINTS`: where the loop is opened.
+    params, gains, config
+        As for :func:`~qarm_ctrl.controller.blocks.paper_controller`.
+    controller : {"baseline", "dob", "feedforward", "dob+feedforward"}
+    q1 : float
+        Arm angle of the linearisation [rad].
+    ctrl : PaperController, optional
+        Prebuilt controller blocks (then ``params``, ``gains``, ``controller`` and
+        ``config`` are taken from it).
+
+    Returns
+    -------
+    control.StateSpace
+        :math:`L`, from the plant side (input) to the controller side (output).
 
     Examples
     --------

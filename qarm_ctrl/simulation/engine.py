@@ -1,42 +1,49 @@
-r"""Closed-loop nonlinear simulation: a compiled engine and python-control's, one model.
+r"""Closed-loop nonlinear simulation: a compiled engine and python-control's, one wiring.
 
-Both engines run the same closed loop:
+Both engines run the closed loop of
+:func:`~qarm_ctrl.controller.wiring.closed_loop_wiring` with the nonlinear plant
+(prescribed joint: ``ddq1`` from the scenario), the nonlinear attitude-command law
+and the mixer -- the blocks and the connection by signal name that the linear
+analysis (:func:`~qarm_ctrl.controller.loops.closed_loop`) uses:
 
 .. code-block:: text
 
-    scenario --refs--> position PID --ax,ay,az--> attitude command (kernel) --T_d, phi_d, theta_d-->
+    scenario --refs--> position PID --ax_d--> attitude command (kernel) --T_d, phi_d, theta_d-->
     inner loop (attitude PID + observer + feed-forward) --tau_cmd--> mixer (kernel, saturation)
-    --T, tau--> (+ external torque) --> plant (prescribed joint: ddq1 from the scenario)
+    --T_rot, tau_rot--> (+ tau_dis: the analysis points) --T, tau--> plant
 
-built from the same definitions: the plant is
-:func:`~qarm_ctrl.model.coupled.prescribed_state_derivative_kernel`, the
-position PID and the inner loop are the ``A, B, C, D`` matrices of
-:func:`~qarm_ctrl.controller.blocks.paper_controller`'s ``StateSpace`` blocks,
-the attitude command is :func:`~qarm_ctrl.controller.blocks.attitude_command_kernel`
-and the mixer is :func:`~qarm_ctrl.controller.mixer.mix_kernel`.
+Loop inputs the scenario leaves at zero (sensor noise, the other analysis points'
+disturbances) drop out (:meth:`~qarm_ctrl.controller.wiring.Wiring.driven`).
 
-``engine="python-control"`` interconnects the python-control systems
-(:func:`control.interconnect`) and integrates with
+``engine="python-control"`` interconnects the blocks' python-control systems
+(:meth:`~qarm_ctrl.controller.wiring.Wiring.interconnect`) and integrates with
 :func:`control.input_output_response` (``solve_ivp``; ``method``, ``rtol``,
 ``atol``).  It is the reference.
 
-``engine="fast"`` compiles the closed loop's right-hand side (numba) and
-integrates it with an adaptive Dormand--Prince 5(4) scheme with PI step-size
-control (Hairer, Norsett & Wanner, *Solving ODEs I*, II.4-5, as in their DOPRI5),
-also compiled; the uniform output times come from its fourth-order continuous
-extension (dense output), and the steps land exactly on the controller samples
-of a sampled run.
+``engine="fast"`` runs the same blocks compiled (numba): the linear ones by their
+``A, B, C, D``, the plant, command law and mixer by the kernels their
+python-control systems wrap
+(:func:`~qarm_ctrl.model.coupled.prescribed_state_derivative_work`,
+:func:`~qarm_ctrl.controller.blocks.attitude_command_kernel`,
+:func:`~qarm_ctrl.controller.mixer.mix_kernel`), every signal index generated from
+the wiring's names (:func:`_layout`).  It integrates them with an adaptive
+Dormand--Prince 5(4) scheme with PI step-size control (Hairer, Norsett & Wanner,
+*Solving ODEs I*, II.4-5, as in their DOPRI5), also compiled; the uniform output
+times come from its fourth-order continuous extension (dense output), and the
+steps land exactly on the controller samples of a sampled run.
 
 Every run watches for divergence: a non-finite state, |roll| or |pitch| above
-80 degrees, or a position error above 100 m stops the run there; the histories
-up to that time are kept and the result says where and when.
+:data:`DIVERGENCE_ANGLE` (80 degrees), or a position error above
+:data:`DIVERGENCE_POSITION` (100 m) stops the run there; the histories up to that
+time are kept and the result says where and when.
 """
 
 from __future__ import annotations
 
 import math
 import time
-import warnings
+from collections.abc import Iterable
+from dataclasses import dataclass
 from typing import Literal
 
 import control
@@ -50,18 +57,31 @@ from qarm_ctrl.controller.blocks import (
     attitude_command_kernel,
     paper_controller,
 )
-from qarm_ctrl.controller.mixer import mix_kernel, mixer_iosys
-from qarm_ctrl.model.coupled import end_effector_kernel, prescribed_state_derivative_work
-from qarm_ctrl.model.plant import plant_iosys
+from qarm_ctrl.controller.mixer import (
+    COMMAND_NAMES,
+    ROTOR_SPEED_NAMES,
+    _unsaturated_kernel,
+    mix_kernel,
+)
+from qarm_ctrl.controller.wiring import Wiring, closed_loop_wiring
+from qarm_ctrl.model.coupled import (
+    PRESCRIBED_INPUT_NAMES,
+    STATE_NAMES,
+    end_effector_kernel,
+    prescribed_state_derivative_work,
+)
+from qarm_ctrl.model.plant import PLANT_OUTPUT_NAMES
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
 from qarm_ctrl.simulation.result import SIGNALS, SimulationResult, compute_metrics
 from qarm_ctrl.simulation.scenarios import Scenario, load_scenario
 
-__all__ = ["simulate", "ENGINES", "DIVERGENCE_ANGLE", "SimulationDiverged"]
+__all__ = ["simulate", "ENGINES", "DIVERGENCE_ANGLE", "DIVERGENCE_POSITION",
+           "SimulationDiverged"]
 
 ENGINES = ("fast", "python-control")
 #: |roll| or |pitch| beyond this [rad] stops a run as diverged (80 degrees).
 DIVERGENCE_ANGLE = math.radians(80.0)
+#: A position farther than this [m] from its reference stops a run as diverged.
 DIVERGENCE_POSITION = 100.0
 _NSIG = len(SIGNALS)
 _S = {name: k for k, name in enumerate(SIGNALS)}
@@ -72,172 +92,193 @@ class SimulationDiverged(RuntimeError):
 
 
 # -- the compiled closed loop -----------------------------------------------------------
+#
+# The compiled right-hand side is a fixed pipeline of stages whose every signal index is
+# generated from the wiring's names by :func:`_layout`.  The stages read and write slots
+# of one signal vector ``src``:
+#
+#     src = [the state (the plant's, then the linear blocks'), the scenario's signals,
+#            one slot that stays 0 (a loop input the scenario does not drive),
+#            the outputs the blocks compute]
+#
+# The integrator writes the state it evaluates into ``src[:n]`` itself.  ``prog`` holds one
+# row of ``_WIDTH`` integers per stage, ``[kind, arg, n_in, n_out, n_in input slots,
+# n_out output slots]``:
+#
+#     scenario ramps | linear rows | command law | linear rows | (hold) | linear rows |
+#     mixer | linear rows | plant | state derivatives of the linear blocks | end effector
+#
+# The linear blocks (controller blocks, sensors, analysis-point sums) are rows of one
+# sparse matrix ``ci, cv`` (compressed rows, each with its destination); a sum whose
+# other inputs the scenario does not drive is no row at all: its output is the slot of
+# its one remaining input.  No signal has a fixed position in this file.
+_KIND, _ARG, _NIN, _NOUT, _PORTS = range(5)          # the fields of a program row
+_NONE, _RAMPS, _LTI, _COMMAND, _HOLD, _MIXER, _PLANT, _DERIV, _EE = range(9)  # row kinds
+#: The stages in evaluation order (kinds); the controller part is rows 1-3.
+_PIPELINE = (_RAMPS, _LTI, _COMMAND, _LTI, _HOLD, _LTI, _MIXER, _LTI, _PLANT, _DERIV, _EE)
+(_ROW_RAMPS, _ROW_CTRL_A, _ROW_COMMAND, _ROW_CTRL_B, _ROW_HOLD, _ROW_LOOP_A, _ROW_MIXER,
+ _ROW_LOOP_B, _ROW_PLANT, _ROW_DERIV, _ROW_EE) = range(len(_PIPELINE))
+_WIDTH = 32             # integers per row (rows are flat: fixed offsets compile to constants)
+#: The ports of the attitude-command kernel, in its argument order (``Block.ports``:
+#: the block itself may read ``psi_meas`` for ``psi``), and the counts of every kernel's.
+_COMMAND_PORTS = (("ax", "ay", "az", "psi", "psi_ref"), ("T_cmd", "phi_d", "theta_d", "psi_d"))
+_COMMAND_IN = len(_COMMAND_PORTS[0])
+_MIXER_IN = len(COMMAND_NAMES)
+_PLANT_IN = len(PRESCRIBED_INPUT_NAMES)
+
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _affine(M, x, N, u, out, offset):  # pragma: no cover - compiled
-    """out[offset:offset+rows] = M x + N u (small dense blocks, no BLAS call)."""
-    for i in range(M.shape[0]):
-        acc = 0.0
-        for k in range(M.shape[1]):
-            acc += M[i, k] * x[k]
-        for k in range(N.shape[1]):
-            acc += N[i, k] * u[k]
-        out[offset + i] = acc
+def _rows(ci, cv, r0, r1, src, out):  # pragma: no cover - compiled
+    """out[dest[r]] = (row r of the sparse matrix) . src for r in [r0, r1).
 
-
-@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _sparse_rows(ci, cv, r0, r1, z, out, offset):  # pragma: no cover - compiled
-    """out[offset + r - r0] = (row r of the controller matrix) . z for r in [r0, r1)."""
-    rows = 3                  # ci = [no, ni, nrows, rowptr (nrows + 1), cols]
-    cols = 4 + ci[2]
+    ``ci = [nrows, rowptr (nrows + 1), dest (nrows), cols]`` (:func:`_csr`), ``cv``
+    the values.
+    """
+    nrows = ci[0]
+    dest = 2 + nrows
+    cols = 2 + 2 * nrows
     for r in range(r0, r1):
         acc = 0.0
-        for k in range(ci[rows + r], ci[rows + r + 1]):
-            acc += cv[k] * z[ci[cols + k]]
-        out[offset + r - r0] = acc
+        for k in range(ci[1 + r], ci[2 + r]):
+            acc += cv[k] * src[ci[cols + k]]
+        out[ci[dest + r]] = acc
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _controller_outputs(t, X, ci, cv, z, cmd, sc, w):  # pragma: no cover - compiled
-    """The controller's outputs at (t, state): fills z (its states and block inputs)
-    and w[0:3] (ax_d, ay_d, az_d), w[3:6] (tau_cmd); returns (T_d, phi_d, theta_d).
+def _stage_rows(prog, row, ci, cv, src, out):  # pragma: no cover - compiled
+    """The linear rows of a pipeline stage."""
+    r0 = prog[row * _WIDTH + _ARG]
+    _rows(ci, cv, r0, r0 + prog[row * _WIDTH + _NOUT], src, out)
 
-    ``ci, cv`` hold the controller as one sparse matrix over
-    ``z = [x_outer, u_outer (12), x_inner, u_inner (11)]`` with rows
-    ``[y_outer (3), y_inner (3), dx_outer, dx_inner]`` (:func:`_controller_matrix`).
-    The one place the compiled loop wires the blocks (by the positions checked
-    in ``_run_fast``); both the continuous and the sampled controller call it.
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F,
+             controller_only):  # pragma: no cover - compiled
+    """Run the pipeline at (t, state ``src[:n]``): the blocks' outputs into ``src``, the
+    derivative into ``dX`` (size n).
+
+    With ``held[0] == 1`` (a sampled controller) the controller part is skipped and
+    its outputs are the held values ``held[1:]``; its states do not move.  With
+    ``controller_only`` it stops after the controller part (a controller sample).
     """
-    no, ni = ci[0], ci[1]
-    o_u = no                  # offsets in z
-    o_xi = no + 12
-    o_ui = no + 12 + ni
-    for k in range(no):
-        z[k] = X[14 + k]
-    for k in range(ni):
-        z[o_xi + k] = X[14 + no + k]
-    for k in range(3):
-        z[o_u + k] = sc[k] + sc[3 + k] * t     # reference position r0 + v t
-        z[o_u + 3 + k] = sc[3 + k]             # reference velocity
-        z[o_u + 6 + k] = X[k]
-        z[o_u + 9 + k] = X[6 + k]
-    _sparse_rows(ci, cv, 0, 3, z, w, 0)
-    T_d, phi_d, theta_d = attitude_command_kernel(w[0], w[1], w[2], X[5], cmd[0], cmd[1])
-    z[o_ui] = phi_d
-    z[o_ui + 1] = theta_d
-    z[o_ui + 2] = sc[6]                        # psi_ref
-    for k in range(3):
-        z[o_ui + 3 + k] = X[3 + k]
-        z[o_ui + 6 + k] = X[9 + k]
-    z[o_ui + 9] = sc[8] + sc[11] * t           # fe_x, fe_y (feed-forward input)
-    z[o_ui + 10] = sc[9] + sc[12] * t
-    _sparse_rows(ci, cv, 3, 6, z, w, 3)
-    return T_d, phi_d, theta_d
+    n = dX.size
+    ne = sc.size // 2                       # sc = [values at t = 0, slopes]
+    p = _ROW_RAMPS * _WIDTH                 # (the constant scenario signals stay put)
+    for k in range(prog[p + _NOUT]):
+        e = prog[p + _PORTS + k]
+        src[n + e] = sc[e] + sc[ne + e] * t
+    sampled = held[0] > 0.5 and not controller_only
+    if sampled:
+        p = _ROW_HOLD * _WIDTH
+        for k in range(prog[p + _NOUT]):
+            src[prog[p + _PORTS + k]] = held[1 + k]
+    else:
+        _stage_rows(prog, _ROW_CTRL_A, ci, cv, src, src)
+        p = _ROW_COMMAND * _WIDTH           # attitude_command_iosys's ports
+        if prog[p + _KIND] == _COMMAND:
+            c, i, o = prog[p + _ARG], p + _PORTS, p + _PORTS + _COMMAND_IN
+            a0, a1, a2, a3, a4 = prog[i], prog[i + 1], prog[i + 2], prog[i + 3], prog[i + 4]
+            q0, q1, q2, q3 = prog[o], prog[o + 1], prog[o + 2], prog[o + 3]
+            T_d, phi_d, theta_d = attitude_command_kernel(src[a0], src[a1], src[a2], src[a3],
+                                                          kv[c], kv[c + 1])
+            psi_d = src[a4]
+            src[q0] = T_d
+            src[q1] = phi_d
+            src[q2] = theta_d
+            src[q3] = psi_d
+        _stage_rows(prog, _ROW_CTRL_B, ci, cv, src, src)
+        if controller_only:
+            return
+    _stage_rows(prog, _ROW_LOOP_A, ci, cv, src, src)
+    p = _ROW_MIXER * _WIDTH                 # mixer_iosys's ports, then the flag
+    if prog[p + _KIND] == _MIXER:
+        c, i, o = prog[p + _ARG], p + _PORTS, p + _PORTS + _MIXER_IN
+        a0, a1, a2, a3 = prog[i], prog[i + 1], prog[i + 2], prog[i + 3]
+        k_T, k_Q, d, w_lo, w_hi = kv[c], kv[c + 1], kv[c + 2], kv[c + 3], kv[c + 4]
+        if kv[c + 5] > 0.5:
+            w1, w2, w3, w4, U1, U2, U3, U4, sat = mix_kernel(src[a0], src[a1], src[a2],
+                                                             src[a3], k_T, k_Q, d, w_lo, w_hi)
+        else:                               # the request itself; nothing saturates
+            w1, w2, w3, w4, U1, U2, U3, U4, sat = _unsaturated_kernel(
+                src[a0], src[a1], src[a2], src[a3], k_T, k_Q, d, w_lo, w_hi)
+            sat = False
+        src[prog[o]] = U1
+        src[prog[o + 1]] = U2
+        src[prog[o + 2]] = U3
+        src[prog[o + 3]] = U4
+        src[prog[o + 4]] = w1
+        src[prog[o + 5]] = w2
+        src[prog[o + 6]] = w3
+        src[prog[o + 7]] = w4
+        src[prog[o + 8]] = 1.0 if sat else 0.0
+    _stage_rows(prog, _ROW_LOOP_B, ci, cv, src, src)
+    p = _ROW_PLANT * _WIDTH                 # the states' derivative into dX, tau_j out
+    for k in range(_PLANT_IN):
+        up[k] = src[prog[p + _PORTS + k]]
+    src[prog[p + _PORTS + _PLANT_IN]] = prescribed_state_derivative_work(
+        src, up, pp, dX, Mw, F)
+    p = _ROW_DERIV * _WIDTH                 # the linear blocks' states
+    if sampled:
+        dest = 2 + ci[0]
+        for r in range(prog[p + _ARG], prog[p + _ARG] + prog[p + _NOUT]):
+            dX[ci[dest + r]] = 0.0
+    else:
+        _stage_rows(prog, _ROW_DERIV, ci, cv, src, dX)
+    p = _ROW_EE * _WIDTH                    # recorded only
+    if record and prog[p + _NOUT] > 0:
+        end_effector_kernel(src, pp, up)
+        for k in range(prog[p + _NOUT]):
+            src[prog[p + _PORTS + k]] = up[k]
 
 
 # _nrt=False: no reference counting in the right-hand side (it allocates nothing); with
 # it, numba increfs and decrefs every array argument atomically on each call, because
 # its pruning pass gives up on branching code (numba issue #2350).
 @numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
-def _evaluate(t, X, pp, ci, cv, cmd, mixc, sc, dX, sig, record, held, z, w, up, Mw,
+def _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, dX, sig, record, held, up, Mw,
               F):  # pragma: no cover - compiled
-    """Closed-loop derivative dX at (t, X), and the recorded signals sig if ``record``.
+    """Closed-loop derivative dX at (t, state ``src[:dX.size]``), and the recorded
+    signals sig if ``record`` (``sig[k] = src[rec[k]]``).
 
-    With ``held[0] == 1`` (a sampled controller) the commands are the held values
-    ``held[1:10]`` (T_d, tau_x, tau_y, tau_z, ax_d, ay_d, az_d, phi_d, theta_d) and
-    the controller states do not move between samples.
-
-    Scratch, owned by the caller: z (controller), w (6,), up (8,), Mw (7, 7), F (7,).
-    Nothing is allocated; the kernels it calls are inlined into it.
+    Scratch, owned by the caller: src (the signals, its state part written by the
+    caller), up (>= every block's port count), Mw (7, 7), F (7,).  Nothing is
+    allocated; the kernels it calls are inlined into it.
     """
-    # Scenario sc: refs r0 + v t, psi_ref, ddq1, force f0 + rate t, external torque.
-    T_d, phi_d, theta_d = _controller_outputs(t, X, ci, cv, z, cmd, sc, w)
-    ddq1 = sc[7]
-    fe0 = sc[8] + sc[11] * t
-    fe1 = sc[9] + sc[12] * t
-    fe2 = sc[10] + sc[13] * t
-    sampled = held[0] > 0.5
-    if sampled:
-        T_d, w[3], w[4], w[5] = held[1], held[2], held[3], held[4]
-        w[0], w[1], w[2], phi_d, theta_d = held[5], held[6], held[7], held[8], held[9]
-    if mixc[5] > 0.5:
-        w1, w2, w3, w4, U1, U2, U3, U4, sat = mix_kernel(T_d, w[3], w[4], w[5], mixc[0],
-                                                         mixc[1], mixc[2], mixc[3], mixc[4])
-    else:
-        w1 = w2 = w3 = w4 = 0.0
-        U1, U2, U3, U4, sat = T_d, w[3], w[4], w[5], False
-    up[0] = U1
-    up[1] = U2 + sc[14]
-    up[2] = U3 + sc[15]
-    up[3] = U4 + sc[16]
-    up[4] = ddq1
-    up[5] = fe0
-    up[6] = fe1
-    up[7] = fe2
-    tau_j = prescribed_state_derivative_work(X, up, pp, dX, Mw, F)
-    if sampled:
-        for k in range(14, X.size):
-            dX[k] = 0.0
-    else:
-        _sparse_rows(ci, cv, 6, ci[2], z, dX, 14)
-    if not record:
-        return
-    # Recorded signals, in SIGNALS order.
-    no = ci[0]
-    for k in range(14):
-        sig[k] = X[k]
-    for k in range(6):
-        sig[14 + k] = z[no + k]   # reference position and velocity
-    sig[20] = sc[6]
-    for k in range(3):
-        sig[21 + k] = w[k]        # ax_d, ay_d, az_d
-    sig[24] = T_d
-    sig[25] = phi_d
-    sig[26] = theta_d
-    for k in range(3):
-        sig[27 + k] = w[3 + k]    # tau_cmd
-    sig[30] = U1
-    sig[31] = U2
-    sig[32] = U3
-    sig[33] = U4
-    sig[34] = w1
-    sig[35] = w2
-    sig[36] = w3
-    sig[37] = w4
-    sig[38] = 1.0 if sat else 0.0
-    sig[39] = fe0
-    sig[40] = fe1
-    sig[41] = fe2
-    sig[42] = sc[14]
-    sig[43] = sc[15]
-    sig[44] = sc[16]
-    sig[45] = ddq1
-    sig[46] = tau_j
-    end_effector_kernel(X, pp, up)  # (up is free again: the plant has read it)
-    sig[47] = up[0]
-    sig[48] = up[1]
-    sig[49] = up[2]
+    _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F, False)
+    if record:
+        for k in range(rec.size):
+            sig[k] = src[rec[k]]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _load(X, src):  # pragma: no cover - compiled
+    """The state X into the signal vector's state part."""
+    for i in range(X.size):
+        src[i] = X[i]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _sample_controller(t, X, ci, cv, z, w, Ado, Bdo, Adi, Bdi, cmd, sc, held, pending,
-                       delay):  # pragma: no cover - compiled
+def _sample_controller(t, X, pp, prog, ci, cv, kv, sc, dX, src, held, pending, up, Mw, F,
+                       zci, zcv, delay):  # pragma: no cover - compiled
     """One controller sample at t: outputs from the current states, then the ZOH update.
 
-    The outputs are applied at once, or one sample later (``delay``: the
-    computation delay), and held until the next sample.
+    The outputs (the slots of the hold row) are applied at once, or one sample later
+    (``delay``: the computation delay), and held until the next sample; the controller
+    states in X advance by the rows ``zci, zcv`` (ZOH of the same A, B).
     """
-    no, ni = ci[0], ci[1]
-    T_d, phi_d, theta_d = _controller_outputs(t, X, ci, cv, z, cmd, sc, w)
-    new = np.array([1.0, T_d, w[3], w[4], w[5], w[0], w[1], w[2], phi_d, theta_d])
+    _load(X, src)
+    _program(t, src, pp, prog, ci, cv, kv, sc, dX, False, held, up, Mw, F, True)
+    p = _ROW_HOLD * _WIDTH
     if delay and pending[0] > 0.5:
         held[:] = pending
+        for k in range(prog[p + _NOUT]):
+            pending[1 + k] = src[prog[p + _PORTS + k]]
     else:
-        held[:] = new
-    pending[:] = new
-    # z holds [x_outer, u_outer, x_inner, u_inner] at the sample.
-    _affine(Ado, z[0:no], Bdo, z[no:no + 12], X, 14)
-    _affine(Adi, z[no + 12:no + 12 + ni], Bdi, z[no + 12 + ni:], X, 14 + no)
+        held[0] = 1.0
+        for k in range(prog[p + _NOUT]):
+            held[1 + k] = src[prog[p + _PORTS + k]]
+        pending[:] = held
+    _rows(zci, zcv, 0, zci[0], src, X)      # src holds the states and inputs at t
 
 
 # Dormand-Prince 5(4) tableau.
@@ -267,14 +308,21 @@ _SAFE = 0.9
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _diverged(X, sc, t):  # pragma: no cover - compiled
+def _diverged(X, sc, t, angles, positions, limits):  # pragma: no cover - compiled
+    """A non-finite state, an angle ``X[angles[k]]`` beyond ``limits[0]``, or a position
+    ``X[positions[k, 0]]`` farther than ``limits[1]`` from the scenario signal
+    ``positions[k, 1]`` (its reference) at t.  The limits are
+    :data:`DIVERGENCE_ANGLE` and :data:`DIVERGENCE_POSITION`."""
     for k in range(X.size):
         if not np.isfinite(X[k]):
             return True
-    if abs(X[3]) > 1.3962634015954636 or abs(X[4]) > 1.3962634015954636:  # 80 deg
-        return True
-    for k in range(3):
-        if abs(X[k] - (sc[k] + sc[3 + k] * t)) > 100.0:  # DIVERGENCE_POSITION
+    for k in range(angles.size):
+        if abs(X[angles[k]]) > limits[0]:
+            return True
+    ne = sc.size // 2
+    for k in range(positions.shape[0]):
+        e = positions[k, 1]
+        if abs(X[positions[k, 0]] - (sc[e] + sc[ne + e] * t)) > limits[1]:
             return True
     return False
 
@@ -304,22 +352,23 @@ def _dense_output(X, Xs, K, hh, th, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _stop_sample(j, t, X, t_out, sig_out, X_end, pp, ci, cv, cmd, mixc, sc, dX, sig, held,
-                 z, w, up, Mw, F):  # pragma: no cover - compiled
+def _stop_sample(j, t, X, t_out, sig_out, X_end, pp, prog, ci, cv, kv, sc, rec, dX, sig,
+                 held, src, up, Mw, F):  # pragma: no cover - compiled
     """A run stopping early at t in state X: the last sample, unless the output at t
     is already written (a step landed there); returns the number of samples written."""
     X_end[:] = X
     if j > 0 and t_out[j - 1] >= t:
         return j
-    _evaluate(t, X, pp, ci, cv, cmd, mixc, sc, dX, sig, True, held, z, w, up, Mw, F)
+    _load(X, src)
+    _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, dX, sig, True, held, up, Mw, F)
     sig_out[j] = sig
     return j + 1
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
+def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limits,
                rtol, atol, h0, hmin, max_steps, sig_out, X_end, counts,
-               is_sample, Ado, Bdo, Adi, Bdi, held, pending, delay):  # pragma: no cover
+               is_sample, zci, zcv, held, pending, delay, src0):  # pragma: no cover
     """Adaptive DP5(4) from t_out[0] through t_out[-1]; signals at each t_out.
 
     Steps land exactly on the controller samples (``is_sample``) and on
@@ -343,22 +392,20 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
     K = np.empty((7, n))
     Xs = np.empty(n)
     Ek = np.empty(n)     # error estimate of a step
-    Xd = np.empty(n)     # interpolated state at an output time
     dXd = np.empty(n)
     dK = np.empty(n)     # a stage's derivative, copied into its row of K
     nsig = sig_out.shape[1]
     sig = np.empty(nsig)
-    z = np.empty(ci[0] + ci[1] + 23)  # [x_outer, u_outer, x_inner, u_inner]
-    w = np.empty(6)
-    up = np.empty(8)
+    up = np.empty(_WIDTH)          # longer than any block's port list
+    src = src0.copy()              # the signals (its own array: it aliases nothing)
     Mw = np.empty((7, 7))
     F = np.empty(7)
     t = t_out[0]
     if is_sample[0]:
-        _sample_controller(t, X, ci, cv, z, w, Ado, Bdo, Adi, Bdi, cmd, sc,
-                           held, pending, delay)
-    _evaluate(t, X, pp, ci, cv, cmd, mixc, sc, K[0], sig, True, held,
-              z, w, up, Mw, F)
+        _sample_controller(t, X, pp, prog, ci, cv, kv, sc, dXd, src, held, pending, up, Mw,
+                           F, zci, zcv, delay)
+    _load(X, src)
+    _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, K[0], sig, True, held, up, Mw, F)
     sig_out[0] = sig
     h = h0
     accepted = 0
@@ -375,21 +422,22 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
             hh = t_stop - t
         counts[1] += 1
         if counts[1] > max_steps:
-            return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, ci, cv, cmd, mixc, sc,
-                                 dXd, sig, held, z, w, up, Mw, F), accepted, rejected, 3, t, h)
-        for s in range(1, 7):
+            return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, prog, ci, cv, kv, sc,
+                                 rec, dXd, sig, held, src, up, Mw, F), accepted, rejected, 3, t, h)
+        for s in range(1, 7):  # each stage's state is built where _evaluate reads it
             for i in range(n):
-                Xs[i] = X[i]
+                src[i] = X[i]
             for r in range(s):  # row by row: contiguous, vectorised
                 c = hh * _A[s, r]
                 if c != 0.0:
                     for i in range(n):
-                        Xs[i] += c * K[r, i]
-            _evaluate(t + _C[s] * hh, Xs, pp, ci, cv, cmd, mixc,
-                      sc, dK, sig, False, held, z, w, up, Mw, F)
+                        src[i] += c * K[r, i]
+            _evaluate(t + _C[s] * hh, src, pp, prog, ci, cv, kv, sc, rec, dK, sig, False,
+                      held, up, Mw, F)
             for i in range(n):  # (not K[s] as the argument: a view costs more)
                 K[s, i] = dK[i]
-        # Xs now holds the 5th-order solution (FSAL: row 6 of A is B5).
+        for i in range(n):      # the 5th-order solution (FSAL: row 6 of A is B5)
+            Xs[i] = src[i]
         Ek[:] = 0.0
         for r in range(7):
             c = hh * _E[r]
@@ -402,8 +450,8 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
             err += q * q
         if not math.isfinite(err):  # a stage blew up: no step size would pass
             counts[2] = 1
-            return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, ci, cv, cmd, mixc, sc,
-                                 dXd, sig, held, z, w, up, Mw, F), accepted, rejected, 1, t, h)
+            return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, prog, ci, cv, kv, sc,
+                                 rec, dXd, sig, held, src, up, Mw, F), accepted, rejected, 1, t, h)
         err = max(math.sqrt(err / n), 1e-10)  # (0.0 ** -0.2 would raise)
         forced = err > 1.0 and hh <= hmin
         if forced:
@@ -416,9 +464,9 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
         t_new = t_stop if lands else t + hh
         # Outputs strictly inside the step, from the continuous extension.
         while j < stop and t_out[j] <= t_new:
-            _dense_output(X, Xs, K, hh, (t_out[j] - t) / hh, Xd)
-            _evaluate(t_out[j], Xd, pp, ci, cv, cmd, mixc, sc, dXd,
-                      sig, True, held, z, w, up, Mw, F)
+            _dense_output(X, Xs, K, hh, (t_out[j] - t) / hh, src)
+            _evaluate(t_out[j], src, pp, prog, ci, cv, kv, sc, rec, dXd, sig, True, held,
+                      up, Mw, F)
             sig_out[j] = sig
             j += 1
         t = t_new
@@ -433,17 +481,18 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
             h = max(hmin, hh / fac)
         err_old = max(err, 1e-4)
         after_rejection = False
-        if _diverged(X, sc, t):
-            return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, ci, cv, cmd, mixc, sc,
-                                 dXd, sig, held, z, w, up, Mw, F), accepted, rejected, 1, t, h)
+        if _diverged(X, sc, t, angles, positions, limits):
+            return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, prog, ci, cv, kv, sc,
+                                 rec, dXd, sig, held, src, up, Mw, F), accepted, rejected, 1, t, h)
         if lands:
             if is_sample[stop]:
-                _sample_controller(t, X, ci, cv, z, w, Ado, Bdo, Adi, Bdi,
-                                   cmd, sc, held, pending, delay)
+                _sample_controller(t, X, pp, prog, ci, cv, kv, sc, dXd, src, held, pending,
+                                   up, Mw, F, zci, zcv, delay)
             # Also refreshes K[0]: a sample changes the held commands and the
             # controller states.
-            _evaluate(t, X, pp, ci, cv, cmd, mixc, sc, K[0], sig, True,
-                      held, z, w, up, Mw, F)
+            _load(X, src)
+            _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, K[0], sig, True, held, up, Mw,
+                      F)
             sig_out[stop] = sig
             j = stop + 1
             stop = _next_stop(j, is_sample)
@@ -451,9 +500,40 @@ def _integrate(X0, t_out, pp, ci, cv, cmd, mixc, sc,
     return m, accepted, rejected, 0, t, h
 
 
-def _scenario_vector(sc: Scenario) -> np.ndarray:
-    return np.concatenate([sc.reference_position, sc.reference_velocity, [sc.reference_psi],
-                           [sc.ddq1], sc.force_start, sc.force_rate, sc.torque_disturbance])
+# -- the compiled engine's layout, generated from the wiring's names ---------------------
+
+#: The plant states the divergence test reads: attitude angles, and positions with the
+#: scenario signal each is compared with.
+_DIVERGENCE_ANGLES = ("phi", "theta")
+_DIVERGENCE_POSITIONS = (("x", "x_ref"), ("y", "y_ref"), ("z", "z_ref"))
+#: The recorded name of the mixer kernel's saturation flag (``mixer_iosys`` has no
+#: such output; the python-control engine recomputes it).
+_SATURATED = "saturated"
+
+
+def _scenario_signals(sc: Scenario) -> dict[str, tuple[float, float]]:
+    """Every signal the scenario drives, each a straight line in time:
+    name -> (value at t = 0, slope).  Both engines take their inputs from it."""
+    pos, vel, f0, rate = (sc.reference_position, sc.reference_velocity, sc.force_start,
+                          sc.force_rate)
+    out: dict[str, tuple[float, float]] = {}
+    for k, axis in enumerate("xyz"):
+        out[f"{axis}_ref"] = (float(pos[k]), float(vel[k]))
+    for k, axis in enumerate("xyz"):
+        out[f"v{axis}_ref"] = (float(vel[k]), 0.0)
+    out["psi_ref"] = (float(sc.reference_psi), 0.0)
+    out["ddq1"] = (float(sc.ddq1), 0.0)
+    for k, axis in enumerate("xyz"):
+        out[f"fe_{axis}"] = (float(f0[k]), float(rate[k]))
+    for k, axis in enumerate("xyz"):
+        out[f"tau_{axis}_dis"] = (float(sc.torque_disturbance[k]), 0.0)
+    return out
+
+
+def _active(drive: dict[str, tuple[float, float]]) -> list[str]:
+    """The scenario signals that are not identically zero: the loop inputs it drives
+    (:meth:`Wiring.driven`; a sum with a zero input is its other input)."""
+    return [s for s, (v0, slope) in drive.items() if v0 != 0.0 or slope != 0.0]
 
 
 def _f64(a) -> np.ndarray:
@@ -462,38 +542,286 @@ def _f64(a) -> np.ndarray:
 
 def _matrices(sys: control.StateSpace):
     A, B, C, D = (_f64(m) for m in (sys.A, sys.B, sys.C, sys.D))
-    if A.size == 0:  # numba needs 2-D arrays even for a static block
+    if A.size == 0:  # a static block: keep the shapes two-dimensional
         A = np.zeros((0, 0))
         B = np.zeros((0, D.shape[1]))
         C = np.zeros((D.shape[0], 0))
     return A, B, C, D
 
 
-def _controller_matrix(Ao, Bo, Co, Do, Ai, Bi, Ci, Di):
-    """The two controller blocks as one sparse matrix (compressed rows) for the
-    compiled loop: columns ``z = [x_outer, u_outer, x_inner, u_inner]``, rows
-    ``[y_outer, y_inner, dx_outer, dx_inner]``.  Returns ``ci`` (int64:
-    ``[no, ni, nrows, rowptr (nrows + 1), cols]``) and ``cv`` (the values): plain
-    arrays, not a tuple, since numba counts references to tuple items atomically.
+def _csr(rows: list[tuple[int, list[tuple[float, int]]]]) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``(destination, [(value, column), ...])`` as the compressed arrays of
+    :func:`_rows`: ``ci = [nrows, rowptr (nrows + 1), dest (nrows), cols]`` (int64)
+    and the values.  Plain arrays, not a tuple: numba counts references to tuple
+    items atomically."""
+    rowptr = np.cumsum([0] + [len(terms) for _, terms in rows])
+    dest = [d for d, _ in rows]
+    cols = [c for _, terms in rows for _, c in terms]
+    vals = [v for _, terms in rows for v, _ in terms]
+    ci = np.array([len(rows), *rowptr, *dest, *cols], dtype=np.int64)
+    return ci, np.array(vals, dtype=np.float64)
 
-    The blocks' ``A, B, C, D`` are mostly zeros (about 20 % filled); the sparse
-    product costs a third of the dense one in the right-hand side.
+
+def _terms(row: np.ndarray, slots: list[int], zero: int) -> list[tuple[float, int]]:
+    """The nonzero products of a matrix row with the signals in ``slots``, in column
+    order; a signal held at zero (``zero``) drops out."""
+    return [(float(v), s) for v, s in zip(row, slots, strict=True) if v != 0 and s != zero]
+
+
+@dataclass(frozen=True, eq=False)
+class _Layout:
+    """The compiled engine's arrays, generated from a wiring's names by :func:`_layout`.
+
+    ``prog`` (the pipeline, scenario ramps not yet bound: :meth:`bind`), ``ci, cv``
+    (the linear blocks' rows), ``kv`` (the kernels' constants), ``pp`` (the plant's
+    parameters), ``rec`` (the slot of each recorded signal), ``angles``/``positions``
+    (what the divergence test reads); ``scenario`` (the scenario signals in ``src``,
+    in order, from slot ``n_states``); ``n_states`` (the integrated state: the
+    plant's, then the linear blocks'), ``n_src`` (the signal vector), ``n_held`` (the
+    sampled controller's outputs); ``lti`` (each linear block with states: A, B, its
+    state slots, its input slots) and ``zero`` (the slot that stays 0).
     """
-    no, ni = Ao.shape[0], Ai.shape[0]
-    nuo, nui = Bo.shape[1], Bi.shape[1]
-    width = no + nuo + ni + nui
-    rows = []
-    for M, N, col in ((Co, Do, 0), (Ci, Di, no + nuo), (Ao, Bo, 0), (Ai, Bi, no + nuo)):
-        for k in range(M.shape[0]):
-            row = np.zeros(width)
-            row[col:col + M.shape[1]] = M[k]
-            row[col + M.shape[1]:col + M.shape[1] + N.shape[1]] = N[k]
-            rows.append(row)
-    dense = np.array(rows).reshape(-1, width)
-    rowptr = np.concatenate([[0], np.cumsum(np.count_nonzero(dense, axis=1))])
-    cols = np.nonzero(dense)[1]
-    ci = np.concatenate([[no, ni, dense.shape[0]], rowptr, cols]).astype(np.int64)
-    return ci, _f64(dense[dense != 0])
+
+    prog: np.ndarray
+    ci: np.ndarray
+    cv: np.ndarray
+    kv: np.ndarray
+    pp: np.ndarray
+    rec: np.ndarray
+    angles: np.ndarray
+    positions: np.ndarray
+    scenario: tuple[str, ...]
+    plant_states: tuple[str, ...]
+    n_states: int
+    n_src: int
+    n_held: int
+    lti: tuple
+    zero: int
+
+    def bind(self, drive: dict[str, tuple[float, float]]
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For a scenario's signals (name -> (value at t = 0, slope)): the program with
+        its ramps (the scenario signals with a slope, recomputed at each evaluation),
+        the scenario vector ``[values, slopes]`` and the signal vector with the
+        constant signals written."""
+        values = [float(drive[s][0]) for s in self.scenario]
+        slopes = [float(drive[s][1]) for s in self.scenario]
+        prog = self.prog.copy()
+        ramps = [e for e, v in enumerate(slopes) if v != 0.0]
+        prog[_ROW_RAMPS, _NOUT] = len(ramps)
+        prog[_ROW_RAMPS, _PORTS:_PORTS + len(ramps)] = ramps
+        src = np.zeros(self.n_src)
+        src[self.n_states:self.n_states + len(values)] = values
+        return np.ascontiguousarray(prog.ravel()), _f64(values + slopes), src
+
+    def zoh(self, sample_time: float) -> tuple[np.ndarray, np.ndarray]:
+        """The linear blocks' state update over one sample (exact ZOH of their A, B)."""
+        rows = []
+        for A, B, xs, ins in self.lti:
+            Ad, Bd = _zoh(A, B, sample_time)
+            for k, dest in enumerate(xs):
+                rows.append((dest, _terms(Ad[k], xs, self.zero) + _terms(Bd[k], ins, self.zero)))
+        return _csr(rows)
+
+
+def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = SIGNALS
+            ) -> _Layout:
+    """Generate the compiled engine's arrays from the wiring's signal names.
+
+    ``scenario``: the names of the signals the scenario gives (each gets a slot; a
+    loop input not among them is held at zero); ``signals``: the names to record.
+    Each block input becomes the slot of the signal of that name; each block output
+    a new slot, or, for a linear row equal to one signal, that signal's slot.  The
+    blocks go into the pipeline's stages in the wiring's schedule.
+
+    Raises
+    ------
+    ValueError
+        Naming the signal or block: no plant kernel, a kernel block whose ports
+        are not the kernel's, a block the pipeline cannot place, a recorded signal
+        no block produces, ...
+    """
+    where = f"compiled engine, wiring {wiring.name!r}"
+    order, n_controller = wiring.schedule()
+    plants = [b for b in wiring.blocks if b.kind == "plant"]
+    if len(plants) != 1:
+        raise ValueError(f"{where}: needs one block of kind 'plant' (the prescribed-joint "
+                         f"plant kernel), found {[b.name for b in plants]}")
+    plant = plants[0]
+    expected = (PRESCRIBED_INPUT_NAMES, (*PLANT_OUTPUT_NAMES, "tau_j"), STATE_NAMES)
+    for what, got, want in zip(("inputs", "outputs", "states"),
+                               (plant.ports, plant.outputs, plant.states), expected,
+                               strict=True):
+        if tuple(got) != tuple(want):
+            bad = next((g for g, w in zip(got, want, strict=False) if g != w), None)
+            raise ValueError(f"{where}: block {plant.name!r}: the plant kernel's {what} are "
+                             f"{', '.join(want)}; the block's differ"
+                             + (f" at {bad!r}" if bad else f" ({len(got)} of them)"))
+    # The integrated state: the plant's, then each linear block's, in schedule order.
+    offset, n = {}, plant.nstates
+    for b in order:
+        if b.nstates and b is not plant:
+            if b.kind != "lti":
+                raise ValueError(f"{where}: block {b.name!r} ({b.kind}) has states; the "
+                                 "compiled engine integrates the plant's and linear blocks'")
+            offset[b.name] = n
+            n += b.nstates
+    n_states = n
+    scenario = tuple(scenario)
+    slot = {s: k for k, s in enumerate(plant.states)}     # the plant's state outputs
+    for e, s in enumerate(scenario):
+        slot[s] = n_states + e
+    zero = n_states + len(scenario)
+    for s in wiring.inputs:
+        slot.setdefault(s, zero)                           # not driven: held at zero
+    n_src = zero + 1
+
+    def new() -> int:
+        nonlocal n_src
+        n_src += 1
+        return n_src - 1
+
+    def read(s: str, b) -> int:
+        if s not in slot:
+            raise ValueError(f"{where}: block {b.name!r} reads {s!r} before a block computes "
+                             "it (a state-only output the compiled engine evaluates later?)")
+        return slot[s]
+
+    def misplaced(b, why: str) -> ValueError:
+        return ValueError(f"{where}: block {b.name!r} ({b.kind}): {why}; the compiled "
+                          "pipeline is: controller part (linear rows, the command law, "
+                          "linear rows), linear rows, the mixer, linear rows, the plant")
+
+    prog: list[list[int]] = [[kind, 0, 0, 0] for kind in _PIPELINE]
+    for r, kind in enumerate(_PIPELINE):
+        if kind in (_COMMAND, _MIXER):
+            prog[r][_KIND] = _NONE                         # until such a block comes
+    rows: list = []          # the linear blocks' output rows, stage after stage
+    stage_rows: dict[int, list[int]] = {}
+    held: list[int] = []
+    kv: list[float] = []
+    ee: list[int] = []
+    plant_done = False
+    for i, b in enumerate(order):
+        in_controller = i < n_controller
+        if plant_done:
+            raise misplaced(b, "it would come after the plant")
+        computed: list[int] = []
+        if b.kind == "lti":
+            if in_controller:
+                stage = (_ROW_CTRL_A if prog[_ROW_COMMAND][_KIND] == _NONE else _ROW_CTRL_B)
+            else:
+                stage = (_ROW_LOOP_A if prog[_ROW_MIXER][_KIND] == _NONE else _ROW_LOOP_B)
+            A, B, C, D = _matrices(b.system)
+            xs = [offset.get(b.name, 0) + k for k in range(b.nstates)]
+            for k, s in enumerate(b.outputs):
+                terms = _terms(C[k], xs, zero) + [
+                    (float(v), read(u, b)) for v, u in zip(D[k], b.inputs, strict=True)
+                    if v != 0 and read(u, b) != zero]
+                if not terms:
+                    slot[s] = zero
+                elif len(terms) == 1 and terms[0][0] == 1.0:
+                    slot[s] = terms[0][1]                  # the signal itself
+                else:
+                    slot[s] = new()
+                    stage_rows.setdefault(stage, []).append(len(rows))
+                    rows.append((slot[s], terms))
+                    computed.append(slot[s])
+        elif b.kind == "command":
+            if not in_controller or prog[_ROW_COMMAND][_KIND] != _NONE:
+                raise misplaced(b, "a second command law" if in_controller
+                                else "the command law must be in the controller part")
+            for what, got, want in (("inputs", b.ports, _COMMAND_PORTS[0]),
+                                    ("outputs", b.outputs, _COMMAND_PORTS[1])):
+                if tuple(got) != want:
+                    raise ValueError(f"{where}: block {b.name!r}: the attitude-command "
+                                     f"kernel's {what} are {', '.join(want)}; the block has "
+                                     f"{', '.join(got)}")
+            ins = [read(u, b) for u in b.inputs]
+            computed = [new() for _ in b.outputs]
+            slot.update(zip(b.outputs, computed, strict=True))
+            prog[_ROW_COMMAND] = [_COMMAND, len(kv), len(ins), len(computed), *ins, *computed]
+            kv += b.constants
+        elif b.kind == "mixer":
+            if in_controller or prog[_ROW_MIXER][_KIND] != _NONE:
+                raise misplaced(b, "the mixer must follow the controller part" if in_controller
+                                else "a second mixer")
+            if (b.ports != COMMAND_NAMES or len(b.outputs) != 8
+                    or b.outputs[4:] != ROTOR_SPEED_NAMES):
+                raise ValueError(f"{where}: block {b.name!r}: the mixer kernel reads "
+                                 f"{', '.join(COMMAND_NAMES)} and gives the achieved wrench "
+                                 f"and {', '.join(ROTOR_SPEED_NAMES)}; the block has inputs "
+                                 f"{', '.join(b.ports)}, outputs {', '.join(b.outputs)}")
+            if _SATURATED in slot:
+                raise ValueError(f"{where}: a signal is already named {_SATURATED!r}")
+            ins = [read(u, b) for u in b.inputs]
+            computed = [new() for _ in range(len(b.outputs) + 1)]
+            slot.update(zip((*b.outputs, _SATURATED), computed, strict=True))
+            prog[_ROW_MIXER] = [_MIXER, len(kv), len(ins), len(computed), *ins, *computed]
+            kv += b.constants
+        else:                                              # the plant
+            if in_controller:
+                raise misplaced(b, "the plant cannot be in the controller part")
+            ins = [read(u, b) for u in b.inputs]
+            for s in b.outputs[b.nstates:]:
+                slot[s] = new()
+            ee = [slot[s] for s in b.outputs[b.nstates:-1]]
+            prog[_ROW_PLANT] = [_PLANT, 0, len(ins), 1, *ins, slot[b.outputs[-1]]]
+            plant_done = True
+        if in_controller:
+            held += computed
+    for stage, idx in stage_rows.items():
+        if idx != list(range(idx[0], idx[0] + len(idx))):  # (stages come in order)
+            raise RuntimeError(f"{where}: the rows of stage {stage} are not contiguous")
+        prog[stage] = [_LTI, idx[0], 0, len(idx)]
+    prog[_ROW_HOLD] = [_HOLD, 0, 0, len(held), *held]
+    readers = {u: b.name for b in wiring.blocks for u in b.inputs}
+    for s in plant.outputs[plant.nstates:-1]:
+        if s in readers:
+            raise ValueError(f"{where}: block {readers[s]!r} reads {s!r}; the compiled "
+                             "engine computes the end-effector position for the record only")
+    # The linear blocks' state derivatives, from every signal (all computed by now).
+    drows, lti = [], []
+    for b in order:
+        if b.kind == "lti" and b.nstates:
+            A, B, _, _ = _matrices(b.system)
+            xs = [offset[b.name] + k for k in range(b.nstates)]
+            ins = [read(u, b) for u in b.inputs]
+            for k, dest in enumerate(xs):
+                drows.append((dest, _terms(A[k], xs, zero) + _terms(B[k], ins, zero)))
+            lti.append((A, B, xs, ins))
+    prog[_ROW_DERIV] = [_DERIV, len(rows), 0, len(drows)]
+    prog[_ROW_EE] = [_EE, 0, 0, len(ee), *ee]
+    ci, cv = _csr(rows + drows)
+    rec = []
+    for s in signals:
+        if wiring.carrier(s) not in slot:
+            raise ValueError(f"{where}: the recorded signal {s!r} is produced by no block "
+                             "and is not a scenario signal")
+        rec.append(slot[wiring.carrier(s)])
+    for s in _DIVERGENCE_ANGLES:
+        if s not in plant.states:
+            raise ValueError(f"{where}: the divergence test reads the plant state {s!r}")
+    for s, ref in _DIVERGENCE_POSITIONS:
+        if s not in plant.states or ref not in scenario:
+            raise ValueError(f"{where}: the divergence test compares the plant state {s!r} "
+                             f"with the scenario signal {ref!r}")
+    for stage, (kind, r) in enumerate(zip(_PIPELINE, prog, strict=True)):
+        need = len(scenario) if kind == _RAMPS else len(r) - _PORTS   # (ramps: bind's)
+        if _PORTS + need > _WIDTH:
+            raise ValueError(f"{where}: pipeline stage {stage} needs {need} slots; a row "
+                             f"holds {_WIDTH - _PORTS}")
+    prog_arr = np.zeros((len(prog), _WIDTH), dtype=np.int64)
+    for k, r in enumerate(prog):
+        prog_arr[k, :len(r)] = r
+    return _Layout(
+        prog=prog_arr, ci=ci, cv=cv, kv=_f64(kv), pp=_f64(plant.constants),
+        rec=np.array(rec, dtype=np.int64),
+        angles=np.array([slot[s] for s in _DIVERGENCE_ANGLES], dtype=np.int64),
+        positions=np.array([[slot[s], scenario.index(r)] for s, r in _DIVERGENCE_POSITIONS],
+                           dtype=np.int64).reshape(-1, 2),
+        scenario=scenario, plant_states=plant.states, n_states=n_states, n_src=n_src,
+        n_held=len(held), lti=tuple(lti), zero=zero)
 
 
 def _time_grid(duration: float, output_dt: float) -> np.ndarray:
@@ -512,12 +840,6 @@ def _check_positive(value, what: str) -> float:
     return v
 
 
-_OUTER_INPUTS = ["x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref", "vz_ref",
-                 "x", "y", "z", "vx", "vy", "vz"]
-_INNER_INPUTS = ["phi_d", "theta_d", "psi_d", "phi", "theta", "psi", "wx", "wy", "wz",
-                 "fe_x", "fe_y"]
-
-
 def _zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation of x' = A x + B u (block exponential)."""
     from scipy.linalg import expm
@@ -533,25 +855,20 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
               atol: float, saturate: bool, hmin: float, max_steps: int,
               sample_time: float | None = None, computation_delay: bool = False,
               progress=None):
-    # The compiled loop wires the blocks by position: check the names it assumes.
-    assert ctrl.outer.input_labels == _OUTER_INPUTS, ctrl.outer.input_labels
-    assert ctrl.outer.output_labels == ["ax_d", "ay_d", "az_d"], ctrl.outer.output_labels
-    assert ctrl.inner.input_labels == _INNER_INPUTS, ctrl.inner.input_labels
-    assert ctrl.inner.output_labels == ["tau_x_cmd", "tau_y_cmd", "tau_z_cmd"]
-    p = ctrl.params
-    Ao, Bo, Co, Do = _matrices(ctrl.outer)
-    Ai, Bi, Ci, Di = _matrices(ctrl.inner)
-    ci, cv = _controller_matrix(Ao, Bo, Co, Do, Ai, Bi, Ci, Di)
-    cmd = np.array([ctrl.command_mass, p.g])
-    mixc = np.array([p.k_T, p.k_Q, p.d, p.omega_min, p.omega_max, 1.0 if saturate else 0.0])
-    svec = _scenario_vector(sc)
-    X = np.concatenate([sc.initial_state(), np.zeros(Ao.shape[0] + Ai.shape[0])])
-    held = np.zeros(10)
-    pending = np.zeros(10)
+    drive = _scenario_signals(sc)
+    wiring = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate).driven(
+        _active(drive))
+    lay = _layout(wiring, tuple(drive))
+    prog, svec, src = lay.bind(drive)
+    X = np.zeros(lay.n_states)
+    X[:len(lay.plant_states)] = sc.initial_state()
+    held = np.zeros(1 + lay.n_held)
+    pending = np.zeros(1 + lay.n_held)
+    limits = np.array([DIVERGENCE_ANGLE, DIVERGENCE_POSITION])
     if sample_time is None:
         grid, is_output = t_out, np.ones(t_out.size, dtype=bool)
         is_sample = np.zeros(t_out.size, dtype=np.bool_)
-        Ado, Bdo, Adi, Bdi = Ao, Bo, Ai, Bi
+        zci, zcv = _csr([])
     else:
         # Merge the output times with the sample instants k Ts.
         n_s = int(math.floor(t_out[-1] / sample_time + 1e-9))
@@ -559,12 +876,10 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
         grid = np.unique(np.round(np.concatenate([t_out, samples]), 12))
         is_output = np.isin(grid, np.round(t_out, 12))
         is_sample = np.isin(grid, np.round(samples, 12))
-        Ado, Bdo = _zoh(Ao, Bo, sample_time)
-        Adi, Bdi = _zoh(Ai, Bi, sample_time)
+        zci, zcv = lay.zoh(sample_time)
     t_out = grid
     sig_out = np.full((t_out.size, _NSIG), np.nan)
     X_end = np.empty_like(X)
-    pp = p.as_array()
     # Integrate in chunks so a progress callback can report between them.
     n_chunks = 50 if progress is not None else 1
     bounds = np.linspace(0, t_out.size - 1, n_chunks + 1).round().astype(int)
@@ -580,8 +895,9 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
         flags = is_sample[a:b + 1].copy()
         flags[0] = flags[0] and a == 0  # a chunk's first point was sampled by the last chunk
         k, acc, rej, status, t_stop, h0 = _integrate(
-            X, t_out[a:b + 1], pp, ci, cv, cmd, mixc, svec, rtol, atol, h0, hmin, max_steps,
-            chunk, X_end, counts, flags, Ado, Bdo, Adi, Bdi, held, pending, computation_delay)
+            X, t_out[a:b + 1], lay.pp, prog, lay.ci, lay.cv, lay.kv, svec, lay.rec,
+            lay.angles, lay.positions, limits, rtol, atol, h0, hmin, max_steps, chunk, X_end,
+            counts, flags, zci, zcv, held, pending, computation_delay, src)
         sig_out[a:a + k] = chunk[:k]
         written = a + k
         accepted += acc
@@ -602,48 +918,45 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
                                           "nonfinite_derivative": bool(counts[2])}
 
 
-def _python_control_system(ctrl: PaperController, *,
-                           saturate: bool) -> control.InterconnectedSystem:
-    """The closed loop as python-control systems, interconnected by name."""
-    plant = plant_iosys(ctrl.params, joint="prescribed")
-    mixer = mixer_iosys(ctrl.params, saturate=saturate,
-                        wrench_names=("T", "tau_x_rot", "tau_y_rot", "tau_z_rot"))
-    torque_sum = control.ss(np.zeros((0, 0)), np.zeros((0, 6)), np.zeros((3, 0)),
-                            np.hstack([np.eye(3), np.eye(3)]),
-                            inputs=["tau_x_rot", "tau_y_rot", "tau_z_rot",
-                                    "tau_x_dis", "tau_y_dis", "tau_z_dis"],
-                            outputs=["tau_x", "tau_y", "tau_z"], name="external_torque")
-    acc = control.ss(np.zeros((0, 0)), np.zeros((0, 3)), np.zeros((3, 0)), np.eye(3),
-                     inputs=["ax_d", "ay_d", "az_d"], outputs=["ax", "ay", "az"], name="acc")
-    inputs = ["x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref", "vz_ref", "psi_ref", "ddq1",
-              "fe_x", "fe_y", "fe_z", "tau_x_dis", "tau_y_dis", "tau_z_dis"]
-    outputs = (list(plant.output_labels)
-               + ["ax_d", "ay_d", "az_d", "T_cmd", "phi_d", "theta_d",
-                  "tau_x_cmd", "tau_y_cmd", "tau_z_cmd", "T", "tau_x_rot", "tau_y_rot",
-                  "tau_z_rot", "omega_1", "omega_2", "omega_3", "omega_4"])
-    with warnings.catch_warnings():
-        warnings.simplefilter("error", UserWarning)
-        return control.interconnect(
-            [plant, ctrl.outer, acc, ctrl.command, ctrl.inner, mixer, torque_sum],
-            inplist=inputs, outlist=outputs, inputs=inputs, outputs=outputs,
-            name=f"closed_loop_{ctrl.variant}")
+def _python_control_system(ctrl: PaperController, *, saturate: bool,
+                           driven: Iterable[str] | None = None
+                           ) -> tuple[control.InterconnectedSystem, Wiring]:
+    """The closed loop as python-control systems, interconnected by name: the wiring of
+    :func:`~qarm_ctrl.controller.wiring.closed_loop_wiring` with the nonlinear plant,
+    command law and mixer, reduced to the ``driven`` inputs (:meth:`Wiring.driven`; all
+    by default).  Its outputs are the recorded signals the blocks produce."""
+    wiring = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate)
+    if driven is not None:
+        wiring = wiring.driven(driven)
+    return wiring.interconnect([s for s in SIGNALS if wiring.produces(s)]), wiring
 
 
 def _run_python_control(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *,
                         rtol: float, atol: float, method: str, saturate: bool):
-    sys = _python_control_system(ctrl, saturate=saturate)
-    pos, vel = sc.reference(t_out)
-    force = sc.force(t_out)
-    n = t_out.size
-    U = np.vstack([pos, vel, np.full(n, sc.reference_psi), np.full(n, sc.ddq1), force,
-                   np.repeat(np.array(sc.torque_disturbance)[:, None], n, axis=1)])
-    X0 = np.concatenate([sc.initial_state(), np.zeros(sys.nstates - 14)])
+    drive = _scenario_signals(sc)
+    sys, wiring = _python_control_system(ctrl, saturate=saturate, driven=_active(drive))
+
+    def driven(name, t):
+        v0, slope = drive[name]
+        return v0 + slope * t
+
+    # Every loop input the scenario does not drive (noise, other disturbances) is zero.
+    U = np.vstack([driven(s, t_out) if s in drive else np.zeros(t_out.size)
+                   for s in sys.input_labels])
+    plant = wiring.block("plant")
+    first = wiring.state_offsets()[plant.name]
+    X0 = np.zeros(sys.nstates)
+    X0[first:first + plant.nstates] = sc.initial_state()
+    i_states = [first + k for k in range(plant.nstates)]
+    i_angles = [first + plant.states.index(s) for s in _DIVERGENCE_ANGLES]
+    i_pos = [(first + plant.states.index(s), r) for s, r in _DIVERGENCE_POSITIONS]
 
     def diverged_event(t, x, *args):
-        if not np.all(np.isfinite(x[:14])):
+        if not np.all(np.isfinite(x[i_states])):
             return -1.0
-        err = np.max(np.abs(x[0:3] - sc.reference(t)[0][:, 0]))
-        return min(DIVERGENCE_ANGLE - max(abs(x[3]), abs(x[4])), DIVERGENCE_POSITION - err)
+        err = max(abs(x[i] - driven(r, t)) for i, r in i_pos)
+        return min(DIVERGENCE_ANGLE - max(abs(x[i]) for i in i_angles),
+                   DIVERGENCE_POSITION - err)
 
     diverged_event.terminal = True
     resp = control.input_output_response(
@@ -656,21 +969,21 @@ def _run_python_control(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, 
     for name in SIGNALS:
         if name in y:
             sig[:, _S[name]] = y[name]
-    sig[:, _S["x_ref"]:_S["x_ref"] + 3] = pos[:, :m].T
-    sig[:, _S["vx_ref"]:_S["vx_ref"] + 3] = vel[:, :m].T
-    sig[:, _S["psi_ref"]] = sc.reference_psi
-    for k, axis in enumerate("xyz"):
-        sig[:, _S[f"tau_{axis}"]] = y[f"tau_{axis}_rot"] + sc.torque_disturbance[k]
-        sig[:, _S[f"tau_{axis}_dis"]] = sc.torque_disturbance[k]
-        sig[:, _S[f"fe_{axis}"]] = force[k, :m]
-    sig[:, _S["ddq1"]] = sc.ddq1
+        elif wiring.carrier(name) in drive:
+            sig[:, _S[name]] = driven(wiring.carrier(name), t)
+        elif name != _SATURATED:
+            raise ValueError(f"python-control engine, wiring {wiring.name!r}: the recorded "
+                             f"signal {name!r} is produced by no block and is not a scenario "
+                             "signal")
     # Saturation flag from the same kernel the mixer used.
     p = ctrl.params
+    commands = [y[c] for c in COMMAND_NAMES]
     for i in range(m):
-        flag = mix_kernel(y["T_cmd"][i], y["tau_x_cmd"][i], y["tau_y_cmd"][i],
-                          y["tau_z_cmd"][i], p.k_T, p.k_Q, p.d, p.omega_min, p.omega_max)[8]
-        sig[i, _S["saturated"]] = 1.0 if (flag and saturate) else 0.0
-    status = 0 if m == t_out.size and np.all(np.isfinite(sig[-1, :14])) else 1
+        flag = mix_kernel(*(c[i] for c in commands), p.k_T, p.k_Q, p.d, p.omega_min,
+                          p.omega_max)[8]
+        sig[i, _S[_SATURATED]] = 1.0 if (flag and saturate) else 0.0
+    final = [_S[s] for s in plant.states]
+    status = 0 if m == t_out.size and np.all(np.isfinite(sig[-1, final])) else 1
     return sig, t, status, {"solver": method, "nfev": getattr(resp, "nfev", None)}
 
 
@@ -797,9 +1110,10 @@ def simulate(
         message = (f"stopped at t = {t[-1]:.2f} s: step budget of {max_steps} steps spent "
                    "(the loop chatters, e.g. in rotor saturation)")
     elif status:
-        message = (f"diverged at t = {t[-1]:.2f} s: roll {math.degrees(sig[-1, 3]):.1f} deg, "
-                   f"pitch {math.degrees(sig[-1, 4]):.1f} deg, position "
-                   f"({sig[-1, 0]:.2f}, {sig[-1, 1]:.2f}, {sig[-1, 2]:.2f}) m")
+        last = {name: sig[-1, _S[name]] for name in ("phi", "theta", "x", "y", "z")}
+        message = (f"diverged at t = {t[-1]:.2f} s: roll {math.degrees(last['phi']):.1f} deg, "
+                   f"pitch {math.degrees(last['theta']):.1f} deg, position "
+                   f"({last['x']:.2f}, {last['y']:.2f}, {last['z']:.2f}) m")
         if meta.get("nonfinite_derivative"):
             message += " (the right-hand side is not finite there: an input out of range?)"
     else:
