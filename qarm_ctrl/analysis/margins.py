@@ -20,6 +20,8 @@ import control
 import numpy as np
 from scipy import linalg, optimize
 
+from qarm_ctrl.requirements import json_safe
+
 __all__ = ["INTEGRATOR_TOLERANCE", "LoopMargins", "allmargin"]
 
 #: Relative tolerance [-] under which poles (zeros) count as exact integrators
@@ -56,13 +58,8 @@ def _frozen_array(values) -> np.ndarray:
 
 
 def _json_number(x):
-    """A float for JSON: inf as "inf"/"-inf", nan as None."""
-    x = float(x)
-    if math.isnan(x):
-        return None
-    if math.isinf(x):
-        return "inf" if x > 0 else "-inf"
-    return x
+    """A float for JSON: inf as "inf"/"-inf", nan as None (the package's json_safe)."""
+    return json_safe(float(x))
 
 
 @dataclass(frozen=True)

@@ -82,16 +82,10 @@ def add_parser(subparsers, design_options: argparse.ArgumentParser | None = None
 
 
 def _setting(text: str) -> tuple[str, object]:
-    import tomllib
+    """``key=value`` as the main command line reads it (the value read as TOML)."""
+    from qarm_ctrl.cli import _setting as setting
 
-    if "=" not in text:
-        raise argparse.ArgumentTypeError(f"expected key=value, got {text!r}")
-    key, raw = text.split("=", 1)
-    try:
-        value = tomllib.loads(f"v = {raw}")["v"]
-    except tomllib.TOMLDecodeError:
-        value = raw
-    return key.strip(), value
+    return setting(text)
 
 
 def _campaign(path: str, args, *, apply_sets: bool = True):
