@@ -705,15 +705,11 @@ class Design:
         """
         from qarm_ctrl.simulation.engine import simulate
 
-        options.setdefault("controller", self.controller)
-        for k in ("params", "gains", "config"):
+        for k in ("params", "gains", "config", "design"):
             if k in options:
                 raise TypeError(f"Design.simulate() got {k!r}: change the design instead "
                                 f"(design.replace({k}=...))")
-        result = simulate(scenario, params=self.params, gains=self.gains, config=self.config,
-                          **options)
-        result.meta["design"] = self.to_dict()     # recorded with the outputs
-        return result
+        return simulate(scenario, design=self, **options)
 
     def report(self, out: str | Path | None = None, **options) -> ReportOutput:
         """Render the design report (HTML + PDF + JSON)

@@ -272,3 +272,21 @@ def test_a_robustness_map_keeps_its_design():
     ref = __import__("qarm_ctrl").robustness_map("pitch", ratios=[1.0, 2.0], bandwidths=[3.0],
                                                  params=heavy.params)
     assert (m.delay_margin == ref.delay_margin).all()
+
+
+def test_closed_loop_loop_transfer_and_simulate_take_a_design():
+    from qarm_ctrl.controller.loops import closed_loop
+    from qarm_ctrl.simulation import simulate
+
+    d = Design.paper("hover").replace("gains.g_2", 10.0, "controller", "baseline")
+    a, b = closed_loop(d), d.closed_loop()
+    assert (a.A == b.A).all() and (a.B == b.B).all()
+    L = loop_transfer("tau_y", d)
+    assert abs(L(2j) - d.loop("tau_y")(2j)) == 0.0
+    r = simulate("torque-step", design=d, duration=0.3)
+    assert r.controller == "baseline" and r.meta["design"]["gains"]["g_2"] == 10.0
+    assert r.meta["scenario_definition"]["name"] == "torque-step"
+    with pytest.raises(TypeError, match="either design= or params"):
+        simulate("torque-step", design=d, params=QuadArmParams(), duration=0.3)
+    with pytest.raises(TypeError, match="either design= or gains"):
+        closed_loop(d, gains_preset("paper-force"))

@@ -46,6 +46,7 @@ from qarm_ctrl.controller.wiring import (
     REFERENCE_INPUTS,
     closed_loop_wiring,
 )
+from qarm_ctrl.design import Design, resolve_design
 from qarm_ctrl.params import ControllerGains, QuadArmParams
 
 __all__ = ["ANALYSIS_POINTS", "REFERENCE_INPUTS", "FORCE_INPUTS", "MEASURED", "closed_loop",
@@ -57,10 +58,10 @@ CONTROLLER_OUTPUTS = ("T_cmd", "tau_x_cmd", "tau_y_cmd", "tau_z_cmd", "ax_d", "a
 
 
 def closed_loop(
-    params: QuadArmParams | None = None,
+    params: QuadArmParams | Design | None = None,
     gains: ControllerGains | None = None,
     *,
-    controller: str = "dob",
+    controller: str | None = None,
     config: ControllerConfig | None = None,
     q1: float = -math.pi / 2,
     open_at: str | None = None,
@@ -71,8 +72,10 @@ def closed_loop(
     Parameters
     ----------
     params, gains, config
-        As for :func:`~qarm_ctrl.controller.blocks.paper_controller`.
-    controller : {"baseline", "dob", "feedforward", "dob+feedforward"}
+        As for :func:`~qarm_ctrl.controller.blocks.paper_controller`; ``params`` may be a
+        :class:`~qarm_ctrl.design.Design` instead (then not ``gains`` or ``config``).
+    controller : {"baseline", "dob", "feedforward", "dob+feedforward"}, optional
+        The design's, else ``"dob"``.
     q1 : float
         Arm angle of the linearisation [rad].
     open_at : str, optional
@@ -93,6 +96,11 @@ def closed_loop(
         ``T_cmd, tau_*_cmd, ax_d, ay_d, az_d, phi_d, theta_d``.  All in deviation
         variables about the hover trim.
     """
+    if isinstance(params, Design):
+        design = params
+        params, gains, config = resolve_design(design, None, gains, config)
+        controller = controller or design.controller
+    controller = controller or "dob"
     if ctrl is None:
         if controller not in VARIANTS:
             raise ValueError(f"controller = {controller!r}: must be one of {', '.join(VARIANTS)}")
@@ -106,8 +114,8 @@ def closed_loop(
     return wiring.interconnect(outputs)
 
 
-def loop_transfer(point: str, params: QuadArmParams | None = None,
-                  gains: ControllerGains | None = None, *, controller: str = "dob",
+def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
+                  gains: ControllerGains | None = None, *, controller: str | None = None,
                   config: ControllerConfig | None = None, q1: float = -math.pi / 2,
                   ctrl: PaperController | None = None) -> control.StateSpace:
     """Loop transfer at an analysis point with every other loop closed.
@@ -122,8 +130,8 @@ def loop_transfer(point: str, params: QuadArmParams | None = None,
     point : str
         One of :data:`ANALYSIS_POINTS`: where the loop is opened.
     params, gains, config
-        As for :func:`~qarm_ctrl.controller.blocks.paper_controller`.
-    controller : {"baseline", "dob", "feedforward", "dob+feedforward"}
+        As for :func:`closed_loop` (``params`` may be a Design).
+    controller : {"baseline", "dob", "feedforward", "dob+feedforward"}, optional
     q1 : float
         Arm angle of the linearisation [rad].
     ctrl : PaperController, optional

@@ -990,7 +990,8 @@ def _run_python_control(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, 
 def simulate(
     scenario: str | Scenario,
     *,
-    controller: str = "dob",
+    design=None,
+    controller: str | None = None,
     params: QuadArmParams | None = None,
     gains: ControllerGains | str | None = None,
     config: ControllerConfig | None = None,
@@ -1016,7 +1017,11 @@ def simulate(
         A shipped scenario name (``"hover-arm"``, ``"force-track"``,
         ``"position-step"``, ``"torque-step"``), a scenario TOML path, or a
         :class:`Scenario`.
-    controller : {"baseline", "dob", "feedforward", "dob+feedforward"}
+    design : Design, optional
+        The design to fly (its params, gains, config and controller), instead of
+        ``params``, ``gains`` and ``config``; recorded in ``meta["design"]``.
+    controller : {"baseline", "dob", "feedforward", "dob+feedforward"}, optional
+        The design's, else ``"dob"``.
     params : QuadArmParams, optional
     gains : ControllerGains or preset name, optional
         The scenario's preset (``"paper-hover"`` or ``"paper-force"``) by default.
@@ -1063,6 +1068,10 @@ def simulate(
     >>> r.metrics["max_abs_pitch_deg"] < 1.0
     True
     """
+    from qarm_ctrl.design import resolve_design
+
+    params, gains, config = resolve_design(design, params, gains, config)
+    controller = controller or (design.controller if design is not None else "dob")
     sc = load_scenario(scenario)
     if overrides:
         sc = sc.with_overrides(overrides)
@@ -1103,7 +1112,10 @@ def simulate(
                  "output_dt": output_dt, "duration": sc.duration, "saturate": saturate,
                  "stopped_early": bool(status), "status": int(status),
                  "sample_time": sample_time, "computation_delay": computation_delay,
-                 "gains": gains.to_dict(), "config": repr(config)})
+                 "gains": gains.to_dict(), "config": repr(config),
+                 "scenario_definition": sc.to_dict(), "params": params.to_dict()})
+    if design is not None:
+        meta["design"] = design.to_dict()
     signals = {name: sig[:, k].copy() for k, name in enumerate(SIGNALS)}
     diverged_at = float(t[-1]) if status == 1 else None
     if status == 3:
