@@ -49,7 +49,7 @@ def main() -> None:
     trees = {"this": HERE} | ({"other": args.src.resolve()} if args.src else {})
     names = [n for n in CASES if n not in ("python -c pass", "import numpy")]
     times: dict[tuple[str, str], list[float]] = {}
-    for tree, src in trees.items():  # warm the caches (bytecode, numba) once
+    for src in trees.values():  # warm the caches (bytecode, numba) once
         for argv in CASES.values():
             _time(argv, src)
     for _ in range(args.repeat):

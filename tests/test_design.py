@@ -177,7 +177,8 @@ def test_design_check_exit_status_and_new_template(tmp_path):
     again = subprocess.run(run + ["design", "new", "-o", str(path)], capture_output=True,
                            text=True)
     assert again.returncode == 2 and "exists" in again.stderr
-    loose = ["--set", "arm_angles_deg=[-90]", "--set", 'requirements.gain_reduction_margin_db="off"',
+    loose = ["--set", "arm_angles_deg=[-90]",
+             "--set", 'requirements.gain_reduction_margin_db="off"',
              "--set", "requirements.delay_margin_s=0.004", "--set",
              "requirements.gain_margin_db=2", "--set", "requirements.max_sensitivity=5",
              "--set", "requirements.phase_margin_deg=20"]
@@ -248,7 +249,8 @@ def test_simulation_outputs_record_what_produced_them(tmp_path):
     data = json.loads((tmp_path / "torque-step_dob.json").read_text())
     assert data["provenance"]["schema_version"] >= 2
     assert data["provenance"]["packages"]["numpy"]
-    assert data["meta"]["design"]["gains"]["g_2"] == 5.0 and data["meta"]["design"]["name"] == "five"
+    design = data["meta"]["design"]
+    assert design["gains"]["g_2"] == 5.0 and design["name"] == "five"
     header = (tmp_path / "torque-step_dob.csv").read_text().splitlines()[0]
     assert header.startswith("t [s],x [m],") and "theta [rad]" in header
     assert all((p.stat().st_mode & 0o777) == 0o644 for p in paths)
