@@ -11,12 +11,12 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from qarm_ctrl._toml import parse, read_text
 from qarm_ctrl.controller.config import VARIANTS, ControllerConfig
 from qarm_ctrl.params import GAIN_PRESETS, ControllerGains, QuadArmParams, gains_preset
 from qarm_ctrl.requirements import Requirements
@@ -354,13 +354,7 @@ class Design:
             If the file cannot be read, is not TOML, or holds an unknown key or a bad
             value (the message names the file and the dotted key).
         """
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ValueError(f"cannot read design file {str(path)!r}: "
-                             f"{exc.strerror or exc}") from None
-        return cls.from_toml_string(text, source=str(path))
+        return cls.from_toml_string(read_text(path, "design file"), source=str(path))
 
     @classmethod
     def from_toml_string(cls, text: str, *, source: str = "<string>") -> Design:
@@ -372,11 +366,7 @@ class Design:
         source : str
             Named in error messages.
         """
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{source}: not valid TOML: {exc}") from None
-        return cls.from_dict(data, source=source)
+        return cls.from_dict(parse(text, source), source=source)
 
     def to_dict(self) -> dict[str, Any]:
         """The nested mapping of the design file (every value explicit)."""

@@ -20,12 +20,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
 import numpy as np
+
+from qarm_ctrl._toml import parse, read_text
 
 __all__ = [
     "QuadArmParams",
@@ -112,22 +113,12 @@ class _FlatTomlMixin:
 
         Keys that are absent keep their documented defaults.
         """
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ValueError(
-                f"cannot read {cls.__name__} file {str(path)!r}: {exc.strerror}"
-            ) from None
-        return cls.from_toml_string(text, source=str(path))
+        return cls.from_toml_string(read_text(path, f"{cls.__name__} file"), source=str(path))
 
     @classmethod
     def from_toml_string(cls, text: str, *, source: str = "<string>"):
         """Like :meth:`from_toml`, from TOML text."""
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{source}: not valid TOML: {exc}") from None
+        data = parse(text, source)
         nested = [k for k, v in data.items() if isinstance(v, dict)]
         if nested:
             raise ValueError(

@@ -16,7 +16,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from qarm_ctrl._toml import parse, read_text
 from qarm_ctrl.campaign.keys import SampleContext, apply_values, nominal_value, resolve_key
 from qarm_ctrl.campaign.sampling import PLANS, Distribution, sample_seeds, unit_table
 
@@ -342,20 +342,13 @@ def load_campaign(path: str | Path | None = None, *, text: str | None = None,
         if path is None:
             raise ValueError("load_campaign(): give a path or text")
         path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ValueError(f"cannot read campaign file {str(path)!r}: "
-                             f"{exc.strerror or exc}") from None
+        text = read_text(path, "campaign file")
         base = path.resolve().parent
         source = source or str(path)
     else:
         base = Path.cwd() if path is None else Path(path).resolve().parent
         source = source or (str(path) if path else "<string>")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ValueError(f"{source}: not valid TOML: {exc}") from None
+    data = parse(text, source)
     for k, v in data.items():
         if k not in _TOP + _TABLES:
             raise _unknown(k, _TOP + tuple(f"[{t}]" for t in _TABLES), source)

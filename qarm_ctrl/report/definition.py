@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from qarm_ctrl._toml import parse, read_text
 from qarm_ctrl.controller import ANALYSIS_POINTS, VARIANTS
 from qarm_ctrl.params import GAIN_PRESETS
 from qarm_ctrl.requirements import Requirements
@@ -376,22 +377,12 @@ controllers, derivatives, q1_deg, points
     @classmethod
     def from_toml(cls, path: str | Path) -> ReportDefinition:
         """Read a definition file; absent keys keep the paper-reproduction defaults."""
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ValueError(f"cannot read report definition {str(path)!r}: "
-                             f"{exc.strerror}") from None
-        return cls.from_toml_string(text, source=str(path))
+        return cls.from_toml_string(read_text(path, "report definition"), source=str(path))
 
     @classmethod
     def from_toml_string(cls, text: str, *, source: str = "<string>") -> ReportDefinition:
         """Like :meth:`from_toml`, from TOML text."""
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"{source}: not valid TOML: {exc}") from None
-        return cls._from_data(data, source, base=cls.default())
+        return cls._from_data(parse(text, source), source, base=cls.default())
 
     @classmethod
     def _from_data(cls, data: dict, source: str, *, base: ReportDefinition) -> ReportDefinition:
