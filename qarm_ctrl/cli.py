@@ -9,6 +9,7 @@ exits with status 2 -- never a traceback.
 from __future__ import annotations
 
 import argparse
+import importlib
 import json
 import math
 import sys
@@ -549,10 +550,16 @@ def _parser() -> argparse.ArgumentParser:
                          help="change a design key first, e.g. gains.g_2=10")
     p_check.add_argument("--json", action="store_true", help="print as JSON")
 
-    from qarm_ctrl.campaign import cli as campaign_cli  # light: no numpy until run
-
-    campaign_cli.add_parser(sub, design_options)
+    for module in _SUBCOMMAND_MODULES.values():  # light: no numpy until run
+        importlib.import_module(module).add_parser(sub, design_options)
     return parser
+
+
+#: Subcommands that live with their subpackage: each module has
+#: ``add_parser(subparsers, design_options)`` and ``run(args) -> (text, exit status)``.
+_SUBCOMMAND_MODULES = {
+    "campaign": "qarm_ctrl.campaign.cli",
+}
 
 
 def _run(args: argparse.Namespace) -> tuple[str, int]:
@@ -562,10 +569,8 @@ def _run(args: argparse.Namespace) -> tuple[str, int]:
     try:
         if args.command == "design":
             return _design_command(args)
-        if args.command == "campaign":
-            from qarm_ctrl.campaign import cli as campaign_cli
-
-            return campaign_cli.run(args)
+        if args.command in _SUBCOMMAND_MODULES:
+            return importlib.import_module(_SUBCOMMAND_MODULES[args.command]).run(args)
         if args.command == "simulate":
             return _simulate(args)
         if args.command == "reproduce":
