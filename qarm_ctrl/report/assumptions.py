@@ -319,4 +319,50 @@ paper does not define the windows of the metrics or the norm of the effort.
 Decision: reported as this model and these gains produce it, side by side with the
 paper, with every difference explained (`qarm-ctrl reproduce`, `docs/simulation.md`);
 nothing is tuned to hit the paper's numbers.
+
+## Sensors and estimation (issue 12)
+
+The paper has no sensors: its controller reads the true state, and its conclusion
+names "sensor noise and delays" and "state estimation and filtering techniques" as
+future work. Everything below is therefore a decision of this workbench, not a reading
+of the paper; the defaults (`qarm_ctrl/sensing/sensors.py`) and where each comes from:
+
+**§19 Sensors.** Noise densities are *one-sided* amplitude spectral densities `n`
+(σ per sample = `n·√(f_s/2)`); bias random walks are diffusions `K`
+(Var[b(t) − b(0)] = `K²·t`). Sources quoted in the two-sided convention (Allan-variance
+random-walk coefficients, Kalibr, rotors_simulator: σ = `N·√f_s`) are converted by
+`n = √2·N` (docs/sensing.md).
+
+- Gyro: noise density 4.80e-4 rad/s/√Hz one-sided (= √2 × 3.39e-4 two-sided), bias
+  random walk 3.88e-5 rad/s/√s, turn-on bias σ 0.5 °/s: the ADIS16448 defaults of ETH
+  Zurich's rotors_simulator (`gazebo_imu_plugin.h`: 2 × 35 °/h/√Hz "two-sided
+  spectrum", 2 × 4 °/h/√s; the factor 2 is that simulator's margin over the datasheet,
+  kept). Range ±1000 °/s (the ADIS16448's full scale); rate 1000 Hz, an assumption (the
+  part outputs 819.2 Hz; 1 kHz is a whole multiple of the 500 Hz attitude loop of
+  issue 12 item 4).
+- Accelerometer: noise density 5.66e-3 m/s²/√Hz one-sided (= √2 × 4.0e-3), bias random
+  walk 6.0e-3 m/s²/√s, turn-on bias σ 20 mg: the same source. Range ±18 g (ADIS16448
+  full scale); rate 1000 Hz as the gyro.
+- Position fix `motion-capture` (the default): 100 Hz, σ = 1 mm per axis, latency
+  10 ms. Assumption: commercial optical tracking systems advertise sub-millimetre
+  noise; 100 Hz and 10 ms are typical of a laboratory's stream to the vehicle over a
+  radio link.
+- Position fix `gnss-like`: 10 Hz, σ = 1.5 m per horizontal axis and 3 m vertical,
+  latency 100 ms. Assumption: the order of a single-frequency receiver's stand-alone
+  accuracy (about 2 m CEP horizontal, CEP ≈ 1.18 σ); the vertical error is commonly
+  about twice the horizontal.
+- Position fix `rtk-gnss`: 10 Hz, σ = 2 cm horizontal, 4 cm vertical, latency 50 ms.
+  Assumption: the order of an RTK receiver's centimetre-level fix.
+- Heading: 50 Hz, σ = 1°. Assumption: a magnetometer's heading after calibration, or
+  the tracking system's yaw.
+- Joint encoder: 4096 counts/rev (12 bit), 1000 Hz. Assumption: a typical absolute
+  magnetic encoder on a small servo.
+
+The IMU sits at the body origin (the quadrotor's own centre of mass, docs/assumptions.md
+§9), aligned with the body axes, so it measures no lever-arm accelerations. Errors are
+white plus a random-walk bias with a random turn-on value; scale factors,
+misalignments, temperature, vibration and a GNSS fix's time-correlated error (real
+receivers' errors wander over tens of seconds, so the white model is optimistic) are
+not modelled. Each sensor's errors come from its own seeded stream (`sensor_rng`), one
+draw per sensor sample.
 '''
