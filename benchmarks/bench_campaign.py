@@ -21,6 +21,7 @@ import tempfile
 import time
 
 from qarm_ctrl.campaign import evaluate_sample, load_campaign, run_campaign
+from qarm_ctrl.campaign.run import warm_worker
 from qarm_ctrl.design import Design
 
 CAMPAIGN = """
@@ -80,6 +81,9 @@ def per_sample(repeat: int) -> dict[str, float]:
         statistics.median(walls) - statistics.median(integ))
     c = load_campaign(text=CAMPAIGN.format(n=4, linear="true"))
     row = c.sample_table()[0]
+    nominal = c.nominal_context("dob")
+    out["campaign.context (the sample's design; nominal kept)"] = median_time(
+        lambda: c.context(row, "dob", nominal=nominal), repeat)
     out["evaluate_sample (linear at 1 angle + simulate)"] = median_time(
         lambda: evaluate_sample(c, 0, "dob", row), repeat)
     return out
@@ -102,7 +106,7 @@ def throughput(n: int, linear: bool, dask: bool) -> dict[str, float]:
             t = time.perf_counter()
             with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                               dashboard_address=None) as cluster, Client(cluster) as client:
-                run_campaign(warm, client.get_executor(), out=f"{tmp}/dask-warm")
+                client.run(warm_worker)  # as `qarm-ctrl campaign --dask` does
                 t_up = time.perf_counter() - t
                 t = time.perf_counter()
                 run_campaign(c, client.get_executor(), out=f"{tmp}/dask")

@@ -210,6 +210,29 @@ def test_run_writes_parquet_with_metadata_and_judges(tmp_path):
         run_campaign(c, out=tmp_path)
 
 
+def test_worker_cache_is_keyed_by_the_campaign_a_pickled_copy_carries():
+    import pickle
+
+    from qarm_ctrl.campaign import run as run_module
+
+    run_module._PREPARED.clear()
+    a = quick(**{"duration = 2.0": "duration = 0.2"})
+    b = quick(**{"duration = 2.0": "duration = 0.2", "seed = 7": "seed = 8"})
+    copy = pickle.loads(pickle.dumps(a))   # what a worker receives with each task
+    assert copy.__dict__["_fingerprint"] == a.fingerprint() != b.fingerprint()
+    ra = evaluate_sample(copy, 3, "dob", a.sample_table()[3])
+    rb = evaluate_sample(b, 3, "dob", b.sample_table()[3])
+    # each campaign its own seeds, whatever ran before in this process
+    assert ra["sample_seed"] == a.sample_seeds()[3] != rb["sample_seed"] == b.sample_seeds()[3]
+    assert len(run_module._PREPARED) == 2
+    # a warm cache gives the row a cold one gives
+    warm = evaluate_sample(a, 3, "dob", a.sample_table()[3])
+    run_module._PREPARED.clear()
+    cold = evaluate_sample(a, 3, "dob", a.sample_table()[3])
+    strip = lambda r: {k: v for k, v in r.items() if k not in TIMING_COLUMNS}  # noqa: E731
+    assert strip(warm) == strip(cold) == strip(ra)
+
+
 def test_resume_after_a_stop_gives_the_uninterrupted_table(tmp_path):
     c = quick(**{"samples = 5": "samples = 6"})
     with ThreadPoolExecutor(1) as ex:

@@ -127,6 +127,9 @@ def _executor(args):
     else:
         client = Client(args.dask)
         close = client.close
+    from qarm_ctrl.campaign.run import warm_worker
+
+    client.run(warm_worker)  # every worker loads the compiled simulator before the first run
     return client.get_executor(), close
 
 

@@ -220,9 +220,19 @@ class Campaign:
     def sample_seeds(self) -> list[int]:
         return sample_seeds(self.seed, self.samples)
 
-    def context(self, values: Mapping[str, Any], controller: str) -> SampleContext:
+    def context(self, values: Mapping[str, Any], controller: str, *,
+                nominal: SampleContext | None = None) -> SampleContext:
         """The run of one sample: the nominal context with the values applied (and the
         observer's nominal model pinned, see :attr:`nominal_model`).
+
+        Parameters
+        ----------
+        values : mapping
+            Key -> value (a row of :meth:`sample_table`; ``draw.*`` entries are ignored).
+        controller : str
+        nominal : SampleContext, optional
+            ``nominal_context(controller)`` when the caller holds it already (a worker
+            keeps it for every sample of the campaign).
 
         Raises
         ------
@@ -235,7 +245,7 @@ class Campaign:
                 and any(k in values for k in ("params.I_x", "params.I_y", "params.I_z"))):
             p = self.design.params
             values["config.nominal_inertia"] = [p.I_x, p.I_y, p.I_z]
-        return apply_values(self.nominal_context(controller), values)
+        return apply_values(nominal or self.nominal_context(controller), values)
 
     # -- identity ----------------------------------------------------------------------------
     @property
@@ -244,10 +254,22 @@ class Campaign:
 
     def fingerprint(self) -> str:
         """SHA-256 of what decides the rows: the campaign's parsed definition, the
-        design's file and the scenario (not the file's comments or layout)."""
-        blob = json.dumps({"campaign": _canonical(self), "design": self.design_text,
-                           "scenario": self.scenario.to_dict()}, sort_keys=True, default=str)
-        return hashlib.sha256(blob.encode()).hexdigest()
+        design's file and the scenario (not the file's comments or layout).
+
+        Computed once per object and kept on it, so copies pickled to the workers carry
+        it (it keys each worker's cache of what does not depend on the sample)."""
+        known = self.__dict__.get("_fingerprint")
+        if known is None:
+            blob = json.dumps({"campaign": _canonical(self), "design": self.design_text,
+                               "scenario": self.scenario.to_dict()}, sort_keys=True,
+                              default=str)
+            known = hashlib.sha256(blob.encode()).hexdigest()
+            object.__setattr__(self, "_fingerprint", known)  # frozen: a memo, not a field
+        return known
+
+    def __getstate__(self) -> dict[str, Any]:
+        self.fingerprint()  # a pickled copy (a task's) carries it: no re-hashing per task
+        return self.__dict__
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able summary (for the Parquet metadata and reports)."""

@@ -29,7 +29,8 @@ from typing import Any
 
 from qarm_ctrl.campaign.definition import LINEAR_COLUMNS, Campaign
 
-__all__ = ["run_campaign", "evaluate_sample", "schema", "TIMING_COLUMNS", "CampaignStopped"]
+__all__ = ["run_campaign", "evaluate_sample", "schema", "TIMING_COLUMNS", "CampaignStopped",
+           "warm_worker"]
 
 #: Columns that measure wall time (they differ between runs; every other column does not).
 TIMING_COLUMNS = ("wall_linear_s", "wall_sim_s")
@@ -90,6 +91,48 @@ def columns(campaign: Campaign) -> list[tuple[str, str]]:
     cols += [("passed", "bool")]
     cols += [(c, "float64") for c in TIMING_COLUMNS]
     return cols
+
+
+class _Prepared:
+    """What every sample of one campaign shares, built once per process: the columns and
+    their types, the per-sample seeds, the nominal context of each controller."""
+
+    def __init__(self, campaign: Campaign) -> None:
+        self.columns = columns(campaign)
+        self.kinds = dict(self.columns)
+        self.draw_columns = _draw_columns(campaign)
+        self.seeds = campaign.sample_seeds()
+        self._campaign = campaign
+        self._contexts: dict[str, Any] = {}
+
+    def nominal_context(self, controller: str):
+        if controller not in self._contexts:
+            self._contexts[controller] = self._campaign.nominal_context(controller)
+        return self._contexts[controller]
+
+    def empty_row(self, index: int, controller: str) -> dict[str, Any]:
+        row: dict[str, Any] = dict.fromkeys(self.kinds)
+        row.update(sample=int(index), controller=controller, attempts=1,
+                   sample_seed=self.seeds[index] if 0 <= index < len(self.seeds) else None)
+        return row
+
+
+_PREPARED: dict[str, _Prepared] = {}
+_PREPARED_KEEP = 4
+
+
+def _prepared(campaign: Campaign) -> _Prepared:
+    """This process's :class:`_Prepared` of a campaign, keyed by its fingerprint (a
+    worker of a process pool or of Dask receives a fresh copy of the campaign with each
+    task; the fingerprint travels with it).  The few most recent campaigns are kept."""
+    key = campaign.fingerprint()
+    prep = _PREPARED.get(key)
+    if prep is None:
+        prep = _Prepared(campaign)
+        while len(_PREPARED) >= _PREPARED_KEEP:
+            _PREPARED.pop(next(iter(_PREPARED)))
+        _PREPARED[key] = prep
+    return prep
 
 
 def _jsonish(value: Any, kind: str) -> Any:
@@ -163,17 +206,15 @@ def evaluate_sample(campaign: Campaign, index: int, controller: str,
     dict
         One row: every column of :func:`columns`.
     """
-    row: dict[str, Any] = {name: None for name, _ in columns(campaign)}
-    row.update(sample=int(index), controller=controller, attempts=1,
-               sample_seed=(campaign.sample_seeds()[index] if 0 <= index < campaign.samples
-                            else None))
-    kinds = dict(columns(campaign))
+    prep = _prepared(campaign)
+    row = prep.empty_row(index, controller)
+    kinds = prep.kinds
     for k in campaign.keys():
         row[k] = _jsonish(values.get(k), kinds[k])
-    for k in _draw_columns(campaign):
+    for k in prep.draw_columns:
         row[k] = _jsonish(values.get(k), kinds[k])
     try:
-        ctx = campaign.context(values, controller)
+        ctx = campaign.context(values, controller, nominal=prep.nominal_context(controller))
     except (ValueError, TypeError) as exc:
         row.update(status="invalid", error=f"{type(exc).__name__}: {exc}")
         return row
@@ -219,11 +260,11 @@ def _check_row(row: dict[str, Any], campaign: Campaign) -> dict[str, Any]:
 
 def _failed_row(campaign: Campaign, index: int, controller: str, values, error: str,
                 attempts: int) -> dict[str, Any]:
-    kinds = dict(columns(campaign))
-    row: dict[str, Any] = {name: None for name in kinds}
-    row.update(sample=int(index), controller=controller, status="failed", error=error,
-               attempts=attempts, sample_seed=campaign.sample_seeds()[index])
-    for k in list(campaign.keys()) + _draw_columns(campaign):
+    prep = _prepared(campaign)
+    kinds = prep.kinds
+    row = prep.empty_row(index, controller)
+    row.update(status="failed", error=error, attempts=attempts)
+    for k in list(campaign.keys()) + prep.draw_columns:
         row[k] = _jsonish(values.get(k), kinds[k])
     return row
 
@@ -339,6 +380,13 @@ def _default_executor(workers: int | None):
     else:  # pragma: no cover
         ctx = multiprocessing.get_context("spawn")
     return ProcessPoolExecutor(max_workers=n, mp_context=ctx)
+
+
+def warm_worker() -> None:
+    """Load the simulator's compiled code in this process (a worker's first task would
+    otherwise spend seconds on it).  For Dask: ``client.run(warm_worker)`` warms every
+    worker; the default process pool's workers fork from a warm fork server."""
+    import qarm_ctrl.campaign._warm  # noqa: F401 - its import does the work
 
 
 def _progress_callable(progress, total: int, already: int, label: str):
