@@ -283,11 +283,15 @@ def test_nyquist_plot_of_workbench_loops_agrees_with_allmargin(workbench, name, 
     assert f"({m.integrators} integrators)" in ind.get_label()
 
 
-def test_nyquist_plot_warns_when_margins_disagree_and_rejects_delays():
+def test_nyquist_plot_warns_when_margins_disagree_and_draws_delayed_loops():
     with pytest.warns(RuntimeWarning, match="disagrees"):
         plots.nyquist_plot(2 / (s - 1), allmargin(0.5 / (s - 1)))
-    with pytest.raises(ValueError, match="delay"):
-        plots.nyquist_plot(MATLAB_L, allmargin(MATLAB_L, delay=0.1))
+    # DM = 0.2847 s: with 0.4 s of delay the loop is unstable, and the plot says so
+    m = allmargin(MATLAB_L, delay=0.4)
+    cp = plots.nyquist_plot(MATLAB_L, m)
+    (count,) = _texts(cp.axes[0, 0], "nyquist-count")
+    assert f"allmargin: {m.unstable_closed_loop_poles} unstable (agrees)" in count.get_text()
+    assert m.unstable_closed_loop_poles == 2
     with pytest.raises(ValueError, match="compression"):
         plots.nyquist_plot(MATLAB_L, compression="sqrt")
 

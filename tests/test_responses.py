@@ -213,12 +213,32 @@ def test_nyquist_response_draws_nothing(monkeypatch, qarm_loops):
     nichols_response(MATLAB_L).closed_loop_grid()
 
 
+@pytest.mark.parametrize("L, delays", [
+    (2 / (s - 1), (0.3, 0.7, 2.0)),                   # DM = 0.6046 s; P = 1
+    (MATLAB_L, (0.05, 0.2, 0.6)),                      # DM = 0.2847 s... per crossover
+    (10 / (s * (s + 1) * (s + 2)) * 0.5, (0.1, 1.0)),  # an integrator, indented
+])
+def test_delayed_nyquist_count_matches_pade_and_allmargin(L, delays):
+    """One counter: the contour of L(s)exp(-sT) gives the unstable closed-loop poles that
+    a 10th-order Pade approximation of the delay gives (an independent count), and
+    allmargin's count of the same delayed loop is this contour's."""
+    for tau in delays:
+        num, den = control.pade(tau, 10)
+        pade = int(np.sum(control.feedback(L * control.tf(num, den), 1).poles().real > 0))
+        m = allmargin(L, delay=tau)
+        r = nyquist_response(L, margins=m)
+        assert (r.Z, m.unstable_closed_loop_poles) == (pade, pade), tau
+        # the drawn image is the delayed loop's
+        k = r.response.size // 2
+        w = r.contour[k].imag
+        assert r.response[k] == pytest.approx(
+            complex(L(r.contour[k])) * np.exp(-r.contour[k] * tau), rel=1e-9), w
+
+
 def test_nyquist_response_warns_on_disagreeing_margins_and_rejects_bad_input():
     with pytest.warns(RuntimeWarning, match="disagrees"):
         r = nyquist_response(2 / (s - 1), margins=allmargin(0.5 / (s - 1)))
     assert r.agrees_with_eigenvalues is False
-    with pytest.raises(ValueError, match="delay"):
-        nyquist_response(MATLAB_L, margins=allmargin(MATLAB_L, delay=0.1))
     with pytest.raises(ValueError, match="passes through -1"):
         nyquist_response(1 / s**2)                          # closed-loop poles at +-j
     with pytest.raises(ValueError, match="continuous-time"):

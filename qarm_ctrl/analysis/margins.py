@@ -20,6 +20,7 @@ import control
 import numpy as np
 from scipy import linalg, optimize
 
+from qarm_ctrl.analysis._frequency import state_space_response
 from qarm_ctrl.requirements import json_safe
 
 __all__ = ["INTEGRATOR_TOLERANCE", "LoopMargins", "allmargin"]
@@ -39,7 +40,6 @@ _MAX_LINEAR_POINTS = 20000
 _MAX_REFINE_ROUNDS = 60
 _MAX_GRID_POINTS = 20_000
 _ROOT_RESIDUAL = 1e-8
-_MARGINAL_DISTANCE = 1e-9  # |1 + L e^{-sT}| below this on the axis: CL pole on the axis
 #: |L(j inf)| >= 1 - this counts as |L(j inf)| >= 1 (a round-off-level feedthrough of 1).
 _NEUTRAL_TOLERANCE = 1e-9
 _PROBE_TRUST = 1e-10  # estimated relative error of the realisation's value at a probe
@@ -667,21 +667,35 @@ class _Loop:
         if self.kind == "tf":
             with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 return np.polyval(self.num, s) / np.polyval(self.den, s)
-        n = self.A.shape[0]
-        if n == 0:
-            return np.full(s.shape, self.d_inf, dtype=complex)
-        out = np.empty(s.shape, dtype=complex)
-        eye = np.eye(n)
-        chunk = max(1, 2_000_000 // (n * n))  # bound the (N, n, n) work array
-        for i in range(0, s.size, chunk):
-            si = s[i : i + chunk]
-            M = si[:, None, None] * eye - self.A
-            rhs = np.broadcast_to(self.B, (si.size, n, 1))
-            try:
-                x = np.linalg.solve(M, rhs)
-            except np.linalg.LinAlgError:  # a frequency exactly on a pole
-                x = np.stack([_solve_or_inf(Mi, self.B) for Mi in M])
-            out[i : i + chunk] = (self.C @ x)[:, 0, 0] + self.d_inf
+        return state_space_response(self.A, self.B, self.C, np.array([[self.d_inf]]),
+                                    s=s)[:, 0, 0]
+
+    def at(self, s, *, second: bool = False) -> np.ndarray:
+        r"""L at complex ``s`` (continuous time), integrators snapped, no delay.
+
+        ``second=True`` evaluates it a second, independent way: the dual solve
+        :math:`B^T (sI - A)^{-T} C^T` for a state space, the factored form
+        :math:`k\prod(s - z)/\prod(s - p)` for a transfer function.
+        """
+        s = np.asarray(s, dtype=complex).reshape(-1)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            if self.kind == "tf" and not second:
+                out = np.polyval(self.num, s) / np.polyval(self.den, s)
+            elif self.kind == "tf":
+                z = np.roots(self.num) if self.num.size > 1 else np.zeros(0)
+                p = np.where(np.isin(self.poles, self._corr_p), 0.0, self.poles)
+                z = np.where(np.isin(z, self._corr_z), 0.0, z)
+                # the snapped integrators are exact factors already
+                return self.num[0] * np.prod(s[:, None] - z, axis=1) \
+                    / np.prod(s[:, None] - p, axis=1)
+            else:
+                A, B, C = (self.A.T, self.C.T, self.B.T) if second else \
+                    (self.A, self.B, self.C)
+                out = state_space_response(A, B, C, np.array([[self.d_inf]]), s=s)[:, 0, 0]
+            for p in self._corr_p:
+                out = out * ((s - p) / s)
+            for z in self._corr_z:
+                out = out * (s / (s - z))
         return out
 
     def response(self, w: np.ndarray, *, with_delay: bool = True) -> np.ndarray:
@@ -774,13 +788,6 @@ def _controllable_canonical(num: np.ndarray, den: np.ndarray):
     b = np.concatenate([np.zeros(den.size - num.size), num])
     C = (b[1:] - b[0] * den[1:]).reshape(1, n)
     return A, B, C
-
-
-def _solve_or_inf(M: np.ndarray, B: np.ndarray) -> np.ndarray:
-    try:
-        return np.linalg.solve(M, B)
-    except np.linalg.LinAlgError:
-        return np.full(B.shape, np.inf + 0j)
 
 
 # --------------------------------------------------------------------------------------
@@ -897,39 +904,21 @@ def _gain_crossovers(loop: _Loop, w, Lw) -> list[float]:
     return roots
 
 
-def _nearest(value: float, target: float) -> float:
-    """The representative of ``value`` mod 2*pi nearest to ``target``."""
-    return value + 2 * math.pi * round((target - value) / (2 * math.pi))
+def _nyquist(loop: _Loop) -> tuple[int, int]:
+    """(unstable, marginal) closed-loop pole counts of the delayed loop by the Nyquist
+    criterion, on the one indented contour (:mod:`qarm_ctrl.analysis._nyquist`)."""
+    from qarm_ctrl.analysis._nyquist import contour  # imports this module
 
-
-def _nyquist(loop: _Loop, w: np.ndarray, Lw: np.ndarray) -> tuple[int, int]:
-    """(unstable, marginal) closed-loop pole counts by the Nyquist criterion."""
-    F = 1.0 + Lw
+    c = contour(loop)
     marginal = loop.hidden_origin_pairs
-    near = np.abs(F) <= _MARGINAL_DISTANCE
-    if near.any():
-        marginal += 2 if np.any(w[near] > w[0]) else 1
-    incr = np.angle(F[1:] / F[:-1])
-    for w0, m in loop.axis_poles:
-        j = int(np.searchsorted(w, w0)) - 1
-        if 0 <= j < incr.size:
-            incr[j] = _nearest(float(incr[j]), -m * math.pi)
-    k = loop.integrators
-    start = _nearest(2 * float(np.angle(F[0])), -max(k, 0) * math.pi)
-    end = _nearest(-2 * float(np.angle(F[-1])), 0.0)
-    total = 2 * float(incr.sum()) + start + end
-    n_cw = -total / (2 * math.pi)
-    n_int = round(n_cw)
-    if abs(n_cw - n_int) > 0.05:
-        raise RuntimeError(
-            f"Nyquist winding number {n_cw:.3f} is not an integer: the frequency "
-            f"response could not be resolved (a closed-loop pole on the imaginary axis?)"
-        )
-    unstable = loop.rhp_poles + n_int
+    if c.N is None:  # the image passes through -1: a closed-loop pole on the axis
+        eps = abs(c.s[0])  # the contour leaves the origin on an arc of this radius
+        marginal += 1 if abs(c.closest) <= eps * (1 + 1e-9) else 2  # at 0, or a pair
+    unstable = c.P + (c.N or 0)
     if unstable < 0:
         raise RuntimeError(
-            f"Nyquist count gave {unstable} unstable closed-loop poles (P = "
-            f"{loop.rhp_poles}, N = {n_int}): numerical failure"
+            f"Nyquist count gave {unstable} unstable closed-loop poles (P = {c.P}, "
+            f"N = {c.N}): numerical failure"
         )
     return unstable, marginal
 
@@ -1153,7 +1142,7 @@ def allmargin(
         unstable, marginal = _eigen_stability(loop)
         method = "eigenvalues"
     else:
-        unstable, marginal = _nyquist(loop, w_auto, L_auto)
+        unstable, marginal = _nyquist(loop)
         method = "nyquist"
     stable = unstable == 0 and marginal == 0
 

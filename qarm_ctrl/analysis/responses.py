@@ -19,7 +19,8 @@ from dataclasses import dataclass
 import control
 import numpy as np
 
-from qarm_ctrl.analysis.margins import INTEGRATOR_TOLERANCE, LoopMargins, _Loop, allmargin
+from qarm_ctrl.analysis._nyquist import contour, refine, trusted
+from qarm_ctrl.analysis.margins import LoopMargins, _Loop, allmargin
 
 __all__ = [
     "BodeResponse",
@@ -34,15 +35,6 @@ __all__ = [
 _BODE_PER_DECADE = 100
 _BODE_PHASE_STEP = math.radians(20.0)
 _BODE_LOG_STEP = 0.3
-_NYQ_PER_DECADE = 40
-_NYQ_ARC_POINTS = 25
-_NYQ_STEP = math.pi / 8
-_NYQ_LOG_STEP = 0.25
-_MAX_ROUNDS = 40
-_MAX_POINTS = 400_000
-_INDENT_FACTOR = 1e-3
-_CLOSE_TO_CRITICAL = 1e-8    # min |1 + L| on the contour: a closed-loop pole on it
-_TRUST = 1e-6                # relative agreement of the two evaluations of L required
 _COMPRESSIONS = ("rational", "log", "none")
 _NICHOLS_DB_SPAN = (-60.0, 60.0)    # the |T| grid never reaches beyond these [dB] ...
 _NICHOLS_DB_MIN_SPAN = (-20.0, 20.0)  # ... and always covers these
@@ -60,16 +52,6 @@ def _frozen(values, dtype=float) -> np.ndarray:
 def _db(x) -> np.ndarray:
     with np.errstate(divide="ignore"):
         return 20.0 * np.log10(np.abs(x))
-
-
-def _positive(value, what: str) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{what} = {value!r}: must be a finite number > 0") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"{what} = {value!r}: must be a finite number > 0")
-    return v
 
 
 def _nearest_critical(phase_deg) -> np.ndarray:
@@ -95,111 +77,6 @@ def _loop_and_margins(L, margins: LoopMargins | None) -> tuple[_Loop, LoopMargin
         raise ValueError(f"margins are of a loop with dt = {margins.dt:g} s, L has dt = "
                          f"{loop.dt:g} s: pass allmargin(L) of this loop")
     return loop, margins
-
-
-def _evaluate(loop: _Loop, s, *, second: bool = False) -> np.ndarray:
-    r"""L(s) at complex ``s`` (continuous time), integrators snapped, no delay.
-
-    ``second=True`` evaluates it a second, independent way: the dual solve
-    :math:`B^T (sI - A)^{-T} C^T` for a ``StateSpace``, the factored form
-    :math:`k\prod(s - z)/\prod(s - p)` for a ``TransferFunction``.
-    """
-    s = np.asarray(s, dtype=complex).reshape(-1)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        if loop.kind == "tf" and not second:
-            out = np.polyval(loop.num, s) / np.polyval(loop.den, s)
-        elif loop.kind == "tf":
-            z = np.roots(loop.num) if loop.num.size > 1 else np.zeros(0)
-            p = np.where(np.isin(loop.poles, loop._corr_p), 0.0, loop.poles)
-            z = np.where(np.isin(z, loop._corr_z), 0.0, z)
-            out = loop.num[0] * np.prod(s[:, None] - z, axis=1) / np.prod(s[:, None] - p, axis=1)
-            return out          # the snapped integrators are exact factors already
-        else:
-            n = loop.A.shape[0]
-            out = np.full(s.shape, loop.d_inf, dtype=complex)
-            A, B, C = (loop.A.T, loop.C.T, loop.B.T) if second else (loop.A, loop.B, loop.C)
-            if n:
-                eye = np.eye(n)
-                chunk = max(1, 2_000_000 // (n * n))
-                for i in range(0, s.size, chunk):   # chunks bound the (N, n, n) array
-                    si = s[i:i + chunk]
-                    M = si[:, None, None] * eye - A
-                    try:
-                        x = np.linalg.solve(M, np.broadcast_to(B, (si.size, n, 1)))
-                    except np.linalg.LinAlgError:  # a point exactly on a pole: inf there
-                        x = np.stack([_solve_or_inf(Mi, B) for Mi in M])
-                    out[i:i + chunk] = (C @ x)[:, 0, 0] + loop.d_inf
-        for p in loop._corr_p:
-            out = out * ((s - p) / s)
-        for z in loop._corr_z:
-            out = out * (s / (s - z))
-    return out
-
-
-def _discrepancy(loop: _Loop, s) -> np.ndarray:
-    """Relative disagreement of the two evaluations of L(s): a rounding-error estimate.
-
-    Near a cluster of integrators of a non-minimal realisation (the workbench's loops
-    carry several, some with hidden modes) the solve loses accuracy like
-    :math:`|s|^{-k}`; the two evaluations then disagree by about their error.
-    """
-    a, b = _evaluate(loop, s), _evaluate(loop, s, second=True)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        d = np.abs(a - b) / np.abs(a)
-    return np.where(np.isfinite(d), d, np.inf)
-
-
-def _trusted(loop: _Loop, candidates: np.ndarray, points) -> int:
-    """Index of the first of the increasing ``candidates`` from which every one is
-    evaluated to :data:`_TRUST`; ``points(c)`` gives the test points of a candidate."""
-    pts = np.stack([points(c) for c in candidates])
-    ok = _discrepancy(loop, pts.ravel()).reshape(pts.shape).max(axis=1) <= _TRUST
-    bad = np.nonzero(~ok)[0]
-    return 0 if bad.size == 0 else min(int(bad[-1]) + 1, candidates.size - 1)
-
-
-def _solve_or_inf(M: np.ndarray, B: np.ndarray) -> np.ndarray:
-    try:
-        return np.linalg.solve(M, B)
-    except np.linalg.LinAlgError:
-        return np.full(B.shape, np.inf + 0j)
-
-
-def _refine(evaluate, u: np.ndarray, Lu: np.ndarray, piece: np.ndarray | None,
-            max_phase: float, max_log: float, *, geometric: bool = False,
-            with_one_plus: bool = False):
-    """Bisect the intervals of ``u`` where L turns or changes too much (vectorised).
-
-    Rounds of bisection, each evaluating every new midpoint at once: geometric
-    midpoints for frequencies (``geometric=True``), arithmetic ones for a parameter.
-    Existing points are never moved.  Intervals between different ``piece`` s are
-    junctions of the contour and never bisected.
-    """
-    piece = np.zeros(u.size, dtype=int) if piece is None else piece
-    for _ in range(_MAX_ROUNDS):
-        if u.size < 2 or u.size > _MAX_POINTS:
-            break
-        a, b = Lu[:-1], Lu[1:]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            bad = (np.abs(np.angle(b / a)) > max_phase) | \
-                  (np.abs(np.log(np.abs(b) / np.abs(a))) > max_log)
-            if with_one_plus:
-                bad |= np.abs(np.angle((1 + b) / (1 + a))) > max_phase
-        width = np.abs(u[1:] - u[:-1])
-        scale = np.abs(u[1:]) if geometric else np.maximum(1.0, np.abs(u[1:]))
-        bad &= (piece[1:] == piece[:-1]) & (width > 1e-10 * scale)
-        if not bad.any():
-            break
-        idx = np.nonzero(bad)[0]
-        um = np.sqrt(u[idx] * u[idx + 1]) if geometric else 0.5 * (u[idx] + u[idx + 1])
-        Lm = evaluate(um, piece[idx])
-        ok = np.isfinite(Lm)
-        if not ok.any():
-            break
-        u = np.insert(u, idx[ok] + 1, um[ok])
-        Lu = np.insert(Lu, idx[ok] + 1, Lm[ok])
-        piece = np.insert(piece, idx[ok] + 1, piece[idx[ok]])
-    return u, Lu, piece
 
 
 # --------------------------------------------------------------------------------------
@@ -293,7 +170,7 @@ def _frequency_data(loop: _Loop, margins: LoopMargins, omega) -> dict:
             lows = lo * 10.0 ** np.arange(0.0, 3.01, 0.25)
             lows = lows[lows < (float(cross.min()) if cross.size else hi) / 3.0]
             if lows.size:
-                lo = float(lows[_trusted(loop, lows, lambda x: 1j * x * np.array([1.0, 1.5]))])
+                lo = float(lows[trusted(loop, lows, lambda x: 1j * x * np.array([1.0, 1.5]))])
         n = int(math.ceil(_BODE_PER_DECADE * math.log10(hi / lo))) + 1
         parts = [np.geomspace(lo, hi, n)]
         d = np.asarray(loop.dynamics, dtype=complex)
@@ -320,7 +197,7 @@ def _frequency_data(loop: _Loop, margins: LoopMargins, omega) -> dict:
     ok = np.isfinite(Lw) & (Lw != 0)
     w, Lw = w[ok], Lw[ok]
     if omega is None:
-        w, Lw, _ = _refine(lambda x, _p: loop.response(x), w, Lw, None, _BODE_PHASE_STEP,
+        w, Lw, _ = refine(lambda x, _p: loop.response(x), w, Lw, None, _BODE_PHASE_STEP,
                            _BODE_LOG_STEP, geometric=True)
     phase = np.degrees(np.unwrap(np.angle(Lw)))
     k = loop.integrators
@@ -524,123 +401,6 @@ def nichols_response(
 # --------------------------------------------------------------------------------------
 # Nyquist
 # --------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class _Contour:
-    """Upper half of the Nyquist contour (s from the origin side up to j*inf)."""
-
-    s: np.ndarray
-    L: np.ndarray
-    indentation: np.ndarray     # bool: the point is on an indentation arc
-    origin_radius: float        # radius of the origin indentation (nan if none)
-    integrators: int
-    N: int
-    P: int
-
-    @property
-    def Z(self) -> int:
-        return self.N + self.P
-
-
-def _contour(loop: _Loop, indent_radius=None) -> _Contour:
-    if loop.dt != 0:
-        raise ValueError("the Nyquist contour here is for continuous-time loops; L is "
-                         f"discrete (dt = {loop.dt:g} s)")
-    f = np.asarray(loop.char_freqs, dtype=float)
-    fmin, fmax = float(f.min()), float(f.max())
-    # What an indentation must not swallow: the other open-loop poles and zeros and the
-    # closed-loop poles (one sits |residue| from an open-loop pole on the axis, which can
-    # be far closer than the loop's own frequencies).  Points within the integrator
-    # tolerance of the centre are the indented pole itself or a hidden (marginal) mode.
-    dyn = np.asarray(loop.dynamics, dtype=complex)
-    k = loop.integrators
-    avoid = np.concatenate([dyn, np.asarray(loop.closed_loop_poles, dtype=complex),
-                            [0j] if k > 0 else []])
-    tiny = INTEGRATOR_TOLERANCE * loop.scale
-
-    def clearance(centre: complex, closed_rhp: bool = False) -> float:
-        pts = avoid[avoid.real >= -tiny] if closed_rhp else avoid
-        d = np.abs(pts - centre)
-        d = d[d > max(tiny, 1e-6 * abs(centre))]
-        return float(d.min()) if d.size else math.inf
-
-    def radius_for(centre: complex, preferred: float) -> float:
-        # Widen the preferred radius until L is evaluated accurately on the arc, but
-        # keep clear of the closed right half-plane's poles (the only ones an
-        # indentation could wrongly exclude from the count).
-        limit = min(0.4 * clearance(centre, closed_rhp=True), 0.1 * fmax)
-        ladder = preferred * 10.0 ** np.arange(0.0, 16.0, 0.5)
-        ladder = np.concatenate([ladder[ladder < limit], [limit]]) if limit > preferred \
-            else np.array([preferred])
-        th = np.linspace(-math.pi / 2, math.pi / 2, 5)
-        return float(ladder[_trusted(loop, ladder, lambda r: centre + r * np.exp(1j * th))])
-
-    if indent_radius is None:
-        eps0 = radius_for(0j, _INDENT_FACTOR * min(fmin, clearance(0j)))
-    else:
-        eps0 = _positive(indent_radius, "indent_radius [rad/s]")
-    # pieces: (is_arc, centre, radius, u0, u1); u = log(w) on the axis, angle on an arc.
-    # The contour always leaves the origin on an arc: around the integrators it is the
-    # indentation; without them L is analytic there and the arc costs nothing, but it
-    # keeps the closing step between -j eps and j eps exact whatever eps is.
-    pieces: list[tuple[bool, complex, float, float, float]] = [
-        (True, 0j, eps0, 0.0, math.pi / 2)]
-    cur = eps0
-    for w0, _mult in loop.axis_poles:
-        eps = radius_for(1j * w0, min(eps0, _INDENT_FACTOR * clearance(1j * w0))) \
-            if indent_radius is None else eps0
-        if not (cur < w0 - eps):
-            raise ValueError(f"indent_radius = {eps:g} rad/s is too large for the pole on "
-                             f"the imaginary axis at {w0:g} rad/s")
-        pieces.append((False, 0j, 0.0, math.log(cur), math.log(w0 - eps)))
-        pieces.append((True, 1j * w0, eps, -math.pi / 2, math.pi / 2))
-        cur = w0 + eps
-    w_hi = max(1e3 * fmax, 10 * cur)
-    pieces.append((False, 0j, 0.0, math.log(cur), math.log(w_hi)))
-    is_arc = np.array([p[0] for p in pieces])
-    centre = np.array([p[1] for p in pieces], dtype=complex)
-    radius = np.array([p[2] for p in pieces], dtype=float)
-
-    def to_s(u, piece):
-        return np.where(is_arc[piece], centre[piece] + radius[piece] * np.exp(1j * u),
-                        1j * np.exp(np.where(is_arc[piece], 0.0, u)))
-
-    us, ids = [], []
-    for i, (arc, _c, _r, u0, u1) in enumerate(pieces):
-        n = _NYQ_ARC_POINTS if arc else max(
-            2, int(math.ceil(_NYQ_PER_DECADE * (u1 - u0) / math.log(10))) + 1)
-        us.append(np.linspace(u0, u1, n))
-        ids.append(np.full(n, i))
-    u, piece = np.concatenate(us), np.concatenate(ids)
-
-    def evaluate(x, p):
-        return _evaluate(loop, to_s(x, p))
-
-    Lu = evaluate(u, piece)
-    ok = np.isfinite(Lu)
-    u, piece, Lu = u[ok], piece[ok], Lu[ok]
-    u, Lu, piece = _refine(evaluate, u, Lu, piece, _NYQ_STEP, _NYQ_LOG_STEP,
-                           with_one_plus=True)
-    s = to_s(u, piece)
-
-    # Winding of 1 + L along the closed image: mirror half, this half, closing step.
-    F = 1.0 + np.concatenate([np.conj(Lu[::-1]), Lu])
-    if np.min(np.abs(F)) < _CLOSE_TO_CRITICAL:
-        raise ValueError("the Nyquist curve passes through -1 (a closed-loop pole on the "
-                         "imaginary axis): the encirclement count is undefined")
-    with np.errstate(invalid="ignore"):
-        turns = np.angle(F[1:] / F[:-1])
-    total = float(turns.sum() + np.angle(F[0] / F[-1]))
-    ccw = total / (2 * math.pi)
-    n_ccw = round(ccw)
-    if abs(ccw - n_ccw) > 0.05:
-        raise RuntimeError(f"Nyquist winding number {ccw:.3f} is not an integer: the "
-                           "contour image could not be resolved")
-    indent = is_arc & ((np.abs(centre) > 0) | (k > 0))   # drawn as indentations
-    return _Contour(s=s, L=Lu, indentation=indent[piece],
-                    origin_radius=eps0 if k > 0 else math.nan, integrators=k,
-                    N=-int(n_ccw), P=int(loop.rhp_poles))
-
-
 def _compress(z: np.ndarray, mode: str) -> np.ndarray:
     z = np.asarray(z, dtype=complex)
     if mode == "none":
@@ -686,7 +446,7 @@ class NyquistResponse:
         :math:`P`, open-loop poles inside the contour (:math:`\operatorname{Re} p > 0`,
         hidden modes included).
     margins : LoopMargins
-        ``allmargin`` of the loop (delay-free): its crossovers are marked on the plot,
+        ``allmargin`` of the loop (with its delay): its crossovers are marked on the plot,
         its closed-loop eigenvalue count checks :math:`Z`.
     gc_response : ndarray of complex, shape (n_gc,)
         :math:`L(j\omega)` at each gain crossover ``margins.pm_frequency``.
@@ -790,7 +550,9 @@ def nyquist_response(
     L : control.TransferFunction or control.StateSpace
         Continuous-time SISO loop transfer, negative unity feedback.
     margins : LoopMargins, optional
-        ``allmargin(L)`` (computed if not given; must be delay-free).
+        ``allmargin(L)`` (computed if not given), or ``allmargin(L, delay=T)``: the
+        contour's image is then that of :math:`L(s)e^{-sT}`, whose spiral into the
+        origin is resolved while :math:`|L|` is above 0.005.
     indent_radius : float, optional
         Radius :math:`\varepsilon` [rad/s] of the semicircular indentations around
         integrators and imaginary-axis poles (default: docs/analysis.md §17).
@@ -802,8 +564,7 @@ def nyquist_response(
     Raises
     ------
     ValueError
-        If ``L`` is discrete or not a SISO LTI loop, if ``margins`` has a delay (a
-        delayed loop's curve spirals into the origin forever), or if the curve passes
+        If ``L`` is discrete or not a SISO LTI loop, or if the curve passes
         through :math:`-1` (a closed-loop pole on the imaginary axis).
 
     Warns
@@ -820,17 +581,17 @@ def nyquist_response(
     (-1, 1, 0, True)
     """
     loop, m = _loop_and_margins(L, margins)
-    if m.delay:
-        raise ValueError(f"margins.delay = {m.delay:g} s: the Nyquist response here is of "
-                         "delay-free loops (a delayed loop's curve spirals into the origin "
-                         "forever)")
-    c = _contour(loop, indent_radius)
+    c = contour(loop, indent_radius)
+    if c.N is None:
+        raise ValueError("the Nyquist curve passes through -1 (a closed-loop pole on the "
+                         "imaginary axis): the encirclement count is undefined")
     out = NyquistResponse(
         contour=_frozen(c.s, dtype=complex), response=_frozen(c.L, dtype=complex),
         indentation=_frozen(c.indentation, dtype=bool), indent_radius=float(c.origin_radius),
         integrators=int(c.integrators), encirclements=int(c.N),
         open_loop_rhp_poles=int(c.P), margins=m,
-        gc_response=_frozen(_evaluate(loop, 1j * m.pm_frequency), dtype=complex),
+        gc_response=_frozen(loop.at(1j * m.pm_frequency)
+                            * np.exp(-1j * m.pm_frequency * m.delay), dtype=complex),
         sysname=_sysname(L))
     if out.agrees_with_eigenvalues is False:
         warnings.warn(f"Nyquist count Z = {out.Z} disagrees with allmargin's "
@@ -878,5 +639,8 @@ def nyquist_encirclements(L: control.TransferFunction | control.StateSpace, *,
     >>> nyquist_encirclements(control.tf(10, [1, 3, 2, 0]))  # 10/(s(s+1)(s+2)), K > 6
     (2, 0, 2)
     """
-    c = _contour(_Loop(L, 0.0), indent_radius)
-    return c.N, c.P, c.Z
+    c = contour(_Loop(L, 0.0), indent_radius)
+    if c.N is None:
+        raise ValueError("the Nyquist curve passes through -1 (a closed-loop pole on the "
+                         "imaginary axis): the encirclement count is undefined")
+    return c.N, c.P, c.N + c.P

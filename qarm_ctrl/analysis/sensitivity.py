@@ -18,8 +18,16 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-from scipy import optimize
 
+from qarm_ctrl.analysis._frequency import (
+    Channels,
+    check_omega,
+    dynamics_grid,
+    frozen,
+    is_stable,
+    peaks,
+    unstable_count,
+)
 from qarm_ctrl.controller.blocks import (
     VARIANTS,
     ControllerConfig,
@@ -76,9 +84,6 @@ _UNITS = {
     "ax": "m/s^2", "ay": "m/s^2", "az": "m/s^2",
 }
 
-_STABILITY_TOLERANCE = 1e-9
-_SEARCH_PER_DECADE = 100
-_REFINED_MAXIMA = 5
 
 
 def default_omega() -> np.ndarray:
@@ -96,133 +101,27 @@ def _channel_unit(inp: str, out: str) -> str:
     return f"{_unit(out)}/({den})" if (" " in den or "/" in den) else f"{_unit(out)}/{den}"
 
 
-def _frozen(a, dtype=None) -> np.ndarray:
-    a = np.array(a, dtype=dtype)
-    a.setflags(write=False)
-    return a
-
-
 def _grid(omega) -> np.ndarray:
-    if omega is None:
-        return _frozen(default_omega())
-    try:
-        w = np.asarray(omega, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise ValueError(
-            f"omega: must be a 1-D array of frequencies [rad/s]; got {omega!r}") from None
-    if w.size < 2 or not np.all(np.isfinite(w)) or np.any(w <= 0):
-        raise ValueError("omega: must hold at least 2 finite, positive frequencies [rad/s]")
-    return _frozen(np.unique(w))
+    return frozen(default_omega() if omega is None else check_omega(omega))
 
 
 def _gains(gains: ControllerGains | str | None) -> ControllerGains | None:
     return gains_preset(gains) if isinstance(gains, str) else gains
 
 
-# --------------------------------------------------------------------------------------
-# Vectorised state-space evaluation
-# --------------------------------------------------------------------------------------
-def state_space_response(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
-                         omega) -> np.ndarray:
-    """``C (j w I - A)^-1 B + D`` for every ``w``, one batched solve: (n_w, n_out, n_in)."""
-    w = np.asarray(omega, dtype=float).reshape(-1)
-    n = A.shape[0]
-    if n == 0:
-        return np.broadcast_to(D.astype(complex), (w.size, *D.shape)).copy()
-    M = 1j * w[:, None, None] * np.eye(n) - A
-    X = np.linalg.solve(M, np.broadcast_to(B.astype(complex), (w.size, *B.shape)))
-    return C @ X + D
-
-
-@dataclass(frozen=True, eq=False)
-class _Realisation:
-    """A state-space model restricted to the named inputs and outputs."""
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    inputs: tuple[str, ...]
-    outputs: tuple[str, ...]
-
-    @classmethod
-    def of(cls, sys: control.StateSpace, outputs: Sequence[str], inputs: Sequence[str]):
-        for kind, names, labels in (("output", outputs, sys.output_labels),
-                                    ("input", inputs, sys.input_labels)):
-            missing = [n for n in names if n not in labels]
-            if missing:
-                raise ValueError(f"{sys.name}: no {kind} {', '.join(map(repr, missing))}")
-        io = [sys.output_labels.index(n) for n in outputs]
-        ii = [sys.input_labels.index(n) for n in inputs]
-        return cls(np.asarray(sys.A, float), np.asarray(sys.B, float)[:, ii],
-                   np.asarray(sys.C, float)[io], np.asarray(sys.D, float)[np.ix_(io, ii)],
-                   tuple(outputs), tuple(inputs))
-
-    def response(self, omega: np.ndarray) -> np.ndarray:
-        """``C (j w I - A)^-1 B + D`` for every ``w``: shape (n_w, n_out, n_in)."""
-        return state_space_response(self.A, self.B, self.C, self.D, omega)
-
-    def dc(self) -> np.ndarray:
-        """``D - C A^-1 B`` (the closed loop must be stable, so ``A`` invertible)."""
-        if self.A.shape[0] == 0:
-            return self.D.copy()
-        return self.D - self.C @ np.linalg.solve(self.A, self.B)
-
-
-def _is_stable(poles: np.ndarray) -> bool:
-    if poles.size == 0:
-        return True
-    scale = max(1.0, float(np.max(np.abs(poles))))
-    return bool(np.all(poles.real < -_STABILITY_TOLERANCE * scale))
-
-
 def _search_grid(omega: np.ndarray, poles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The caller's grid, extended to span the closed-loop dynamics (docs/analysis.md §15.2).
-
-    Returns the grid and the indices of ``omega`` in it.
-    """
-    wn = np.abs(poles)
-    wn = wn[wn > 0]
-    lo, hi = float(omega[0]), float(omega[-1])
-    parts = [omega]
-    if wn.size:
-        new_lo, new_hi = min(lo, 0.1 * float(wn.min())), max(hi, 10.0 * float(wn.max()))
-        for a, b in ((new_lo, lo), (hi, new_hi)):
-            if b > a:
-                n = int(math.ceil(_SEARCH_PER_DECADE * math.log10(b / a))) + 1
-                parts.append(np.geomspace(a, b, n))
-    for p in poles:
-        if p.imag > 0:
-            zeta = -p.real / abs(p)
-            if zeta < 0.5:
-                band = abs(p) * (1.0 + max(zeta, 1e-6) * np.linspace(-6.0, 6.0, 25))
-                parts.append(band[band > 0])
-    w = np.unique(np.concatenate(parts))
+    """The caller's grid inside one spanning the closed-loop dynamics, and where it is."""
+    w = dynamics_grid(poles, include=omega)
     return w, np.searchsorted(w, omega)
 
 
-def _sup(evaluate: Callable[[np.ndarray], np.ndarray], w: np.ndarray,
-         ends: Sequence[tuple[float, float]], values: np.ndarray | None = None
-         ) -> tuple[float, float]:
-    """``(sup |f|, frequency)`` over ``w`` (refined) and the given ``(value, w)`` ends.
-
-    ``values`` are ``f(w)`` if already evaluated.
-    """
-    mag = np.abs(evaluate(w) if values is None else values)
-    best_val, best_w = max(ends)
-    i_max = int(np.argmax(mag))
-    if mag[i_max] > best_val:
-        best_val, best_w = float(mag[i_max]), float(w[i_max])
-    if mag.size >= 3:
-        interior = np.nonzero((mag[1:-1] >= mag[:-2]) & (mag[1:-1] >= mag[2:]))[0] + 1
-        for i in interior[np.argsort(mag[interior])[::-1][:_REFINED_MAXIMA]]:
-            res = optimize.minimize_scalar(
-                lambda x: -float(np.abs(evaluate(np.array([math.exp(x)]))[0])),
-                bounds=(math.log(w[i - 1]), math.log(w[i + 1])), method="bounded",
-                options={"xatol": 1e-10})
-            if -res.fun > best_val:
-                best_val, best_w = float(-res.fun), math.exp(res.x)
-    return best_val, best_w
+def _sup(evaluate: Callable[[np.ndarray], np.ndarray], w: np.ndarray, values: np.ndarray,
+         ends: tuple[float, float]) -> tuple[float, float]:
+    """``(sup |f|, frequency)`` over ``w`` (peaks refined) and the ends (``|f(0)|``,
+    ``|f(inf)|``); ``values`` are ``f(w)``."""
+    best, w_best = peaks(lambda x: np.abs(evaluate(x))[:, None], w,
+                         np.abs(values)[:, None], ends=np.array(ends)[:, None])
+    return float(best[0]), float(w_best[0])
 
 
 def _controller(params, gains, controller, config) -> PaperController:
@@ -331,14 +230,14 @@ def _loop_sensitivity(ctrl: PaperController, point: str, output: str, q1: float,
     if point not in ANALYSIS_POINTS:
         raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
     ctrl_side, plant_side = ANALYSIS_POINTS[point]
-    opened = _Realisation.of(closed_loop(ctrl=ctrl, q1=q1, open_at=point),
+    opened = Channels.of(closed_loop(ctrl=ctrl, q1=q1, open_at=point),
                              [ctrl_side, output], [plant_side])
 
     def loop(w):
         G = opened.response(w)
         return -G[:, 0, 0], G[:, 1, 0]
 
-    stable = _is_stable(poles)
+    stable = is_stable(poles)
     w, at = _search_grid(omega, poles)
     L_w, P_w = loop(w)
     S_w = 1.0 / (1.0 + L_w)
@@ -349,17 +248,17 @@ def _loop_sensitivity(ctrl: PaperController, point: str, output: str, q1: float,
     Ms = w_Ms = Mt = w_Mt = math.nan
     if stable:
         # Exact ends: omega -> 0 from the (stable) closed loop, omega -> inf from D.
-        G0 = float(_Realisation.of(closed, [ctrl_side], [f"{point}_dis"]).dc()[0, 0])
+        G0 = float(Channels.of(closed, [ctrl_side], [f"{point}_dis"]).dc()[0, 0])
         S_inf = 1.0 / (1.0 - float(opened.D[0, 0]))
-        Ms, w_Ms = _sup(lambda x: 1.0 / (1.0 + loop(x)[0]), w,
-                        [(abs(1.0 + G0), 0.0), (abs(S_inf), math.inf)], values=S_w)
-        Mt, w_Mt = _sup(lambda x: (lambda Lx: Lx / (1.0 + Lx))(loop(x)[0]), w,
-                        [(abs(G0), 0.0), (abs(1.0 - S_inf), math.inf)], values=T_w)
+        Ms, w_Ms = _sup(lambda x: 1.0 / (1.0 + loop(x)[0]), w, S_w,
+                        (abs(1.0 + G0), abs(S_inf)))
+        Mt, w_Mt = _sup(lambda x: (lambda Lx: Lx / (1.0 + Lx))(loop(x)[0]), w, T_w,
+                        (abs(G0), abs(1.0 - S_inf)))
     return LoopSensitivity(
         point=point, output=output, controller=ctrl.variant,
-        derivative=ctrl.config.derivative, omega=omega, L=_frozen(L), S=_frozen(S),
-        T=_frozen(T), P=_frozen(P), PS=_frozen(P * S), CS=_frozen(CS), stable=stable,
-        closed_loop_poles=_frozen(poles), Ms=Ms, w_Ms=w_Ms, Mt=Mt, w_Mt=w_Mt)
+        derivative=ctrl.config.derivative, omega=omega, L=frozen(L), S=frozen(S),
+        T=frozen(T), P=frozen(P), PS=frozen(P * S), CS=frozen(CS), stable=stable,
+        closed_loop_poles=frozen(poles), Ms=Ms, w_Ms=w_Ms, Mt=Mt, w_Mt=w_Mt)
 
 
 def loop_sensitivities(
@@ -438,20 +337,20 @@ def _channel_responses(ctrls: Sequence[PaperController], channels, q1, omega):
     sel = [(outs.index(o), ins.index(i)) for i, o in channels]
     for k, ctrl in enumerate(ctrls):
         sys = closed_loop(ctrl=ctrl, q1=q1)
-        model = _Realisation.of(sys, outs, ins)
+        model = Channels.of(sys, outs, ins)
         poles = sys.poles()
         w, at = _search_grid(omega, poles)
         Gw = model.response(w)
         resp[k] = np.stack([Gw[at, o, i] for o, i in sel])
         hf[k] = [model.D[o, i] for o, i in sel]
-        stable[k] = _is_stable(poles)
+        stable[k] = is_stable(poles)
         if stable[k]:
             G0 = model.dc()
             dc[k] = [G0[o, i] for o, i in sel]
             for c, (o, i) in enumerate(sel):
                 peak[k, c], w_peak[k, c] = _sup(
-                    lambda x, o=o, i=i, m=model: m.response(x)[:, o, i], w,
-                    [(abs(dc[k, c]), 0.0), (abs(hf[k, c]), math.inf)], values=Gw[:, o, i])
+                    lambda x, o=o, i=i, m=model: m.response(x)[:, o, i], w, Gw[:, o, i],
+                    (abs(dc[k, c]), abs(hf[k, c])))
         models.append(model)
         poles_all.append(poles)
     return resp, dc, hf, peak, w_peak, stable, models, poles_all, sel
@@ -607,9 +506,9 @@ def disturbance_responses(
     resp, dc, _, peak, w_peak, stable, _, poles, _ = _channel_responses(ctrls, channels, q1, w)
     return DisturbanceResponses(
         omega=w, controllers=tuple(controllers), channels=channels,
-        units=tuple(_channel_unit(i, o) for i, o in channels), response=_frozen(resp),
-        dc_gain=_frozen(dc), peak_gain=_frozen(peak), peak_frequency=_frozen(w_peak),
-        stable=_frozen(stable), closed_loop_poles=tuple(_frozen(p) for p in poles))
+        units=tuple(_channel_unit(i, o) for i, o in channels), response=frozen(resp),
+        dc_gain=frozen(dc), peak_gain=frozen(peak), peak_frequency=frozen(w_peak),
+        stable=frozen(stable), closed_loop_poles=tuple(frozen(p) for p in poles))
 
 
 # --------------------------------------------------------------------------------------
@@ -805,9 +704,9 @@ def noise_sensitivity(
         ctrls, channels, q1, w)
     return NoiseSensitivity(
         omega=w, controllers=pair, derivative=ctrls[0].config.derivative, channels=channels,
-        units=tuple(_channel_unit(i, o) for i, o in channels), response=_frozen(resp),
-        high_frequency_gain=_frozen(hf), dc_gain=_frozen(dc), peak_gain=_frozen(peak),
-        peak_frequency=_frozen(w_peak), stable=_frozen(stable), _models=tuple(models),
+        units=tuple(_channel_unit(i, o) for i, o in channels), response=frozen(resp),
+        high_frequency_gain=frozen(hf), dc_gain=frozen(dc), peak_gain=frozen(peak),
+        peak_frequency=frozen(w_peak), stable=frozen(stable), _models=tuple(models),
         _poles=tuple(poles), _select=tuple(sel))
 
 
@@ -931,9 +830,8 @@ def sensitivity_table(
                 ctrl = _controller(params, g, c, cfg)
                 closed = closed_loop(ctrl=ctrl, q1=q1)
                 poles = closed.poles()
-                stable = _is_stable(poles)
-                scale = max(1.0, float(np.max(np.abs(poles), initial=0.0)))
-                n_bad = int(np.sum(poles.real >= -_STABILITY_TOLERANCE * scale))
+                stable = is_stable(poles)
+                n_bad = unstable_count(poles)
                 for p in points:
                     if stable:
                         r = _loop_sensitivity(ctrl, p, LOOP_OUTPUTS[p], q1, w, closed, poles)

@@ -24,8 +24,16 @@ import control
 import numpy as np
 from scipy import linalg, optimize
 
+from qarm_ctrl.analysis._frequency import (
+    Channels,
+    check_omega,
+    dynamics_grid,
+    frozen,
+    is_stable,
+    peaks,
+    unstable_count,
+)
 from qarm_ctrl.analysis.margins import LoopMargins, _disk_intercepts, allmargin
-from qarm_ctrl.analysis.sensitivity import state_space_response
 from qarm_ctrl.controller.blocks import VARIANTS, ControllerConfig, paper_controller
 from qarm_ctrl.controller.loops import ANALYSIS_POINTS, closed_loop
 from qarm_ctrl.design import Design, resolve_design
@@ -55,12 +63,6 @@ __all__ = [
 #: :func:`mimo_disk_margins`.
 PLANT_INPUT_POINTS = ("T", "tau_x", "tau_y", "tau_z")
 
-_STABILITY_TOLERANCE = 1e-9     # as qarm_ctrl.analysis.sensitivity
-_PER_DECADE = 100
-_DAMPED_BAND = 0.5              # closed-loop poles below this damping get a dense band
-_BAND_POINTS = 25
-_ZOOM_POINTS = 21
-_ZOOM_ROUNDS = 3
 _REFINED_MAXIMA = 3
 _DERIVATIVES = ("error", "measurement")
 _EPS = float(np.finfo(float).eps)
@@ -69,24 +71,6 @@ _EPS = float(np.finfo(float).eps)
 # --------------------------------------------------------------------------------------
 # Small helpers
 # --------------------------------------------------------------------------------------
-def _frozen(a, dtype=float) -> np.ndarray:
-    out = np.array(a, dtype=dtype)
-    out.setflags(write=False)
-    return out
-
-
-def _is_stable(poles: np.ndarray) -> bool:
-    if poles.size == 0:
-        return True
-    scale = max(1.0, float(np.max(np.abs(poles))))
-    return bool(np.all(poles.real < -_STABILITY_TOLERANCE * scale))
-
-
-def _unstable_count(poles: np.ndarray) -> int:
-    scale = max(1.0, float(np.max(np.abs(poles), initial=0.0)))
-    return int(np.sum(poles.real >= -_STABILITY_TOLERANCE * scale))
-
-
 # --------------------------------------------------------------------------------------
 # Requirements
 # --------------------------------------------------------------------------------------
@@ -452,90 +436,6 @@ class MarginSurvey:
 # --------------------------------------------------------------------------------------
 # Numerics shared by the survey and the MIMO margin
 # --------------------------------------------------------------------------------------
-@dataclass(frozen=True, eq=False)
-class _Channels:
-    """``C (sI - A)^-1 B + D`` of selected closed-loop channels, vectorised."""
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-
-    def response(self, w: np.ndarray) -> np.ndarray:
-        """Shape (n_w, n_out, n_in)."""
-        return state_space_response(self.A, self.B, self.C, self.D, w)
-
-    def dc(self) -> np.ndarray:
-        if self.A.shape[0] == 0:
-            return self.D.astype(complex)
-        return (self.D - self.C @ np.linalg.solve(self.A, self.B)).astype(complex)
-
-
-def _grid(poles: np.ndarray, omega=None, extra=()) -> np.ndarray:
-    """Frequencies spanning the dynamics (docs/analysis.md §14), or the user's.
-
-    ``poles`` are the closed-loop poles; ``extra`` more characteristic frequencies
-    (e.g. open-loop pole moduli) the grid must span.
-    """
-    if omega is not None:
-        try:
-            w = np.asarray(omega, dtype=float).reshape(-1)
-        except (TypeError, ValueError):
-            raise ValueError(f"omega: must be a 1-D array of frequencies [rad/s]; "
-                             f"got {omega!r}") from None
-        if w.size < 2 or not np.all(np.isfinite(w)) or np.any(w <= 0):
-            raise ValueError("omega: must hold at least 2 finite, positive frequencies [rad/s]")
-        return np.unique(w)
-    wn = np.concatenate([np.abs(poles), np.abs(np.asarray(extra, float))])
-    wn = wn[np.isfinite(wn) & (wn > 0)]
-    lo, hi = (min(1e-3, 0.01 * wn.min()), max(1e3, 100.0 * wn.max())) if wn.size \
-        else (1e-3, 1e3)
-    n = int(math.ceil(_PER_DECADE * math.log10(hi / lo))) + 1
-    parts = [np.geomspace(lo, hi, n)]
-    for p in poles:
-        if p.imag > 0:
-            zeta = -p.real / abs(p)
-            if zeta < _DAMPED_BAND:
-                band = abs(p) * (1.0 + max(abs(zeta), 1e-6)
-                                 * np.linspace(-6.0, 6.0, _BAND_POINTS))
-                parts.append(band[band > 0])
-    return np.unique(np.concatenate(parts))
-
-
-def _peaks(f, w: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per column of ``F = f(w)`` (shape (n_w, n_col), real >= 0): (sup, argsup).
-
-    The largest local maxima of each column are zoomed in on (docs/analysis.md §14); ``f``
-    maps a 1-D array of frequencies to an (n, n_col) array.
-    """
-    n_col = F.shape[1]
-    best = F.max(axis=0).copy()
-    w_best = w[F.argmax(axis=0)].copy()
-    if w.size < 3:
-        return best, w_best
-    brackets = []   # (column, lo, hi)
-    for k in range(n_col):
-        col = F[:, k]
-        interior = np.nonzero((col[1:-1] >= col[:-2]) & (col[1:-1] >= col[2:]))[0] + 1
-        for i in interior[np.argsort(col[interior])[::-1][:_REFINED_MAXIMA]]:
-            brackets.append((k, w[i - 1], w[i + 1]))
-    for _ in range(_ZOOM_ROUNDS):
-        if not brackets:
-            break
-        subs = [np.geomspace(lo, hi, _ZOOM_POINTS) for _, lo, hi in brackets]
-        values = f(np.concatenate(subs))
-        new = []
-        for j, (k, _, _) in enumerate(brackets):
-            v = values[j * _ZOOM_POINTS:(j + 1) * _ZOOM_POINTS, k]
-            i = int(np.argmax(v))
-            if v[i] > best[k]:
-                best[k], w_best[k] = v[i], subs[j][i]
-            a, b = subs[j][max(i - 1, 0)], subs[j][min(i + 1, _ZOOM_POINTS - 1)]
-            new.append((k, a, b))
-        brackets = new
-    return best, w_best
-
-
 def _structural_mask(A: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
     """States reachable from ``b`` and reaching ``c`` along non-zero entries of ``A``."""
     G = A != 0
@@ -649,11 +549,11 @@ def _survey_closed_loop(label, ctrl, q1, points, requirements) -> list[SurveyRow
     ins = [cl.input_labels.index(f"{p}_dis") for p in points]
     outs = [cl.output_labels.index(ANALYSIS_POINTS[p][0]) for p in points]
     A = np.asarray(cl.A, float)
-    ch = _Channels(A, np.asarray(cl.B, float)[:, ins], np.asarray(cl.C, float)[outs],
+    ch = Channels(A, np.asarray(cl.B, float)[:, ins], np.asarray(cl.C, float)[outs],
                    np.asarray(cl.D, float)[np.ix_(outs, ins)])
     poles = np.linalg.eigvals(A)
-    stable = _is_stable(poles)
-    n_bad = _unstable_count(poles)
+    stable = is_stable(poles)
+    n_bad = unstable_count(poles)
     max_re = float(poles.real.max()) if poles.size else -math.inf
     m = len(points)
     diag = np.arange(m)
@@ -662,18 +562,13 @@ def _survey_closed_loop(label, ctrl, q1, points, requirements) -> list[SurveyRow
         return 1.0 + ch.response(w)[:, diag, diag]           # S_i = 1 + G_i
 
     if stable:
-        w = _grid(poles)
-        S = s_diag(w)
-        S0 = 1.0 + np.diag(ch.dc())
-        Sinf = 1.0 + np.diag(ch.D)
-        # |S| and |S - 1/2| side by side: columns 0..m-1 and m..2m-1.
-        both = np.hstack([np.abs(S), np.abs(S - 0.5)])
-        peak, w_peak = _peaks(lambda x: (lambda s: np.hstack([np.abs(s), np.abs(s - 0.5)]))(
-            s_diag(x)), w, both)
-        for ends_w, ends in ((0.0, S0), (math.inf, Sinf)):
-            e = np.concatenate([np.abs(ends), np.abs(ends - 0.5)])
-            bigger = e > peak
-            peak[bigger], w_peak[bigger] = e[bigger], ends_w
+        def both(S):   # |S| and |S - 1/2| side by side: columns 0..m-1 and m..2m-1
+            return np.hstack([np.abs(S), np.abs(S - 0.5)])
+
+        w = dynamics_grid(poles)
+        ends = both(np.stack([1.0 + np.diag(ch.dc()), 1.0 + np.diag(ch.D)]))
+        peak, w_peak = peaks(lambda x: both(s_diag(x)), w, both(s_diag(w)),
+                             maxima=_REFINED_MAXIMA, ends=ends)
     rows = []
     for k, p in enumerate(points):
         L = _loop_transfer_function(A, ch.B[:, k], ch.C[k], float(ch.D[k, k]), f"L_{p}")
@@ -985,16 +880,16 @@ def _mimo(A, B, C, D_S, *, points, label, skew, omega, scaled, loop_builder,
     """Shared core: S = C (sI - A)^-1 B + D_S (all loops closed)."""
     m = len(points)
     poles = np.linalg.eigvals(A) if A.shape[0] else np.zeros(0, complex)
-    stable = _is_stable(poles)
-    ch = _Channels(A, B, C, D_S)
+    stable = is_stable(poles)
+    ch = Channels(A, B, C, D_S)
     shift = 0.5 * (skew - 1.0) * np.eye(m)
-    w = _grid(poles, omega, extra)
+    w = dynamics_grid(poles, extra=extra) if omega is None else check_omega(omega)
     if not stable:
         return MimoDiskMargins(
-            tuple(points), label, float(skew), False, _frozen(poles, complex), 0.0,
+            tuple(points), label, float(skew), False, frozen(poles, complex), 0.0,
             math.nan, 0.0 if scaled else None, math.nan, None, (0.0,) * m,
-            (math.nan,) * m, _frozen(w), _frozen(np.full(w.size, math.nan)),
-            _frozen(np.full((w.size, m), math.nan)),
+            (math.nan,) * m, frozen(w), frozen(np.full(w.size, math.nan)),
+            frozen(np.full((w.size, m), math.nan)),
             "closed loop unstable: no disk margin (alpha = 0)")
 
     def Mw(x):
@@ -1002,15 +897,14 @@ def _mimo(A, B, C, D_S, *, points, label, skew, omega, scaled, loop_builder,
 
     Mg = Mw(w)
     diag = np.abs(np.diagonal(Mg, axis1=1, axis2=2))
-    peak, w_peak = _peaks(lambda x: np.abs(np.diagonal(Mw(x), axis1=1, axis2=2)), w, diag)
     ends = {0.0: ch.dc() + shift, math.inf: ch.D.astype(complex) + shift}
-    for we, Me in ends.items():
-        e = np.abs(np.diag(Me))
-        bigger = e > peak
-        peak[bigger], w_peak[bigger] = e[bigger], we
+    peak, w_peak = peaks(lambda x: np.abs(np.diagonal(Mw(x), axis1=1, axis2=2)), w, diag,
+                         maxima=_REFINED_MAXIMA,
+                         ends=np.abs([np.diag(Me) for Me in ends.values()]))
     # Evaluate sigma_max on the grid, its refined peaks and every loop's peak.
     sig = _sigma_max(Mg)
-    s_peak, s_w = _peaks(lambda x: _sigma_max(Mw(x))[:, None], w, sig[:, None])
+    s_peak, s_w = peaks(lambda x: _sigma_max(Mw(x))[:, None], w, sig[:, None],
+                        maxima=_REFINED_MAXIMA)
     extra = np.unique(np.concatenate([[s_w[0]], w_peak[np.isfinite(w_peak) & (w_peak > 0)]]))
     extra = extra[np.isfinite(extra) & (extra > 0)]
     omega_all = np.unique(np.concatenate([w, extra]))
@@ -1061,10 +955,10 @@ def _mimo(A, B, C, D_S, *, points, label, skew, omega, scaled, loop_builder,
                 alpha_u = 1.0 / sup_u
     alpha_mu, note = _slycot_alpha(loop_builder(), omega_all, skew)
     return MimoDiskMargins(
-        tuple(points), label, float(skew), True, _frozen(poles, complex), float(alpha_u),
+        tuple(points), label, float(skew), True, frozen(poles, complex), float(alpha_u),
         float(w_u), alpha_s, float(w_s), alpha_mu, tuple(float(1.0 / p) for p in peak),
-        tuple(float(x) for x in w_peak), _frozen(omega_all), _frozen(sig_all),
-        _frozen(np.abs(np.diagonal(M_all, axis1=1, axis2=2))), note)
+        tuple(float(x) for x in w_peak), frozen(omega_all), frozen(sig_all),
+        frozen(np.abs(np.diagonal(M_all, axis1=1, axis2=2))), note)
 
 
 def mimo_disk_margins(

@@ -76,9 +76,9 @@ def nyquist_plot(
         continuous-time SISO loop transfer (negative unity feedback) to compute it of
         with ``margins`` and ``indent_radius``.
     margins : LoopMargins, optional
-        ``allmargin(L)`` (computed if not given, only with a system; must be
-        delay-free): its crossovers are marked and its closed-loop verdict is checked
-        against :math:`Z`.
+        ``allmargin(L)`` or ``allmargin(L, delay=T)`` (computed if not given, only with
+        a system): its crossovers are marked, its delay is drawn, and its closed-loop
+        verdict is checked against :math:`Z`.
     compression : {"rational", "log", "none"}
         Radial compression of the drawing
         (:meth:`~qarm_ctrl.analysis.responses.NyquistResponse.compressed`):
