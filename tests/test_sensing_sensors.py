@@ -7,6 +7,10 @@ standard error (seeds are fixed, so the tests are deterministic; the multiples s
 how unlikely a failure of a correct implementation would be)."""
 
 import math
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +32,7 @@ from qarm_ctrl.sensing.sensors import (
 )
 
 QUIET = {"bias_random_walk": 0.0, "bias_initial_std": 0.0}
+REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.parametrize("rate", [200.0, 1000.0])
@@ -209,3 +214,13 @@ def test_dict_round_trip(density, rate, latency, counts, seed):
 def test_negative_or_nan_is_refused(value, key):
     with pytest.raises(ValueError, match=f"sensors\\.{key.replace('.', '[.]')} = "):
         SensorSuite.from_dict({key: value})
+
+
+def test_import_is_light():
+    # the sensors need numpy only; the estimators add scipy and python-control, not numba
+    code = ("import sys, qarm_ctrl.sensing as s; s.SensorSuite; a = sorted(m for m in "
+            "('control', 'numba', 'scipy') if m in sys.modules); s.ComplementaryFilter; "
+            "s.discretize; s.measurement_block; print(a, 'numba' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, env={**os.environ, "PYTHONPATH": str(REPO)}).stdout
+    assert out.strip() == "[] False"

@@ -22,5 +22,11 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "POSITION_PRESETS": "sensors",
     "SENSOR_KEYS": "sensors",
     "sensor_rng": "sensors",
+    "ComplementaryFilter": "estimators",
+    "PositionKalmanFilter": "estimators",
+    "accelerometer_angles": "estimators",
+    "world_acceleration": "estimators",
+    "measurement_block": "measurement",
+    "discretize": "discrete",
     "white_noise_std": "sensors",
 })
