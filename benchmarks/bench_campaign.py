@@ -21,6 +21,7 @@ import tempfile
 import time
 
 from qarm_ctrl.campaign import evaluate_sample, load_campaign, run_campaign
+from qarm_ctrl.campaign.linear import MapVerdicts, linear_prediction
 from qarm_ctrl.campaign.run import warm_worker
 from qarm_ctrl.design import Design
 
@@ -69,6 +70,20 @@ def per_sample(repeat: int) -> dict[str, float]:
         "margins('tau_y', q1) (1 point, 1 angle)": median_time(
             lambda: d.margins("tau_y", q1), repeat),
     }
+    # The campaign's linear prediction (qarm_ctrl/campaign/linear.py: fast closed loops,
+    # the blocks built once per sample, the robustness map read from a per-process cache).
+    s = d.replace("params.m_2", 0.3, "params.I_y", 0.08)
+    maps = MapVerdicts()
+    linear_prediction(s, [q1], maps=maps)  # the map of this controller structure, once
+    three = [-math.pi / 2, 0.0, math.pi / 2]
+    out["campaign linear: poles + map, 1 angle"] = median_time(
+        lambda: linear_prediction(s, [q1], maps=maps), repeat)
+    out["  of which controller_blocks (paper_controller)"] = median_time(
+        s.controller_blocks, repeat)
+    out["campaign linear: poles + map, 3 angles"] = median_time(
+        lambda: linear_prediction(s, three, maps=maps), repeat)
+    out["campaign linear: poles + map + margins at tau_y, 1 angle"] = median_time(
+        lambda: linear_prediction(s, [q1], ["tau_y"], maps=maps), repeat)
     walls, integ = [], []
     for _ in range(repeat):
         t = time.perf_counter()

@@ -580,5 +580,6 @@ def load_campaign(path: str | Path | None = None, *, text: str | None = None,
 
 
 def _worst_metrics(metrics, points) -> list[str]:
-    lin = ["lin_max_real_pole"] + [f"lin_{p}_{c}" for p in points for c in LINEAR_COLUMNS]
+    lin = ["lin_max_real_pole", "map_delay_margin"] + [
+        f"lin_{p}_{c}" for p in points for c in LINEAR_COLUMNS]
     return list(metrics) + lin

@@ -6,8 +6,9 @@ any folder of a campaign, complete or not) and answers a design review's questio
 
 * :meth:`CampaignResult.yields`: per controller and requirement, the fraction of valid
   samples that pass with a Wilson score interval;
-* :meth:`CampaignResult.confusion`: per controller, linear says stable / unstable
-  against nonlinear diverged / not, with the samples behind each cell;
+* :meth:`CampaignResult.confusion`: per controller, linear says stable / unstable (the
+  closed-loop poles, or the observer robustness map) against nonlinear diverged / not,
+  with the samples behind each cell;
 * :meth:`CampaignResult.worst`: the worst samples of a metric with a one-line command
   that re-runs each.
 """
@@ -200,17 +201,29 @@ class CampaignResult:
         return out
 
     # -- linear against nonlinear ------------------------------------------
-    def confusion(self) -> dict[str, dict[tuple[bool, bool], list[int]]]:
+    def confusion(self, by: str = "poles") -> dict[str, dict[tuple[bool, bool], list[int]]]:
         """Per controller: ``{(linear_stable, nonlinear_diverged): [samples]}`` over the
-        valid samples (needs ``[linear] enabled``)."""
+        valid samples (needs ``[linear] enabled``).
+
+        Parameters
+        ----------
+        by : {"poles", "map"}
+            The linear verdict: the closed loop's poles at the campaign's arm angles
+            (``lin_stable``), or the observer robustness map at the sample's point
+            (``map_stable``; controllers with the observer only, the others' cells are
+            empty).
+        """
+        column = {"poles": "lin_stable", "map": "map_stable"}.get(by)
+        if column is None:
+            raise ValueError(f"by = {by!r}: must be 'poles' or 'map'")
         out: dict[str, dict[tuple[bool, bool], list[int]]] = {}
         for c in self.campaign.controllers:
             cells: dict[tuple[bool, bool], list[int]] = {
                 (s, d): [] for s in (True, False) for d in (False, True)}
             for r in self.rows():
-                if r["controller"] == c and r["status"] == "ok" and r.get("lin_stable") \
+                if r["controller"] == c and r["status"] == "ok" and r.get(column) \
                         is not None:
-                    cells[(bool(r["lin_stable"]), bool(r["diverged"]))].append(r["sample"])
+                    cells[(bool(r[column]), bool(r["diverged"]))].append(r["sample"])
             out[c] = cells
         return out
 
@@ -268,9 +281,16 @@ class CampaignResult:
             lines.append(f"  {y.controller:<16} {y.requirement:<36} {y.passed:>5}/{y.n:<5} "
                          f"{100 * y.fraction:5.1f} %  [{100 * y.low:5.1f}, {100 * y.high:5.1f}]"
                          if y.n else f"  {y.controller:<16} {y.requirement:<36} no valid run")
-        if c.linear_enabled:
-            lines.append("linear prediction vs nonlinear outcome (samples):")
-            for ctrl, cells in self.confusion().items():
+        for by, what in (("poles", "closed-loop poles"), ("map", "observer robustness map")):
+            if not c.linear_enabled:
+                break
+            confusion = self.confusion(by)
+            if not any(s for cells in confusion.values() for s in cells.values()):
+                continue
+            lines.append(f"linear prediction ({what}) vs nonlinear outcome (samples):")
+            for ctrl, cells in confusion.items():
+                if not any(cells.values()):
+                    continue
                 for (stable, div), samples in cells.items():
                     shown = ", ".join(map(str, samples[:12])) + (" ..." if len(samples) > 12
                                                                   else "")

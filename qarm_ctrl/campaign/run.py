@@ -27,7 +27,8 @@ from concurrent.futures import FIRST_COMPLETED, Executor, Future, wait
 from pathlib import Path
 from typing import Any
 
-from qarm_ctrl.campaign.definition import LINEAR_COLUMNS, Campaign
+from qarm_ctrl.campaign.definition import Campaign
+from qarm_ctrl.campaign.linear import MapVerdicts, linear_columns, linear_prediction
 
 __all__ = ["run_campaign", "evaluate_sample", "schema", "TIMING_COLUMNS", "CampaignStopped",
            "warm_worker"]
@@ -79,11 +80,7 @@ def columns(campaign: Campaign) -> list[tuple[str, str]]:
                                    if c == f"draw.{q.name}").distribution.numeric
               else "json") for c in _draw_columns(campaign)]
     if campaign.linear_enabled:
-        cols += [("lin_max_real_pole", "float64"), ("lin_stable", "bool"),
-                 ("lin_worst_q1_deg", "float64")]
-        for p in campaign.linear_points:
-            cols += [(f"lin_{p}_{c}", "float64") for c in LINEAR_COLUMNS]
-            cols += [(f"lin_{p}_passed", "bool")]
+        cols += linear_columns(campaign.linear_points)
     cols += [(m, "float64") for m in campaign.metrics]
     cols += [("completed", "bool"), ("diverged", "bool"), ("diverged_at", "float64"),
              ("sim_status", "int64"), ("message", "string")]
@@ -104,6 +101,7 @@ class _Prepared:
         self.seeds = campaign.sample_seeds()
         self._campaign = campaign
         self._contexts: dict[str, Any] = {}
+        self.maps = MapVerdicts()
 
     def nominal_context(self, controller: str):
         if controller not in self._contexts:
@@ -143,43 +141,6 @@ def _jsonish(value: Any, kind: str) -> Any:
     if kind == "float64":
         return float(value)
     return value
-
-
-def _linear(campaign: Campaign, design) -> dict[str, Any]:
-    """The linear prediction: closed-loop poles and margins at the campaign's arm angles."""
-    import numpy as np
-
-    from qarm_ctrl.analysis.margins import allmargin
-
-    row: dict[str, Any] = {}
-    worst, worst_q1 = -math.inf, math.nan
-    for q1 in campaign.linear_q1:
-        re = float(np.max(np.real(design.closed_loop(q1).poles())))
-        if re > worst or math.isnan(re):
-            worst, worst_q1 = re, q1
-    row["lin_max_real_pole"] = worst
-    row["lin_stable"] = bool(worst < 0)
-    row["lin_worst_q1_deg"] = math.degrees(worst_q1)
-    omega = np.logspace(-3, 4, 400)
-    better = {"gain_margin": min, "gain_reduction_margin": max, "phase_margin": min,
-              "delay_margin": min, "max_sensitivity": max}
-    for p in campaign.linear_points:
-        vals: dict[str, float] = {}
-        ok = True
-        for q1 in campaign.linear_q1:
-            L = design.loop(p, q1)
-            lm = allmargin(L)
-            resp = L.frequency_response(omega)
-            ms = float(np.max(np.abs(1.0 / (1.0 + np.squeeze(resp.complex)))))
-            for c in design.requirements.check(lm, ms):
-                if c.name in better:
-                    v = float(c.value)
-                    vals[c.name] = v if c.name not in vals else better[c.name](vals[c.name], v)
-                ok = ok and c.passed
-        for c in LINEAR_COLUMNS:
-            row[f"lin_{p}_{c}"] = vals.get(c, math.nan)
-        row[f"lin_{p}_passed"] = ok
-    return row
 
 
 def evaluate_sample(campaign: Campaign, index: int, controller: str,
@@ -222,7 +183,11 @@ def evaluate_sample(campaign: Campaign, index: int, controller: str,
     try:
         if campaign.linear_enabled:
             t0 = time.perf_counter()
-            row.update(_linear(campaign, ctx.design))
+            row.update(linear_prediction(
+                ctx.design, campaign.linear_q1, campaign.linear_points,
+                sample_time=ctx.options.get("sample_time"),
+                computation_delay=bool(ctx.options.get("computation_delay")),
+                maps=prep.maps))
             row["wall_linear_s"] = time.perf_counter() - t0
         stage = "simulation"
         t0 = time.perf_counter()
