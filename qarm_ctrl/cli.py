@@ -228,7 +228,43 @@ def _output_dir(path: str | None, option: str = "--out") -> Path | None:
     return out
 
 
+_RESULT_FORMATS = ("json", "csv", "npz")
+#: Panels of ``simulate --plot``: position errors, attitude, the arm, the torque
+#: commands and the rotor saturation flag.
+_PLOT_SIGNALS = ("x", "y", "z", "phi", "theta", "psi", "q1", "tau_x_cmd", "tau_y_cmd",
+                 "tau_z_cmd", "saturated")
+
+
+def _formats(text: str) -> tuple[str, ...]:
+    """``json,csv,npz`` or a subset."""
+    chosen = tuple(dict.fromkeys(f.strip() for f in text.split(",") if f.strip()))
+    bad = [f for f in chosen if f not in _RESULT_FORMATS]
+    if bad or not chosen:
+        raise argparse.ArgumentTypeError(
+            f"{text!r}: a comma-separated list of {', '.join(_RESULT_FORMATS)}")
+    return chosen
+
+
+def _positive_seconds(text: str) -> float:
+    value = _angle(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0 [s]: {text!r}")
+    return value
+
+
+def _metric_lines(metrics: dict) -> list[str]:
+    from qarm_ctrl.simulation.result import METRIC_UNITS
+
+    lines = []
+    for k, v in metrics.items():
+        unit = f" {METRIC_UNITS[k]}" if k in METRIC_UNITS and v is not None else ""
+        value = f"{v:.6g}" if isinstance(v, float) else str(v)
+        lines.append(f"  {k:<20} {value}{unit}")
+    return lines
+
+
 def _simulate(args: argparse.Namespace) -> tuple[str, int]:
+    from qarm_ctrl.controller.config import VARIANTS
     from qarm_ctrl.simulation import load_scenario
 
     _output_dir(args.out)
@@ -236,33 +272,51 @@ def _simulate(args: argparse.Namespace) -> tuple[str, int]:
     design, overrides, _ = _design(
         args, default="force" if scenario.gains == "paper-force" else "hover",
         scenario_keys=True)
-    controller = args.controller or design.controller
-    progress = _Progress(f"{scenario.name} / {controller}")
-    result = design.simulate(scenario, controller=controller, duration=args.duration,
-                             engine=args.engine, overrides=overrides, progress=progress)
-    progress.done()
+    controllers = [c.strip() for c in (args.controller or design.controller).split(",")]
+    bad = [c for c in controllers if c not in VARIANTS]
+    if bad or not all(controllers):
+        raise UserError(f"unknown controller {', '.join(map(repr, bad or ['']))} in "
+                        f"--controller; give one or more of {', '.join(VARIANTS)}, "
+                        f"separated by commas")
+    options = {"duration": args.duration, "engine": args.engine, "overrides": overrides}
+    if args.output_dt is not None:
+        options["output_dt"] = args.output_dt
     out = Path(args.out)
-    paths = result.save(out)
+    runs = []
+    for controller in dict.fromkeys(controllers):
+        progress = _Progress(f"{scenario.name} / {controller}")
+        result = design.simulate(scenario, controller=controller, progress=progress,
+                                 **options)
+        progress.done()
+        runs.append((result, result.save(out, formats=args.format)))
+    files = [p for _, paths in runs for p in paths]
     if args.plot:
         import matplotlib
 
         matplotlib.use("Agg")
-        fig = result.plot()
-        fig = getattr(fig, "figure", fig)
-        png = out / f"{paths[0].stem}.png"
+        from qarm_ctrl.plots.time import time_history_plot
+
+        results = [r for r, _ in runs]
+        fig = time_history_plot(results, _PLOT_SIGNALS).figure
+        stem = f"{scenario.name}_" + "_vs_".join(r.controller for r in results)
+        png = out / f"{stem.replace('+', '-')}.png"
         fig.savefig(png, dpi=120)
-        paths.append(png)
+        files.append(png)
     if args.json:
-        text = json.dumps({"message": result.message, "metrics": result.metrics,
-                           "design": design.name, "files": [str(p) for p in paths]}, indent=2)
+        entries = [{"controller": r.controller, "message": r.message, "metrics": r.metrics,
+                    "files": [str(p) for p in paths]} for r, paths in runs]
+        doc = dict(entries[0]) if len(entries) == 1 else {"runs": entries}
+        doc.update(design=design.name, files=[str(p) for p in files])
+        text = json.dumps(doc, indent=2)
     else:
-        lines = [f"{scenario.name} with {controller}, design {design.name!r} "
-                 f"({args.engine} engine): {result.message}"]
-        lines += [f"  {k:<20} {v:.6g}" if isinstance(v, float) else f"  {k:<20} {v}"
-                  for k, v in result.metrics.items()]
-        lines += [f"  wrote {p}" for p in paths]
+        lines = []
+        for r, _ in runs:
+            lines.append(f"{scenario.name} with {r.controller}, design {design.name!r} "
+                         f"({args.engine} engine): {r.message}")
+            lines += _metric_lines(r.metrics)
+        lines += [f"  wrote {p}" for p in files]
         text = "\n".join(lines)
-    return text, (3 if result.meta.get("status") else 0)
+    return text, (3 if any(r.meta.get("status") for r, _ in runs) else 0)
 
 
 def _report(args: argparse.Namespace) -> str:
@@ -483,18 +537,25 @@ def _parser() -> argparse.ArgumentParser:
         "(JSON, CSV, npz) and metrics to --out, optionally a plot. Without --design the "
         "paper's design for the scenario (hover-arm: Table 3, force-track: Table 4).",
         epilog="example: qarm-ctrl simulate hover-arm --controller dob --set arm.ddq1=0.01 "
-        "--set gains.g_2=10 --duration 60 --plot",
+        "--set gains.g_2=10 --duration 60 --plot;  qarm-ctrl simulate hover-arm "
+        "--controller baseline,dob --plot --format csv",
     )
     p_sim.add_argument("scenario", help="hover-arm, force-track, position-step, torque-step "
                        "or a scenario .toml file")
     p_sim.add_argument("--controller", default=None,
-                       help="baseline, dob, feedforward or dob+feedforward (default: the "
-                            "design's)")
+                       help="baseline, dob, feedforward or dob+feedforward, or several "
+                            "separated by commas (overlaid by --plot; default: the design's)")
     p_sim.add_argument("--duration", type=_angle, metavar="S", help="override the duration [s]")
     p_sim.add_argument("--engine", default="fast", choices=["fast", "python-control"])
     p_sim.add_argument("--out", default="reports/out/simulations", metavar="DIR",
                        help="output directory (default reports/out/simulations)")
-    p_sim.add_argument("--plot", action="store_true", help="also write a PNG of the histories")
+    p_sim.add_argument("--format", type=_formats, default=_RESULT_FORMATS, metavar="FMT",
+                       help="files to write: json, csv, npz or a comma-separated subset "
+                            "(default all three)")
+    p_sim.add_argument("--output-dt", type=_positive_seconds, default=None, metavar="S",
+                       help="spacing of the saved samples [s] (default 0.02)")
+    p_sim.add_argument("--plot", action="store_true",
+                       help="also write a PNG of the histories (every controller overlaid)")
     p_sim.add_argument("--json", action="store_true", help="print the metrics as JSON")
 
     p_rep = command(

@@ -126,6 +126,39 @@ def test_simulate_writes_histories_and_metrics(tmp_path, capsys):
     assert (out / "torque-step_dob.npz").exists()
 
 
+def test_simulate_overlays_controllers_and_chooses_formats_and_spacing(tmp_path):
+    """Through the console script: two controllers in one run, only the CSV, samples
+    every 0.05 s, one PNG with both overlaid, metrics printed with their units."""
+    out = tmp_path / "sim"
+    proc = subprocess.run(
+        [sys.executable, "-m", "qarm_ctrl", "simulate", "torque-step", "--controller",
+         "baseline,dob", "--duration", "1", "--format", "csv", "--output-dt", "0.05",
+         "--plot", "--out", str(out)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert sorted(p.name for p in out.iterdir()) == [
+        "torque-step_baseline.csv", "torque-step_baseline_vs_dob.png", "torque-step_dob.csv"]
+    rows = (out / "torque-step_dob.csv").read_text().splitlines()
+    assert rows[0].startswith("t [s],") and len(rows) == 1 + 21      # 0, 0.05, ..., 1
+    assert "rms_x_error" in proc.stdout and " m\n" in proc.stdout
+    assert "max_abs_pitch_deg" in proc.stdout and " deg\n" in proc.stdout
+    assert "with baseline" in proc.stdout and "with dob" in proc.stdout
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--format", "xml"], "a comma-separated list of json, csv, npz"),
+    (["--output-dt", "0"], "must be > 0 [s]"),
+    (["--controller", "dob,pid"], "unknown controller 'pid'"),
+])
+def test_simulate_options_refuse_bad_values(argv, message, capsys, tmp_path):
+    try:
+        status = main(["simulate", "torque-step", *argv, "--out", str(tmp_path)])
+    except SystemExit as exc:          # argparse's own refusal (usage, then the error)
+        status = exc.code
+    err = capsys.readouterr().err
+    assert status == 2 and "Traceback" not in err
+    assert message in err.strip().splitlines()[-1]
+
+
 def test_simulate_divergence_keeps_histories_and_exits_3(tmp_path, capsys):
     out = tmp_path / "sim"
     status = main(["simulate", "torque-step", "--controller", "baseline", "--duration", "5",

@@ -719,3 +719,18 @@ def test_response_objects_are_plain_data():
         for f in dataclasses.fields(r):
             v = getattr(r, f.name)
             assert not type(v).__module__.startswith("matplotlib"), f.name
+
+
+def test_time_history_panels_do_not_magnify_round_off():
+    """A signal within round-off of a constant (y error ~1e-22 m in a pitch-only
+    scenario) is drawn flat on a span of at least 1 mm, not stretched to fill the axes;
+    the saturation flag keeps its 0..1 axis."""
+    from qarm_ctrl.simulation import simulate
+
+    r = simulate("torque-step", controller="dob", duration=0.5)
+    assert float(np.max(np.abs(r["y"]))) < 1e-12
+    cp = plots.time_history_plot(r, ("y", "theta", "saturated"))
+    lo, hi = cp.axes[0, 0].get_ylim()
+    assert hi - lo >= 1e-3
+    assert cp.axes[2, 0].get_ylim() == (-0.1, 1.1)
+    assert cp.axes[1, 0].get_ylabel() == "θ [deg]"

@@ -34,6 +34,16 @@ _SIGNAL_UNITS = {
 }
 
 
+#: The smallest span [unit of the axis] a panel shows: a signal that stays within
+#: round-off of a constant (an error of 1e-14 m) is drawn flat, not magnified.
+_MIN_SPAN = {"m": 1e-3, "m/s": 1e-3, "m/s²": 1e-2, "deg": 0.1, "rad/s": 1e-2,
+             "rad/s²": 1e-2, "N": 1e-2, "N m": 1e-3, "-": 1.0}
+
+
+def _unit_of(ylabel: str) -> str:
+    return ylabel.rsplit("[", 1)[-1].rstrip("]") if "[" in ylabel else "-"
+
+
 def _history(r: SimulationResult, name: str, errors: bool) -> tuple[np.ndarray, str]:
     v = np.asarray(r[name], dtype=float)
     if errors and f"{name}_ref" in r.signals:
@@ -132,12 +142,23 @@ def time_history_plot(
     before = line_counts(axes)
     for a, name in zip(axes, signals, strict=True):
         ylabel = name
+        lo, hi = np.inf, -np.inf
         for k, (r, lab) in enumerate(zip(runs, labels, strict=True)):
             v, ylabel = _history(r, name, errors)
-            a.plot(r.t, v, color=color(k), lw=1.2, gid=f"{lab}:{name}", label=lab)
+            a.plot(r.t, v, color=color(k), lw=1.2, gid=f"{lab}:{name}", label=lab,
+                   drawstyle="steps-post" if name == "saturated" else "default")
+            finite = v[np.isfinite(v)]
+            if finite.size:
+                lo, hi = min(lo, float(finite.min())), max(hi, float(finite.max()))
             if r.diverged_at is not None:
                 a.axvline(r.diverged_at, color=color(k), ls="--", lw=1.0, gid="diverged",
                           label=f"{lab} diverged at {r.diverged_at:.3g} s")
+        span = _MIN_SPAN.get(_unit_of(ylabel), 0.0)
+        if name == "saturated":         # a 0/1 flag
+            a.set_ylim(-0.1, 1.1)
+        elif np.isfinite(lo) and hi - lo < span:
+            mid = 0.5 * (lo + hi)
+            a.set_ylim(mid - 0.55 * span, mid + 0.55 * span)
         a.set_ylabel(ylabel)
         a.grid(True, alpha=GRID_ALPHA)
     axes[0].legend(loc="best", fontsize=8)

@@ -54,6 +54,16 @@ def _rms(v: np.ndarray) -> float:
     return float(np.sqrt(np.mean(v * v))) if v.size else math.nan
 
 
+#: Unit of each metric of :func:`compute_metrics` (printed and exported with it).
+METRIC_UNITS = {
+    "rms_x_error": "m", "rms_y_error": "m", "rms_z_error": "m",
+    "max_abs_x_error": "m", "max_abs_y_error": "m", "max_abs_z_error": "m",
+    "max_abs_roll_deg": "deg", "max_abs_pitch_deg": "deg",
+    "rms_torque": "N m", "peak_torque": "N m", "peak_rotor_speed": "rad/s",
+    "saturation_time": "s", "omega_max": "rad/s", "diverged_at": "s",
+}
+
+
 def compute_metrics(t: np.ndarray, s: dict[str, np.ndarray], *, omega_max: float,
                     diverged_at: float | None) -> dict[str, float | None]:
     """Scenario metrics from uniformly sampled histories.
