@@ -620,6 +620,7 @@ def _parser() -> argparse.ArgumentParser:
 #: ``add_parser(subparsers, design_options)`` and ``run(args) -> (text, exit status)``.
 _SUBCOMMAND_MODULES = {
     "campaign": "qarm_ctrl.campaign.cli",
+    "explore": "qarm_ctrl.explore.cli",
 }
 
 
