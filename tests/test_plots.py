@@ -734,3 +734,28 @@ def test_time_history_panels_do_not_magnify_round_off():
     assert hi - lo >= 1e-3
     assert cp.axes[2, 0].get_ylim() == (-0.1, 1.1)
     assert cp.axes[1, 0].get_ylabel() == "θ [deg]"
+
+
+def test_arm_range_plot_draws_the_margins_allmargin_gives_at_each_angle():
+    """The arm-up weakness of the paper's baseline (PM 21.8 deg at tau_y, q1 = +90 deg)
+    as the plot draws it equals allmargin of loop_transfer at that angle (computed
+    here independently of the survey), and the heavy vehicle's unstable angles are
+    shaded with no margins drawn there."""
+    d = qc.Design.paper("hover").replace(controller="baseline")
+    cp = plots.arm_range_plot(d.survey(points=["tau_y"], arm_angles_deg=[-90, 0, 90]))
+    (pm_line,) = [ln for ln in cp.lines[0, 0] if ln.get_gid() == "tau_y:pm_deg"]
+    q1, pm = pm_line.get_data()
+    assert list(q1) == [-90, 0, 90]
+    m = allmargin(d.loop("tau_y", q1=math.pi / 2))
+    assert pm[2] == pytest.approx(m.binding_phase_margin, abs=1e-6)
+    assert pm[2] == pytest.approx(21.8, abs=0.05)
+    (req,) = [ln for ln in cp.axes[0, 0].lines if ln.get_gid() == "requirement"]
+    assert req.get_ydata()[0] == d.requirements.phase_margin_deg
+    (red,) = [ln for ln in cp.lines[2, 0] if ln.get_gid() == "tau_y:gm_reduction_db"]
+    assert np.all(red.get_ydata()[np.isfinite(red.get_ydata())] > 0)
+
+    heavy = d.replace(**{"params.m_2": 0.44})
+    cp = plots.arm_range_plot(heavy.survey(points=["tau_y"], arm_angles_deg=[0, 90]))
+    (pm_line,) = [ln for ln in cp.lines[0, 0] if ln.get_gid() == "tau_y:pm_deg"]
+    assert math.isfinite(pm_line.get_ydata()[0]) and math.isnan(pm_line.get_ydata()[1])
+    assert any(p.get_gid() == "unstable" for p in cp.axes[0, 0].patches)

@@ -34,6 +34,7 @@ contour and its winding number, radial compression) are described in
 """
 
 from qarm_ctrl.analysis.responses import nyquist_encirclements
+from qarm_ctrl.plots.arm_range import arm_range_plot
 from qarm_ctrl.plots.loop import bode_margins_plot, nichols_plot
 from qarm_ctrl.plots.nyquist import nyquist_plot
 from qarm_ctrl.plots.robustness import robustness_map_plot
@@ -50,4 +51,5 @@ __all__ = [
     "noise_plot",
     "robustness_map_plot",
     "time_history_plot",
+    "arm_range_plot",
 ]
