@@ -9,28 +9,9 @@ functions do.  None of them computes anything, calls ``plt.show()`` or writes a 
 pass ``ax`` to draw into existing axes.  Colours follow the default property cycle by
 position (``C0``, ``C1``, ...), so a figure is the same on every run.
 
-One module per concept:
-
-* :mod:`~qarm_ctrl.plots.loop` -- :func:`bode_margins_plot`, :func:`nichols_plot`: a
-  SISO loop's :class:`~qarm_ctrl.analysis.responses.BodeResponse` /
-  :class:`~qarm_ctrl.analysis.responses.NicholsResponse` with every crossover of
-  :func:`~qarm_ctrl.analysis.margins.allmargin` marked.  Given a system (e.g. from
-  :func:`~qarm_ctrl.controller.loops.loop_transfer`) they compute the response first.
-* :mod:`~qarm_ctrl.plots.nyquist` -- :func:`nyquist_plot` of a
-  :class:`~qarm_ctrl.analysis.responses.NyquistResponse` with its count :math:`N, P,
-  Z`; :func:`nyquist_encirclements` (from :mod:`qarm_ctrl.analysis.responses`) is
-  the count alone.
-* :mod:`~qarm_ctrl.plots.sensitivity` -- :func:`sensitivity_plot`,
-  :func:`disturbance_plot`, :func:`noise_plot`: the result objects of
-  :mod:`qarm_ctrl.analysis.sensitivity`.
-* :mod:`~qarm_ctrl.plots.robustness` -- :func:`robustness_map_plot`: a slice of a
-  :class:`~qarm_ctrl.analysis.robustness.RobustnessMap`.
-* :mod:`~qarm_ctrl.plots.time` -- :func:`time_history_plot`: one or several
-  :class:`~qarm_ctrl.simulation.result.SimulationResult` overlaid.
-
-The numerics behind the loop plots (grids, phase anchoring, the indented Nyquist
-contour and its winding number, radial compression) are described in
-:mod:`qarm_ctrl.analysis.responses`.
+One module per concept: ``loop`` (Bode, Nichols), ``nyquist``, ``sensitivity``,
+``robustness``, ``time`` and ``arm_range`` (margins against the arm angle).  The
+numerics behind them are in :mod:`qarm_ctrl.analysis` (docs/analysis.md, section 17).
 """
 
 from qarm_ctrl.analysis.responses import nyquist_encirclements
