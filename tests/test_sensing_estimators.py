@@ -303,3 +303,25 @@ def test_discretize_refuses_bad_input(kwargs, match):
         discretize(ComplementaryFilter().linear_block(), **kwargs)
     with pytest.raises(ValueError, match="continuous"):
         discretize(discretize(ComplementaryFilter().linear_block(), 0.01), 0.01)
+
+
+def test_kalman_continuous_block_is_the_limit_of_the_discrete_filter():
+    errors = []
+    for rate in (100.0, 1000.0, 10000.0):
+        kf = PositionKalmanFilter(Accelerometer(rate=rate),
+                                  PositionFix(rate=rate, noise_horizontal=0.01,
+                                              noise_vertical=0.02, latency=0.0))
+        block = kf.continuous_block()
+        assert control.isctime(block, strict=True)
+        assert list(block.input_labels) == list(kf.linear_block().input_labels)
+        for axis in range(3):
+            # python-control's lqe solves the same Kalman-Bucy problem independently
+            n = kf.nx
+            A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [0.0, 0.0, 0.0]])
+            Qc = np.diag([0.0, kf.accel.noise_density**2 / 2, kf.accel.bias_random_walk**2])
+            L, _, _ = control.lqe(A, np.eye(n), np.eye(1, n), Qc, kf.R[axis] / rate)
+            assert np.allclose(np.ravel(L), kf.gain_continuous[axis], rtol=1e-8)
+        # gain per second of the discrete filter -> the continuous gain, error ~ 1/rate
+        errors.append(np.max(np.abs(kf.gain * rate / kf.gain_continuous - 1)))
+    assert errors[0] > errors[1] > errors[2] and errors[2] < 1e-3
+    assert errors[1] / errors[2] > 5

@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import control
 import numpy as np
-from scipy.linalg import expm, solve_discrete_are
+from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
 from qarm_ctrl.model.kinematics import STATE_NAMES
 from qarm_ctrl.sensing.sensors import Accelerometer, PositionFix, white_noise_std
@@ -542,6 +542,16 @@ class PositionKalmanFilter:
         new_pending = np.concatenate([pending[1:], y_now[None]]) if m else pending
         return np.concatenate([S.ravel(), new_pending.ravel()]), out
 
+    def _input_map(self) -> np.ndarray:
+        """(world acceleration, fix) from the blocks' inputs (f, phi_hat, theta_hat,
+        fix) at hover, yaw 0: a = f + g (theta, -phi, 0)."""
+        L = np.zeros((6, 8))
+        L[0:3, 0:3] = np.eye(3)
+        L[0, 4] = self.g
+        L[1, 3] = -self.g
+        L[3:6, 5:8] = np.eye(3)
+        return L
+
     def linear_block(self, name: str = "position_estimator") -> control.StateSpace:
         r"""The filter over one fix period as a discrete-time block (``dt`` = the fix
         period), inputs held over the period.
@@ -571,14 +581,59 @@ class PositionKalmanFilter:
         C = np.column_stack([c[1] for c in cols_x])
         Bw = np.column_stack([c[0] for c in cols_u])
         Dw = np.column_stack([c[1] for c in cols_u])
-        # (a, y) from (f, phi_hat, theta_hat, fix): a = f + g (theta, -phi, 0)
-        L = np.zeros((6, 8))
-        L[0:3, 0:3] = np.eye(3)
-        L[0, 4] = self.g
-        L[1, 3] = -self.g
-        L[3:6, 5:8] = np.eye(3)
+        L = self._input_map()
         states = [f"kf{lvl}_{s}" for lvl in range(m + 1) for s in self.STATES]
         states += [f"kf_fix{lvl}_{a}" for lvl in range(m) for a in "xyz"]
         return control.ss(A, Bw @ L, C, Dw @ L, 1.0 / self.position.rate,
                           inputs=[*ACCEL, "phi_hat", "theta_hat", *FIX],
                           outputs=list(POSITION_OUTPUTS), states=states, name=name)
+
+    def continuous_block(self, name: str = "position_estimator") -> control.StateSpace:
+        r"""The continuous-time counterpart for the continuous-time analysis: the
+        steady-state Kalman-Bucy filter of the same model and noise.
+
+        Per axis :math:`\dot{\hat x} = A\hat x + B a + K_c(p_{fix} - \hat p)` with
+        :math:`A = [[0, 1, 0], [0, 0, -1], [0, 0, 0]]`, :math:`B = (0, 1, 0)`, process
+        intensities :math:`n^2/2` (the accelerometer's one-sided density made
+        two-sided) on :math:`v` and :math:`K^2` on :math:`b`, and measurement intensity
+        :math:`\sigma_p^2 / f_{fix}` (a white sequence of variance :math:`\sigma_p^2`
+        every :math:`1/f_{fix}` seconds); :math:`K_c = P C^\mathsf{T} R^{-1}` from
+        :func:`scipy.linalg.solve_continuous_are`.  It is the limit of the discrete
+        filter as both rates grow; the fix's latency is not in it (a delay
+        :math:`e^{-sL}` at the fix inputs, for the analysis to add).
+
+        Parameters
+        ----------
+        name : str
+
+        Returns
+        -------
+        control.StateSpace
+            Inputs and outputs as :meth:`linear_block`; ``dt = 0``.
+        """
+        n = self.nx
+        A = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, -1.0], [0.0, 0.0, 0.0]])[:n, :n]
+        B = np.array([0.0, 1.0, 0.0])[:n]
+        Qc = np.zeros((n, n))
+        Qc[1, 1] = self.accel.noise_density**2 / 2
+        if self.estimate_bias:
+            Qc[2, 2] = self.accel.bias_random_walk**2
+        C = np.eye(1, n)
+        Ac = np.zeros((3 * n, 3 * n))
+        Bc = np.zeros((3 * n, 8))
+        Cc = np.zeros((6, 3 * n))
+        self.gain_continuous = np.empty((3, n))
+        L = self._input_map()
+        for i in range(3):
+            r = self.R[i] / self.position.rate
+            P = solve_continuous_are(A.T, C.T, Qc, np.array([[r]]))
+            K = (P @ C.T / r).ravel()
+            self.gain_continuous[i] = K
+            sl = slice(i * n, (i + 1) * n)
+            Ac[sl, sl] = A - np.outer(K, C)
+            Bc[sl] = np.outer(B, L[i]) + np.outer(K, L[3 + i])
+            Cc[i, i * n] = 1.0
+            Cc[3 + i, i * n + 1] = 1.0
+        return control.ss(Ac, Bc, Cc, np.zeros((6, 8)),
+                          inputs=[*ACCEL, "phi_hat", "theta_hat", *FIX],
+                          outputs=list(POSITION_OUTPUTS), states=list(self.STATES), name=name)
