@@ -157,7 +157,7 @@ class ComplementaryFilter:
         IMU rate of :meth:`step` [Hz].
     """
 
-    tilt_bandwidth: float = 0.5
+    tilt_bandwidth: float = 0.2
     yaw_bandwidth: float = 0.2
     damping: float = 1.0
     g: float = 9.81
