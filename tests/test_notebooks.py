@@ -11,6 +11,9 @@ import pytest
 
 NOTEBOOK_DIR = Path(__file__).resolve().parent.parent / "notebooks"
 NOTEBOOKS = sorted(NOTEBOOK_DIR.glob("*.ipynb"))
+#: Notebooks whose widgets must be displayed (ipywidgets is in the test extra): the
+#: cell that shows them also moves each slider and checks that the figure is redrawn.
+WIDGET_OUTPUTS = {"03_disturbance_observer.ipynb": ("application/vnd.jupyter.widget-view+json",)}
 
 
 def test_notebooks_exist():
@@ -48,3 +51,7 @@ def test_notebook_runs(path):
     errors = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
               if o.get("output_type") == "error"]
     assert not errors, f"{path.name}: {errors[0].get('ename')}: {errors[0].get('evalue')}"
+    for mime in WIDGET_OUTPUTS.get(path.name, ()):
+        shown = [o for c in nb.cells if c.cell_type == "code" for o in c.outputs
+                 if mime in o.get("data", {})]
+        assert shown, f"{path.name}: no {mime} output: the widget path did not run"

@@ -32,6 +32,7 @@ from qarm_ctrl.explore.compute import (
     apply_changes,
     linear_views,
     response_views,
+    with_nyquist,
 )
 from qarm_ctrl.params import ControllerGains
 from qarm_ctrl.requirements import db
@@ -127,8 +128,6 @@ def margins_html(v: LinearViews) -> str:
                    f'data-passed="{str(c.passed).lower()}" title="{html.escape(c.reason)}">'
                    f'{"✔" if c.passed else "✘"} {html.escape(_REQ_LABEL[c.name])}</span>')
     out.append("</div>")
-    if v.nyquist_note:
-        out.append(f'<p class="qx-note">Nyquist: {html.escape(v.nyquist_note)}</p>')
     out.append(f'<p class="qx-reasons">{"<br>".join(html.escape(c.reason) for c in v.checks)}'
                "</p></div>")
     return "\n".join(out)
@@ -193,8 +192,10 @@ class Explorer:
                                      css_classes=["qx-message"], visible=False)
         self.table = pn.pane.HTML("", stylesheets=[_CSS], sizing_mode="stretch_width",
                                   css_classes=["qx-margins-pane"])
+        self.note = pn.pane.Markdown("", visible=False, css_classes=["qx-note"])
         self.views = linear_views(self.design, self.point.value, math.radians(self.q1.value))
         self._show_linear(self.views)
+        self._show_nyquist(self.views)
         self._show_responses(self._compute_responses(self.generation))
         for w in self._all_widgets():
             w.param.watch(self._changed, "value")
@@ -230,7 +231,7 @@ class Explorer:
         self.scenario = pn.widgets.Select(label="scenario", options=list(_SCENARIOS),
                                           value="torque-step")
         self.duration = fi(label="duration [s]", value=5.0, width=140)
-        self.simulate_button = pn.widgets.Button(label="simulate", button_type="primary",
+        self.simulate_button = pn.widgets.Button(label="simulate", color="primary",
                                                  css_classes=["qx-simulate"])
         self.save_path = pn.widgets.TextInput(label="save design to",
                                               value=f"{self.base.name}-explored.toml")
@@ -352,7 +353,7 @@ class Explorer:
             design = apply_changes(self.base, self.changes())
             views = linear_views(design, self.point.value, math.radians(self.q1.value),
                                  delay=1e-3 * self.delay.value,
-                                 sample_time=1e-3 * self.sample.value)
+                                 sample_time=1e-3 * self.sample.value, nyquist=False)
         except (ValueError, TypeError) as exc:
             self._say(f"{exc}. The views show the last valid design.")
             return False
@@ -411,6 +412,8 @@ class Explorer:
                                       "y": np.zeros(n.critical_phases.size)}
         ngc = n.gc_index[n.gc_index >= 0]
         self.src["nich_gc"].data = {"x": n.phase_deg[ngc], "y": n.magnitude_db[ngc]}
+
+    def _show_nyquist(self, v: LinearViews) -> None:
         if v.nyquist is not None:
             q = v.nyquist
             z = q.compressed("rational")
@@ -422,7 +425,10 @@ class Explorer:
         else:
             for k in ("nyq", "nyq_mirror", "nyq_gc"):
                 self.src[k].data = {"x": [], "y": []}
-            self.f_nyq.title.text = "Nyquist not drawn (see below)"
+            self.f_nyq.title.text = "Nyquist not drawn (see the note above)"
+        if v.nyquist_note:
+            self.note.object = f"Nyquist: {v.nyquist_note}"
+        self.note.visible = bool(v.nyquist_note)
         p = v.poles
         self.src["poles"].data = {"x": p.real, "y": p.imag}
         if v.sample_time:
@@ -443,19 +449,21 @@ class Explorer:
         v = self.views
         t0 = time.perf_counter()
         try:
+            v = with_nyquist(v) if v.nyquist is None and not v.nyquist_note else v
             r = response_views(v.design, v.point, v.q1, sample_time=v.sample_time)
         except (ValueError, TypeError) as exc:
             return generation, f"response views: {exc}"
         self.timings["responses"] = time.perf_counter() - t0
-        return generation, r
+        return generation, (v, r)
 
     def _show_responses(self, result) -> None:
         if result is None or result[0] != self.generation:
             return
-        r = result[1]
-        if isinstance(r, str):
-            self._say(r)
+        if isinstance(result[1], str):
+            self._say(result[1])
             return
+        self.views, r = result[1]
+        self._show_nyquist(self.views)
         self.responses = r
         s = r.sensitivity
         for name in ("S", "T", "PS", "CS"):
@@ -591,7 +599,7 @@ class Explorer:
         views = pn.GridBox(pn.Column(self.f_mag, self.f_phase), self.f_nyq, self.f_nich,
                            self.f_poles, self.f_sens, self.f_dist, self.f_step, self.f_dstep,
                            ncols=2)
-        main = pn.Column(self.message, self.table, views, self.f_sim,
+        main = pn.Column(self.message, self.table, self.note, views, self.f_sim,
                          sizing_mode="stretch_width")
         return pn.Column(head, pn.Row(side, main), sizing_mode="stretch_width")
 

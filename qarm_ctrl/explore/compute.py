@@ -42,7 +42,7 @@ from qarm_ctrl.controller.wiring import ANALYSIS_POINTS, Wiring, closed_loop_wir
 from qarm_ctrl.design import Design
 from qarm_ctrl.requirements import RequirementCheck
 
-__all__ = ["LinearViews", "ResponseViews", "linear_views", "response_views",
+__all__ = ["LinearViews", "ResponseViews", "linear_views", "with_nyquist", "response_views",
            "sampled_closed_loop", "nominal_inertia_scale", "DISTURBANCE_CHANNELS_AT",
            "STEP_REFERENCE_AT"]
 
@@ -192,7 +192,8 @@ class LinearViews:
         ``design.requirements.check(margins, max_sensitivity)``.
     bode, nichols : BodeResponse, NicholsResponse
     nyquist : NyquistResponse or None
-        None for a delayed or sampled loop (then :attr:`nyquist_note` says why).
+        None for a delayed or sampled loop (then :attr:`nyquist_note` says why), or
+        not computed yet (:func:`with_nyquist`).
     nyquist_note : str
     poles : ndarray of complex
         Closed-loop poles with the point closed [rad/s] (continuous) or [-] (z-plane).
@@ -231,7 +232,8 @@ class LinearViews:
 
 
 def linear_views(design: Design, point: str = "tau_y", q1: float | None = None, *,
-                 delay: float = 0.0, sample_time: float = 0.0) -> LinearViews:
+                 delay: float = 0.0, sample_time: float = 0.0,
+                 nyquist: bool = True) -> LinearViews:
     """The loop at an analysis point, its margins, verdicts, responses and poles.
 
     Parameters
@@ -245,6 +247,8 @@ def linear_views(design: Design, point: str = "tau_y", q1: float | None = None, 
         Loop delay [s], ``>= 0``; with a sample time a whole number of samples.
     sample_time : float
         Sample time [s], ``>= 0`` (0: continuous time).
+    nyquist : bool
+        Compute the Nyquist response too (else later with :func:`with_nyquist`).
 
     Returns
     -------
@@ -267,37 +271,54 @@ def linear_views(design: Design, point: str = "tau_y", q1: float | None = None, 
     dt = _check_time(sample_time, "sample time")
     q = design._q1(q1)
     L = _loop(design, point, q, dt)
-    if dt > 0 and delay > 0:
-        n = delay / dt
-        if abs(n - round(n)) > 1e-9 * max(1.0, n):
-            raise ValueError(f"delay = {delay * 1e3:g} ms with a sample time of {dt * 1e3:g} ms: "
-                             "a sampled loop's delay must be a whole number of samples")
-        z_n = control.ss(np.eye(int(round(n)), k=-1), np.eye(int(round(n)), 1),
-                         np.eye(1, int(round(n)), int(round(n)) - 1), 0, dt)
-        L = control.ss(control.series(z_n, L), inputs=L.input_labels,
-                       outputs=L.output_labels, name=L.name)
-        margins = allmargin(L)
-        ms_disk = allmargin(L, skew=1.0)
-    else:
-        margins = allmargin(L, delay=delay)
-        ms_disk = allmargin(L, delay=delay, skew=1.0)
+    # A sampled loop has poles at z = 0 (s = -inf): allmargin maps them with ln(z)/dt,
+    # which numpy reports as a division warning (docs/explore.md §3).
+    with np.errstate(divide="ignore", invalid="ignore"):
+        if dt > 0 and delay > 0:
+            n = delay / dt
+            if abs(n - round(n)) > 1e-9 * max(1.0, n):
+                raise ValueError(f"delay = {delay * 1e3:g} ms with a sample time of "
+                                 f"{dt * 1e3:g} ms: a sampled loop's delay must be a whole "
+                                 "number of samples")
+            k = int(round(n))
+            z_n = control.ss(np.eye(k, k=-1), np.eye(k, 1), np.eye(1, k, k - 1), 0, dt)
+            L = control.ss(control.series(z_n, L), inputs=L.input_labels,
+                           outputs=L.output_labels, name=L.name)
+            margins = allmargin(L)
+            ms_disk = allmargin(L, skew=1.0)
+        else:
+            margins = allmargin(L, delay=delay)
+            ms_disk = allmargin(L, delay=delay, skew=1.0)
+        bode = bode_response(L, margins=margins)
+        nichols = nichols_response(L, margins=margins)
     ms = 1.0 / ms_disk.disk_margin if ms_disk.stable and ms_disk.disk_margin > 0 else math.nan
     A, B, C, D = (np.asarray(M, float) for M in (L.A, L.B, L.C, L.D))
     poles = np.linalg.eigvals(A - B @ C / (1.0 + D[0, 0])) if A.size else np.zeros(0, complex)
     checks = design.requirements.check(margins, ms)
-    bode = bode_response(L, margins=margins)
-    nichols = nichols_response(L, margins=margins)
-    if dt > 0:
+    views = LinearViews(design=design, point=point, q1=q, delay=delay, sample_time=dt, loop=L,
+                        margins=margins, max_sensitivity=ms, checks=checks, bode=bode,
+                        nichols=nichols, nyquist=None, nyquist_note="", poles=poles)
+    return with_nyquist(views) if nyquist else views
+
+
+def with_nyquist(views: LinearViews) -> LinearViews:
+    """``views`` with its Nyquist response (``nyquist_response`` of the loop), or the
+    note saying why a delayed or sampled loop has none.
+
+    Parameters
+    ----------
+    views : LinearViews
+    """
+    m = views.margins
+    if views.sample_time > 0:
         nyq, note = None, "sampled loop: the stability verdict is from the z-plane poles"
-    elif delay > 0:
-        nyq, note = None, (f"delay {delay * 1e3:g} ms: the delayed curve spirals into the "
-                           "origin; the verdict is allmargin's Nyquist count of the delayed "
-                           f"loop ({margins.unstable_closed_loop_poles} unstable pole(s))")
+    elif views.delay > 0:
+        nyq, note = None, (f"delay {views.delay * 1e3:g} ms: the delayed curve spirals into "
+                           "the origin; the verdict is allmargin's Nyquist count of the "
+                           f"delayed loop ({m.unstable_closed_loop_poles} unstable pole(s))")
     else:
-        nyq, note = nyquist_response(L, margins=margins), ""
-    return LinearViews(design=design, point=point, q1=q, delay=delay, sample_time=dt, loop=L,
-                       margins=margins, max_sensitivity=ms, checks=checks, bode=bode,
-                       nichols=nichols, nyquist=nyq, nyquist_note=note, poles=poles)
+        nyq, note = nyquist_response(views.loop, margins=m), ""
+    return dataclasses.replace(views, nyquist=nyq, nyquist_note=note)
 
 
 @dataclass(frozen=True, eq=False)
