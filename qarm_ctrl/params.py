@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from importlib import resources
 from pathlib import Path
 from typing import Any, ClassVar, Literal
 
@@ -30,6 +31,8 @@ from qarm_ctrl._toml import parse, read_text
 
 __all__ = [
     "QuadArmParams",
+    "PARAMS_PRESETS",
+    "params_preset",
     "ControllerGains",
     "GAIN_PRESETS",
     "gains_preset",
@@ -167,13 +170,18 @@ class QuadArmParams(_FlatTomlMixin):
     at hover).  The control channels U1..U4 do not depend on the reading; only
     rotor speeds and the speed limit do.
 
+    Rotor dynamics (docs/assumptions.md §19): each rotor's speed follows its
+    command with the time constant ``tau_m`` [s]; ``tau_m = 0`` (default) is the
+    paper's instantaneous model.  :meth:`preset` gives the shipped sets
+    (``"paper"``, ``"realistic"``: :data:`PARAMS_PRESETS`).
+
     Raises
     ------
     ValueError
         Naming the field and the rule, if a value is not finite, a mass, length
         or inertia is not positive, ``g`` is negative (``g = 0`` is allowed for
-        gravity-free studies), a body's principal moments break the triangle
-        inequality, or the rotors cannot lift the vehicle.
+        gravity-free studies), ``tau_m`` is negative, a body's principal moments
+        break the triangle inequality, or the rotors cannot lift the vehicle.
 
     Examples
     --------
@@ -217,13 +225,17 @@ class QuadArmParams(_FlatTomlMixin):
         "rotor speed limit (~6,700 rpm; thrust/weight ~3.1 in the nondimensional reading)",
     )
     omega_min: float = _f(0.0, "rad/s", "assumption", "lowest rotor speed (rotors do not reverse)")
+    tau_m: float = _f(
+        0.0, "s", "assumption (docs/assumptions.md §19)",
+        "rotor time constant: first-order lag from commanded to actual speed (0: instantaneous)",
+    )
 
     _positive: ClassVar[tuple[str, ...]] = (
         "m_q", "I_x", "I_y", "I_z", "m_1", "I_x1", "I_y1", "I_z1", "m_2", "I_x2",
         "I_y2", "I_z2", "d", "r", "k_t", "k_d", "L_1", "L_2", "rho", "omega_max",
     )
     # g = 0 is allowed: gravity-free runs are how momentum conservation is tested.
-    _nonnegative: ClassVar[tuple[str, ...]] = ("g", "omega_min")
+    _nonnegative: ClassVar[tuple[str, ...]] = ("g", "omega_min", "tau_m")
     _choices: ClassVar[dict[str, tuple[str, ...]]] = {
         "rotor_coefficients": ("nondimensional", "dimensional"),
     }
@@ -283,6 +295,17 @@ class QuadArmParams(_FlatTomlMixin):
         """Rotor speed at which four equal rotors hold the whole vehicle up [rad/s]."""
         return math.sqrt(self.m_total * self.g / (4.0 * self.k_T))
 
+    @classmethod
+    def preset(cls, name: str) -> QuadArmParams:
+        """A shipped parameter set; see :func:`params_preset`.
+
+        Parameters
+        ----------
+        name : str
+            A name of :data:`PARAMS_PRESETS` (``"paper"``, ``"realistic"``).
+        """
+        return params_preset(name)
+
     # The order in which compiled kernels receive the parameters (see as_array).
     KERNEL_FIELDS: ClassVar[tuple[str, ...]] = (
         "m_q", "I_x", "I_y", "I_z", "m_1", "I_x1", "I_y1", "I_z1",
@@ -295,6 +318,42 @@ class QuadArmParams(_FlatTomlMixin):
         This is the only form the compiled dynamics kernels accept.
         """
         return np.array([getattr(self, n) for n in self.KERNEL_FIELDS], dtype=np.float64)
+
+
+#: Shipped parameter sets: ``"paper"`` (the defaults: Table 2 and the assumptions) and
+#: ``"realistic"`` (``qarm_ctrl/data/params-realistic.toml``: the paper's vehicle with a
+#: rotor lag, docs/assumptions.md §20), each a flat TOML file like any ``--params`` file.
+PARAMS_PRESETS = ("paper", "realistic")
+
+
+def params_preset(name: str) -> QuadArmParams:
+    """A shipped parameter set.
+
+    Parameters
+    ----------
+    name : str
+        ``"paper"`` (Table 2, the defaults) or ``"realistic"`` (the file
+        ``qarm_ctrl/data/params-realistic.toml``, read by
+        :meth:`QuadArmParams.from_toml_string`).
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not a preset; the message lists them.
+
+    Examples
+    --------
+    >>> params_preset("realistic").tau_m
+    0.025
+    """
+    if name not in PARAMS_PRESETS:
+        raise ValueError(f"unknown parameter set {name!r}; available: "
+                         f"{', '.join(PARAMS_PRESETS)}")
+    if name == "paper":
+        return QuadArmParams()
+    path = resources.files("qarm_ctrl") / "data" / f"params-{name}.toml"
+    return QuadArmParams.from_toml_string(path.read_text(encoding="utf-8"),
+                                          source=f"parameter set {name!r}")
 
 
 _POS = "position PID"

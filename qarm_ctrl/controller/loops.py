@@ -22,7 +22,9 @@ the plant's states through a sensor block ``<state>_meas = <state> +
 <state>_noise``, so measurement noise (e.g. gyro noise ``wx_noise``) can be
 injected too.  With
 ``open_at=point`` the block is left out: the plant side becomes an input and
-the controller side an output, and :func:`loop_transfer` returns
+the controller side an output (with lagging rotors, ``params.tau_m > 0``, the
+rotors' wrench ``T_rot``, ``tau_*_rot``: the rotors are on the controller side of
+the point, as the mixer is in the nonlinear loop), and :func:`loop_transfer` returns
 :math:`L = -\,(\text{controller side} \leftarrow \text{plant side})`, the loop
 transfer in the negative-feedback convention, so that :math:`S = 1/(1 + L)`.
 """
@@ -43,6 +45,7 @@ from qarm_ctrl.controller.wiring import (
     ANALYSIS_POINTS,
     FORCE_INPUTS,
     MEASURED,
+    MIXED,
     REFERENCE_INPUTS,
     closed_loop_wiring,
 )
@@ -108,10 +111,19 @@ def closed_loop(
     wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1, open_at=open_at)
     outputs = list(wiring.block("plant").outputs) + list(CONTROLLER_OUTPUTS)
     if open_at is not None:
-        ctrl_side = ANALYSIS_POINTS[open_at][0]
+        ctrl_side = _controller_side(wiring, open_at)
         if ctrl_side not in outputs:
             outputs.append(ctrl_side)
     return wiring.interconnect(outputs)
+
+
+def _controller_side(wiring, point: str) -> str:
+    """The signal on the controller side of ``point``: the command, or with lagging
+    rotors (``params.tau_m > 0``) the rotors' wrench for it (``T_rot``, ...), so the
+    loop opened there goes round the rotors too."""
+    ctrl_side = ANALYSIS_POINTS[point][0]
+    rotor_side = MIXED.get(ctrl_side)
+    return rotor_side if rotor_side is not None and wiring.produces(rotor_side) else ctrl_side
 
 
 def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
@@ -152,7 +164,11 @@ def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
     sys = closed_loop(params, gains, controller=controller, config=config, q1=q1,
                       open_at=point, ctrl=ctrl)
     ctrl_side, plant_side = ANALYSIS_POINTS[point]
-    sub = sys[sys.output_labels.index(ctrl_side), sys.input_labels.index(plant_side)]
+    # With lagging rotors the loop's controller side is the rotors' wrench (T_rot, ...);
+    # L keeps the command's name.
+    rotor_side = MIXED.get(ctrl_side)
+    read = rotor_side if rotor_side in sys.output_labels else ctrl_side
+    sub = sys[sys.output_labels.index(read), sys.input_labels.index(plant_side)]
     L = control.ss(-control.ss(sub))
     return control.ss(L.A, L.B, L.C, L.D, inputs=[plant_side], outputs=[ctrl_side],
                       name=f"L_{point}")

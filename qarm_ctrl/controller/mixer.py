@@ -20,6 +20,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
+from qarm_ctrl.model.rotors import wrench_kernel
 from qarm_ctrl.params import QuadArmParams
 
 __all__ = [
@@ -203,18 +204,8 @@ def mix_kernel(U1, U2, U3, U4, k_T, k_Q, d, omega_min, omega_max):  # pragma: no
     w2 = math.sqrt(s2)
     w3 = math.sqrt(s3)
     w4 = math.sqrt(s4)
-    q1 = w1 * w1
-    q2 = w2 * w2
-    q3 = w3 * w3
-    q4 = w4 * w4
-    return (
-        w1, w2, w3, w4,
-        k_T * (q1 + q2 + q3 + q4),
-        d * k_T * (q4 - q2),
-        d * k_T * (q3 - q1),
-        k_Q * (q1 - q2 + q3 - q4),
-        saturated,
-    )
+    U1a, U2a, U3a, U4a = wrench_kernel(w1, w2, w3, w4, k_T, k_Q, d)
+    return w1, w2, w3, w4, U1a, U2a, U3a, U4a, saturated
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -300,7 +291,8 @@ def mix(
 
 def mixer_iosys(
     params: QuadArmParams | None = None, *, saturate: bool = True, name: str = "mixer",
-    wrench_names: tuple[str, str, str, str] = WRENCH_NAMES,
+    wrench_names: tuple[str, str, str, str] | None = WRENCH_NAMES,
+    speed_names: tuple[str, str, str, str] = ROTOR_SPEED_NAMES,
 ) -> control.NonlinearIOSystem:
     """The mixer as a static python-control system (no states).
 
@@ -311,9 +303,14 @@ def mixer_iosys(
         As in :func:`mix`.
     name : str, default "mixer"
         System name.
-    wrench_names : 4 str, optional
+    wrench_names : 4 str or None, optional
         Names of the achieved-wrench outputs (default the plant's input names);
         rename them to add something, e.g. a disturbance, before the plant.
+        ``None``: no wrench outputs (the rotor block makes the wrench when the
+        rotors lag, :func:`~qarm_ctrl.model.rotors.rotor_iosys`).
+    speed_names : 4 str, optional
+        Names of the rotor-speed outputs (``omega_1 .. omega_4`` by default; the
+        rotor block's commands ``omega_1_cmd ..`` when the rotors lag).
 
     Returns
     -------
@@ -335,15 +332,17 @@ def mixer_iosys(
     kernel = mix_kernel if saturate else _unsaturated_kernel
     consts = _kernel_constants(params)
 
+    first = 4 if wrench_names is None else 0
+
     def output(t, x, u, _params):
         out = kernel(float(u[0]), float(u[1]), float(u[2]), float(u[3]), *consts)
-        return np.array(out[4:8] + out[0:4])
+        return np.array(out[4:8] + out[0:4])[first:]
 
     return control.nlsys(
         None,
         output,
         inputs=list(COMMAND_NAMES),
-        outputs=list(wrench_names) + list(ROTOR_SPEED_NAMES),
+        outputs=list(wrench_names or ()) + list(speed_names),
         dt=None,
         name=name,
     )

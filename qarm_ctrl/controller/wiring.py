@@ -21,13 +21,19 @@ exactly one block or an input of the loop.  Three things are built from it:
 
     refs ─► position PID ─ax_d─► (ax) ─ax─► command law ─T_cmd, phi_d, theta_d, psi_d─►
     inner loop ─tau_*_cmd─► [mixer ─T_rot, tau_*_rot─►] (T, tau_*) ─► plant
+    (rotor lag, params.tau_m > 0: mixer ─omega_*_cmd─► rotors ─T_rot, tau_*_rot─►)
        ▲  the controller blocks read <state>_meas = <state> + <state>_noise (sensors)
 
 ``(p)`` is the analysis point ``p``: a summing block ``plant side =
 controller side + <p>_dis``.  Without the mixer the controller side of the
 wrench points is the command (``T_cmd``, ``tau_x_cmd``, ...); with it, the
 mixer's achieved wrench (``T_rot``, ``tau_x_rot``, ...), so that a torque
-disturbance ``tau_*_dis`` acts after the rotor saturation, on the body.
+disturbance ``tau_*_dis`` acts after the rotor saturation, on the body.  With a
+rotor lag (``params.tau_m > 0``, docs/assumptions.md §19) a rotor block sits
+between: in the nonlinear loop the mixer commands the speeds ``omega_*_cmd`` and
+:func:`~qarm_ctrl.model.rotors.rotor_iosys` (four speed states) makes ``T_rot``,
+``tau_*_rot``; in the linear loop
+:func:`~qarm_ctrl.linear.linearize.linearize_rotors` maps ``T_cmd``, ... to them.
 
 A name that does not match is an error that names the signal (a
 :class:`ValueError`, not an ``assert``): a block reading a signal nobody
@@ -47,8 +53,9 @@ import numpy as np
 
 from qarm_ctrl.controller.blocks import PaperController, connect
 from qarm_ctrl.controller.mixer import COMMAND_NAMES, mixer_iosys
-from qarm_ctrl.linear.linearize import linearize_hover
+from qarm_ctrl.linear.linearize import linearize_hover, linearize_rotors
 from qarm_ctrl.model.plant import plant_iosys
+from qarm_ctrl.model.rotors import ROTOR_COMMAND_NAMES, has_rotor_lag, rotor_iosys
 
 __all__ = [
     "ANALYSIS_POINTS", "REFERENCE_INPUTS", "FORCE_INPUTS", "JOINT_INPUTS", "MEASURED",
@@ -78,9 +85,10 @@ MIXED = {"T_cmd": "T_rot", "tau_x_cmd": "tau_x_rot", "tau_y_cmd": "tau_y_rot",
 #: ``"lti"``: a ``control.StateSpace`` (used through its matrices); the others are
 #: the nonlinear blocks with a compiled kernel: the prescribed-joint plant
 #: (:func:`~qarm_ctrl.model.plant.plant_iosys`), the attitude-command law
-#: (:func:`~qarm_ctrl.controller.blocks.attitude_command_iosys`) and the mixer
-#: (:func:`~qarm_ctrl.controller.mixer.mixer_iosys`).
-BLOCK_KINDS = ("lti", "plant", "command", "mixer")
+#: (:func:`~qarm_ctrl.controller.blocks.attitude_command_iosys`), the mixer
+#: (:func:`~qarm_ctrl.controller.mixer.mixer_iosys`) and the lagging rotors
+#: (:func:`~qarm_ctrl.model.rotors.rotor_iosys`, with ``params.tau_m > 0``).
+BLOCK_KINDS = ("lti", "plant", "command", "mixer", "rotors")
 #: What a block is in the loop; ``"controller"`` blocks form the sampled part.
 ROLES = ("plant", "sensors", "controller", "actuator", "point")
 
@@ -100,7 +108,7 @@ class Block:
         The compiled kernel's constants (kinds other than ``"lti"``), taken from
         the same parameters as ``system``: the plant's parameter array, the
         command law's ``(mass, g)``, the mixer's ``(k_T, k_Q, d, omega_min,
-        omega_max, saturate)``.
+        omega_max, saturate)``, the rotors' ``(tau_m, k_T, k_Q, d)``.
     state_outputs : tuple of str
         Outputs that depend on the state only (no feedthrough); they are
         available before the block is evaluated, which breaks the loop's cycle
@@ -463,6 +471,10 @@ def closed_loop_wiring(
         Insert :func:`~qarm_ctrl.controller.mixer.mixer_iosys` between the
         commands and the wrench analysis points (outputs ``T_rot``,
         ``tau_*_rot``, ``omega_1..4``); by default with the nonlinear plant only.
+        With a rotor lag (``ctrl.params.tau_m > 0``) a rotor block follows it
+        (:func:`~qarm_ctrl.model.rotors.rotor_iosys`; without the mixer, in the
+        linear loop, :func:`~qarm_ctrl.linear.linearize.linearize_rotors`), and
+        the wrench points read the rotors' wrench.
     saturate : bool
         The mixer's rotor-speed saturation.
     sensors : bool
@@ -490,6 +502,10 @@ def closed_loop_wiring(
     if open_at is not None and open_at not in ANALYSIS_POINTS:
         raise ValueError(f"open_at = {open_at!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
     p = ctrl.params
+    rotors = has_rotor_lag(p)
+    if rotors and plant == "nonlinear" and not mixer:
+        raise ValueError(f"params.tau_m = {p.tau_m!r}: the nonlinear loop's rotor lag acts on "
+                         "the mixer's speed commands; it needs mixer=True")
     if plant == "linear":
         sys = linearize_hover(p, q1=q1, joint="locked", name="plant")
         blocks = [Block(sys, "lti", "plant")]
@@ -512,17 +528,25 @@ def closed_loop_wiring(
     # With the sensors the controller blocks read the measurements <state>_meas.
     measured = {s: f"{s}_meas" for s in MEASURED} if sensors else {}
     blocks += [b.renamed(measured) for b in controllers]
+    achieved = tuple(MIXED[c] for c in COMMAND_NAMES)
     if mixer:
-        mix = mixer_iosys(p, saturate=saturate,
-                          wrench_names=tuple(MIXED[c] for c in COMMAND_NAMES))
+        mix = mixer_iosys(p, saturate=saturate, wrench_names=None if rotors else achieved,
+                          **({"speed_names": ROTOR_COMMAND_NAMES} if rotors else {}))
         blocks.append(Block(mix, "mixer", "actuator",
                             (p.k_T, p.k_Q, p.d, p.omega_min, p.omega_max,
                              1.0 if saturate else 0.0)))
+    if rotors and mixer:
+        rot = rotor_iosys(p, wrench_names=achieved)
+        blocks.append(Block(rot, "rotors", "actuator", (p.tau_m, p.k_T, p.k_Q, p.d),
+                            tuple(rot.output_labels)))
+    elif rotors:
+        blocks.append(Block(linearize_rotors(p, q1=q1, inputs=COMMAND_NAMES, outputs=achieved),
+                            "lti", "actuator"))
     closed = [pt for pt in ANALYSIS_POINTS if pt != open_at]
     for pt in closed:
         ctrl_side = ANALYSIS_POINTS[pt][0]
-        blocks.append(Block(_point_block(pt, MIXED.get(ctrl_side, ctrl_side) if mixer
-                                         else ctrl_side), "lti", "point"))
+        blocks.append(Block(_point_block(pt, MIXED.get(ctrl_side, ctrl_side)
+                                         if (mixer or rotors) else ctrl_side), "lti", "point"))
     inputs = [*REFERENCE_INPUTS, *FORCE_INPUTS]
     inputs += [s for s in JOINT_INPUTS if s in plant_inputs]
     inputs += [f"{pt}_dis" for pt in closed]

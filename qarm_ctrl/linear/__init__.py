@@ -6,6 +6,7 @@ from qarm_ctrl._lazy import attach
 __getattr__, __dir__, __all__ = attach(__name__, {
     "hover_trim": "trim",
     "linearize_hover": "linearize",
+    "linearize_rotors": "linearize",
     "transfer_functions": "transfer",
     "force_transfer_functions": "transfer",
     "TransferFunctions": "transfer",

@@ -1,5 +1,5 @@
 """The vehicle model: kinematics, the paper's Newton-Euler recursion, the exact
-coupled dynamics (Kane's method, compiled) and the python-control plant."""
+coupled dynamics (Kane's method, compiled), the python-control plant and the rotors."""
 
 from qarm_ctrl._lazy import attach
 
@@ -30,4 +30,8 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "prescribed_state_derivative": "coupled",
     "dynamics_jacobians": "coupled",
     "plant_iosys": "plant",
+    "rotor_iosys": "rotors",
+    "wrench_kernel": "rotors",
+    "ROTOR_STATE_NAMES": "rotors",
+    "ROTOR_COMMAND_NAMES": "rotors",
 })

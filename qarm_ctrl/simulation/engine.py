@@ -59,11 +59,11 @@ from qarm_ctrl.controller.blocks import (
 )
 from qarm_ctrl.controller.mixer import (
     COMMAND_NAMES,
-    ROTOR_SPEED_NAMES,
     _unsaturated_kernel,
     mix_kernel,
 )
 from qarm_ctrl.controller.wiring import Wiring, closed_loop_wiring
+from qarm_ctrl.linear.trim import trim_arrays
 from qarm_ctrl.model.coupled import (
     PRESCRIBED_INPUT_NAMES,
     STATE_NAMES,
@@ -71,6 +71,7 @@ from qarm_ctrl.model.coupled import (
     prescribed_state_derivative_work,
 )
 from qarm_ctrl.model.plant import PLANT_OUTPUT_NAMES
+from qarm_ctrl.model.rotors import ROTOR_COMMAND_NAMES, ROTOR_STATE_NAMES, wrench_kernel
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
 from qarm_ctrl.simulation.result import SIGNALS, SimulationResult, compute_metrics
 from qarm_ctrl.simulation.scenarios import Scenario, load_scenario
@@ -105,19 +106,27 @@ class SimulationDiverged(RuntimeError):
 # row of ``_WIDTH`` integers per stage, ``[kind, arg, n_in, n_out, n_in input slots,
 # n_out output slots]``:
 #
-#     scenario ramps | linear rows | command law | linear rows | (hold) | linear rows |
-#     mixer | linear rows | plant | state derivatives of the linear blocks | end effector
+#     scenario ramps | rotors' wrench | linear rows | command law | linear rows | (hold) |
+#     linear rows | mixer | linear rows | plant | state derivatives of the linear blocks |
+#     rotor-speed derivatives | end effector
 #
 # The linear blocks (controller blocks, sensors, analysis-point sums) are rows of one
 # sparse matrix ``ci, cv`` (compressed rows, each with its destination); a sum whose
 # other inputs the scenario does not drive is no row at all: its output is the slot of
-# its one remaining input.  No signal has a fixed position in this file.
+# its one remaining input.  Lagging rotors (``params.tau_m > 0``) are a block of kind
+# "rotors": their speeds are states, so their wrench is computed first, from the state,
+# and their speed derivatives ``(omega_cmd - omega) / tau_m`` are linear rows computed
+# last, also while a sampled controller holds its outputs.  No signal has a fixed
+# position in this file.
 _KIND, _ARG, _NIN, _NOUT, _PORTS = range(5)          # the fields of a program row
-_NONE, _RAMPS, _LTI, _COMMAND, _HOLD, _MIXER, _PLANT, _DERIV, _EE = range(9)  # row kinds
-#: The stages in evaluation order (kinds); the controller part is rows 1-3.
-_PIPELINE = (_RAMPS, _LTI, _COMMAND, _LTI, _HOLD, _LTI, _MIXER, _LTI, _PLANT, _DERIV, _EE)
-(_ROW_RAMPS, _ROW_CTRL_A, _ROW_COMMAND, _ROW_CTRL_B, _ROW_HOLD, _ROW_LOOP_A, _ROW_MIXER,
- _ROW_LOOP_B, _ROW_PLANT, _ROW_DERIV, _ROW_EE) = range(len(_PIPELINE))
+(_NONE, _RAMPS, _LTI, _COMMAND, _HOLD, _MIXER, _PLANT, _DERIV, _EE,
+ _ROTORS) = range(10)                                 # row kinds
+#: The stages in evaluation order (kinds); the controller part is rows 2-4.
+_PIPELINE = (_RAMPS, _ROTORS, _LTI, _COMMAND, _LTI, _HOLD, _LTI, _MIXER, _LTI, _PLANT, _DERIV,
+             _DERIV, _EE)
+(_ROW_RAMPS, _ROW_ROTORS, _ROW_CTRL_A, _ROW_COMMAND, _ROW_CTRL_B, _ROW_HOLD, _ROW_LOOP_A,
+ _ROW_MIXER, _ROW_LOOP_B, _ROW_PLANT, _ROW_DERIV, _ROW_ROTOR_DERIV,
+ _ROW_EE) = range(len(_PIPELINE))
 _WIDTH = 32             # integers per row (rows are flat: fixed offsets compile to constants)
 #: The ports of the attitude-command kernel, in its argument order (``Block.ports``:
 #: the block itself may read ``psi_meas`` for ``psi``), and the counts of every kernel's.
@@ -167,6 +176,15 @@ def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F,
     for k in range(prog[p + _NOUT]):
         e = prog[p + _PORTS + k]
         src[n + e] = sc[e] + sc[ne + e] * t
+    p = _ROW_ROTORS * _WIDTH                # the rotors' wrench, from their speed states
+    if prog[p + _KIND] == _ROTORS:
+        c, i, o = prog[p + _ARG], p + _PORTS, p + _PORTS + 4
+        U1, U2, U3, U4 = wrench_kernel(src[prog[i]], src[prog[i + 1]], src[prog[i + 2]],
+                                       src[prog[i + 3]], kv[c + 1], kv[c + 2], kv[c + 3])
+        src[prog[o]] = U1
+        src[prog[o + 1]] = U2
+        src[prog[o + 2]] = U3
+        src[prog[o + 3]] = U4
     sampled = held[0] > 0.5 and not controller_only
     if sampled:
         p = _ROW_HOLD * _WIDTH
@@ -224,6 +242,7 @@ def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F,
             dX[ci[dest + r]] = 0.0
     else:
         _stage_rows(prog, _ROW_DERIV, ci, cv, src, dX)
+    _stage_rows(prog, _ROW_ROTOR_DERIV, ci, cv, src, dX)   # the rotors never hold
     p = _ROW_EE * _WIDTH                    # recorded only
     if record and prog[p + _NOUT] > 0:
         end_effector_kernel(src, pp, up)
@@ -579,7 +598,8 @@ class _Layout:
     in order, from slot ``n_states``); ``n_states`` (the integrated state: the
     plant's, then the linear blocks'), ``n_src`` (the signal vector), ``n_held`` (the
     sampled controller's outputs); ``lti`` (each linear block with states: A, B, its
-    state slots, its input slots) and ``zero`` (the slot that stays 0).
+    state slots, its input slots) and ``zero`` (the slot that stays 0);
+    ``rotor_states`` (the lagging rotors' speed states, if any) and their ``tau_m``.
     """
 
     prog: np.ndarray
@@ -597,6 +617,8 @@ class _Layout:
     n_held: int
     lti: tuple
     zero: int
+    rotor_states: tuple[int, ...] = ()
+    tau_m: float = 0.0
 
     def bind(self, drive: dict[str, tuple[float, float]]
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -661,12 +683,24 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
     offset, n = {}, plant.nstates
     for b in order:
         if b.nstates and b is not plant:
-            if b.kind != "lti":
+            if b.kind not in ("lti", "rotors"):
                 raise ValueError(f"{where}: block {b.name!r} ({b.kind}) has states; the "
-                                 "compiled engine integrates the plant's and linear blocks'")
+                                 "compiled engine integrates the plant's, the rotors' and "
+                                 "linear blocks'")
             offset[b.name] = n
             n += b.nstates
     n_states = n
+    rotor_blocks = [b for b in wiring.blocks if b.kind == "rotors"]
+    if len(rotor_blocks) > 1:
+        raise ValueError(f"{where}: two rotor blocks, {[b.name for b in rotor_blocks]}")
+    for b in rotor_blocks:
+        if (b.ports != ROTOR_COMMAND_NAMES or b.states != ROTOR_STATE_NAMES
+                or len(b.outputs) != 8 or b.outputs[4:] != ROTOR_STATE_NAMES):
+            raise ValueError(f"{where}: block {b.name!r}: the rotor kernel reads "
+                             f"{', '.join(ROTOR_COMMAND_NAMES)}, has the states "
+                             f"{', '.join(ROTOR_STATE_NAMES)} and gives a wrench and them; the "
+                             f"block has inputs {', '.join(b.ports)}, outputs "
+                             f"{', '.join(b.outputs)}")
     scenario = tuple(scenario)
     slot = {s: k for k, s in enumerate(plant.states)}     # the plant's state outputs
     for e, s in enumerate(scenario):
@@ -681,6 +715,20 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
         n_src += 1
         return n_src - 1
 
+    prog: list[list[int]] = [[kind, 0, 0, 0] for kind in _PIPELINE]
+    for r, kind in enumerate(_PIPELINE):
+        if kind in (_COMMAND, _MIXER, _ROTORS):
+            prog[r][_KIND] = _NONE                         # until such a block comes
+    kv: list[float] = []
+    rotor_states: list[int] = []
+    for b in rotor_blocks:      # outputs of the state alone: available from the start
+        rotor_states = [offset[b.name] + k for k in range(b.nstates)]
+        slot.update(zip(b.outputs[4:], rotor_states, strict=True))
+        wrench = [new() for _ in range(4)]
+        slot.update(zip(b.outputs[:4], wrench, strict=True))
+        prog[_ROW_ROTORS] = [_ROTORS, len(kv), 4, 4, *rotor_states, *wrench]
+        kv += b.constants
+
     def read(s: str, b) -> int:
         if s not in slot:
             raise ValueError(f"{where}: block {b.name!r} reads {s!r} before a block computes "
@@ -692,18 +740,21 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
                           "pipeline is: controller part (linear rows, the command law, "
                           "linear rows), linear rows, the mixer, linear rows, the plant")
 
-    prog: list[list[int]] = [[kind, 0, 0, 0] for kind in _PIPELINE]
-    for r, kind in enumerate(_PIPELINE):
-        if kind in (_COMMAND, _MIXER):
-            prog[r][_KIND] = _NONE                         # until such a block comes
     rows: list = []          # the linear blocks' output rows, stage after stage
     stage_rows: dict[int, list[int]] = {}
     held: list[int] = []
-    kv: list[float] = []
     ee: list[int] = []
+    arows: list = []         # the rotors' speed derivatives: (omega_cmd - omega) / tau_m
     plant_done = False
     for i, b in enumerate(order):
         in_controller = i < n_controller
+        if b.kind == "rotors":
+            if in_controller:
+                raise misplaced(b, "the rotors cannot be in the controller part")
+            rate = 1.0 / b.constants[0]
+            for k, u in enumerate(b.inputs):
+                arows.append((rotor_states[k], [(rate, read(u, b)), (-rate, rotor_states[k])]))
+            continue
         if plant_done:
             raise misplaced(b, "it would come after the plant")
         computed: list[int] = []
@@ -746,17 +797,19 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
             if in_controller or prog[_ROW_MIXER][_KIND] != _NONE:
                 raise misplaced(b, "the mixer must follow the controller part" if in_controller
                                 else "a second mixer")
-            if (b.ports != COMMAND_NAMES or len(b.outputs) != 8
-                    or b.outputs[4:] != ROTOR_SPEED_NAMES):
+            # The achieved wrench and the speeds, or the speeds alone (commands of
+            # lagging rotors, which make the wrench).
+            if b.ports != COMMAND_NAMES or len(b.outputs) not in (4, 8):
                 raise ValueError(f"{where}: block {b.name!r}: the mixer kernel reads "
                                  f"{', '.join(COMMAND_NAMES)} and gives the achieved wrench "
-                                 f"and {', '.join(ROTOR_SPEED_NAMES)}; the block has inputs "
+                                 f"(optional) and the four rotor speeds; the block has inputs "
                                  f"{', '.join(b.ports)}, outputs {', '.join(b.outputs)}")
             if _SATURATED in slot:
                 raise ValueError(f"{where}: a signal is already named {_SATURATED!r}")
             ins = [read(u, b) for u in b.inputs]
-            computed = [new() for _ in range(len(b.outputs) + 1)]
-            slot.update(zip((*b.outputs, _SATURATED), computed, strict=True))
+            computed = [new() for _ in range(9)]
+            slot.update(zip((*b.outputs, _SATURATED), computed[9 - len(b.outputs) - 1:],
+                            strict=True))
             prog[_ROW_MIXER] = [_MIXER, len(kv), len(ins), len(computed), *ins, *computed]
             kv += b.constants
         else:                                              # the plant
@@ -791,8 +844,9 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
                 drows.append((dest, _terms(A[k], xs, zero) + _terms(B[k], ins, zero)))
             lti.append((A, B, xs, ins))
     prog[_ROW_DERIV] = [_DERIV, len(rows), 0, len(drows)]
+    prog[_ROW_ROTOR_DERIV] = [_DERIV, len(rows) + len(drows), 0, len(arows)]
     prog[_ROW_EE] = [_EE, 0, 0, len(ee), *ee]
-    ci, cv = _csr(rows + drows)
+    ci, cv = _csr(rows + drows + arows)
     rec = []
     for s in signals:
         if wiring.carrier(s) not in slot:
@@ -821,7 +875,8 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
         positions=np.array([[slot[s], scenario.index(r)] for s, r in _DIVERGENCE_POSITIONS],
                            dtype=np.int64).reshape(-1, 2),
         scenario=scenario, plant_states=plant.states, n_states=n_states, n_src=n_src,
-        n_held=len(held), lti=tuple(lti), zero=zero)
+        n_held=len(held), lti=tuple(lti), zero=zero, rotor_states=tuple(rotor_states),
+        tau_m=rotor_blocks[0].constants[0] if rotor_blocks else 0.0)
 
 
 def _time_grid(duration: float, output_dt: float) -> np.ndarray:
@@ -851,6 +906,15 @@ def _zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarra
     return _f64(E[:n, :n]), _f64(E[:n, n:])
 
 
+def _initial_rotor_speeds(params: QuadArmParams, state: np.ndarray) -> np.ndarray:
+    """Speeds of lagging rotors at t = 0: those of the hover trim at the initial arm angle
+    (the vehicle was hovering before the run; docs/assumptions.md §19), through the
+    mixer's limits.  In deviation variables they are the linear loop's zero."""
+    _, u, _ = trim_arrays(params, q1=float(state[STATE_NAMES.index("q1")]))
+    return np.array(mix_kernel(u[0], u[1], u[2], u[3], params.k_T, params.k_Q, params.d,
+                               params.omega_min, params.omega_max)[:4])
+
+
 def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: float,
               atol: float, saturate: bool, hmin: float, max_steps: int,
               sample_time: float | None = None, computation_delay: bool = False,
@@ -864,6 +928,8 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     X[:len(lay.plant_states)] = sc.initial_state()
     held = np.zeros(1 + lay.n_held)
     pending = np.zeros(1 + lay.n_held)
+    if lay.rotor_states:
+        X[list(lay.rotor_states)] = _initial_rotor_speeds(ctrl.params, X[:len(lay.plant_states)])
     limits = np.array([DIVERGENCE_ANGLE, DIVERGENCE_POSITION])
     if sample_time is None:
         grid, is_output = t_out, np.ones(t_out.size, dtype=bool)
@@ -947,6 +1013,11 @@ def _run_python_control(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, 
     first = wiring.state_offsets()[plant.name]
     X0 = np.zeros(sys.nstates)
     X0[first:first + plant.nstates] = sc.initial_state()
+    offsets = wiring.state_offsets()
+    for b in wiring.blocks:
+        if b.kind == "rotors":
+            X0[offsets[b.name]:offsets[b.name] + b.nstates] = _initial_rotor_speeds(
+                ctrl.params, X0[first:first + plant.nstates])
     i_states = [first + k for k in range(plant.nstates)]
     i_angles = [first + plant.states.index(s) for s in _DIVERGENCE_ANGLES]
     i_pos = [(first + plant.states.index(s), r) for s, r in _DIVERGENCE_POSITIONS]
