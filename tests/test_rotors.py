@@ -108,6 +108,22 @@ def test_margins_fall_as_the_added_pole_predicts(point):
     assert float(m.phase_margin[0]) < float(m0.phase_margin[0]) - 20.0
 
 
+def test_every_linear_consumer_sees_the_rotors():
+    # The matrix assembly (controller/fast.py) and the sensitivity at a closed point
+    # go round the rotors like loop_transfer: S = 1/(1 + L) at tau_y.
+    from qarm_ctrl.controller.fast import closed_loop_matrices, loop_matrices, point_loops
+
+    ctrl = paper_controller(LAG, variant="dob")
+    w = 1j * np.array([0.5, 5.0, 50.0, 300.0])
+    for point in ("T", "tau_y", "ax"):
+        L = loop_transfer(point, ctrl=ctrl)(w).ravel()
+        np.testing.assert_allclose(loop_matrices(point, ctrl).to_statespace()(w).ravel(), L,
+                                   rtol=1e-7)
+    G = point_loops(closed_loop_matrices(ctrl), ["tau_y"]).to_statespace()(w).ravel()
+    np.testing.assert_allclose(1.0 + G, 1.0 / (1.0 + loop_transfer("tau_y", ctrl=ctrl)(w)),
+                               rtol=1e-9)
+
+
 def test_engines_agree_with_rotor_lag():
     kw = dict(controller="dob", params=LAG, duration=2.0, rtol=1e-10, atol=1e-12)
     ref = simulate("torque-step", engine="python-control", **kw)

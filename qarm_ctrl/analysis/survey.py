@@ -36,6 +36,7 @@ from qarm_ctrl.analysis._frequency import (
 from qarm_ctrl.analysis.margins import LoopMargins, _disk_intercepts, allmargin
 from qarm_ctrl.controller.blocks import VARIANTS, ControllerConfig, paper_controller
 from qarm_ctrl.controller.loops import ANALYSIS_POINTS, closed_loop
+from qarm_ctrl.controller.wiring import controller_side
 from qarm_ctrl.design import Design, resolve_design
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
 from qarm_ctrl.requirements import (
@@ -547,7 +548,7 @@ def _choices(values, allowed, what: str) -> tuple:
 def _survey_closed_loop(label, ctrl, q1, points, requirements) -> list[SurveyRow]:
     cl = closed_loop(ctrl=ctrl, q1=q1)
     ins = [cl.input_labels.index(f"{p}_dis") for p in points]
-    outs = [cl.output_labels.index(ANALYSIS_POINTS[p][0]) for p in points]
+    outs = [cl.output_labels.index(controller_side(p, cl.output_labels)) for p in points]
     A = np.asarray(cl.A, float)
     ch = Channels(A, np.asarray(cl.B, float)[:, ins], np.asarray(cl.C, float)[outs],
                    np.asarray(cl.D, float)[np.ix_(outs, ins)])
@@ -1057,7 +1058,7 @@ def mimo_disk_margins(
     ctrl = paper_controller(params, g, variant=controller, config=config)
     cl = closed_loop(ctrl=ctrl, q1=q1)
     ins = [cl.input_labels.index(f"{p}_dis") for p in pts]
-    outs = [cl.output_labels.index(ANALYSIS_POINTS[p][0]) for p in pts]
+    outs = [cl.output_labels.index(controller_side(p, cl.output_labels)) for p in pts]
     A = np.asarray(cl.A, float)
     B = np.asarray(cl.B, float)[:, ins]
     C = np.asarray(cl.C, float)[outs]

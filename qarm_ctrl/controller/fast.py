@@ -356,11 +356,12 @@ def _controller_of(source):
 
 
 def _outputs(wiring, open_at: str | None) -> list[str]:
-    from qarm_ctrl.controller.wiring import ANALYSIS_POINTS
+    from qarm_ctrl.controller.wiring import MIXED
 
     outputs = list(wiring.block("plant").outputs) + list(_CONTROLLER_OUTPUTS)
-    if open_at is not None and ANALYSIS_POINTS[open_at][0] not in outputs:
-        outputs.append(ANALYSIS_POINTS[open_at][0])
+    outputs += [s for s in MIXED.values() if wiring.produces(s)]   # rotor lag: T_rot, ...
+    if open_at is not None and wiring.controller_side(open_at) not in outputs:
+        outputs.append(wiring.controller_side(open_at))
     return outputs
 
 
@@ -413,12 +414,13 @@ def loop_matrices(point: str, source, q1: float = -math.pi / 2) -> LinearLoop:
     LinearLoop
         SISO, input the plant side, output the controller side.
     """
-    from qarm_ctrl.controller.wiring import ANALYSIS_POINTS
+    from qarm_ctrl.controller.wiring import ANALYSIS_POINTS, controller_side
 
     if point not in ANALYSIS_POINTS:
         raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
     ctrl_side, plant_side = ANALYSIS_POINTS[point]
-    sub = closed_loop_matrices(source, q1, open_at=point).select([ctrl_side], [plant_side])
+    loop = closed_loop_matrices(source, q1, open_at=point)
+    sub = loop.select([controller_side(point, loop.outputs)], [plant_side])
     return dataclasses.replace(sub, C=-sub.C, D=-sub.D)
 
 
@@ -443,13 +445,14 @@ def point_loops(loop: LinearLoop, points: Iterable[str]) -> LinearLoop:
     LinearLoop
         Inputs ``<point>_dis``, outputs the controller sides, in ``points`` order.
     """
-    from qarm_ctrl.controller.wiring import ANALYSIS_POINTS
+    from qarm_ctrl.controller.wiring import ANALYSIS_POINTS, controller_side
 
     points = tuple(points)
     bad = [p for p in points if p not in ANALYSIS_POINTS]
     if bad:
         raise ValueError(f"point {bad[0]!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
-    return loop.select([ANALYSIS_POINTS[p][0] for p in points], [f"{p}_dis" for p in points])
+    return loop.select([controller_side(p, loop.outputs) for p in points],
+                       [f"{p}_dis" for p in points])
 
 
 # --------------------------------------------------------------------------------------

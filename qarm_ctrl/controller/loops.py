@@ -48,6 +48,7 @@ from qarm_ctrl.controller.wiring import (
     MIXED,
     REFERENCE_INPUTS,
     closed_loop_wiring,
+    controller_side,
 )
 from qarm_ctrl.design import Design, resolve_design
 from qarm_ctrl.params import ControllerGains, QuadArmParams
@@ -95,8 +96,11 @@ def closed_loop(
         the controller), the disturbance inputs ``<point>_dis`` of every closed
         point, the measurement-noise inputs ``<state>_noise``, and for an open
         point its plant-side signal.  Outputs: the plant's
-        outputs (states and end-effector position) and the controller signals
-        ``T_cmd, tau_*_cmd, ax_d, ay_d, az_d, phi_d, theta_d``.  All in deviation
+        outputs (states and end-effector position), the controller signals
+        ``T_cmd, tau_*_cmd, ax_d, ay_d, az_d, phi_d, theta_d`` and, with lagging
+        rotors (``params.tau_m > 0``), their wrench ``T_rot, tau_*_rot`` (the
+        controller side of the wrench points:
+        :func:`~qarm_ctrl.controller.wiring.controller_side`).  All in deviation
         variables about the hover trim.
     """
     if isinstance(params, Design):
@@ -110,20 +114,14 @@ def closed_loop(
         ctrl = paper_controller(params, gains, variant=controller, config=config)
     wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1, open_at=open_at)
     outputs = list(wiring.block("plant").outputs) + list(CONTROLLER_OUTPUTS)
+    # Lagging rotors: their wrench, the controller side of the wrench points.
+    outputs += [s for s in MIXED.values() if wiring.produces(s)]
     if open_at is not None:
-        ctrl_side = _controller_side(wiring, open_at)
+        ctrl_side = wiring.controller_side(open_at)
         if ctrl_side not in outputs:
             outputs.append(ctrl_side)
     return wiring.interconnect(outputs)
 
-
-def _controller_side(wiring, point: str) -> str:
-    """The signal on the controller side of ``point``: the command, or with lagging
-    rotors (``params.tau_m > 0``) the rotors' wrench for it (``T_rot``, ...), so the
-    loop opened there goes round the rotors too."""
-    ctrl_side = ANALYSIS_POINTS[point][0]
-    rotor_side = MIXED.get(ctrl_side)
-    return rotor_side if rotor_side is not None and wiring.produces(rotor_side) else ctrl_side
 
 
 def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
@@ -166,8 +164,7 @@ def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
     ctrl_side, plant_side = ANALYSIS_POINTS[point]
     # With lagging rotors the loop's controller side is the rotors' wrench (T_rot, ...);
     # L keeps the command's name.
-    rotor_side = MIXED.get(ctrl_side)
-    read = rotor_side if rotor_side in sys.output_labels else ctrl_side
+    read = controller_side(point, sys.output_labels)
     sub = sys[sys.output_labels.index(read), sys.input_labels.index(plant_side)]
     L = control.ss(-control.ss(sub))
     return control.ss(L.A, L.B, L.C, L.D, inputs=[plant_side], outputs=[ctrl_side],

@@ -59,7 +59,7 @@ from qarm_ctrl.model.rotors import ROTOR_COMMAND_NAMES, has_rotor_lag, rotor_ios
 
 __all__ = [
     "ANALYSIS_POINTS", "REFERENCE_INPUTS", "FORCE_INPUTS", "JOINT_INPUTS", "MEASURED",
-    "MIXED", "BLOCK_KINDS", "ROLES", "Block", "Wiring", "closed_loop_wiring",
+    "MIXED", "BLOCK_KINDS", "ROLES", "Block", "Wiring", "closed_loop_wiring", "controller_side",
 ]
 
 #: Analysis point -> (controller-side signal, plant-side signal).
@@ -183,6 +183,27 @@ class Block:
         return tuple(s for k, s in enumerate(self.inputs) if np.any(D[:, k] != 0))
 
 
+def controller_side(point: str, signals: Iterable[str]) -> str:
+    """The controller side of the analysis point ``point`` among ``signals`` (e.g. a
+    closed loop's output labels): for a wrench point the actuators' wrench
+    (``T_rot``, ``tau_x_rot``, ...) if it is among them -- a mixer or lagging rotors
+    make it, and they belong to the loop opened there -- else the command
+    (``T_cmd``, ..., ``ax_d``, ...).
+
+    Parameters
+    ----------
+    point : str
+        One of :data:`ANALYSIS_POINTS`.
+    signals : iterable of str
+        The signals available.
+    """
+    if point not in ANALYSIS_POINTS:
+        raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
+    command = ANALYSIS_POINTS[point][0]
+    achieved = MIXED.get(command)
+    return achieved if achieved is not None and achieved in set(signals) else command
+
+
 def _duplicate(names: Iterable[str]) -> str | None:
     seen = set()
     for n in names:
@@ -294,6 +315,13 @@ class Wiring:
         """The block output or loop input that carries ``signal`` (itself, or what
         :meth:`driven` made of it)."""
         return self.aliases.get(signal, signal)
+
+    def controller_side(self, point: str) -> str:
+        """The signal on the controller side of the analysis point ``point``: the
+        command (``T_cmd``, ``tau_x_cmd``, ``ax_d``, ...), or for a wrench point the
+        actuators' wrench where a mixer or lagging rotors make it (``T_rot``, ...), so
+        that a loop opened there goes round them too."""
+        return controller_side(point, [s for s in MIXED.values() if self.produces(s)])
 
     def state_offsets(self) -> dict[str, int]:
         """Block name -> offset of its states in :meth:`interconnect`'s state vector."""
