@@ -294,3 +294,25 @@ def test_dense_output_is_fourth_order_accurate():
     ratios = np.array(errs[:-1]) / np.array(errs[1:])
     assert np.all((ratios > 26) & (ratios < 40)), ratios      # 2^5 = 32
     assert errs[-1] < 1e-8
+
+
+def test_a_run_too_large_for_memory_is_refused_before_it_starts():
+    # issue 11: duration = 1e9 died in numpy (_ArrayMemoryError, 373 GiB).
+    import subprocess
+    import sys
+    import time
+
+    from qarm_ctrl.simulation.engine import history_limit
+
+    start = time.perf_counter()
+    with pytest.raises(ValueError, match=r"duration = 1e\+09 s at output_dt = 0.02 s: the "
+                       r"histories would take .* TiB .* more than the limit of"):
+        simulate("hover-arm", duration=1e9)
+    with pytest.raises(ValueError, match=r"output_dt = 1e-07 s"):
+        simulate("hover-arm", output_dt=1e-7)
+    assert time.perf_counter() - start < 5.0        # refused, not attempted
+    assert 0 < history_limit() <= 8 * 2**30
+    run = subprocess.run([sys.executable, "-m", "qarm_ctrl", "simulate", "hover-arm",
+                          "--duration", "1e9"], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2 and "Traceback" not in run.stderr
+    assert "more than the limit of" in run.stderr and len(run.stderr.strip().splitlines()) == 1

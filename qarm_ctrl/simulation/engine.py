@@ -41,6 +41,7 @@ time are kept and the result says where and when.
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -77,7 +78,7 @@ from qarm_ctrl.simulation.result import SIGNALS, SimulationResult, compute_metri
 from qarm_ctrl.simulation.scenarios import Scenario, load_scenario
 
 __all__ = ["simulate", "ENGINES", "DIVERGENCE_ANGLE", "DIVERGENCE_POSITION",
-           "SimulationDiverged"]
+           "SimulationDiverged", "history_limit"]
 
 ENGINES = ("fast", "python-control")
 #: |roll| or |pitch| beyond this [rad] stops a run as diverged (80 degrees).
@@ -885,6 +886,41 @@ def _time_grid(duration: float, output_dt: float) -> np.ndarray:
     return np.linspace(0.0, duration, n + 1)
 
 
+# The histories of one run may take at most half the machine's memory, and no
+# more than 8 GiB (issue 11: ``duration = 1e9`` once asked numpy for 373 GiB).
+def history_limit() -> int:
+    """The most memory [bytes] a run's histories may take (see :func:`simulate`)."""
+    try:
+        physical = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, OSError, ValueError):
+        physical = 16 * 2**30
+    return int(min(8 * 2**30, physical // 2))
+
+
+def _check_history_size(duration: float, output_dt: float, sample_time: float | None) -> None:
+    """Refuse, before anything is allocated, a run whose histories would not fit."""
+    samples = math.ceil(duration / min(output_dt, duration) - 1e-9) + 1
+    if sample_time is not None:       # the grid merges the controller samples in
+        samples += math.floor(duration / sample_time + 1e-9) + 1
+    # Per sample: the signal table, the signals' copies in the result, times and masks.
+    estimate = samples * (2 * _NSIG * 8 + 4 * 8)
+    limit = history_limit()
+    if estimate > limit:
+        raise ValueError(
+            f"duration = {duration:g} s at output_dt = {output_dt:g} s"
+            + (f" (sample_time = {sample_time:g} s)" if sample_time is not None else "")
+            + f": the histories would take {_bytes(estimate)} ({samples:.3g} samples of "
+            f"{_NSIG} signals), more than the limit of {_bytes(limit)} (half this machine's "
+            "memory, capped at 8 GiB); shorten the duration or raise output_dt")
+
+
+def _bytes(n: float) -> str:
+    for unit, size in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20)):
+        if n >= size:
+            return f"{n / size:.3g} {unit}"
+    return f"{n:.0f} B"
+
+
 def _check_positive(value, what: str) -> float:
     try:
         v = float(value)
@@ -1133,6 +1169,13 @@ def simulate(
     -------
     SimulationResult
 
+    Raises
+    ------
+    ValueError
+        On a bad argument (naming it), and before anything is allocated if the
+        histories of ``duration / output_dt`` samples would take more than
+        :func:`history_limit` (the message gives the estimate and the limit).
+
     Examples
     --------
     >>> r = simulate("torque-step", controller="dob", duration=2.0)
@@ -1167,6 +1210,7 @@ def simulate(
     if gains is None or isinstance(gains, str):
         gains = gains_preset(gains or sc.gains)
     config = config or ControllerConfig(design_q1=sc.q1)
+    _check_history_size(sc.duration, output_dt, sample_time)
     ctrl = paper_controller(params, gains, variant=controller, config=config)
     t_out = _time_grid(sc.duration, min(output_dt, sc.duration))
     start = time.perf_counter()
