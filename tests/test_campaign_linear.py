@@ -93,6 +93,7 @@ def test_map_lookup_equals_the_exact_map(axis, sample_time, delay):
     between grid ratios 0.58 % apart)."""
     d = Design.paper("hover")
     maps = MapVerdicts()
+    maps.use_grid_for(d, sample_time, delay)
     J_n = maps._key(d, axis, sample_time, delay)[3]
     rho = np.exp(np.random.default_rng(3).uniform(math.log(0.15), math.log(8.0), 40))
     got_rho, stable, dm = maps.evaluate(d, axis, rho * J_n, sample_time, delay)
@@ -104,6 +105,11 @@ def test_map_lookup_equals_the_exact_map(axis, sample_time, delay):
     ok = stable & np.isfinite(dm)
     np.testing.assert_allclose(dm[ok], m.delay_margin[:, 0, 0, 0, 0][ok], rtol=5e-3)
     assert (dm[~stable] == 0).all()
+    # a structure not registered (another sample time) is evaluated exactly
+    other = MapVerdicts()
+    _, s2, dm2 = other.evaluate(d, axis, rho * J_n, sample_time, delay)
+    np.testing.assert_array_equal(s2, m.stable[:, 0, 0, 0, 0])
+    np.testing.assert_array_equal(dm2, m.delay_margin[:, 0, 0, 0, 0])
 
 
 @pytest.mark.slow

@@ -80,26 +80,47 @@ def axis_inertias(params, q1: float) -> np.ndarray:
 
 
 class MapVerdicts:
-    """Robustness-map evaluations of one process, cached per controller structure.
+    r"""Robustness-map evaluations of one process.
 
     For a given axis the map depends on the sample only through the inertia ratio once
     the gains, the controller configuration, the observer's nominal inertia and the
     sample time are fixed -- the usual case of a campaign over the vehicle, where the
-    observer's nominal model is pinned.  For each such key the map is computed once on
-    :data:`_MAP_RATIOS` and read by interpolation (delay margin linear in
-    :math:`\\log\\rho` between grid ratios that are both stable); a ratio off the grid or
-    between a stable and an unstable grid ratio is evaluated exactly.
+    observer's nominal model is pinned.  For the structures registered with
+    :meth:`use_grid_for` (a campaign registers its nominal design) the map is computed
+    once on :data:`_MAP_RATIOS` and read by interpolation (delay margin linear in
+    :math:`\log\rho` between grid ratios that are both stable); a ratio off the grid or
+    between a stable and an unstable grid ratio, and every sample of another structure
+    (sampled gains, sample time, ...), is evaluated exactly.  Which of the two a sample
+    gets depends on the sample alone, so rows do not depend on what a worker ran before.
     """
 
     def __init__(self) -> None:
+        self._grid_keys: set = set()
         self._maps: dict[Any, Any] = {}
 
     @staticmethod
     def _key(design, axis, sample_time, computation_delay):
+        import dataclasses
+
         cfg = design.config
         J_n = (cfg.nominal_inertia[_AXES.index(axis)] if cfg.nominal_inertia is not None
                else getattr(design.params, {"roll": "I_x", "pitch": "I_y", "yaw": "I_z"}[axis]))
-        return (axis, design.gains, cfg, float(J_n), sample_time, bool(computation_delay))
+        return (axis, design.gains, dataclasses.replace(cfg, nominal_inertia=None),
+                float(J_n), sample_time, bool(computation_delay))
+
+    def use_grid_for(self, design, sample_time: float | None = None,
+                     computation_delay: bool = False) -> None:
+        """Read the map of this design's structure from a grid (each axis's map is
+        computed on first use).
+
+        Parameters
+        ----------
+        design : Design
+        sample_time : float, optional
+        computation_delay : bool
+        """
+        for axis in _AXES:
+            self._grid_keys.add(self._key(design, axis, sample_time, computation_delay))
 
     def _exact(self, design, axis, ratios, sample_time, computation_delay):
         from qarm_ctrl.analysis.robustness import robustness_map
@@ -107,8 +128,7 @@ class MapVerdicts:
         m = robustness_map(axis, ratios=ratios, bandwidths=[_bandwidth(design, axis)],
                            sample_times=(sample_time,), computation_delay=computation_delay,
                            design=design)
-        return (m.stable[:, 0, 0, 0, 0].copy(), m.delay_margin[:, 0, 0, 0, 0].copy(),
-                m.nominal_inertia)
+        return m.stable[:, 0, 0, 0, 0].copy(), m.delay_margin[:, 0, 0, 0, 0].copy()
 
     def evaluate(self, design, axis: str, J: np.ndarray, sample_time: float | None,
                  computation_delay: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -125,12 +145,14 @@ class MapVerdicts:
         computation_delay : bool
         """
         key = self._key(design, axis, sample_time, computation_delay)
-        J_n = key[3]
-        rho = np.asarray(J, float) / J_n
+        rho = np.asarray(J, float) / key[3]
+        if key not in self._grid_keys:
+            stable, dm = self._exact(design, axis, rho, sample_time, computation_delay)
+            return rho, stable, dm
         grid = self._maps.get(key)
         if grid is None:
             grid = self._maps[key] = self._exact(design, axis, _MAP_RATIOS, sample_time,
-                                                 computation_delay)[:2]
+                                                 computation_delay)
         stable_g, dm_g = grid
         lr, lg = np.log(rho), np.log(_MAP_RATIOS)
         i = np.clip(np.searchsorted(lg, lr) - 1, 0, lg.size - 2)
@@ -142,8 +164,8 @@ class MapVerdicts:
             dm = np.where(stable, (1 - w) * dm_g[i] + w * dm_g[i + 1], 0.0)
         exact = ~(inside & agree)
         if exact.any():
-            s, d, _ = self._exact(design, axis, rho[exact], sample_time, computation_delay)
-            stable[exact], dm[exact] = s, d
+            stable[exact], dm[exact] = self._exact(design, axis, rho[exact], sample_time,
+                                                   computation_delay)
         return rho, stable, dm
 
 

@@ -102,6 +102,11 @@ class _Prepared:
         self._campaign = campaign
         self._contexts: dict[str, Any] = {}
         self.maps = MapVerdicts()
+        for c in campaign.controllers:  # the nominal structure's map is read from a grid
+            if "dob" in c:
+                self.maps.use_grid_for(self.nominal_context(c).design,
+                                       campaign.simulate.get("sample_time"),
+                                       bool(campaign.simulate.get("computation_delay")))
 
     def nominal_context(self, controller: str):
         if controller not in self._contexts:
