@@ -223,6 +223,8 @@ def test_kalman_filter_refuses_rates_and_latencies_it_cannot_run():
         PositionKalmanFilter(Accelerometer(rate=1000.0), PositionFix(rate=30.0))
     with pytest.raises(ValueError, match=r"sensors\.position\.latency"):
         PositionKalmanFilter(Accelerometer(rate=1000.0), PositionFix(latency=0.0105))
+    with pytest.raises(ValueError, match=r"sensors\.position\.noise_vertical"):
+        PositionKalmanFilter(Accelerometer(rate=1000.0), PositionFix(noise_vertical=0.0))
     with pytest.raises(ValueError, match=r"estimators\.attitude\.tilt_bandwidth"):
         ComplementaryFilter(tilt_bandwidth=-1.0)
 

@@ -374,7 +374,8 @@ class PositionKalmanFilter:
     Raises
     ------
     ValueError
-        Naming ``sensors.position.rate`` or ``sensors.position.latency``.
+        Naming ``sensors.position.rate``, ``sensors.position.latency`` or a zero
+        ``sensors.position.noise_*``.
     """
 
     def __init__(self, accel: Accelerometer | None = None, position: PositionFix | None = None,
@@ -393,6 +394,11 @@ class PositionKalmanFilter:
         if abs(position.latency * accel.rate - d) > 1e-6:
             raise ValueError(f"sensors.position.latency = {position.latency!r}: must be a whole "
                              f"number of IMU periods (1/{accel.rate:g} s)")
+        for key in ("noise_horizontal", "noise_vertical"):
+            if not getattr(position, key) > 0:
+                raise ValueError(f"sensors.position.{key} = {getattr(position, key)!r}: must "
+                                 "be > 0 for the Kalman filter (a noiseless fix has no "
+                                 "steady-state gain)")
         self.N, self.delay = int(N), int(d)
         self.T = T = 1.0 / accel.rate
         n = 3 if self.estimate_bias else 2
