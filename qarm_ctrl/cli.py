@@ -621,6 +621,7 @@ def _parser() -> argparse.ArgumentParser:
 _SUBCOMMAND_MODULES = {
     "campaign": "qarm_ctrl.campaign.cli",
     "explore": "qarm_ctrl.explore.cli",
+    "tune": "qarm_ctrl.tuning.cli",
 }
 
 

@@ -1,0 +1,153 @@
+"""Tuning goals, the fast goal evaluation against the independent path, and ``tune``.
+
+The independent path is :func:`~qarm_ctrl.tuning.evaluate.check_goals`: python-control's
+interconnection of the one wiring (``closed_loop``), ``allmargin`` through
+``margin_survey``, python-control's own frequency evaluation.  A tuned result must be met
+there, and a missed hard goal must be reported as missed.
+"""
+
+import math
+
+import pytest
+
+from qarm_ctrl.cli import main
+from qarm_ctrl.design import Design
+from qarm_ctrl.tuning import Goal, GoalSet, check_goals, load_goals, tune
+from qarm_ctrl.tuning.evaluate import GoalEvaluator, vehicles_of
+from qarm_ctrl.tuning.goals import _dump
+
+PAPER = Design.paper("hover")
+
+
+def _key(r):
+    return (r.goal, r.vehicle, r.arm_angle_deg, r.point)
+
+
+# -- goals ----------------------------------------------------------------------------------
+def test_goal_file_round_trip_and_shipped_goals():
+    gs = load_goals("goals/hover.toml")
+    assert [g.kind for g in gs.hard] == ["phase_margin", "gain_margin", "gain_reduction_margin",
+                                         "delay_margin", "max_sensitivity", "damping"]
+    assert len(gs.samples) == 4 and gs.samples[0] == {"params.I_x": 1.2, "params.I_y": 1.2,
+                                                      "params.I_z": 1.2}
+    assert GoalSet.from_dict(__import__("tomllib").loads(gs.to_toml())) == gs
+    assert Goal("phase_margin", min=45).violations(40.0) == [pytest.approx(5 / 45)]
+    assert Goal("max_sensitivity", max=2).violations(1.0) == [-0.5]
+
+
+@pytest.mark.parametrize("table, message", [
+    ({"goal": [{"kind": "phase_margn", "min": 45}]}, "goal kind = 'phase_margn'"),
+    ({"goal": [{"kind": "phase_margin", "min": 45, "points": ["tau_w"]}]},
+     "unknown analysis point 'tau_w'"),
+    ({"goal": [{"kind": "crossover", "min": 10, "max": 5}]}, "min = 10 must be < max = 5"),
+    ({"goal": [{"kind": "phase_margin", "max": 45}]}, "takes 'min'"),
+    ({"goal": [{"kind": "damping", "min": 0.3, "colour": 1}]}, "unknown key 'colour'"),
+    ({"goal": [{"kind": "damping", "min": 0.3}], "sample": [{"params.m_x": 1.1}]},
+     "must be 'params.<field>'"),
+    ({"goal": [{"kind": "damping", "min": 0.3}], "sample": [{"params.I_x": -1}]},
+     "a factor must be > 0"),
+    ({"goal": [{"kind": "peak_gain", "max": 1}]}, "needs 'input' and 'output'"),
+    ({"goal": []}, "need at least one goal"),
+])
+def test_bad_goals_are_one_clear_error(table, message):
+    with pytest.raises(ValueError, match=message):
+        GoalSet.from_dict(table, source="g.toml")
+
+
+def test_toml_writer_quotes_dotted_keys():
+    assert '"params.I_x" = 1.2' in _dump({"sample": [{"params.I_x": 1.2}]})
+
+
+# -- fast against independent -----------------------------------------------------------------
+@pytest.mark.slow
+def test_fast_goal_values_equal_the_independent_check():
+    gs = GoalSet((Goal("phase_margin", min=45), Goal("gain_margin", min=6),
+                  Goal("gain_reduction_margin", max=-6), Goal("delay_margin", min=0.02),
+                  Goal("disk_margin", min=0.4), Goal("max_sensitivity", max=2.0),
+                  Goal("max_complementary_sensitivity", max=2.0),
+                  Goal("crossover", min=0.1, points=("tau_x", "tau_y", "ax")),
+                  Goal("damping", min=0.3),
+                  Goal("peak_gain", max=1.0, input="tau_y_dis", output="x", band=(0.1, 10))),
+                 arm_angles_deg=(0.0, 90.0),
+                 samples=({"params.I_x": 1.2, "params.I_y": 1.2, "params.I_z": 1.2},))
+    ev = GoalEvaluator(gs, vehicles_of(PAPER, gs), [0.0, math.pi / 2])
+    fast = {_key(r): r for r in ev.records(ev.values(PAPER.controller_blocks()), (0.0, 90.0))}
+    ind = check_goals(PAPER, gs)
+    assert len(ind) == len(fast) == 2 * 2 * (7 * 7 + 3 + 2)
+    for r in ind:
+        f = fast[_key(r)]
+        if math.isinf(r.value):
+            assert f.value == r.value, _key(r)
+        else:   # peaks: the independent search is a bounded scalar search, 1e-6
+            assert f.value == pytest.approx(r.value, rel=1e-6, abs=1e-12), _key(r)
+        assert f.met == r.met
+
+
+# -- tune -----------------------------------------------------------------------------------
+def test_tune_the_altitude_loop_and_the_check_agrees():
+    # The paper's altitude pair has damping 0.017, the x pair 0.136; the x and z gains fix
+    # them.
+    gs = GoalSet((Goal("damping", min=0.3), Goal("phase_margin", min=45, points=("az",)),
+                  Goal("gain_margin", min=6, points=("az",))), arm_angles_deg=(-90.0, 30.0))
+    res = tune(PAPER, gs, free=[f"gains.k{k}_{a}" for a in "xz" for k in "pid"], seed=1)
+    assert res.met, res.verdict
+    assert res.verdict.startswith("tuned")
+    worst = res.worst("check")
+    assert worst["damping"].value >= 0.3 and worst["phase_margin"].value >= 45
+    assert res.worst("before")["damping"].value < 0.02
+    # recomputed from scratch on the tuned design: python-control's closed-loop poles
+    import numpy as np
+
+    for a in (-90.0, 30.0):
+        p = res.design.closed_loop(math.radians(a)).poles()
+        assert np.min(-p.real / np.abs(p)) >= 0.3
+    assert res.design.get("gains.kp_y") == PAPER.get("gains.kp_y")
+    assert "damping >= 0.3" in res.header() and "seed 1" in res.header()
+
+
+def test_an_infeasible_hard_goal_is_reported_missed_with_its_margin():
+    gs = GoalSet((Goal("phase_margin", min=89.0, points=("tau_y",)),),
+                 arm_angles_deg=(90.0,))
+    res = tune(PAPER, gs, free=["gains.kd_theta"], bounds={"gains.kd_theta": (7.9, 8.1)},
+               max_iter=5)
+    assert not res.met
+    assert res.verdict.startswith("NOT met: phase_margin >= 89 deg missed by")
+    (goal, rec, miss), = res.binding()
+    assert goal.kind == "phase_margin" and rec.point == "tau_y" and miss > 10
+    assert not any(r.met for r in res.check)
+
+
+@pytest.mark.parametrize("free, bounds, message", [
+    (["gains.kp_tehta"], None, "unknown key 'gains.kp_tehta'"),
+    (["params.m_2"], None, "cannot be tuned"),
+    (["gains.kp_z"], {"gains.kp_z": (2.0, 1.0)}, "need finite low < high"),
+    (["gains.kp_z"], {"gains.kd_z": (2.0, 3.0)}, "is not a free key"),
+    (["config.q_order"], {"config.q_order": [4]}, "allowed values"),
+])
+def test_bad_free_keys_and_bounds(free, bounds, message):
+    gs = GoalSet((Goal("damping", min=0.3),), arm_angles_deg=(0.0,))
+    with pytest.raises(ValueError, match=message):
+        tune(PAPER, gs, free=free, bounds=bounds, check=False)
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--free", "gains.nope"], "unknown key 'gains.nope'"),
+    (["--free", "gains.kp_z", "--bound", "gains.kp_z=3:1"], "need finite low < high"),
+    (["--bound", "gains.kp_z"], "must be KEY=LOW:HIGH"),
+])
+def test_cli_bad_input_is_one_line_status_2(tmp_path, capsys, extra, message):
+    goals = tmp_path / "g.toml"
+    goals.write_text('[[goal]]\nkind = "damping"\nmin = 0.3\n')
+    out = tmp_path / "t.toml"
+    status = main(["tune", "designs/paper-hover.toml", "--goals", str(goals), "-o", str(out),
+                   *extra])
+    err = capsys.readouterr().err
+    assert status == 2 and message in err and "Traceback" not in err
+    assert not out.exists()
+
+
+def test_cli_goal_at_an_unknown_point(tmp_path, capsys):
+    goals = tmp_path / "g.toml"
+    goals.write_text('[[goal]]\nkind = "phase_margin"\nmin = 45\npoints = ["tau_q"]\n')
+    assert main(["tune", "designs/paper-hover.toml", "--goals", str(goals)]) == 2
+    assert "unknown analysis point 'tau_q'" in capsys.readouterr().err
