@@ -6,7 +6,7 @@ future ``[sensors]`` table of a design (dotted keys ``sensors.gyro.noise_density
 range, rate), :class:`PositionFix` (rate, noise, latency; presets
 ``"motion-capture"``, ``"gnss-like"``, ``"rtk-gnss"``), :class:`Heading` and
 :class:`JointEncoder` (resolution -> quantisation).  :class:`SensorSuite` holds one
-of each.  Values and their sources: docs/assumptions.md §19; conventions:
+of each.  Values and their sources: docs/assumptions.md §21; conventions:
 docs/sensing.md.
 
 **Density convention.**  ``noise_density`` is the *one-sided* amplitude spectral
@@ -210,20 +210,20 @@ class Gyro(_Inertial):
 
     Measures :math:`\\omega_m = \\operatorname{sat}(\\omega + b + w)` (the plant's
     ``wx, wy, wz``).  Defaults: the ADIS16448 values used by rotors_simulator,
-    converted to one-sided densities (docs/assumptions.md §19).
+    converted to one-sided densities (docs/assumptions.md §21).
     """
 
     KEY: ClassVar[str] = "gyro"
     noise_density: float = _f(math.sqrt(2) * 2.0 * 35.0 / 3600.0 * math.pi / 180.0,
-                              "rad/s/√Hz", "§19 (ADIS16448 via rotors_simulator, one-sided)",
+                              "rad/s/√Hz", "§21 (ADIS16448 via rotors_simulator, one-sided)",
                               "one-sided white-noise density")
     bias_random_walk: float = _f(2.0 * 4.0 / 3600.0 * math.pi / 180.0, "rad/s/√s",
-                                 "§19 (ADIS16448 via rotors_simulator)",
+                                 "§21 (ADIS16448 via rotors_simulator)",
                                  "bias diffusion: Var[b(t)-b(0)] = K² t")
-    bias_initial_std: float = _f(0.5 * math.pi / 180.0, "rad/s", "§19",
+    bias_initial_std: float = _f(0.5 * math.pi / 180.0, "rad/s", "§21",
                                  "turn-on bias standard deviation")
-    range: float = _f(1000.0 * math.pi / 180.0, "rad/s", "§19 (ADIS16448)", "saturation ±range")
-    rate: float = _f(1000.0, "Hz", "§19 (assumption)", "sample rate")
+    range: float = _f(1000.0 * math.pi / 180.0, "rad/s", "§21 (ADIS16448)", "saturation ±range")
+    rate: float = _f(1000.0, "Hz", "§21 (assumption)", "sample rate")
 
 
 @dataclass(frozen=True)
@@ -232,21 +232,21 @@ class Accelerometer(_Inertial):
 
     Measures the specific force :math:`f = R^\mathsf{T}(\dot v + g e_3)` (z up: at
     hover :math:`f = (0, 0, g)`), plus bias and white noise, saturated.  Defaults:
-    ADIS16448 via rotors_simulator, one-sided (docs/assumptions.md §19).
+    ADIS16448 via rotors_simulator, one-sided (docs/assumptions.md §21).
     """
 
     KEY: ClassVar[str] = "accel"
     noise_density: float = _f(math.sqrt(2) * 2.0 * 2.0e-3, "m/s²/√Hz",
-                              "§19 (ADIS16448 via rotors_simulator, one-sided)",
+                              "§21 (ADIS16448 via rotors_simulator, one-sided)",
                               "one-sided white-noise density")
-    bias_random_walk: float = _f(2.0 * 3.0e-3, "m/s²/√s", "§19 (ADIS16448 via rotors_simulator)",
+    bias_random_walk: float = _f(2.0 * 3.0e-3, "m/s²/√s", "§21 (ADIS16448 via rotors_simulator)",
                                  "bias diffusion: Var[b(t)-b(0)] = K² t")
-    bias_initial_std: float = _f(20.0e-3 * G0, "m/s²", "§19", "turn-on bias standard deviation")
-    range: float = _f(18.0 * G0, "m/s²", "§19 (ADIS16448)", "saturation ±range")
-    rate: float = _f(1000.0, "Hz", "§19 (assumption)", "sample rate")
+    bias_initial_std: float = _f(20.0e-3 * G0, "m/s²", "§21", "turn-on bias standard deviation")
+    range: float = _f(18.0 * G0, "m/s²", "§21 (ADIS16448)", "saturation ±range")
+    rate: float = _f(1000.0, "Hz", "§21 (assumption)", "sample rate")
 
 
-#: Position-fix presets: name -> field values (docs/assumptions.md §19 gives each source).
+#: Position-fix presets: name -> field values (docs/assumptions.md §21 gives each source).
 POSITION_PRESETS: dict[str, dict[str, float]] = {
     "motion-capture": {"rate": 100.0, "noise_horizontal": 1.0e-3, "noise_vertical": 1.0e-3,
                        "latency": 0.010},
@@ -267,11 +267,11 @@ class PositionFix(_Sensor):
     """
 
     KEY: ClassVar[str] = "position"
-    rate: float = _f(100.0, "Hz", "§19 motion-capture (assumption)", "fix rate")
-    noise_horizontal: float = _f(1.0e-3, "m", "§19 motion-capture (assumption)",
+    rate: float = _f(100.0, "Hz", "§21 motion-capture (assumption)", "fix rate")
+    noise_horizontal: float = _f(1.0e-3, "m", "§21 motion-capture (assumption)",
                                  "σ per fix, x and y")
-    noise_vertical: float = _f(1.0e-3, "m", "§19 motion-capture (assumption)", "σ per fix, z")
-    latency: float = _f(0.010, "s", "§19 motion-capture (assumption)",
+    noise_vertical: float = _f(1.0e-3, "m", "§21 motion-capture (assumption)", "σ per fix, z")
+    latency: float = _f(0.010, "s", "§21 motion-capture (assumption)",
                         "delay from the fix's time to its use")
 
     @classmethod
@@ -346,11 +346,11 @@ class PositionFix(_Sensor):
 @dataclass(frozen=True)
 class Heading(_Sensor):
     """A heading (yaw) reference: a magnetometer's or the tracking system's yaw, with
-    white noise ``noise`` per sample [rad] (docs/assumptions.md §19: an assumption)."""
+    white noise ``noise`` per sample [rad] (docs/assumptions.md §21: an assumption)."""
 
     KEY: ClassVar[str] = "heading"
-    rate: float = _f(50.0, "Hz", "§19 (assumption)", "sample rate")
-    noise: float = _f(math.radians(1.0), "rad", "§19 (assumption)", "σ per sample")
+    rate: float = _f(50.0, "Hz", "§21 (assumption)", "sample rate")
+    noise: float = _f(math.radians(1.0), "rad", "§21 (assumption)", "σ per sample")
 
     def error_sequence(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """White errors of ``n`` samples, shape ``(n,)`` [rad].
@@ -382,9 +382,9 @@ class JointEncoder(_Sensor):
 
     KEY: ClassVar[str] = "encoder"
     _integer: ClassVar[tuple[str, ...]] = ("counts",)
-    counts: int = _f(4096, "1/rev", "§19 (assumption: a 12-bit absolute encoder)",
+    counts: int = _f(4096, "1/rev", "§21 (assumption: a 12-bit absolute encoder)",
                      "counts per revolution")
-    rate: float = _f(1000.0, "Hz", "§19 (assumption)", "sample rate")
+    rate: float = _f(1000.0, "Hz", "§21 (assumption)", "sample rate")
 
     @property
     def lsb(self) -> float:
