@@ -622,6 +622,7 @@ _SUBCOMMAND_MODULES = {
     "campaign": "qarm_ctrl.campaign.cli",
     "explore": "qarm_ctrl.explore.cli",
     "tune": "qarm_ctrl.tuning.cli",
+    "compare": "qarm_ctrl.tuning.compare_cli",
 }
 
 

@@ -151,3 +151,25 @@ def test_cli_goal_at_an_unknown_point(tmp_path, capsys):
     goals.write_text('[[goal]]\nkind = "phase_margin"\nmin = 45\npoints = ["tau_q"]\n')
     assert main(["tune", "designs/paper-hover.toml", "--goals", str(goals)]) == 2
     assert "unknown analysis point 'tau_q'" in capsys.readouterr().err
+
+
+# -- compare --------------------------------------------------------------------------------
+def test_compare_lists_what_differs_and_each_goals_worst_case():
+    from qarm_ctrl.tuning import compare
+
+    gs = GoalSet((Goal("phase_margin", min=45, points=("tau_y",)), Goal("damping", min=0.3)),
+                 arm_angles_deg=(90.0,))
+    tuned = PAPER.replace("gains.kd_theta", 4.0, name="softer")
+    c = compare([PAPER, tuned], goals=gs, scenarios=())
+    assert [k for k, _ in c.differences] == ["name", "gains.kd_theta"]
+    pm = [w["phase_margin"] for w in c.worst]
+    # each design's worst value is the one the fast evaluation gives at that point
+    for d, r in zip((PAPER, tuned), pm, strict=True):
+        ev = GoalEvaluator(gs, [d.params], [math.pi / 2])
+        assert r.value == ev.values(d.controller_blocks(), d.get)[0][0, 0]
+    assert "gains.kd_theta" in c.table() and "softer" in c.table()
+
+
+def test_cli_compare_needs_two_designs(capsys):
+    assert main(["compare", "designs/paper-hover.toml", "--no-scenarios"]) == 2
+    assert "need at least two designs" in capsys.readouterr().err

@@ -18,4 +18,7 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "free_variables": "tune",
     "tune": "tune",
     "DEFAULT_FREE": "tune",
+    "Comparison": "compare",
+    "compare": "compare",
+    "requirement_goals": "compare",
 })

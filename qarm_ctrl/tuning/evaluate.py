@@ -24,7 +24,8 @@ import numpy as np
 from qarm_ctrl.controller.fast import point_loops
 from qarm_ctrl.tuning.goals import POINT_GOALS, Goal, GoalSet
 
-__all__ = ["GoalValue", "GoalEvaluator", "vehicles_of", "check_goals"]
+__all__ = ["GoalValue", "GoalEvaluator", "vehicles_of", "check_goals", "worst_records",
+           "badness"]
 
 _PER_DECADE = 30
 _W_LO, _W_HI = 1e-3, 1e4
@@ -66,6 +67,34 @@ class GoalValue:
         from qarm_ctrl.requirements import json_safe
 
         return json_safe(dataclasses.asdict(self))
+
+
+def badness(goal: Goal, value: float) -> float:
+    """The largest normalised violation of ``value`` (inf for nan).
+
+    Parameters
+    ----------
+    goal : Goal
+    value : float
+    """
+    return math.inf if math.isnan(value) else max(goal.violations(value))
+
+
+def worst_records(goals: GoalSet, records: Sequence[GoalValue]) -> dict[str, GoalValue]:
+    """Goal name -> its worst record (the largest violation).
+
+    Parameters
+    ----------
+    goals : GoalSet
+    records : sequence of GoalValue
+    """
+    by = {g.name: g for g in goals.goals}
+    out: dict[str, GoalValue] = {}
+    for r in records:
+        g = by[r.goal]
+        if r.goal not in out or badness(g, r.value) > badness(g, out[r.goal].value):
+            out[r.goal] = r
+    return out
 
 
 def vehicles_of(design, goals: GoalSet) -> list:

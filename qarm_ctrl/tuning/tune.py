@@ -25,7 +25,13 @@ from typing import Any
 
 import numpy as np
 
-from qarm_ctrl.tuning.evaluate import GoalEvaluator, GoalValue, check_goals, vehicles_of
+from qarm_ctrl.tuning.evaluate import (
+    GoalEvaluator,
+    GoalValue,
+    check_goals,
+    vehicles_of,
+    worst_records,
+)
 from qarm_ctrl.tuning.goals import Goal, GoalSet
 
 __all__ = ["FreeVariable", "TuningResult", "tune", "free_variables", "DEFAULT_FREE"]
@@ -204,16 +210,7 @@ class TuningResult:
         which : {"before", "after", "check"}
         """
         records = getattr(self, which)
-        if records is None:
-            return {}
-        out: dict[str, GoalValue] = {}
-        by_name = {g.name: g for g in self.goals.goals}
-        for r in records:
-            g = by_name[r.goal]
-            cur = out.get(r.goal)
-            if cur is None or _badness(g, r.value) > _badness(g, cur.value):
-                out[r.goal] = r
-        return out
+        return {} if records is None else worst_records(self.goals, records)
 
     def binding(self) -> list[tuple[Goal, GoalValue, float]]:
         """Hard goals missed on the check (else on the fast evaluation): (goal, worst
@@ -298,12 +295,6 @@ class TuningResult:
 
 def _v(x) -> str:
     return f"{x:.4g}" if isinstance(x, float) else repr(x)
-
-
-def _badness(g: Goal, v: float) -> float:
-    if math.isnan(v):
-        return math.inf
-    return max(g.violations(v))
 
 
 # --------------------------------------------------------------------------------------
@@ -625,19 +616,12 @@ def tune(design, goals: GoalSet, free: Iterable[str] | None = None,
 
 
 def _binding(goals: GoalSet, records: list[GoalValue]):
-    by = {g.name: g for g in goals.goals}
-    worst: dict[str, GoalValue] = {}
-    for r in records:
-        g = by[r.goal]
-        if g.hard and (r.goal not in worst
-                       or _badness(g, r.value) > _badness(g, worst[r.goal].value)):
-            worst[r.goal] = r
+    worst = worst_records(goals, records)
     out = []
-    for name, r in worst.items():
-        g = by[name]
-        if not r.met:
+    for g in goals.hard:
+        r = worst.get(g.name)
+        if r is not None and not r.met:
             miss = (g.min - r.value) if g.min is not None and r.value < g.min else \
                 (r.value - (g.max if g.max is not None else r.value))
             out.append((g, r, float(miss)))
     return out
-

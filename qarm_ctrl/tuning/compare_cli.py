@@ -1,0 +1,75 @@
+"""``qarm-ctrl compare``: designs side by side.
+
+.. code-block:: text
+
+    qarm-ctrl compare A.toml B.toml [C.toml ...] [--goals GOALS.toml] [--scenario NAME ...]
+                      [--no-scenarios] [--json FILE]
+
+Prints the keys that differ, each goal's worst case per design with its verdict (the
+first design's requirements when no goals file is given) and the scenario metrics
+(hover-arm and force-track by default, each design with its own controller).  Exit 0;
+a mistake in the input is one line, status 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+__all__ = ["add_parser", "run"]
+
+
+def add_parser(subparsers, design_options: argparse.ArgumentParser | None = None):
+    """Add ``compare`` to the main parser's subparsers.
+
+    Parameters
+    ----------
+    subparsers
+        ``parser.add_subparsers(...)``'s result.
+    design_options : argparse.ArgumentParser, optional
+        Not used (the designs are the positional files).
+    """
+    p = subparsers.add_parser(
+        "compare", help="designs side by side: differing keys, goal verdicts, scenarios",
+        description="Compare two or more design files: the keys that differ, each goal's "
+                    "worst case over the arm angles and vehicles with its verdict, and the "
+                    "scenario metrics. See docs/tuning.md.")
+    p.add_argument("designs", nargs="+", metavar="DESIGN.toml",
+                   help="design files (or paper-hover / paper-force)")
+    p.add_argument("--goals", metavar="GOALS.toml", help="goals (default: the first "
+                   "design's requirements)")
+    p.add_argument("--scenario", action="append", default=None, metavar="NAME",
+                   help="scenario to fly (repeatable; default hover-arm and force-track)")
+    p.add_argument("--no-scenarios", action="store_true", help="no simulation")
+    p.add_argument("--json", metavar="FILE", help="write the comparison as JSON")
+    return p
+
+
+def run(args: argparse.Namespace) -> tuple[str, int]:
+    """Carry out ``qarm-ctrl compare``; returns ``(text, status)``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+
+    Raises
+    ------
+    ValueError
+        A mistake in the input.
+    """
+    from qarm_ctrl.tuning.cli import _design
+    from qarm_ctrl.tuning.compare import compare
+    from qarm_ctrl.tuning.goals import load_goals
+
+    designs = [_design(p) for p in args.designs]
+    goals = load_goals(args.goals) if args.goals else None
+    scenarios = () if args.no_scenarios else tuple(args.scenario or ("hover-arm",
+                                                                     "force-track"))
+    result = compare(designs, goals=goals, scenarios=scenarios,
+                     progress=lambda m: print(m, file=sys.stderr, flush=True))
+    if args.json:
+        Path(args.json).write_text(json.dumps(result.to_dict(), indent=1) + "\n",
+                                   encoding="utf-8")
+    return result.table(), 0
