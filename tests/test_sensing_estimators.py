@@ -327,3 +327,21 @@ def test_kalman_continuous_block_is_the_limit_of_the_discrete_filter():
         errors.append(np.max(np.abs(kf.gain * rate / kf.gain_continuous - 1)))
     assert errors[0] > errors[1] > errors[2] and errors[2] < 1e-3
     assert errors[1] / errors[2] > 5
+
+
+def test_estimator_config_table():
+    from qarm_ctrl.sensing.estimators import EstimatorConfig
+    from qarm_ctrl.sensing.sensors import SensorSuite
+
+    cfg = EstimatorConfig.from_dict({"estimators.attitude.yaw_bandwidth": 0.3,
+                                     "position": {"estimate_bias": False}})
+    assert EstimatorConfig.from_dict(cfg.to_dict()) == cfg
+    assert EstimatorConfig() == EstimatorConfig.from_dict({})
+    cf, kf = cfg.build(SensorSuite.from_dict({"gyro.rate": 500.0, "accel.rate": 500.0}), g=9.8)
+    assert (cf.yaw_bandwidth, cf.rate, cf.g, kf.nx, kf.N) == (0.3, 500.0, 9.8, 2, 5)
+    for values, key in (({"attitude.tilt_bandwidth": -0.1}, "estimators.attitude.tilt_bandwidth"),
+                        ({"attitude": {"damping": float("nan")}}, "estimators.attitude.damping"),
+                        ({"position.estimate_bias": "yes"}, "estimators.position.estimate_bias"),
+                        ({"position.bias": True}, "estimators.position.bias")):
+        with pytest.raises(ValueError, match=key.replace(".", r"\.")):
+            EstimatorConfig.from_dict(values, source="design.toml")

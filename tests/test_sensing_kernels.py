@@ -3,12 +3,16 @@ streams with large attitudes, a moving heading and late fixes."""
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 from qarm_ctrl.model.kinematics import rotation_zyx
 from qarm_ctrl.sensing.estimators import ComplementaryFilter, PositionKalmanFilter
 from qarm_ctrl.sensing.kernels import (
     complementary_arrays,
     complementary_run_kernel,
+    complementary_step_kernel,
     kalman_arrays,
     kalman_run_kernel,
 )
@@ -50,3 +54,16 @@ def test_compiled_kalman_filter_equals_the_python_one(latency):
     out = np.empty_like(ref)
     kalman_run_kernel(x0, a, fixes, kf.N, kf.delay, *kalman_arrays(kf), out)
     assert np.max(np.abs(out - ref)) < 1e-12
+
+
+@settings(max_examples=60, deadline=None)
+@given(x=arrays(np.float64, 6, elements=st.floats(-1.4, 1.4)),
+       u=arrays(np.float64, 7, elements=st.floats(-20.0, 20.0)),
+       wc=st.floats(0.05, 20.0), zeta=st.floats(0.3, 2.0))
+def test_one_compiled_step_equals_the_python_step(x, u, wc, zeta):
+    cf = ComplementaryFilter(tilt_bandwidth=wc, yaw_bandwidth=wc / 2, damping=zeta)
+    gains, M = complementary_arrays(cf)
+    out = np.empty(6)
+    complementary_step_kernel(x, u, gains, M, out)
+    ref = cf.step(x, u, M)
+    assert np.allclose(out, ref, rtol=1e-12, atol=1e-12 * (1 + np.abs(ref).max()))

@@ -24,6 +24,7 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "sensor_rng": "sensors",
     "ComplementaryFilter": "estimators",
     "PositionKalmanFilter": "estimators",
+    "EstimatorConfig": "estimators",
     "accelerometer_angles": "estimators",
     "world_acceleration": "estimators",
     "measurement_block": "measurement",
