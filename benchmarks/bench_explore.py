@@ -87,7 +87,7 @@ def in_process(repeat: int) -> None:
         print(f"  {label:<30} {_median_ms(times[key])}   {med / base_med:.2f}")
 
 
-def in_browser(repeat: int) -> None:
+def in_browser(repeat: int, wait: float = 6.0) -> None:
     chromium, driver_path = shutil.which("chromium"), shutil.which("chromedriver")
     if not (chromium and driver_path):
         print("browser: skipped (needs chromium and chromedriver)")
@@ -132,9 +132,9 @@ def in_browser(repeat: int) -> None:
                 if ms < 0:
                     raise RuntimeError(f"the table did not change for g_2 = {g}")
                 latencies.append(ms / 1e3)
-                time.sleep(6.0)  # let the second phase finish, as a user would wait
-        print(f"in the browser, {len(latencies)} changes typed into g_2 until the margins "
-              f"table changed:")
+                time.sleep(wait)  # let the second phase finish, as a user would wait
+        print(f"in the browser, {len(latencies)} changes typed into g_2 ({wait:g} s apart) "
+              "until the margins table changed:")
         print(f"  end to end                     {_median_ms(latencies)}   "
               f"(min {1e3 * min(latencies):.1f} ms, max {1e3 * max(latencies):.1f} ms)")
     finally:
@@ -147,11 +147,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--browser", action="store_true", help="also time it end to end")
+    ap.add_argument("--browser-only", action="store_true", help="skip the in-process timing")
+    ap.add_argument("--wait", type=float, default=6.0,
+                    help="seconds between changes in the browser (phase 2 finishes)")
     args = ap.parse_args()
     print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
-    in_process(args.repeat)
-    if args.browser:
-        in_browser(args.repeat)
+    if not args.browser_only:
+        in_process(args.repeat)
+    if args.browser or args.browser_only:
+        in_browser(args.repeat, args.wait)
     print(f"load average after:  {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
 
 

@@ -31,6 +31,35 @@ def hover():
 
 # -- the numbers ------------------------------------------------------------------------------
 
+@pytest.mark.parametrize("point, dt", [("tau_y", 0.0), ("ax", 0.0), ("T", 2e-3)])
+def test_linear_interconnect_equals_wiring_interconnect(hover, point, dt):
+    """The algebraic closed loop against python-control's interconnect of the same wiring
+    (its matrices from a numerical linearisation): to round-off, and so are the margins
+    of Design.loop."""
+    import numpy as np
+
+    from qarm_ctrl.controller.wiring import closed_loop_wiring
+    from qarm_ctrl.explore.compute import _outputs_of, _sampled_wiring, linear_interconnect
+
+    d = hover.replace("gains.g_2", 10.0)
+    wiring = closed_loop_wiring(d.controller_blocks(), plant="linear", q1=-math.pi / 2,
+                                open_at=point)
+    if dt:
+        wiring = _sampled_wiring(wiring, dt)
+    outputs = _outputs_of(wiring)
+    fast, slow = linear_interconnect(wiring, outputs), wiring.interconnect(outputs)
+    assert fast.dt == slow.dt and fast.output_labels == list(slow.output_labels)
+    assert fast.input_labels == list(slow.input_labels)
+    for name in "ABCD":
+        a, b = np.asarray(getattr(fast, name)), np.asarray(getattr(slow, name))
+        assert np.allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max())), name
+    if not dt:
+        m, v = allmargin(d.loop(point)), linear_views(d, point).margins
+        for k in ("binding_gain_margin_db", "binding_phase_margin", "binding_delay_margin",
+                  "disk_margin"):
+            assert getattr(v, k) == pytest.approx(getattr(m, k), rel=1e-9), k
+
+
 @pytest.mark.parametrize("point", ["tau_y", "ax"])
 def test_peak_sensitivity_agrees_with_loop_sensitivities(hover, point):
     """Ms = 1/(disk margin of skew 1) from allmargin against the sup of |S| that
@@ -109,6 +138,9 @@ def test_invalid_entry_keeps_the_last_valid_state(explorer):
     explorer.keys["gains.g_2"].value = -1.0
     assert explorer.message.visible and "gains.g_2 = -1.0: must be > 0" in explorer.message.object
     assert explorer.design.gains.g_2 == 10.0 and explorer.table.object == table
+    explorer.delay.value = None  # an emptied field
+    assert "loop delay [ms]: enter a number" in explorer.message.object
+    explorer.delay.value = 0.0
     explorer.keys["gains.g_2"].value = 3.0
     assert not explorer.message.visible and explorer.design.gains.g_2 == 3.0
 

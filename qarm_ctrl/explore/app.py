@@ -349,6 +349,10 @@ class Explorer:
         """Recompute from the widgets; True if the values were valid (else the message
         says why and every view keeps the last valid design)."""
         t0 = time.perf_counter()
+        empty = [w.label for w in self._all_widgets() if w.value is None]
+        if empty:
+            self._say(f"{empty[0]}: enter a number. The views show the last valid design.")
+            return False
         try:
             design = apply_changes(self.base, self.changes())
             views = linear_views(design, self.point.value, math.radians(self.q1.value),
@@ -495,7 +499,8 @@ class Explorer:
         ``SimulationResult`` (or None after a message)."""
         d, scenario, duration = self.design, self.scenario.value, self.duration.value
         ts = 1e-3 * self.sample.value if self.sample.value else None
-        self._say(f"simulating {scenario} ({duration:g} s, {d.controller})...", "info")
+        self._say(f"simulating {scenario} ({duration:g} s, {d.controller}; the first run of a "
+                  "fresh install compiles the engine, a few minutes)...", "info")
         self.simulate_button.disabled = True
 
         def compute():
