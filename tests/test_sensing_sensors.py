@@ -224,3 +224,28 @@ def test_import_is_light():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, env={**os.environ, "PYTHONPATH": str(REPO)}).stdout
     assert out.strip() == "[] False"
+
+
+def test_noise_densities_match_the_sampled_errors():
+    suite = SensorSuite(seed=8, position=PositionFix.preset("rtk-gnss"),
+                        encoder=JointEncoder(counts=256, rate=200.0))
+    dens = suite.noise_densities()
+    assert dens["wy_gyro"] == suite.gyro.noise_density
+    # one-sided Welch density of the fix's and the heading's errors (mean over the inner
+    # bins; 5 standard errors of the mean as in the gyro test), and the total power of
+    # the encoder's quantisation error on a joint turning at an irrational rate (a
+    # sawtooth, not white: only its mean density is checked, to 2 %)
+    fix = suite.stream("position", 2000.0)
+    head = suite.stream("heading", 200.0)
+    enc = suite.encoder
+    t = np.arange(2**16) / enc.rate
+    q = 0.37 * math.sqrt(2) * t
+    for name, x, fs in (("x_fix", fix.errors[:, 0], fix.sensor.rate),
+                        ("z_fix", fix.errors[:, 2], fix.sensor.rate),
+                        ("psi_heading", head.errors, head.sensor.rate),
+                        ("q1_enc", enc.measure(q) - q, enc.rate)):
+        nperseg = 256
+        f, P = signal.welch(x, fs=fs, nperseg=nperseg)
+        K = 2 * len(x) / nperseg - 1
+        tol = 5 * math.sqrt(1.9 / K) / math.sqrt(len(f) - 2)
+        assert abs(P[1:-1].mean() / dens[name] ** 2 - 1) < max(tol, 0.02), name

@@ -530,6 +530,34 @@ class SensorSuite:
         """
         return {**{k: getattr(self, k).to_dict() for k in SENSOR_KEYS}, "seed": self.seed}
 
+    def noise_densities(self) -> dict[str, float]:
+        r"""One-sided white-noise density of each measured signal [unit/√Hz], for
+        weighting the noise inputs ``<signal>_noise`` of the linear analysis.
+
+        Gyro and accelerometer: their ``noise_density``.  Heading and position fix:
+        :math:`\sigma/\sqrt{f_s/2}`.  Encoder: its quantisation as white noise of
+        variance :math:`\Delta^2/12`, :math:`\Delta/\sqrt{12}/\sqrt{f_s/2}` -- its total
+        power; a joint turning at constant speed makes it a sawtooth (tones at
+        multiples of speed/Δ), not white.  Biases are not white and are not included.
+
+        Returns
+        -------
+        dict
+            Signal name (``wx_gyro``, ..., ``fz_acc``, ``psi_heading``, ``x_fix``, ...,
+            ``q1_enc``) -> density.
+        """
+        def per_sample(sigma: float, rate: float) -> float:
+            return sigma / math.sqrt(rate / 2.0)
+
+        h = per_sample(self.position.noise_horizontal, self.position.rate)
+        v = per_sample(self.position.noise_vertical, self.position.rate)
+        out = {f"w{a}_gyro": self.gyro.noise_density for a in "xyz"}
+        out.update({f"f{a}_acc": self.accel.noise_density for a in "xyz"})
+        out["psi_heading"] = per_sample(self.heading.noise, self.heading.rate)
+        out.update({"x_fix": h, "y_fix": h, "z_fix": v})
+        out["q1_enc"] = per_sample(self.encoder.lsb / math.sqrt(12.0), self.encoder.rate)
+        return out
+
     def stream(self, sensor: str, duration: float) -> SensorStream:
         """The samples of one sensor over ``[0, duration]`` with this suite's seed.
 
