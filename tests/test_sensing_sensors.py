@@ -249,3 +249,17 @@ def test_noise_densities_match_the_sampled_errors():
         K = 2 * len(x) / nperseg - 1
         tol = 5 * math.sqrt(1.9 / K) / math.sqrt(len(f) - 2)
         assert abs(P[1:-1].mean() / dens[name] ** 2 - 1) < max(tol, 0.02), name
+
+
+def test_ticks_of_a_base_rate_and_rates_that_do_not_divide_it():
+    s = SensorSuite.from_dict({"heading.rate": 40.0, "position": {"preset": "rtk-gnss"}})
+    assert s.ticks(2000.0) == {"gyro": 2, "accel": 2, "position": 200, "heading": 50,
+                               "encoder": 2}
+    with pytest.raises(ValueError, match=r"sensors\.heading\.rate = 300\.0"):
+        SensorSuite.from_dict({"heading.rate": 300.0}).ticks(1000.0)
+    with pytest.raises(ValueError, match=r"sensors\.gyro\.rate"):
+        SensorSuite.from_dict({"gyro.rate": 3000.0}).ticks(1000.0)
+    with pytest.raises(ValueError, match=r"sensors\.position\.latency"):
+        SensorSuite.from_dict({"position.latency": 0.0125}).ticks(1000.0)
+    with pytest.raises(ValueError, match="base_rate"):
+        s.ticks(0.0)

@@ -530,6 +530,49 @@ class SensorSuite:
         """
         return {**{k: getattr(self, k).to_dict() for k in SENSOR_KEYS}, "seed": self.seed}
 
+    def ticks(self, base_rate: float) -> dict[str, int]:
+        """How many ticks of a base rate each sensor's sample period is, for a
+        multi-rate loop that steps at ``base_rate``.
+
+        Parameters
+        ----------
+        base_rate : float
+            The loop's base rate [Hz] (the fastest, e.g. the IMU's).
+
+        Returns
+        -------
+        dict
+            Sensor key -> whole number of base ticks per sample.
+
+        Raises
+        ------
+        ValueError
+            Naming ``sensors.<sensor>.rate`` if it does not divide ``base_rate``, or the
+            position fix's latency if it is not a whole number of ticks.
+
+        Examples
+        --------
+        >>> SensorSuite().ticks(1000.0)
+        {'gyro': 1, 'accel': 1, 'position': 10, 'heading': 20, 'encoder': 1}
+        """
+        if isinstance(base_rate, bool) or not isinstance(base_rate, (int, float, np.floating)) \
+                or not (math.isfinite(base_rate) and base_rate > 0):
+            raise ValueError(f"base_rate = {base_rate!r}: must be finite and > 0 [Hz]")
+        out = {}
+        for key in SENSOR_KEYS:
+            rate = getattr(self, key).rate
+            ratio = base_rate / rate
+            n = round(ratio)
+            if n < 1 or abs(ratio - n) > 1e-9 * ratio:
+                raise ValueError(f"sensors.{key}.rate = {rate!r}: must divide the base rate "
+                                 f"{base_rate:g} Hz (whole ticks per sample; got {ratio:.6g})")
+            out[key] = int(n)
+        lat = self.position.latency * base_rate
+        if abs(lat - round(lat)) > 1e-6:
+            raise ValueError(f"sensors.position.latency = {self.position.latency!r}: must be a "
+                             f"whole number of base ticks (1/{base_rate:g} s)")
+        return out
+
     def noise_densities(self) -> dict[str, float]:
         r"""One-sided white-noise density of each measured signal [unit/√Hz], for
         weighting the noise inputs ``<signal>_noise`` of the linear analysis.
