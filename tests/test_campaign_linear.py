@@ -4,6 +4,7 @@ the map verdict of samples known to hold and to diverge."""
 
 from __future__ import annotations
 
+import json
 import math
 from concurrent.futures import ThreadPoolExecutor
 
@@ -113,7 +114,7 @@ def test_map_lookup_equals_the_exact_map(axis, sample_time, delay):
 
 
 @pytest.mark.slow
-def test_map_verdict_of_samples_that_hold_and_diverge(tmp_path):
+def test_map_verdict_of_samples_that_hold_and_diverge(tmp_path, capsys):
     """Samples of three known kinds: the nominal vehicle (map stable, holds); a controller
     sampled at 100 Hz with one sample of computation delay (the map's roll axis is
     unstable there, docs/analysis.md §8: PM -45.9 deg; the run diverges); link 2 at
@@ -180,6 +181,13 @@ values = [false, true]
     assert set(nominal) <= set(by_map[(True, False)]) & set(by_poles[(True, False)])
     assert not any(result.confusion("map")["baseline"].values())
     assert "observer robustness map" in CampaignResult.load(tmp_path / "out").summary()
+    # the command line's JSON report carries both tables
+    from qarm_ctrl.campaign.cli import main
+
+    assert main(["report", str(tmp_path / "out"), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["confusion_map"]["dob"]["linear_stable_diverged"] == by_map[(True, True)]
+    assert report["confusion"]["dob"]["linear_unstable_diverged"] == by_poles[(False, True)]
     with pytest.raises(ValueError, match="'poles' or 'map'"):
         result.confusion("nyquist")
 

@@ -182,10 +182,11 @@ def _result_json(result) -> dict[str, Any]:
     return {"out": str(result.out), "rows": result.table.num_rows, "total": result.total,
             "counts": result.counts(),
             "yields": [y.__dict__ | {"fraction": y.fraction} for y in result.yields()],
-            "confusion": {c: {f"linear_{'stable' if s else 'unstable'}_"
-                              f"{'diverged' if d else 'held'}": v
-                              for (s, d), v in cells.items()}
-                          for c, cells in result.confusion().items()}}
+            **{key: {c: {f"linear_{'stable' if s else 'unstable'}_"
+                         f"{'diverged' if d else 'held'}": v
+                         for (s, d), v in cells.items()}
+                     for c, cells in result.confusion(by).items()}
+               for key, by in (("confusion", "poles"), ("confusion_map", "map"))}}
 
 
 def _report(args) -> tuple[str, int]:
