@@ -347,6 +347,14 @@ def test_explorer_in_chromium(hover, tmp_path):
         _enter(driver, "qx-g_2", "3")
         _wait(lambda: _table(driver) == first, 60, "the table back at g_2 = 3")
         assert not driver.execute_script(_MESSAGE)
+
+        _enter(driver, "qx-delay", "2")  # an exact loop delay of 2 ms
+        delayed = allmargin(hover.loop("tau_y"), delay=2e-3)
+        got = _wait(lambda: (t := _table(driver)) != first and t, 60, "the delayed loop")
+        assert got["delay_margin_ms"][0] == pytest.approx(1e3 * delayed.binding_delay_margin,
+                                                          rel=1e-9)
+        _enter(driver, "qx-delay", "0")
+        _wait(lambda: _table(driver) == first, 60, "the table back without the delay")
         time.sleep(3.0)  # let the response views arrive before the screenshot
         SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
         driver.save_screenshot(str(SCREENSHOT))

@@ -146,6 +146,16 @@ h3 { font-size: 15px; margin: 4px 0; }
 """
 
 
+def _widget(cls, label: str, **kw):
+    """A Panel widget with its label (``label`` from Panel 1.9 on, ``name`` before)."""
+    return cls(**{"label" if "label" in cls.param else "name": label}, **kw)
+
+
+def _primary() -> dict:
+    """A primary button's colour, as this Panel version spells it."""
+    return {"color" if "color" in pn.widgets.Button.param else "button_type": "primary"}
+
+
 def _fig(title: str, *, x_log: bool = False, x_label: str = "", y_label: str = "",
          width: int = 470, height: int = 290):
     f = figure(title=title, x_axis_type="log" if x_log else "linear", width=width,
@@ -203,43 +213,47 @@ class Explorer:
     # -- widgets -------------------------------------------------------------------------
     def _build_widgets(self) -> None:
         d = self.base
-        fi = pn.widgets.FloatInput
-        self.point = pn.widgets.Select(label="analysis point", options=list(ANALYSIS_POINTS),
-                                       value="tau_y", css_classes=["qx-point"])
-        self.controller = pn.widgets.Select(label="controller", options=list(VARIANTS),
-                                            value=d.controller, css_classes=["qx-controller"])
-        self.q1 = fi(label="arm angle q1 [deg]", value=-90.0, step=15.0, css_classes=["qx-q1"],
+
+        def fi(label, **kw):
+            return _widget(pn.widgets.FloatInput, label, **kw)
+
+        sel = pn.widgets.Select
+        self.point = _widget(sel, "analysis point", options=list(ANALYSIS_POINTS),
+                             value="tau_y", css_classes=["qx-point"])
+        self.controller = _widget(sel, "controller", options=list(VARIANTS),
+                                  value=d.controller, css_classes=["qx-controller"])
+        self.q1 = fi("arm angle q1 [deg]", value=-90.0, step=15.0, css_classes=["qx-q1"],
                      width=140)
-        self.delay = fi(label="loop delay [ms]", value=0.0, step=0.5, css_classes=["qx-delay"],
+        self.delay = fi("loop delay [ms]", value=0.0, step=0.5, css_classes=["qx-delay"],
                         width=140)
-        self.sample = fi(label="sample time [ms] (0: continuous)", value=0.0, step=0.5,
+        self.sample = fi("sample time [ms] (0: continuous)", value=0.0, step=0.5,
                          css_classes=["qx-sample"])
         self.keys: dict[str, Any] = {}
         for key in OBSERVER_KEYS + GAIN_KEYS:
             name = key.split(".", 1)[1]
             unit = _UNITS[name]
-            self.keys[key] = fi(label=f"{name} [{unit}]", value=float(d.get(key)),
+            self.keys[key] = fi(f"{name} [{unit}]", value=float(d.get(key)),
                                 css_classes=[f"qx-{name}"], width=140)
-        self.keys["config.q_order"] = pn.widgets.IntInput(
-            label="Q order", value=d.config.q_order, css_classes=["qx-q_order"], width=140)
-        self.keys["config.q_relative_degree"] = pn.widgets.IntInput(
-            label="Q rel. degree (0: = order)", value=d.config.q_relative_degree or 0,
+        ii = pn.widgets.IntInput
+        self.keys["config.q_order"] = _widget(ii, "Q order", value=d.config.q_order,
+                                              css_classes=["qx-q_order"], width=140)
+        self.keys["config.q_relative_degree"] = _widget(
+            ii, "Q rel. degree (0: = order)", value=d.config.q_relative_degree or 0,
             css_classes=["qx-q_relative_degree"], width=140)
-        self.inertia = fi(label="J_n × (nominal inertia)", value=1.0, step=0.05,
+        self.inertia = fi("J_n × (nominal inertia)", value=1.0, step=0.05,
                           css_classes=["qx-inertia"], width=140)
         # actions
-        self.scenario = pn.widgets.Select(label="scenario", options=list(_SCENARIOS),
-                                          value="torque-step")
-        self.duration = fi(label="duration [s]", value=5.0, width=140)
-        self.simulate_button = pn.widgets.Button(label="simulate", color="primary",
-                                                 css_classes=["qx-simulate"])
-        self.save_path = pn.widgets.TextInput(label="save design to",
-                                              value=f"{self.base.name}-explored.toml")
-        self.overwrite = pn.widgets.Checkbox(label="overwrite an existing file", value=False)
-        self.save_button = pn.widgets.Button(label="save design", css_classes=["qx-save"])
-        self.report_dir = pn.widgets.TextInput(label="report folder",
-                                               value=f"reports/out/{self.base.name}-explored")
-        self.report_button = pn.widgets.Button(label="report", css_classes=["qx-report"])
+        self.scenario = _widget(sel, "scenario", options=list(_SCENARIOS), value="torque-step")
+        self.duration = fi("duration [s]", value=5.0, width=140)
+        self.simulate_button = _widget(pn.widgets.Button, "simulate", **_primary(),
+                                       css_classes=["qx-simulate"])
+        self.save_path = _widget(pn.widgets.TextInput, "save design to",
+                                 value=f"{self.base.name}-explored.toml")
+        self.overwrite = _widget(pn.widgets.Checkbox, "overwrite an existing file", value=False)
+        self.save_button = _widget(pn.widgets.Button, "save design", css_classes=["qx-save"])
+        self.report_dir = _widget(pn.widgets.TextInput, "report folder",
+                                  value=f"reports/out/{self.base.name}-explored")
+        self.report_button = _widget(pn.widgets.Button, "report", css_classes=["qx-report"])
         self.simulate_button.on_click(lambda _e: self.simulate())
         self.save_button.on_click(lambda _e: self.save())
         self.report_button.on_click(lambda _e: self.report())
@@ -349,7 +363,8 @@ class Explorer:
         """Recompute from the widgets; True if the values were valid (else the message
         says why and every view keeps the last valid design)."""
         t0 = time.perf_counter()
-        empty = [w.label for w in self._all_widgets() if w.value is None]
+        empty = [getattr(w, "label", None) or w.name for w in self._all_widgets()
+                 if w.value is None]
         if empty:
             self._say(f"{empty[0]}: enter a number. The views show the last valid design.")
             return False
