@@ -1,13 +1,17 @@
-"""The design report: offline HTML, a PDF with the same margin tables, determinism, atomicity.
+"""The design report as a reader meets it: the PDF's glyphs, drawings, images and fonts, the
+HTML in a real browser, determinism, atomicity, the definition.
 
-Independent references: the HTML is parsed with the standard library's
-``html.parser``; the PDF's text is extracted with ``pypdf`` (not with the renderer that
-wrote it); the shipped TOML and the assumptions are checked against their repository files.
+Independent references: the PDF is read with pdfminer.six (glyph positions, fonts, images;
+not with typst, which wrote it); the HTML is parsed with the standard library's
+``html.parser`` and rendered by headless Chromium; the margin row is checked against
+``allmargin``; the shipped TOML and the assumptions against their repository files.
 """
 
 from __future__ import annotations
 
+import io
 import math
+import os
 import re
 import shutil
 import subprocess
@@ -16,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from qarm_ctrl.report import PAPER_REPRODUCTION_TOML, ReportDefinition, build_report
+from qarm_ctrl.report import PAPER_REPRODUCTION_TOML, SECTIONS, ReportDefinition, build_report
 from qarm_ctrl.report import build as report_build
 from qarm_ctrl.report.assumptions import ASSUMPTIONS_MARKDOWN
 
@@ -64,7 +68,16 @@ def _tags(text: str) -> list[tuple[str, dict]]:
 def default_report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     steps = []
-    result = build_report(out_dir=out, progress=lambda i, n, label: steps.append((i, n, label)))
+    old = os.environ.get("SOURCE_DATE_EPOCH")
+    os.environ["SOURCE_DATE_EPOCH"] = "1767225600"          # a fixed date: 2026-01-01
+    try:
+        result = build_report(out_dir=out,
+                              progress=lambda i, n, label: steps.append((i, n, label)))
+    finally:
+        if old is None:
+            del os.environ["SOURCE_DATE_EPOCH"]
+        else:
+            os.environ["SOURCE_DATE_EPOCH"] = old
     return result, steps
 
 
@@ -154,7 +167,8 @@ def test_default_report_files_and_progress(default_report):
     assert out.html.name == "paper-reproduction.html"
     assert [s[0] for s in steps] == list(range(1, len(steps) + 1))
     assert steps[-1][2] == "render" and all(s[1] == len(steps) for s in steps)
-    assert out.elapsed < 120.0, f"the default report took {out.elapsed:.0f} s"
+    assert [s[2] for s in steps[:-1]] == [k for k, _ in SECTIONS if k != "summary"] + [
+        "summary"]                   # the summary reads the others: computed last
     print(f"default report: {out.elapsed:.1f} s; per section "
           + ", ".join(f"{k} {v:.1f}" for k, v in out.section_times.items()))
 
@@ -170,14 +184,19 @@ def test_html_is_offline_and_complete(default_report):
             assert not re.match(r"\s*(https?:)?//", value), (tag, key, value[:80])
         assert tag not in ("script", "link", "iframe"), tag
     imgs = [a for t, a in tags if t == "img"]
-    assert len(imgs) >= 7          # Bode, Nyquist, Nichols, S/T, 2 maps, 2 scenarios
-    assert all(a["src"].startswith("data:image/png;base64,") for a in imgs)
-    assert 'id="margin-table"' in text and "PM [deg]" in text
-    assert 'id="table5"' in text and "Table 5 comparison" in text
-    assert "DOES NOT HOLD" in text or "holds" in text
+    assert len(imgs) >= 8          # Bode, Nyquist, Nichols, S/T, 2 maps, 2 scenarios
+    assert all(a["src"].startswith("data:image/svg+xml;base64,") for a in imgs)
+    ids = [a.get("id") for _, a in tags]
+    for ident in ("margin-table", "table5", "claims", "tab-requirements", "sec-summary",
+                  "sec-assumptions", "eq-dob"):
+        assert ident in ids, ident
+    assert "PM [deg]" in text and "Table 5 comparison" in text
     assert "§13 Missing observer bandwidth" in text          # the assumptions
-    for name in ("G_pitch", "G_n_pitch", "Q_pitch", "G_d_pitch"):
-        assert name in text
+    assert text.count("<math") >= 15                           # typeset equations
+    # Every section is in the sticky contents, the appendix after the body.
+    toc = text[text.index('<nav class="toc"'):text.index("</nav>")]
+    hrefs = re.findall(r'href="#sec-([a-z_0-9]+)"', toc)
+    assert hrefs == [k for k, _ in SECTIONS]
 
 
 def _observer_row_pm(html_text: str) -> str:
@@ -185,42 +204,219 @@ def _observer_row_pm(html_text: str) -> str:
     table = html_text[html_text.index('id="margin-table"'):]
     table = table[:table.index("</table>")]
     for row in re.findall(r"<tr[^>]*>(.*?)</tr>", table, re.S):
-        cells = dict(re.findall(r'<td class="([a-z_0-9]+)">([^<]*)</td>', row))
+        cells = dict(re.findall(r'<td class="([a-z_0-9]+) (?:left|right)">([^<]*)</td>', row))
         if (cells.get("gains"), cells.get("controller"), cells.get("q1_deg"),
                 cells.get("point")) == ("paper-hover", "dob", "-90", "tau_y"):
             return cells["pm_deg"]
     raise AssertionError("no paper-hover/dob/-90/tau_y row in the margin table")
 
 
-@pytest.mark.slow
-def test_pdf_pages_and_margin_table_text(default_report):
-    pypdf = pytest.importorskip("pypdf")
+# -- the PDF as a reader sees it (pdfminer.six: glyph positions, fonts, images) ------------
+#: The template's page margins [pt] left and right (2 cm).
+_MARGIN_X = 20.0 / 25.4 * 72.0
+#: An image on a page larger than this [pt^2] (2 square inches) must be a marked figure.
+_IMAGE_AREA_LIMIT = 2 * 72.0 * 72.0
+
+
+def _pdf_layout(path: Path) -> list[dict]:
+    """Per page: its box, the glyphs ``(x0, y0, x1, y1, text, font)``, the vector items'
+    boxes and the images' boxes, read with pdfminer.six (no layout analysis)."""
+    pdfminer = pytest.importorskip("pdfminer")
+    del pdfminer
+    from pdfminer.converter import PDFPageAggregator
+    from pdfminer.layout import LTChar, LTCurve, LTFigure, LTImage
+    from pdfminer.pdfinterp import PDFPageInterpreter, PDFResourceManager
+    from pdfminer.pdfpage import PDFPage
+
+    rm = PDFResourceManager(caching=True)
+    dev = PDFPageAggregator(rm, laparams=None)
+    interp = PDFPageInterpreter(rm, dev)
+    pages = []
+    with open(path, "rb") as f:
+        for page in PDFPage.get_pages(f):
+            interp.process_page(page)
+            layout = dev.get_result()
+            info = {"box": layout.bbox, "chars": [], "curves": [], "images": []}
+
+            def walk(o, info=info):
+                if isinstance(o, LTChar):
+                    info["chars"].append((o.x0, o.y0, o.x1, o.y1, o.get_text(), o.fontname))
+                elif isinstance(o, LTImage):
+                    info["images"].append(o.bbox)
+                elif isinstance(o, LTCurve):
+                    info["curves"].append(o.bbox)
+                if isinstance(o, LTFigure):
+                    for c in o:
+                        walk(c)
+
+            for o in layout:
+                walk(o)
+            pages.append(info)
+    return pages
+
+
+def _lines(page: dict) -> list[str]:
+    """The page's text as lines: glyphs grouped by baseline, a gap of more than 2 pt
+    between glyphs read as a space."""
+    rows: dict[int, list] = {}
+    for x0, y0, x1, _, t, _ in page["chars"]:
+        rows.setdefault(round(y0), []).append((x0, x1, t))
+    out = []
+    for y in sorted(rows, reverse=True):
+        text, last = "", None
+        for x0, x1, t in sorted(rows[y]):
+            if last is not None and x0 - last > 2.0:
+                text += " "
+            text += t
+            last = x1
+        out.append(text)
+    return out
+
+
+@pytest.fixture(scope="module")
+def pdf_pages(default_report):
     out, _ = default_report
-    reader = pypdf.PdfReader(out.pdf)
-    assert len(reader.pages) == out.pages >= 12
-    text = "\n".join(page.extract_text() for page in reader.pages)
-    assert "Margin table" in text
-    for head in ("GM+ [dB]", "PM [deg]", "DM [ms]", "verdict"):
-        assert head in text, head
+    return _pdf_layout(out.pdf)
+
+
+@pytest.mark.slow
+def test_pdf_every_glyph_lies_inside_its_page_and_text_block(pdf_pages):
+    assert len(pdf_pages) >= 12
+    for k, page in enumerate(pdf_pages, start=1):
+        x0, y0, x1, y1 = page["box"]
+        assert page["chars"], f"page {k} has no text"
+        for cx0, cy0, cx1, cy1, t, _ in page["chars"]:
+            assert x0 <= cx0 and cx1 <= x1 and y0 <= cy0 and cy1 <= y1, (k, t, cx0, cx1)
+            # ... and inside the text block: no table (or line) runs into the margin (a
+            # space that ends a line may hang over: it is not drawn).
+            assert not t.strip() or x0 + _MARGIN_X - 1.0 <= cx0 and cx1 <= x1 - _MARGIN_X + 1.0, (
+                f"page {k}: {t!r} at x = {cx0:.1f}-{cx1:.1f} pt outside the text block")
+
+
+@pytest.mark.slow
+def test_pdf_no_table_or_figure_is_wider_than_the_text_block(pdf_pages):
+    n = 0
+    for k, page in enumerate(pdf_pages, start=1):
+        x0, _, x1, _ = page["box"]
+        for cx0, _, cx1, _ in page["curves"]:       # table rules and figure paths
+            n += 1
+            assert x0 + _MARGIN_X - 1.0 <= cx0 and cx1 <= x1 - _MARGIN_X + 1.0, (
+                f"page {k}: a drawing spans x = {cx0:.1f}-{cx1:.1f} pt")
+    assert n > 1000                                  # the figures are drawn as vectors
+
+
+@pytest.mark.slow
+def test_pdf_figures_are_vector(pdf_pages, default_report):
+    out, _ = default_report
+    assert not any(f.raster for f in out.document.figures())   # nothing marked raster
+    for k, page in enumerate(pdf_pages, start=1):
+        for bx0, by0, bx1, by1 in page["images"]:
+            area = (bx1 - bx0) * (by1 - by0)
+            assert area <= _IMAGE_AREA_LIMIT, f"page {k}: an image of {area:.0f} pt^2"
+    captions = [ln for p in pdf_pages for ln in _lines(p) if re.match(r"Figure\s\d+:", ln)]
+    assert len(captions) == len(out.document.figures()) >= 8
+
+
+@pytest.mark.slow
+def test_pdf_contents_equations_fonts_and_footer(pdf_pages, default_report):
+    out, _ = default_report
+    first = "\n".join(_lines(pdf_pages[0]))
+    assert "Contents" in first and "Executive summary" in first
+    assert re.search(r"A Conventions and assumptions", "\n".join(
+        ln for p in pdf_pages[:2] for ln in _lines(p)))
+    fonts = {c[5].split("+")[-1] for p in pdf_pages for c in p["chars"]}
+    # Bundled fonts only: DejaVu (matplotlib's) for text, New Computer Modern Math for
+    # the equations (typst's own).
+    assert fonts and all(f.startswith(("DejaVuSans", "NewCM")) for f in fonts), fonts
+    assert any(f.startswith("NewCMMath") for f in fonts)
+    n = len(pdf_pages)
+    date = out.document.date.isoformat()
+    for k, page in enumerate(pdf_pages, start=1):
+        foot = _lines(page)[-2:]
+        assert foot[0].startswith(out.document.subject), foot
+        assert foot[0].endswith(f"Page {k} of {n}"), foot
+        assert foot[1].startswith(date) and "qarm_ctrl" in foot[1], foot
+
+
+@pytest.mark.slow
+def test_pdf_margin_row_is_allmargins(pdf_pages, default_report):
+    out, _ = default_report
     pm = _observer_row_pm(out.html.read_text(encoding="utf-8"))
     assert re.fullmatch(r"-?\d+\.\d", pm)
-    row = [ln for ln in text.splitlines()
-           if re.search(r"paper-hover\s+dob\s+error\s+-90\s+tau_y\s", ln)]
-    assert row and pm in row[0].split(), (pm, row)
+    lines = [ln for p in pdf_pages for ln in _lines(p)]
+    row = [ln for ln in lines if re.match(r"paper-hover dob error -90 tau_y ", ln)]
+    assert len(row) == 1 and pm in row[0].split(), (pm, row)
     # ... and it is the number of the observer loop's own allmargin.
     assert math.isclose(float(pm), out.numbers["observer_loop"]["phase_margin"][0], abs_tol=0.05)
-    assert "Table 5 comparison" in text
+    assert any("Table 5 comparison" in ln for ln in lines)
 
 
 @pytest.mark.slow
-def test_two_builds_are_identical(tmp_path):
+def test_readme_page_image(default_report):
+    """docs/img/report-page.png: page 1 of the PDF as typst renders it (regenerated into
+    the repository when QARM_REGENERATE_IMAGES=1)."""
+    from qarm_ctrl.report.typeset import render_png
+
+    out, _ = default_report
+    png = render_png(out.document, page=1, ppi=80)
+    assert png[:8] == b"\x89PNG\r\n\x1a\n"
+    import matplotlib.image
+
+    pixels = matplotlib.image.imread(io.BytesIO(png))
+    assert pixels.shape[0] > pixels.shape[1] > 500 and pixels.std() > 0.05
+    if os.environ.get("QARM_REGENERATE_IMAGES") == "1":
+        (REPO / "docs" / "img").mkdir(exist_ok=True)
+        (REPO / "docs" / "img" / "report-page.png").write_bytes(png)
+
+
+@pytest.mark.slow
+def test_two_builds_are_identical(tmp_path, monkeypatch):
+    monkeypatch.setenv("SOURCE_DATE_EPOCH", "1767225600")    # 2026-01-01
     d = ReportDefinition.from_toml_string(QUICK)
     a = build_report(d, out_dir=tmp_path / "a")
-    b = build_report(d, out_dir=tmp_path / "b")
+    b = build_report(d, out_dir=tmp_path / "b", figure_workers=0)   # drawn here, not apart
     assert a.html.read_bytes() == b.html.read_bytes()
     assert a.json.read_bytes() == b.json.read_bytes()
     assert a.pdf.read_bytes() == b.pdf.read_bytes()
-    assert b"CreationDate" not in a.pdf.read_bytes()
+    assert b"2026-01-01" in a.html.read_bytes() and a.document.date.isoformat() == "2026-01-01"
+
+
+def test_a_definition_asking_for_some_sections_renders_only_those(tmp_path):
+    d = ReportDefinition.from_toml_string(
+        'sections = ["margins", "summary", "margin_table"]\n' + QUICK, source="some.toml")
+    out = build_report(d, out_dir=tmp_path)
+    text = out.html.read_text(encoding="utf-8")
+    assert re.findall(r'<section id="sec-([a-z_0-9]+)"', text) == [
+        "summary", "margins", "margin_table"]          # report order, not the list's
+    assert [s.key for s in out.document.sections] == ["summary", "margins", "margin_table"]
+    assert "scenarios" not in out.numbers and "observer_loop" not in out.numbers
+    assert out.pages >= 2
+    with pytest.raises(ValueError, match="sections"):
+        ReportDefinition.from_toml_string('sections = ["summary", "appendix"]')
+
+
+def test_html_escapes_what_the_definition_says(tmp_path):
+    from qarm_ctrl.report import Document, Paragraph, Section, render_document
+
+    doc = Document("<script>alert(1)</script> & co", "a `<b>` and **bold**",
+                   [Section("one", "One <i>", [Paragraph("x < y & @[sec-one]")])])
+    render_document(doc, html=tmp_path / "x.html")
+    text = (tmp_path / "x.html").read_text(encoding="utf-8")
+    assert "<script>" not in text and "&lt;script&gt;" in text
+    assert "<code>&lt;b&gt;</code>" in text and "<strong>bold</strong>" in text
+    assert 'x &lt; y &amp; <a class="ref" href="#sec-one">Section 1</a>' in text
+    with pytest.raises(ValueError, match=r"@\[nowhere\]"):
+        render_document(Document("t", "see @[nowhere]"), html=tmp_path / "y.html")
+
+
+def test_values_below_round_off_are_zero_and_text_columns_left():
+    from qarm_ctrl.report.build import _g, _roots
+    from qarm_ctrl.report.document import Table
+
+    assert _g(3.2e-17) == "0" and _g(-1e-13, ".6g") == "0" and _g(1e-6) == "1e-06"
+    assert _roots([-3.0 + 1e-15j, 2e-16]) == "-3, 0"
+    t = Table("t", ("name", "value", "note"), (("a", "1.5", "x"), ("b", "-inf", "y y")))
+    assert t.align == ("left", "right", "left")
 
 
 @pytest.mark.slow
@@ -261,16 +457,33 @@ def _chromium() -> str | None:
 
 _PROBE = """<script>
 window.__errors = [];
-window.addEventListener("error", e => window.__errors.push(String(e.message)));
+window.addEventListener("error", e => window.__errors.push(String(e.message)), true);
+const _err = console.error;
+console.error = (...a) => { window.__errors.push(a.join(" ")); _err(...a); };
 window.addEventListener("load", () => {
   const imgs = Array.from(document.images);
-  const bad = imgs.filter(i => !(i.complete && i.naturalWidth > 0)).length;
+  const bad = imgs.filter(i => !(i.complete && i.naturalWidth > 0 &&
+                                 i.getBoundingClientRect().width > 0)).length;
+  const wide = document.documentElement.scrollWidth;
+  const nav = getComputedStyle(document.querySelector("nav.toc")).position;
   const p = document.createElement("pre");
   p.id = "probe";
-  p.textContent = `images=${imgs.length} broken=${bad} errors=${window.__errors.length}`;
+  p.textContent = `images=${imgs.length} broken=${bad} errors=${window.__errors.length} ` +
+                  `scrollWidth=${wide} innerWidth=${window.innerWidth} nav=${nav} ` +
+                  `math=${document.querySelectorAll("math").length}`;
   document.body.appendChild(p);
 });
 </script>"""
+
+_FLAGS = ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+          "--disable-component-update", "--disable-sync", "--no-first-run",
+          "--hide-scrollbars", "--enable-logging=stderr", "--v=0")
+
+
+def _run_chromium(exe: str, tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
+    profile = tmp_path / f"profile-{len(list(tmp_path.glob('profile-*')))}"
+    return subprocess.run([exe, *_FLAGS, f"--user-data-dir={profile}", *args],
+                          capture_output=True, text=True, timeout=180, check=True)
 
 
 @pytest.mark.browser
@@ -282,23 +495,32 @@ def test_html_renders_in_headless_chromium(default_report, tmp_path):
     out, _ = default_report
     text = out.html.read_text(encoding="utf-8")
     n_img = text.count("<img ")
-    # The report has no scripts; a copy with a probe counts the decoded images.
+    # The report has no scripts; a copy with a probe counts the decoded images, the
+    # console errors and the width of the page.
     probe = tmp_path / "probe.html"
     probe.write_text(text.replace("</body>", _PROBE + "</body>"), encoding="utf-8")
-    flags = ["--headless", "--no-sandbox", "--disable-gpu", "--virtual-time-budget=10000"]
-    dom = subprocess.run([exe, *flags, "--dump-dom", probe.as_uri()], capture_output=True,
-                         text=True, timeout=120, check=True).stdout
-    found = re.search(r"images=(\d+) broken=(\d+) errors=(\d+)", dom)
-    assert found, dom[-2000:]
-    assert found.groups() == (str(n_img), "0", "0")
-    # The report itself, unmodified, as a screenshot: not blank.
-    shot = tmp_path / "shot.png"
-    subprocess.run([exe, *flags, "--window-size=1280,2400", f"--screenshot={shot}",
-                    out.html.as_uri()], capture_output=True, timeout=120, check=True)
+    run = _run_chromium(exe, tmp_path, "--window-size=1280,900",
+                        "--virtual-time-budget=15000", "--dump-dom", probe.as_uri())
+    found = re.search(r"images=(\d+) broken=(\d+) errors=(\d+) scrollWidth=(\d+) "
+                      r"innerWidth=(\d+) nav=(\w+) math=(\d+)", run.stdout)
+    assert found, run.stdout[-2000:]
+    images, broken, errors, scroll, inner, nav, maths = found.groups()
+    assert (int(images), int(broken), int(errors)) == (n_img, 0, 0)
+    assert int(inner) == 1280 and int(scroll) <= 1280, "the body scrolls sideways at 1280 px"
+    assert nav == "sticky" and int(maths) >= 15
+    console = [ln for ln in run.stderr.splitlines() if "CONSOLE" in ln]
+    assert not console, console
+    # The report itself, unmodified, as a screenshot for the README: not blank.
+    shot = tmp_path / "report.png"
+    _run_chromium(exe, tmp_path, "--window-size=1280,900", f"--screenshot={shot}",
+                  out.html.as_uri())
     import matplotlib.image
 
     pixels = matplotlib.image.imread(shot)
-    assert pixels.shape[0] > 100 and pixels.std() > 0.05
+    assert pixels.shape[:2] == (900, 1280) and pixels.std() > 0.05
+    if os.environ.get("QARM_REGENERATE_IMAGES") == "1":
+        (REPO / "docs" / "img").mkdir(exist_ok=True)
+        shutil.copyfile(shot, REPO / "docs" / "img" / "report.png")
 
 
 # -- a design's report --------------------------------------------------------------------

@@ -83,14 +83,29 @@ def degree_step(span: float) -> float:
     return 360.0 * math.ceil(span / 360.0 / 8)
 
 
+def _plain(v: float, _pos=None) -> str:
+    return f"{v:g}"
+
+
+def _plain_2_5(v: float, _pos=None) -> str:
+    return f"{v:g}" if round(v / 10 ** math.floor(math.log10(v)), 6) in (2, 5) else ""
+
+
+def db_label(v: float) -> str:
+    """A contour label in dB."""
+    return f"{v:g} dB"
+
+
 def plain_log_ticks(axis) -> None:
-    """Log-axis tick labels as plain numbers (0.5, 1, 2) rather than 5x10^-1."""
+    """Log-axis tick labels as plain numbers (0.5, 1, 2) rather than 5x10^-1.
+
+    The formatters are module-level functions, so a figure can be pickled (the report
+    draws its figures in other processes).
+    """
     lo, hi = sorted(axis.get_view_interval())
     if lo > 0 and hi / lo <= 1e3:
-        axis.set_major_formatter(plt.FuncFormatter(lambda v, _: f"{v:g}"))
-        axis.set_minor_formatter(plt.FuncFormatter(
-            lambda v, _: f"{v:g}" if round(v / 10 ** math.floor(math.log10(v)), 6) in (2, 5)
-            else ""))
+        axis.set_major_formatter(plt.FuncFormatter(_plain))
+        axis.set_minor_formatter(plt.FuncFormatter(_plain_2_5))
 
 
 def loop_name(sysname: str) -> str:

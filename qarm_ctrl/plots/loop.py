@@ -31,6 +31,7 @@ from qarm_ctrl.plots._common import (
     PC_COLOR,
     color,
     control_plot,
+    db_label,
     degree_step,
     gm_text,
     line_counts,
@@ -233,7 +234,7 @@ def nichols_plot(
         cs = a.contour(X, Y, T_db, levels=sorted(float(v) for v in m_circles), colors="0.6",
                        linewidths=0.6, linestyles=":")
         cs.set_gid("m-circles")
-        a.clabel(cs, fmt=lambda v: f"{v:g} dB", fontsize=7)
+        a.clabel(cs, fmt=db_label, fontsize=7)
     a.plot(crit, np.zeros_like(crit), "+", color=CRITICAL_COLOR, ms=12, mew=2.5,
            gid="critical-points", label="critical point")
     gc_ok, pc_ok = d.gc_index >= 0, d.pc_index >= 0

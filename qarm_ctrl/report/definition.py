@@ -31,12 +31,18 @@ from qarm_ctrl.simulation.scenarios import load_scenario, scenario_names
 __all__ = [
     "ReportDefinition", "MarginSpec", "ObserverLoopSpec",
     "SensitivitySpec", "RobustnessSpec", "ScenarioSpec", "Table5Spec", "OutputSpec",
-    "PAPER_REPRODUCTION_TOML",
+    "PAPER_REPRODUCTION_TOML", "SECTION_KEYS",
 ]
 
 #: Gain labels a definition may name: the presets, and ``"design"``, the gains of the
 #: design the report is built for (``build_report(design=...)``, ``--design FILE``).
 GAIN_LABELS = (*GAIN_PRESETS, "design")
+
+#: The sections a report can hold, in report order (the appendix last):
+#: ``qarm_ctrl.report.SECTIONS`` pairs them with their titles.
+SECTION_KEYS = ("summary", "model", "parameters", "trim", "transfer", "margins",
+                "observer_loop", "robustness", "scenarios", "table5", "assumptions",
+                "margin_table")
 
 #: The paper-reproduction report: the default definition, verbatim the content of the
 #: repository's ``reports/paper-reproduction.toml`` (a test checks they agree).
@@ -49,6 +55,9 @@ Exact coupled model, Table 2 parameters and the Tables 3/4 gains, used as they a
 nothing is tuned to match the paper. Linear analysis at hover, loop-at-a-time margins \
 against the requirements below, the observer loop, sensitivity and robustness, and the \
 two nonlinear scenarios of the paper with its Table 5 side by side."""
+# The sections rendered, in this order (docs/report.md lists them); all by default.
+sections = ["summary", "model", "parameters", "trim", "transfer", "margins", "observer_loop",
+            "robustness", "scenarios", "table5", "assumptions", "margin_table"]
 
 [requirements]
 gain_margin_db = 6.0
@@ -306,7 +315,7 @@ _TABLES = {
     "sensitivity": SensitivitySpec, "robustness": RobustnessSpec, "table5": Table5Spec,
     "output": OutputSpec,
 }
-_TOP = ("title", "description", *_TABLES, "scenarios")
+_TOP = ("title", "description", "sections", *_TABLES, "scenarios")
 
 
 def _table(cls, data: Any, where: str, defaults=None):
@@ -350,6 +359,7 @@ controllers, derivatives, q1_deg, points
 
     title: str = "qarm_ctrl design report"
     description: str = ""
+    sections: tuple = SECTION_KEYS
     requirements: Requirements = field(default_factory=Requirements)
     margins: MarginSpec = field(default_factory=MarginSpec)
     observer_loop: ObserverLoopSpec = field(default_factory=ObserverLoopSpec)
@@ -364,6 +374,9 @@ controllers, derivatives, q1_deg, points
         _text(self.title, "title")
         if not isinstance(self.description, str):
             raise ValueError(f"description = {self.description!r}: must be a string")
+        chosen = _choices(self.sections, SECTION_KEYS, "sections")
+        # Rendered in report order whatever order the list has.
+        object.__setattr__(self, "sections", tuple(k for k in SECTION_KEYS if k in chosen))
         for s in self.scenarios:
             if not isinstance(s, ScenarioSpec):
                 raise ValueError(f"scenarios: {s!r} is not a ScenarioSpec")
@@ -392,7 +405,7 @@ controllers, derivatives, q1_deg, points
                     raise ValueError(f"unknown key {key!r}; allowed top-level keys: "
                                      + ", ".join(_TOP))
             values: dict[str, Any] = {}
-            for key in ("title", "description"):
+            for key in ("title", "description", "sections"):
                 values[key] = data.get(key, getattr(base, key))
             for key, spec in _TABLES.items():
                 values[key] = _table(spec, data.get(key, {}), key, getattr(base, key))

@@ -1,66 +1,236 @@
-"""A report as a list of sections of blocks, and its two renderings: HTML and PDF.
+"""A report as data: a :class:`Document` of :class:`Section` objects holding blocks.
 
-The sections are computed once; :func:`render_html` and :func:`render_pdf` draw the
-same blocks, so the two files cannot disagree.  The HTML is self-contained (inline CSS,
-figures as base64 PNG ``data:`` URIs, no scripts, no remote fonts); the PDF is written
-with matplotlib's :class:`~matplotlib.backends.backend_pdf.PdfPages` (text pages drawn
-with ``fig.text`` in an embedded TrueType font, so their text is extractable; figure
-pages holding the same PNGs), which needs nothing beyond matplotlib.
-
-Both renderings are deterministic: no timestamps (PDF ``CreationDate`` removed, PNG
-``Software`` metadata removed, ``svg.hashsalt`` fixed), and the same blocks give the
-same bytes.
+The blocks (:class:`Heading`, :class:`Paragraph`, :class:`BulletList`, :class:`Table`
+with :class:`Badge` cells, :class:`Equation` built from the small math vocabulary
+:class:`Sym`, :class:`Num`, :class:`Frac`, ..., :class:`FigureBlock`,
+:class:`Preformatted`) say what the report holds, not how it looks: the typst template
+(:mod:`qarm_ctrl.report.typeset`) and the Jinja2 templates (:mod:`qarm_ctrl.report.html_page`)
+draw the same blocks, so the PDF and the HTML cannot drift apart.  Anyone can build a
+:class:`Document` (a campaign report, say) and render it with :func:`render_document`.
+See docs/report.md, section '4. The document model'.
 """
 
 from __future__ import annotations
 
-import base64
-import html
+import datetime as _dt
 import io
 import re
-import textwrap
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 from matplotlib.figure import Figure
 
-__all__ = ["Paragraph", "Markdown", "Table", "Preformatted", "FigureBlock", "Section",
-           "render_html", "render_pdf", "RC_PARAMS"]
+__all__ = [
+    "Document", "Section", "Heading", "Paragraph", "BulletList", "Table", "Badge",
+    "Equation", "FigureBlock", "Preformatted", "Sym", "Num", "Frac", "Row", "Op", "Sup",
+    "Hat", "Text", "draw_svg", "inline_spans", "number_parts", "section_numbers",
+    "check_references", "markdown_blocks", "number_items", "FIGURE_RC",
+    "render_document",
+]
 
-#: Matplotlib settings for reproducible, text-extractable output.
-RC_PARAMS = {
-    "svg.hashsalt": "qarm_ctrl-report",
-    "pdf.fonttype": 42,          # TrueType: the PDF's text can be extracted
-    "ps.fonttype": 42,
-    "figure.dpi": 100,
-    "savefig.dpi": 110,
+#: Matplotlib settings of the report's figures: the document's typeface (DejaVu Sans,
+#: also the PDF's body font), text drawn as paths (no font needed to show a figure,
+#: identical in every viewer), no timestamps, fixed SVG ids.
+FIGURE_RC = {
+    "font.family": "DejaVu Sans",
+    "mathtext.fontset": "dejavusans",
     "font.size": 9,
+    "svg.fonttype": "path",
+    "svg.hashsalt": "qarm_ctrl-report",
+    "pdf.fonttype": 42,
+    "figure.dpi": 100,
+    "savefig.dpi": 150,
 }
-_PNG_METADATA = {"Software": None}
-_PDF_METADATA = {"Creator": None, "Producer": None, "CreationDate": None, "ModDate": None}
+
+#: What a :class:`Badge` (or a table row's class) can say.
+STATUSES = ("pass", "fail", "skip", "info")
+
+
+# -- inline text --------------------------------------------------------------------
+_INLINE = re.compile(r"`([^`]+)`|\*\*([^*]+)\*\*|@\[([A-Za-z0-9_:.-]+)\]")
+
+
+def inline_spans(text: str) -> tuple[tuple[str, str], ...]:
+    """Split inline markup into ``(kind, text)`` spans.
+
+    ``kind`` is ``"text"``, ``"code"`` (written ```x```), ``"strong"`` (``**x**``) or
+    ``"ref"`` (``@[id]``: a cross-reference to the table, figure or equation with that
+    id, or to section ``key`` as ``@[sec-key]``, shown as e.g. "Table 3").
+
+    Examples
+    --------
+    >>> inline_spans("see @[margins], the `allmargin` **worst** case")
+    (('text', 'see '), ('ref', 'margins'), ('text', ', the '), ('code', 'allmargin'), \
+('text', ' '), ('strong', 'worst'), ('text', ' case'))
+    """
+    spans: list[tuple[str, str]] = []
+    pos = 0
+    for m in _INLINE.finditer(text):
+        if m.start() > pos:
+            spans.append(("text", text[pos:m.start()]))
+        code, strong, ref = m.groups()
+        spans.append(("code", code) if code is not None else
+                     ("strong", strong) if strong is not None else ("ref", ref))
+        pos = m.end()
+    if pos < len(text):
+        spans.append(("text", text[pos:]))
+    return tuple(spans)
+
+
+# -- math ---------------------------------------------------------------------------
+_GREEK = {"alpha": "α", "beta": "β", "gamma": "γ", "delta": "δ", "eta": "η", "theta": "θ",
+          "lambda": "λ", "mu": "μ", "phi": "φ", "psi": "ψ", "omega": "ω", "tau": "τ",
+          "Delta": "Δ", "Omega": "Ω"}
+
+
+@dataclass(frozen=True)
+class Sym:
+    """A symbol, italic if one letter (or Greek, ``"tau"``), with an optional subscript."""
+
+    name: str
+    sub: str | None = None
+
+
+@dataclass(frozen=True)
+class Num:
+    """A number, shown as :func:`format` ``spec`` gives it (``1e-05`` as 1×10⁻⁵)."""
+
+    value: float
+    spec: str = ".6g"
+
+
+def number_parts(value: float, spec: str = ".6g") -> tuple[bool, str, int | None]:
+    """``(negative, mantissa, exponent or None)`` of ``format(value, spec)``: how both
+    renderings typeset a :class:`Num` (``-1.5e-05`` is ``(True, "1.5", -5)``).
+
+    >>> number_parts(-1.5e-05), number_parts(2.0)
+    ((True, '1.5', -5), (False, '2', None))
+    """
+    text = format(float(value), spec)
+    negative = text.startswith("-")
+    text = text.lstrip("-")
+    if "e" in text:
+        mant, exp = text.split("e")
+        return negative, mant, int(exp)
+    return negative, text, None
+
+
+@dataclass(frozen=True)
+class Text:
+    """Upright words inside an equation."""
+
+    text: str
+
+
+@dataclass(frozen=True)
+class Op:
+    """An operator or delimiter: ``=``, ``+``, ``-``, ``(``, ``)``, ``,``."""
+
+    text: str
+
+
+@dataclass(frozen=True)
+class Row:
+    """A sequence of math items."""
+
+    items: tuple
+
+    def __init__(self, *items):
+        object.__setattr__(self, "items", tuple(items))
+
+
+@dataclass(frozen=True)
+class Frac:
+    """A fraction."""
+
+    num: Any
+    den: Any
+
+
+@dataclass(frozen=True)
+class Sup:
+    """``base`` raised to ``exp``."""
+
+    base: Any
+    exp: Any
+
+
+@dataclass(frozen=True)
+class Hat:
+    """An estimate: ``base`` with a hat."""
+
+    base: Any
+
+
+# -- blocks -------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Heading:
+    """A sub-heading inside a section (``level`` 2 or 3; sections are level 1)."""
+
+    text: str
+    level: int = 2
+    id: str = ""
 
 
 @dataclass(frozen=True)
 class Paragraph:
-    """Plain prose."""
+    """Prose with inline markup (:func:`inline_spans`)."""
 
     text: str
 
 
 @dataclass(frozen=True)
-class Markdown:
-    """A small Markdown subset: ``#`` headings, paragraphs, ``- `` lists, bold, code."""
+class BulletList:
+    """An unordered list; each item is inline markup."""
+
+    items: tuple
+
+
+@dataclass(frozen=True)
+class Badge:
+    """A verdict shown at a glance: ``text`` in the colour of ``status``
+    (``"pass"``, ``"fail"``, ``"skip"`` or ``"info"``)."""
 
     text: str
+    status: str = "info"
+
+    def __post_init__(self) -> None:
+        if self.status not in STATUSES:
+            raise ValueError(f"Badge status = {self.status!r}: must be one of "
+                             + ", ".join(STATUSES))
+
+    def __str__(self) -> str:
+        return self.text
 
 
 @dataclass(frozen=True)
 class Table:
-    """A table; ``row_classes`` (e.g. ``"pass"``/``"fail"``) colour HTML rows.
+    """A captioned table.
 
-    ``cell_classes`` name the columns for the HTML (``<td class="pm_deg">``), so that a
-    reader (or a test) can find a value by column.
+    Parameters
+    ----------
+    caption : str
+        Shown above the table ("Table n: caption").
+    header : tuple of str
+        Column headings (repeated on every page the table spans, in the PDF).
+    rows : tuple of tuples
+        Cells: ``str`` or :class:`Badge`.
+    row_classes : tuple of str, optional
+        One of :data:`STATUSES` (or ``""``) per row: failing rows are tinted.
+    cell_classes : tuple of str, optional
+        A name per column for the HTML (``<td class="pm_deg">``), so a reader (or a test)
+        can find a value by column.
+    table_id : str, optional
+        Anchor and cross-reference target (``@[table_id]``).
+    align : tuple of str, optional
+        ``"left"`` or ``"right"`` per column; by default text columns are left-aligned
+        and columns of numbers right-aligned.
+    size : str
+        ``"normal"``, ``"small"`` (a smaller font) or ``"wide"`` (a smaller font, and
+        landscape pages of its own in the PDF).
     """
 
     caption: str
@@ -69,262 +239,291 @@ class Table:
     row_classes: tuple = ()
     cell_classes: tuple = ()
     table_id: str = ""
+    align: tuple = ()
+    size: str = "normal"
+
+    def __post_init__(self) -> None:
+        n = len(self.header)
+        for i, r in enumerate(self.rows):
+            if len(r) != n:
+                raise ValueError(f"Table {self.caption!r}: row {i} has {len(r)} cells, "
+                                 f"the header {n}")
+        if self.size not in ("normal", "small", "wide"):
+            raise ValueError(f"Table size = {self.size!r}: must be 'normal', 'small' or "
+                             "'wide'")
+        if self.row_classes and len(self.row_classes) != len(self.rows):
+            raise ValueError(f"Table {self.caption!r}: row_classes needs one entry per row")
+        if not self.align:
+            object.__setattr__(self, "align", tuple(
+                "right" if _numeric_column([r[j] for r in self.rows]) else "left"
+                for j in range(n)))
+
+    def column(self, j: int) -> list[str]:
+        """The text of column ``j``."""
+        return [str(r[j]) for r in self.rows]
+
+
+_NUMBER = re.compile(r"^[-+−]?(\d+(\.\d*)?|\.\d+)([eE][-+]?\d+)?$|^[-+]?inf$|^-$")
+
+
+def _numeric_column(cells: Sequence) -> bool:
+    texts = [str(c).strip() for c in cells]
+    return bool(texts) and all(_NUMBER.match(t) for t in texts) and any(
+        t not in ("-",) for t in texts)
+
+
+@dataclass(frozen=True)
+class Equation:
+    """A displayed (numbered) equation, built from :class:`Sym`, :class:`Frac`, ...;
+    ``id`` makes it a cross-reference target."""
+
+    math: Any
+    id: str = ""
 
 
 @dataclass(frozen=True)
 class Preformatted:
-    """Monospaced text (equations, plain-text tables)."""
+    """Monospaced text (a text table a function prints, for example)."""
 
     text: str
 
 
+def draw_svg(figure: Figure | bytes) -> bytes:
+    """A figure (or a pickled one) as SVG with :data:`FIGURE_RC`: a tight box, so that
+    legends and titles placed outside the axes are kept whole."""
+    if isinstance(figure, bytes):
+        import pickle
+
+        figure = pickle.loads(figure)
+    buf = io.BytesIO()
+    with matplotlib.rc_context(FIGURE_RC):
+        figure.savefig(buf, format="svg", metadata={"Date": None}, bbox_inches="tight",
+                       pad_inches=0.04)
+    return buf.getvalue()
+
+
 @dataclass(eq=False)
 class FigureBlock:
-    """A matplotlib figure and its caption (closed by the renderer's caller)."""
+    """A matplotlib figure and its caption, drawn once as SVG for both renderings.
+
+    ``raster`` marks a figure that really is an image (a dense map): the PDF test allows
+    an image inside it.  :meth:`submit` draws it in another process (the report does
+    while it computes the next sections); :attr:`svg` waits for that drawing, or draws
+    it here.
+    """
 
     caption: str
-    figure: Figure
-    png: bytes = b""
+    figure: Figure | None
+    id: str = ""
+    raster: bool = False
+    _svg: bytes = b""
+    _future: Any = None
+
+    def submit(self, executor) -> None:
+        """Draw the SVG on ``executor`` (a :class:`concurrent.futures.Executor` of
+        processes); the figure is pickled and released here."""
+        import pickle
+
+        if self._svg or self._future is not None or self.figure is None:
+            return
+        try:
+            data = pickle.dumps(self.figure)
+        except (pickle.PicklingError, AttributeError, TypeError):
+            return  # not picklable (a lambda formatter, say): drawn here, on first use
+        self._future = executor.submit(draw_svg, data)
+        self.release()
+
+    @property
+    def svg(self) -> bytes:
+        """The figure as SVG (drawn on first use, then kept; the figure is released)."""
+        if not self._svg:
+            if self._future is not None:
+                self._svg = self._future.result()
+                self._future = None
+            elif self.figure is None:
+                raise ValueError(f"figure {self.caption!r}: no figure to draw")
+            else:
+                self._svg = draw_svg(self.figure)
+                self.release()
+        return self._svg
+
+    def release(self) -> None:
+        """Close the matplotlib figure (its SVG, once drawn, is kept)."""
+        if self.figure is not None:
+            import matplotlib.pyplot as plt
+
+            self.figure.clear()
+            plt.close(self.figure)
+            self.figure = None
+
+    def size_pt(self) -> tuple[float, float]:
+        """Width and height [pt] of the SVG."""
+        m = re.search(rb'width="([\d.]+)pt" height="([\d.]+)pt"', self.svg[:2000])
+        return (float(m.group(1)), float(m.group(2))) if m else (504.0, 360.0)
 
 
 @dataclass
 class Section:
-    """A numbered section of the report."""
+    """A numbered section (lettered in the appendix)."""
 
     key: str
     title: str
     blocks: list = field(default_factory=list)
+    appendix: bool = False
 
 
-# -- HTML ----------------------------------------------------------------------------
-_CSS = """
-body { font-family: "DejaVu Sans", "Helvetica Neue", Arial, sans-serif; max-width: 72em;
-       margin: 2em auto; padding: 0 1em; color: #222; line-height: 1.4; }
-h1 { font-size: 1.7em; } h2 { border-bottom: 1px solid #bbb; margin-top: 2em; }
-h3 { margin-top: 1.4em; }
-table { border-collapse: collapse; margin: 0.6em 0 1.2em; font-size: 0.85em; }
-caption { text-align: left; font-weight: bold; padding: 0.3em 0; }
-th, td { border: 1px solid #ccc; padding: 0.15em 0.5em; text-align: right; }
-th { background: #eee; } td:first-child, th:first-child { text-align: left; }
-tr.pass td.verdict { color: #14642a; } tr.fail td.verdict { color: #a00; font-weight: bold; }
-tr.fail { background: #fff4f4; }
-pre { background: #f6f6f6; padding: 0.6em; overflow-x: auto; font-size: 0.85em; }
-code { background: #f2f2f2; padding: 0 0.2em; }
-figure { margin: 1em 0; } figure img { max-width: 100%; height: auto; }
-figcaption { font-size: 0.9em; color: #444; }
-nav ol { columns: 2; }
-"""
+@dataclass
+class Document:
+    """A whole report: title, one-paragraph description, sections, and what goes in the
+    footer.
+
+    Attributes
+    ----------
+    title, description : str
+        ``description`` is inline markup.
+    sections : list of Section
+        In order; appendix sections (``appendix=True``) after the others.
+    subject : str
+        What the report is about (the design's name), in the footer of every page.
+    date : datetime.date
+        The report's date (``SOURCE_DATE_EPOCH`` when set, see
+        :func:`qarm_ctrl.provenance.output_date`), in the footer.
+    version : str
+        What generated it (``qarm_ctrl 0.1.0``), in the footer.
+    source : str
+        Where its values came from (design file, report definition), in the footer.
+    colophon : str
+        A closing line (package versions).
+    """
+
+    title: str
+    description: str = ""
+    sections: list = field(default_factory=list)
+    subject: str = ""
+    date: _dt.date = _dt.date(1970, 1, 1)
+    version: str = ""
+    source: str = ""
+    colophon: str = ""
+
+    def blocks(self) -> Iterable[tuple[Section, Any]]:
+        """Every ``(section, block)`` in order."""
+        for s in self.sections:
+            for b in s.blocks:
+                yield s, b
+
+    def figures(self) -> list[FigureBlock]:
+        """The figure blocks, in order."""
+        return [b for _, b in self.blocks() if isinstance(b, FigureBlock)]
 
 
-def _inline(text: str) -> str:
-    out = html.escape(text, quote=False)
-    out = re.sub(r"`([^`]+)`", r"<code>\1</code>", out)
-    out = re.sub(r"\*\*([^*]+)\*\*", r"<strong>\1</strong>", out)
+def section_numbers(doc: Document) -> dict[str, str]:
+    """``{section key: "3"}`` (``"A"``, ``"B"`` in the appendix), as both renderings
+    number them."""
+    out, n, a = {}, 0, 0
+    for s in doc.sections:
+        if s.appendix:
+            out[s.key] = chr(ord("A") + a)
+            a += 1
+        else:
+            n += 1
+            out[s.key] = str(n)
     return out
 
 
-def markdown_html(text: str, *, shift: int = 1) -> str:
-    """HTML of the Markdown subset; headings moved down ``shift`` levels."""
-    parts = []
+def number_items(doc: Document) -> dict[str, str]:
+    """``{id: "Table 3"}`` for every table, figure, equation and section with an id, in
+    the order the typst template numbers them (one counter per kind)."""
+    refs = {f"sec-{k}": f"Section {v}" if v.isdigit() else f"Appendix {v}"
+            for k, v in section_numbers(doc).items()}
+    counts = {"Table": 0, "Figure": 0, "Equation": 0}
+    for _, b in doc.blocks():
+        kind = ("Table" if isinstance(b, Table) else "Figure" if isinstance(b, FigureBlock)
+                else "Equation" if isinstance(b, Equation) else None)
+        if kind is None:
+            continue
+        counts[kind] += 1
+        ident = b.table_id if kind == "Table" else b.id
+        if ident:
+            if ident in refs:
+                raise ValueError(f"id {ident!r} is used twice in the document")
+            refs[ident] = f"{kind} {counts[kind]}"
+    return refs
+
+
+def check_references(doc: Document) -> None:
+    """Raise :class:`ValueError` naming any ``@[id]`` that points nowhere."""
+    refs = number_items(doc)
+    texts = [doc.description]
+    for _, b in doc.blocks():
+        if isinstance(b, Paragraph):
+            texts.append(b.text)
+        elif isinstance(b, BulletList):
+            texts.extend(b.items)
+    for t in texts:
+        for kind, ident in inline_spans(t):
+            if kind == "ref" and ident not in refs:
+                raise ValueError(f"cross-reference @[{ident}] names no table, figure, "
+                                 f"equation or section; known ids: {', '.join(sorted(refs))}")
+
+
+# -- Markdown (the assumptions) -----------------------------------------------------
+def markdown_blocks(text: str, *, level: int = 2) -> list:
+    """Blocks of a small Markdown subset: ``#`` headings (the first level maps to
+    ``level``), paragraphs and ``- `` lists, with inline ``code`` and **bold**.
+
+    Examples
+    --------
+    >>> markdown_blocks("# A\\n\\nSome `x`.\\n\\n- one\\n- two")
+    [Heading(text='A', level=2, id=''), Paragraph(text='Some `x`.'), \
+BulletList(items=('one', 'two'))]
+    """
+    out: list = []
     for block in re.split(r"\n\s*\n", text.strip()):
         lines = block.strip("\n").split("\n")
         head = re.match(r"^(#{1,6})\s+(.*)$", lines[0])
         if head and len(lines) == 1:
-            level = min(len(head.group(1)) + shift, 6)
-            parts.append(f"<h{level}>{_inline(head.group(2))}</h{level}>")
-        elif all(ln.lstrip().startswith("- ") for ln in lines):
-            items = "".join(f"<li>{_inline(ln.lstrip()[2:])}</li>" for ln in lines)
-            parts.append(f"<ul>{items}</ul>")
+            out.append(Heading(head.group(2), min(len(head.group(1)) - 1 + level, 3)))
+        elif all(ln.lstrip().startswith("- ") or ln.startswith("  ") for ln in lines) \
+                and lines[0].lstrip().startswith("- "):
+            items: list[str] = []
+            for ln in lines:
+                if ln.lstrip().startswith("- "):
+                    items.append(ln.lstrip()[2:].strip())
+                else:
+                    items[-1] += " " + ln.strip()
+            out.append(BulletList(tuple(items)))
         else:
-            parts.append(f"<p>{_inline(' '.join(ln.strip() for ln in lines))}</p>")
-    return "\n".join(parts)
-
-
-def _table_html(t: Table) -> str:
-    ident = f' id="{html.escape(t.table_id)}"' if t.table_id else ""
-    out = [f"<table{ident}>", f"<caption>{html.escape(t.caption)}</caption>",
-           "<thead><tr>" + "".join(f"<th>{html.escape(str(h))}</th>" for h in t.header)
-           + "</tr></thead>", "<tbody>"]
-    for i, row in enumerate(t.rows):
-        cls = f' class="{t.row_classes[i]}"' if t.row_classes else ""
-        cells = []
-        for j, c in enumerate(row):
-            ccls = f' class="{t.cell_classes[j]}"' if t.cell_classes else ""
-            cells.append(f"<td{ccls}>{html.escape(str(c))}</td>")
-        out.append(f"<tr{cls}>" + "".join(cells) + "</tr>")
-    out.append("</tbody></table>")
-    return "\n".join(out)
-
-
-def _png(fig: Figure) -> bytes:
-    buf = io.BytesIO()
-    with matplotlib.rc_context(RC_PARAMS):
-        fig.savefig(buf, format="png", metadata=_PNG_METADATA)
-    return buf.getvalue()
-
-
-def render_html(title: str, intro: str, sections: list[Section], footer: str) -> str:
-    """The whole report as one self-contained HTML document."""
-    body = [f"<h1>{html.escape(title)}</h1>", f"<p>{_inline(intro)}</p>" if intro else "",
-            "<nav><h2>Contents</h2><ol>"]
-    body += [f'<li><a href="#{s.key}">{html.escape(s.title)}</a></li>' for s in sections]
-    body.append("</ol></nav>")
-    for n, s in enumerate(sections, start=1):
-        body.append(f'<section id="{s.key}"><h2>{n}. {html.escape(s.title)}</h2>')
-        for b in s.blocks:
-            if isinstance(b, Paragraph):
-                body.append(f"<p>{_inline(b.text)}</p>")
-            elif isinstance(b, Markdown):
-                body.append(markdown_html(b.text, shift=2))
-            elif isinstance(b, Table):
-                body.append(_table_html(b))
-            elif isinstance(b, Preformatted):
-                body.append(f"<pre>{html.escape(b.text)}</pre>")
-            elif isinstance(b, FigureBlock):
-                if not b.png:
-                    b.png = _png(b.figure)
-                data = base64.b64encode(b.png).decode("ascii")
-                w, h = (int(round(v * RC_PARAMS["savefig.dpi"])) for v in
-                        b.figure.get_size_inches())
-                body.append(f'<figure><img src="data:image/png;base64,{data}" width="{w}" '
-                            f'height="{h}" alt="{html.escape(b.caption)}">'
-                            f"<figcaption>{html.escape(b.caption)}</figcaption></figure>")
-            else:  # pragma: no cover - the builders only make the blocks above
-                raise TypeError(f"unknown block {type(b).__name__}")
-        body.append("</section>")
-    body.append(f"<footer><p>{_inline(footer)}</p></footer>")
-    return ("<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n"
-            f"<title>{html.escape(title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n"
-            + "\n".join(body) + "\n</body>\n</html>\n")
-
-
-# -- PDF -----------------------------------------------------------------------------
-_PAGE = (8.27, 11.69)         # A4 portrait [in]
-_MARGIN = 0.6                 # [in]
-_STYLES = {                   # size [pt], weight, family, leading factor
-    "title": (15, "bold", "sans-serif", 1.5),
-    "h2": (12, "bold", "sans-serif", 1.6),
-    "h3": (10, "bold", "sans-serif", 1.5),
-    "body": (8.5, "normal", "sans-serif", 1.35),
-    "mono": (6.6, "normal", "monospace", 1.25),
-    "caption": (8, "bold", "sans-serif", 1.5),
-}
-_WRAP = {"title": 70, "h2": 85, "h3": 100, "body": 112, "caption": 112, "mono": 126}
-
-
-def _strip_markdown(text: str) -> str:
-    return re.sub(r"\*\*([^*]+)\*\*", r"\1", text).replace("`", "")
-
-
-def _table_text(t: Table) -> list[str]:
-    cells = [tuple(str(h) for h in t.header)] + [tuple(str(c) for c in r) for r in t.rows]
-    widths = [max(len(r[j]) for r in cells) for j in range(len(t.header))]
-    lines = ["  ".join(c.rjust(w) if j else c.ljust(w)
-                       for j, (c, w) in enumerate(zip(r, widths, strict=True))).rstrip()
-             for r in cells]
-    lines.insert(1, "-" * len(lines[0]))
-    return lines
-
-
-def _lines(sections: list[Section], title: str, intro: str):
-    """(style, text) lines of the text pages and, in order, the figures."""
-    out = [("title", title)]
-    out += [("body", ln) for ln in textwrap.wrap(_strip_markdown(intro), _WRAP["body"])]
-    for n, s in enumerate(sections, start=1):
-        out.append(("h2", f"{n}. {s.title}"))
-        for b in s.blocks:
-            if isinstance(b, Paragraph):
-                out += [("body", ln) for ln in textwrap.wrap(_strip_markdown(b.text),
-                                                            _WRAP["body"])]
-                out.append(("body", ""))
-            elif isinstance(b, Markdown):
-                for block in re.split(r"\n\s*\n", b.text.strip()):
-                    flat = " ".join(ln.strip() for ln in block.split("\n"))
-                    head = re.match(r"^#{1,6}\s+(.*)$", flat)
-                    if head:
-                        out.append(("h3", _strip_markdown(head.group(1))))
-                    else:
-                        out += [("body", ln) for ln in
-                                textwrap.wrap(_strip_markdown(flat), _WRAP["body"])]
-                        out.append(("body", ""))
-            elif isinstance(b, Table):
-                out.append(("caption", b.caption))
-                out += [("mono", ln) for ln in _table_text(b)]
-                out.append(("body", ""))
-            elif isinstance(b, Preformatted):
-                for ln in b.text.split("\n"):
-                    out += [("mono", w) for w in (textwrap.wrap(ln, _WRAP["mono"]) or [""])]
-                out.append(("body", ""))
-            elif isinstance(b, FigureBlock):
-                out.append(("figure", b))
+            out.append(Paragraph(" ".join(ln.strip() for ln in lines)))
     return out
 
 
-def _figure_page(block: FigureBlock) -> Figure:
-    """An A4 page holding the figure's PNG (drawn once, for both files) and its caption."""
-    import matplotlib.image
+# -- rendering ----------------------------------------------------------------------
+def render_document(doc: Document, *, html: str | Path | None = None,
+                    pdf: str | Path | None = None) -> int:
+    """Render ``doc`` to an HTML file and/or a PDF file.
 
-    if not block.png:
-        block.png = _png(block.figure)
-    img = matplotlib.image.imread(io.BytesIO(block.png), format="png")
-    page = Figure(figsize=_PAGE)
-    h, w = img.shape[:2]
-    width = _PAGE[0] - 2 * _MARGIN
-    height = min(width * h / w, _PAGE[1] - 2 * _MARGIN - 0.6)
-    width = height * w / h
-    ax = page.add_axes(((_PAGE[0] - width) / 2 / _PAGE[0], 1 - (_MARGIN + height) / _PAGE[1],
-                        width / _PAGE[0], height / _PAGE[1]))
-    ax.imshow(img, interpolation="lanczos")
-    ax.set_axis_off()
-    for k, ln in enumerate(textwrap.wrap(block.caption, _WRAP["caption"])):
-        page.text(_MARGIN / _PAGE[0], 1 - (_MARGIN + height + 0.3 + 0.16 * k) / _PAGE[1], ln,
-                  fontsize=8, va="baseline")
-    return page
+    Parameters
+    ----------
+    doc : Document
+        The report.
+    html, pdf : path, optional
+        Where to write each rendering (not written when ``None``).
 
-
-def _text_page() -> Figure:
-    return Figure(figsize=_PAGE)
-
-
-def render_pdf(path: str | Path, title: str, intro: str, sections: list[Section],
-               footer: str) -> int:
-    """Write the report as a PDF; returns the number of pages.
-
-    Text flows onto A4 pages; each figure gets a page of its own, where it comes, as
-    the same PNG the HTML embeds (drawing every figure once keeps the build fast).
+    Returns
+    -------
+    int
+        Pages of the PDF (0 if no PDF was asked for).
     """
-    from matplotlib.backends.backend_pdf import PdfPages
-
+    check_references(doc)
     pages = 0
-    usable = (_PAGE[1] - 2 * _MARGIN) * 72.0           # [pt]
-    with matplotlib.rc_context(RC_PARAMS), \
-            PdfPages(path, metadata=_PDF_METADATA) as pdf:
-        fig, y = None, 0.0
+    if pdf is not None:
+        from qarm_ctrl.report import typeset
 
-        def flush():
-            nonlocal fig, pages
-            if fig is not None:
-                fig.text(0.5, _MARGIN / 2 / _PAGE[1], f"{title} - page {pages + 1}",
-                         ha="center", va="center", fontsize=7, color="0.4")
-                pdf.savefig(fig)
-                pages += 1
-            fig = None
+        data = typeset.render_pdf(doc)
+        Path(pdf).write_bytes(data)
+        pages = typeset.page_count(data)
+    if html is not None:
+        from qarm_ctrl.report import html_page
 
-        for style, item in _lines(sections, title, intro) + [("body", ""), ("body", footer)]:
-            if style == "figure":
-                flush()
-                pdf.savefig(_figure_page(item))
-                pages += 1
-                continue
-            size, weight, family, lead = _STYLES[style]
-            step = size * lead
-            if style in ("h2", "h3", "caption"):
-                step += size * 0.4
-            if fig is None or y + step > usable:
-                flush()
-                fig, y = _text_page(), 0.0
-            y += step
-            fig.text(_MARGIN / _PAGE[0], 1.0 - (_MARGIN + y / 72.0) / _PAGE[1], item,
-                     fontsize=size, fontweight=weight, family=family, va="baseline")
-        flush()
+        Path(html).write_text(html_page.render_html(doc), encoding="utf-8")
     return pages

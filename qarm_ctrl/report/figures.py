@@ -38,9 +38,20 @@ def sensitivity(results, labels: Sequence[str], title: str) -> Figure:
     return plots.sensitivity_plot(list(results), labels=list(labels), title=title).figure
 
 
-def robustness(result, quantity: str, title: str) -> Figure:
-    """A (g, J/J_n) map of one :class:`~qarm_ctrl.analysis.RobustnessMap` quantity."""
-    return plots.robustness_map_plot(result, quantity=quantity, title=title).figure
+def robustness(result, quantity: str, title: str, *, raster: bool = False) -> Figure:
+    """A (g, J/J_n) map of one :class:`~qarm_ctrl.analysis.RobustnessMap` quantity.
+
+    ``raster``: draw the map's cells as an image inside the vector axes (for dense grids,
+    whose cells would otherwise be tens of thousands of vector quads).
+    """
+    fig = plots.robustness_map_plot(result, quantity=quantity, title=title).figure
+    # matplotlib rasterises a colour bar of 50 colours or more; the report keeps it vector
+    # (and the map too) unless the map is dense.
+    for ax in fig.axes:
+        for c in ax.collections:
+            if type(c).__name__ == "QuadMesh":
+                c.set_rasterized(raster)
+    return fig
 
 
 def time_history(results, labels: Sequence[str], signals: Sequence[str],
