@@ -1015,10 +1015,14 @@ def _figure_pool(workers: int):
 
     Linux only, forked at once, before the build starts any thread of its own (the
     simulations' threads); a forked worker re-imports nothing, so a user's script needs
-    no ``if __name__ == "__main__"`` guard.  Elsewhere the figures are drawn in this
-    process.
+    no ``if __name__ == "__main__"`` guard.  A process that already runs other Python
+    threads (a notebook kernel, a Dask client) is not forked: a lock one of them holds
+    would stay held in the copy.  Then, and on other platforms, the figures are drawn in
+    this process.
     """
-    if workers <= 0 or not sys.platform.startswith("linux"):
+    import threading
+
+    if workers <= 0 or not sys.platform.startswith("linux") or threading.active_count() > 1:
         return None
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
