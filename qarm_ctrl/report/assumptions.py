@@ -399,38 +399,4 @@ misalignments, temperature, vibration and a GNSS fix's time-correlated error (re
 receivers' errors wander over tens of seconds, so the white model is optimistic) are
 not modelled. Each sensor's errors come from its own seeded stream (`sensor_rng`), one
 draw per sensor sample.
-
-## Realism (issue 12)
-
-Effects the paper leaves out ("real-world implementation would involve sensor noise and
-delays", Conclusion and Future Work), added as options whose defaults keep the paper's
-ideal model, so Table 5 stays reproducible. Details and measured effects:
-`docs/realism.md`.
-
-**§19 Rotor dynamics.** The paper (System Description and Dynamics Modeling, the rotor
-inputs U1–U4) makes the thrust and torques act the instant they are commanded. Decision:
-`QuadArmParams.tau_m` [s], a first-order lag per rotor from commanded to actual speed,
-`ω̇_i = (ω_i,cmd − ω_i)/τ_m`, the wrench being that of the actual speeds
-(`qarm_ctrl/model/rotors.py`); `tau_m = 0` (default) is the paper's instantaneous model
-and adds no block at all, so every result without it is unchanged bit for bit. The speed
-limits act on the command (the mixer's saturation), so the speeds stay inside them. The
-rotors sit on the controller side of the wrench analysis points, as the mixer does: a
-torque disturbance `tau_*_dis` acts on the body, and the loop opened at `T` or `tau_*`
-goes round the rotors (`Wiring.controller_side`). In the linear loop they are
-`linearize_rotors` (each wrench channel `1/(τ_m s + 1)`, four poles at `−1/τ_m`). A run
-starts with the rotors at the hover trim's speeds at the initial arm angle (the vehicle
-was hovering), the linear loop's zero deviation; not at the first command, which would
-carry the t = 0 derivative kick of a reference step into the rotors instantly. The lag
-acts on the speeds, so the wrench is quadratic in the speed deviation: a 1 cm position
-step (whose derivative kick moves the rotors by ±10 rad/s) differs from the linear loop
-by 1.5e-3 of its peak, a 0.05 mm step by < 1e-6 (`tests/test_rotors.py`).
-
-**§20 The `realistic` parameter set.** `QuadArmParams.preset("realistic")`
-(`qarm_ctrl/data/params-realistic.toml`, a flat file like any `--params` file): the
-paper's vehicle with `tau_m = 0.025 s`. The paper gives no motor data. The value is an
-assumption taken from the spin-down time constant of the Gazebo/RotorS multicopter motor
-model that PX4's simulated quadrotors use (`timeConstantDown = 0.025 s`, spin-up
-`0.0125 s`), as one symmetric lag; the Table 2 propeller (r = 0.195 m, a 15-inch class
-rotor) is larger than those vehicles', so its real constant is likely no smaller. Every
-value the file adds names its source after `source:` (checked by a test).
 '''
