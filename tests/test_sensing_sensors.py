@@ -126,10 +126,11 @@ def test_streams_are_reproducible_and_independent_per_sensor():
     # a different gyro or position fix leaves the accelerometer's errors unchanged
     other = SensorSuite(seed=1, gyro=Gyro(rate=500.0), position=PositionFix.preset("gnss-like"))
     assert np.array_equal(a, other.stream("accel", 1.0).errors)
-    # a longer run extends the sequence it does not redraw it (white part)
-    longer = SensorSuite(seed=1).stream("position", 3.0)
-    shorter = SensorSuite(seed=1).stream("position", 1.0)
-    assert np.array_equal(longer.errors[: len(shorter)], shorter.errors)
+    # a longer run extends the sequences, it does not redraw them
+    for sensor in ("position", "gyro", "accel", "heading"):
+        longer = SensorSuite(seed=1).stream(sensor, 3.0)
+        shorter = SensorSuite(seed=1).stream(sensor, 1.0)
+        assert np.array_equal(longer.errors[: len(shorter)], shorter.errors), sensor
 
 
 def test_position_fix_latency_delays_availability():

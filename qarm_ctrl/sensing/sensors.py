@@ -184,10 +184,13 @@ class _Inertial(_Sensor):
         white, bias : ndarray, shape (n, 3)
         """
         sigma = white_noise_std(self.noise_density, self.rate)  # type: ignore[attr-defined]
-        white = rng.standard_normal((n, 3)) * sigma
-        b0 = rng.standard_normal(3) * self.bias_initial_std  # type: ignore[attr-defined]
-        steps = rng.standard_normal((n, 3)) * (self.bias_random_walk  # type: ignore[attr-defined]
-                                               * math.sqrt(self.period))
+        # white noise and bias from two child streams, each read in sample order, so a
+        # longer run extends both sequences instead of redrawing them
+        rng_white, rng_bias = rng.spawn(2)
+        white = rng_white.standard_normal((n, 3)) * sigma
+        b0 = rng_bias.standard_normal(3) * self.bias_initial_std  # type: ignore[attr-defined]
+        steps = rng_bias.standard_normal((n, 3)) * (
+            self.bias_random_walk * math.sqrt(self.period))  # type: ignore[attr-defined]
         steps[0] = 0.0
         bias = b0 + np.cumsum(steps, axis=0)
         return white, bias
