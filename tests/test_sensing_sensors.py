@@ -264,3 +264,18 @@ def test_ticks_of_a_base_rate_and_rates_that_do_not_divide_it():
         SensorSuite.from_dict({"position.latency": 0.0125}).ticks(1000.0)
     with pytest.raises(ValueError, match="base_rate"):
         s.ticks(0.0)
+
+
+def test_the_toml_tables_in_the_docs_read():
+    import re
+    import tomllib
+
+    from qarm_ctrl.sensing.estimators import EstimatorConfig
+
+    doc = (REPO / "docs" / "sensing.md").read_text(encoding="utf-8")
+    blocks = re.findall(r"```toml\n(.*?)```", doc, re.S)
+    data = tomllib.loads("\n".join(blocks))
+    s = SensorSuite.from_dict(data["sensors"], source="docs/sensing.md")
+    assert (s.seed, s.position.rate, s.position.latency, s.encoder.counts) == (7, 10.0, 0.15,
+                                                                               16384)
+    assert EstimatorConfig.from_dict(data["estimators"]) == EstimatorConfig()
