@@ -3,7 +3,8 @@
 .. code-block:: text
 
     qarm-ctrl tune DESIGN.toml --goals GOALS.toml [--free KEY ...] [--bound KEY=LOW:HIGH ...]
-                   [--seed N] [--starts N] [--max-iter N] [--no-check] [-o tuned.toml]
+                   [--seed N] [--starts N] [--max-iter N] [--no-check] [--name NAME]
+                   [-o tuned.toml]
                    [--json FILE]
 
 Progress goes to stderr, one line per solver iteration.  The tuned file (``-o``) starts
@@ -54,6 +55,7 @@ def add_parser(subparsers, design_options: argparse.ArgumentParser | None = None
     p.add_argument("--max-iter", type=int, default=40, help="SLSQP iterations per phase")
     p.add_argument("--no-check", action="store_true",
                    help="skip the independent check (the result is then never 'tuned')")
+    p.add_argument("--name", help="name of the tuned design (default: <start>-tuned)")
     p.add_argument("-o", "--out", metavar="tuned.toml", help="write the tuned design here")
     p.add_argument("--json", metavar="FILE", help="write the full result as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
@@ -121,7 +123,8 @@ def run(args: argparse.Namespace) -> tuple[str, int]:
               f"evaluations  {rec['elapsed']:.1f} s", file=sys.stderr, flush=True)
 
     result = tune(design, goals, args.free, bounds, seed=args.seed, starts=args.starts,
-                  max_iter=args.max_iter, check=not args.no_check, progress=progress)
+                  max_iter=args.max_iter, check=not args.no_check, name=args.name,
+                  progress=progress)
     if out is not None:
         result.write(out)
     if args.json:

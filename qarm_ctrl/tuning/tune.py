@@ -46,6 +46,7 @@ _CONTINUOUS_CONFIG = ("config.derivative_filter",)
 _FD_STEP = 1e-5
 _HARD_MARGIN = 0.02      # phase 1 stops at t = -margin: every hard goal met with 2 % of its
                          # scale to spare, so the independent check's round-off cannot flip it
+_STALL_WINDOW, _STALL_TOL = 5, 1e-3
 _SOFT_PHASE_MARGIN = 0.005   # phase 2 keeps every hard goal met with 0.5 % to spare
 
 
@@ -435,6 +436,7 @@ def _slsqp(problem: _Problem, x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, ph
                                              np.zeros((h0.size, 1))])}]
         tb = (None, None)
     it = [0]
+    stall = {"best": math.inf, "since": 0}
 
     def callback(z):
         it[0] += 1
@@ -445,6 +447,16 @@ def _slsqp(problem: _Problem, x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, ph
         history.append(rec)
         if progress is not None:
             progress(rec)
+        # phase 2 stalls on the soft objective once a hard goal binds: stop after
+        # _STALL_WINDOW iterates that meet the hard goals without bettering the best such
+        # soft value by _STALL_TOL (iterates outside the hard goals do not count)
+        if phase == 2 and rec["hard"] <= 0:
+            if rec["soft"] < stall["best"] - _STALL_TOL:
+                stall["best"], stall["since"] = rec["soft"], 0
+            else:
+                stall["since"] += 1
+            if stall["since"] >= _STALL_WINDOW:
+                raise StopIteration
 
     z0 = np.append(x0, start)
     res = minimize(lambda z: z[n], z0, jac=lambda z: np.eye(n + 1)[n], method="SLSQP",
@@ -482,7 +494,7 @@ def _active(goals: GoalSet, values: dict[int, np.ndarray], nv: int, na: int
 
 def tune(design, goals: GoalSet, free: Iterable[str] | None = None,
          bounds: Mapping[str, Any] | None = None, *, seed: int = 0, starts: int = 1,
-         max_iter: int = 40, rounds: int = 3, check: bool = True,
+         max_iter: int = 40, rounds: int = 3, check: bool = True, name: str | None = None,
          progress: Callable[[dict], None] | None = None) -> TuningResult:
     """Tune a design's free keys against goals, worst case over arm angles and vehicles.
 
@@ -508,6 +520,8 @@ def tune(design, goals: GoalSet, free: Iterable[str] | None = None,
     check : bool
         Run the independent check (:func:`~qarm_ctrl.tuning.evaluate.check_goals`);
         without it the result is never called tuned.
+    name : str, optional
+        Name of the tuned design (``"<start>-tuned"`` by default).
     progress : callable(dict), optional
         Called after each solver iteration with its history record.
 
@@ -578,8 +592,11 @@ def tune(design, goals: GoalSet, free: Iterable[str] | None = None,
                 best = (sc, x.copy(), dict(fixed), sorted(act))
     _, x, fixed, act = best
     values = _Problem(design, goals, cont, fixed, sweep, counter).values_of(x)
+    about = (f"Tuned by qarm-ctrl tune from {design.name!r} against the goals "
+             f"{goals.name!r} (seed {int(seed)}); see the comment header of its file.")
     tuned = design.replace(**{k: (float(f"{v:.6g}") if isinstance(v, float) else v)
-                              for k, v in values.items()}, source="qarm-ctrl tune")
+                              for k, v in values.items()}, source="qarm-ctrl tune",
+                           name=name or f"{design.name}-tuned", description=about)
     # values rounded to 6 significant digits so the file reads well: evaluated as rounded
     final = _Problem(tuned, goals, [], {}, sweep)
     after_vals = final.raw(np.zeros(0))
@@ -608,7 +625,8 @@ def tune(design, goals: GoalSet, free: Iterable[str] | None = None,
             verdict += " (the fast evaluation disagreed)"
     solver = {"method": "epigraph minimax, SLSQP", "starts": int(starts),
               "max_iter": int(max_iter), "rounds": int(rounds), "fd_step": _FD_STEP,
-              "hard_margin": _HARD_MARGIN, "evaluations": counter[0]}
+              "hard_margin": _HARD_MARGIN, "stall": f"{_STALL_TOL:g} in {_STALL_WINDOW} iterations",
+              "evaluations": counter[0]}
     return TuningResult(tuned, design, goals, fv, int(seed), solver, angles,
                         tuple(sorted({angles[a] for _, a in act})), before, after, checked,
                         history,
