@@ -31,33 +31,36 @@ def hover():
 
 # -- the numbers ------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("point, dt", [("tau_y", 0.0), ("ax", 0.0), ("T", 2e-3)])
-def test_linear_interconnect_equals_wiring_interconnect(hover, point, dt):
-    """The algebraic closed loop against python-control's interconnect of the same wiring
-    (its matrices from a numerical linearisation): to round-off, and so are the margins
-    of Design.loop."""
+@pytest.mark.parametrize("point", ["tau_y", "ax"])
+def test_loop_is_design_loop(hover, point):
+    """The explorer's L (the wiring closed by controller/fast.py) has Design.loop's
+    margins (python-control's interconnect) to 1e-9."""
+    d = hover.replace("gains.g_2", 10.0)
+    m, v = allmargin(d.loop(point)), linear_views(d, point).margins
+    for k in ("binding_gain_margin_db", "binding_phase_margin", "binding_delay_margin",
+              "disk_margin"):
+        assert getattr(v, k) == pytest.approx(getattr(m, k), rel=1e-9), k
+
+
+def test_sampled_wiring_closes_as_python_control_does(hover):
+    """The sampled wiring (every block ZOH) closed by controller/fast.py against
+    python-control's interconnect of the same discrete blocks: to round-off."""
     import numpy as np
 
+    from qarm_ctrl.controller.fast import assemble
     from qarm_ctrl.controller.wiring import closed_loop_wiring
-    from qarm_ctrl.explore.compute import _outputs_of, _sampled_wiring, linear_interconnect
+    from qarm_ctrl.explore.compute import _sampled_wiring
 
-    d = hover.replace("gains.g_2", 10.0)
-    wiring = closed_loop_wiring(d.controller_blocks(), plant="linear", q1=-math.pi / 2,
-                                open_at=point)
-    if dt:
-        wiring = _sampled_wiring(wiring, dt)
-    outputs = _outputs_of(wiring)
-    fast, slow = linear_interconnect(wiring, outputs), wiring.interconnect(outputs)
-    assert fast.dt == slow.dt and fast.output_labels == list(slow.output_labels)
-    assert fast.input_labels == list(slow.input_labels)
+    wiring = _sampled_wiring(closed_loop_wiring(hover.controller_blocks(), plant="linear",
+                                                q1=-math.pi / 2, open_at="T"), 2e-3)
+    outputs = [*wiring.block("plant").outputs, "T_cmd", "tau_x_cmd", "tau_y_cmd",
+               "tau_z_cmd", "ax_d", "ay_d", "az_d", "phi_d", "theta_d"]
+    slow = wiring.interconnect(outputs)
+    fast = assemble(wiring).select(outputs, slow.input_labels)
+    assert slow.dt == 2e-3
     for name in "ABCD":
         a, b = np.asarray(getattr(fast, name)), np.asarray(getattr(slow, name))
         assert np.allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max())), name
-    if not dt:
-        m, v = allmargin(d.loop(point)), linear_views(d, point).margins
-        for k in ("binding_gain_margin_db", "binding_phase_margin", "binding_delay_margin",
-                  "disk_margin"):
-            assert getattr(v, k) == pytest.approx(getattr(m, k), rel=1e-9), k
 
 
 @pytest.mark.parametrize("point", ["tau_y", "ax"])

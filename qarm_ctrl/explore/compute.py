@@ -2,8 +2,8 @@ r"""What the explorer shows, computed with the library's own analysis (no drawin
 
 :func:`linear_views` takes a :class:`~qarm_ctrl.design.Design`, an analysis point, an
 arm angle, a loop delay and a sample time and returns :class:`LinearViews`: the loop
-:math:`L` (``Design.loop``'s, from the same wiring by :func:`linear_interconnect`, the
-algebraic form of ``Wiring.interconnect``), its margins (``allmargin``), the requirement verdicts
+:math:`L` (``Design.loop``'s, the same wiring closed by
+:mod:`qarm_ctrl.controller.fast`), its margins (``allmargin``), the requirement verdicts
 (``Requirements.check``), the Bode, Nichols and Nyquist responses and the closed-loop
 poles.  :func:`response_views` adds the sensitivity functions
 (``loop_sensitivities``), the disturbance responses (``disturbance_responses``) and the
@@ -23,7 +23,6 @@ from typing import Any
 
 import control
 import numpy as np
-from scipy import linalg
 
 from qarm_ctrl.analysis.margins import LoopMargins, allmargin
 from qarm_ctrl.analysis.responses import (
@@ -40,12 +39,13 @@ from qarm_ctrl.analysis.sensitivity import (
     LoopSensitivity,
     disturbance_responses,
 )
+from qarm_ctrl.controller.fast import assemble
 from qarm_ctrl.controller.wiring import ANALYSIS_POINTS, Wiring, closed_loop_wiring
 from qarm_ctrl.design import Design
 from qarm_ctrl.requirements import RequirementCheck
 
 __all__ = ["LinearViews", "ResponseViews", "linear_views", "with_nyquist", "response_views",
-           "linear_interconnect", "sampled_closed_loop", "nominal_inertia_scale",
+           "sampled_closed_loop", "nominal_inertia_scale",
            "DISTURBANCE_CHANNELS_AT", "STEP_REFERENCE_AT"]
 
 #: Disturbance channels shown for each analysis point: (input, output).
@@ -121,114 +121,27 @@ def _sampled_wiring(wiring: Wiring, dt: float) -> Wiring:
     return Wiring(tuple(blocks), wiring.inputs, wiring.name + "_sampled", wiring.aliases)
 
 
-def linear_interconnect(wiring: Wiring, outputs: Sequence[str]) -> control.StateSpace:
-    r"""The closed loop of a wiring of linear blocks, by the wiring's own rule, algebraically.
-
-    The same blocks, states (in the order of ``wiring.blocks``), inputs
-    (``wiring.inputs``) and connection rule (every block input is the one signal of its
-    name) as :meth:`~qarm_ctrl.controller.wiring.Wiring.interconnect`, whose conversion
-    to a state-space model python-control makes by linearising the interconnected system
-    numerically (about 80 % of ``Design.loop``'s time).  Here, with the blocks' stacked
-    :math:`\dot x = Ax + Bu`, :math:`y = Cx + Du`, the routing :math:`u = Py + Qw`
-    (:math:`w`: the loop's inputs) and :math:`M = (I - DP)^{-1}`:
-
-    .. math::
-
-        \dot x = (A + BPMC)\,x + B(PMDQ + Q)\,w, \qquad y = MC\,x + MDQ\,w .
-
-    Equal to ``Wiring.interconnect`` to round-off (``tests/test_explore.py``); continuous
-    or discrete blocks (all with the same sample time).
-
-    Parameters
-    ----------
-    wiring : Wiring
-        Every block a ``control.StateSpace`` (kind ``"lti"``).
-    outputs : sequence of str
-        Signals to report (or aliases of a driven wiring).
-
-    Returns
-    -------
-    control.StateSpace
-        Inputs ``wiring.inputs``, the requested outputs.
-
-    Raises
-    ------
-    ValueError
-        If a block is not linear, a requested output is produced by no block, the blocks'
-        sample times differ, or the loop is algebraically ill-posed (:math:`I - DP`
-        singular).
-    """
-    systems = [b.system for b in wiring.blocks]
-    for b in wiring.blocks:
-        if b.kind != "lti":
-            raise ValueError(f"linear_interconnect: block {b.name!r} is {b.kind!r}, not linear")
-    dts = {float(sy.dt or 0) for sy in systems if sy.nstates} or {0.0}
-    if len(dts) > 1:
-        raise ValueError(f"linear_interconnect: the blocks' sample times differ: {sorted(dts)}")
-    dt = dts.pop()
-
-    def mat(sy, name, rows, cols):
-        return np.asarray(getattr(sy, name), float).reshape(rows, cols)
-
-    A = linalg.block_diag(*[mat(sy, "A", sy.nstates, sy.nstates) for sy in systems])
-    B = linalg.block_diag(*[mat(sy, "B", sy.nstates, sy.ninputs) for sy in systems])
-    C = linalg.block_diag(*[mat(sy, "C", sy.noutputs, sy.nstates) for sy in systems])
-    D = linalg.block_diag(*[mat(sy, "D", sy.noutputs, sy.ninputs) for sy in systems])
-    y_index = {name: k for k, name in enumerate(o for b in wiring.blocks for o in b.outputs)}
-    w_index = {name: k for k, name in enumerate(wiring.inputs)}
-    reads = [s for b in wiring.blocks for s in b.inputs]
-    P = np.zeros((len(reads), len(y_index)))
-    Q = np.zeros((len(reads), len(w_index)))
-    for k, s in enumerate(reads):
-        if s in y_index:
-            P[k, y_index[s]] = 1.0
-        else:
-            Q[k, w_index[s]] = 1.0
-    try:
-        M = np.linalg.solve(np.eye(len(y_index)) - D @ P, np.hstack([C, D @ Q]))
-    except np.linalg.LinAlgError:
-        raise ValueError(f"wiring {wiring.name!r}: the loop is algebraically ill-posed "
-                         "(I - D P is singular)") from None
-    MC, MDQ = M[:, :A.shape[0]], M[:, A.shape[0]:]
-    rows = []
-    for o in outputs:
-        if not wiring.produces(o):
-            raise ValueError(f"wiring {wiring.name!r}: the requested output {o!r} is produced "
-                             "by no block")
-        rows.append(y_index[wiring.carrier(o)])
-    states = [f"{b.name}_{x}" for b in wiring.blocks for x in b.system.state_labels]
-    return control.ss(A + B @ P @ MC, B @ (P @ MDQ + Q), MC[rows], MDQ[rows], dt,
-                      inputs=list(wiring.inputs), outputs=list(outputs), states=states,
-                      name=wiring.name)
-
-
-def _outputs_of(wiring: Wiring) -> list[str]:
-    """The outputs :func:`~qarm_ctrl.controller.loops.closed_loop` reports for a wiring."""
-    from qarm_ctrl.controller.loops import CONTROLLER_OUTPUTS
-
-    return list(wiring.block("plant").outputs) + list(CONTROLLER_OUTPUTS)
-
-
 def _loop(design: Design, point: str, q1: float, dt: float) -> control.StateSpace:
-    """The loop transfer of ``Design.loop`` (``loop_transfer``: the one wiring opened at
-    ``point``), through :func:`linear_interconnect`; every block sampled when ``dt > 0``."""
+    """``Design.loop``'s :math:`L` (``loop_transfer``: the one wiring opened at ``point``)
+    closed by :mod:`qarm_ctrl.controller.fast` (the same blocks and rule, numpy's
+    algebra); with ``dt > 0`` every block of the same wiring sampled first."""
     wiring = closed_loop_wiring(design.controller_blocks(), plant="linear", q1=q1,
                                 open_at=point)
     if dt > 0:
         wiring = _sampled_wiring(wiring, dt)
-    ctrl_side, plant_side = ANALYSIS_POINTS[point]
-    sys = linear_interconnect(wiring, [ctrl_side])
-    j = sys.input_labels.index(plant_side)
-    return control.ss(sys.A, sys.B[:, j:j + 1], -sys.C, -sys.D[:, j:j + 1], sys.dt,
-                      inputs=[plant_side], outputs=[ctrl_side],
+    plant_side = ANALYSIS_POINTS[point][1]
+    sub = assemble(wiring).select([wiring.controller_side(point)], [plant_side])
+    return control.ss(sub.A, sub.B, -sub.C, -sub.D, dt, inputs=[plant_side],
+                      outputs=list(sub.outputs),
                       name=f"L_{point}" + ("_sampled" if dt > 0 else ""))
 
 
-def sampled_closed_loop(design: Design, q1: float | None = None, dt: float = 0.0
-                        ) -> control.StateSpace:
-    """The linear closed loop (every point closed) of ``Design.closed_loop``, through
-    :func:`linear_interconnect`; with a sample time ``dt`` [s] > 0 every block of the same
-    wiring discretised (ZOH).
+def sampled_closed_loop(design: Design, q1: float | None = None, dt: float = 0.0,
+                        *, inputs: Sequence[str] | None = None,
+                        outputs: Sequence[str] | None = None) -> control.StateSpace:
+    """Channels of the linear closed loop (every point closed) of ``Design.closed_loop``,
+    closed by :mod:`qarm_ctrl.controller.fast`; with a sample time ``dt`` [s] > 0 every
+    block of the same wiring discretised (ZOH).
 
     Parameters
     ----------
@@ -237,13 +150,17 @@ def sampled_closed_loop(design: Design, q1: float | None = None, dt: float = 0.0
         Arm angle [rad]; hanging by default.
     dt : float
         Sample time [s]; 0 for continuous time.
+    inputs, outputs : sequence of str, optional
+        The channels (every loop input and every signal by default).
     """
     dt = _check_time(dt, "sample time")
     wiring = closed_loop_wiring(design.controller_blocks(), plant="linear",
                                 q1=design._q1(q1))
     if dt > 0:
         wiring = _sampled_wiring(wiring, dt)
-    return linear_interconnect(wiring, _outputs_of(wiring))
+    sub = assemble(wiring).select(outputs, inputs)
+    return control.ss(sub.A, sub.B, sub.C, sub.D, dt, inputs=list(sub.inputs),
+                      outputs=list(sub.outputs), name=f"closed_loop_{design.controller}")
 
 
 @dataclass(frozen=True, eq=False)
