@@ -16,6 +16,7 @@ zero-order hold, as the simulation's sampled controller runs (docs/explore.md §
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -121,12 +122,24 @@ def _sampled_wiring(wiring: Wiring, dt: float) -> Wiring:
     return Wiring(tuple(blocks), wiring.inputs, wiring.name + "_sampled", wiring.aliases)
 
 
+@functools.lru_cache(maxsize=16)
+def _controller_blocks(params, gains, controller: str, config):
+    """``Design.controller_blocks`` by value: a change of the point, the arm angle, the
+    delay or the sample time reuses the blocks (they are frozen python-control systems)."""
+    from qarm_ctrl.controller.blocks import paper_controller
+
+    return paper_controller(params, gains, variant=controller, config=config)
+
+
+def _blocks(design: Design):
+    return _controller_blocks(design.params, design.gains, design.controller, design.config)
+
+
 def _loop(design: Design, point: str, q1: float, dt: float) -> control.StateSpace:
     """``Design.loop``'s :math:`L` (``loop_transfer``: the one wiring opened at ``point``)
     closed by :mod:`qarm_ctrl.controller.fast` (the same blocks and rule, numpy's
     algebra); with ``dt > 0`` every block of the same wiring sampled first."""
-    wiring = closed_loop_wiring(design.controller_blocks(), plant="linear", q1=q1,
-                                open_at=point)
+    wiring = closed_loop_wiring(_blocks(design), plant="linear", q1=q1, open_at=point)
     if dt > 0:
         wiring = _sampled_wiring(wiring, dt)
     plant_side = ANALYSIS_POINTS[point][1]
@@ -154,8 +167,7 @@ def sampled_closed_loop(design: Design, q1: float | None = None, dt: float = 0.0
         The channels (every loop input and every signal by default).
     """
     dt = _check_time(dt, "sample time")
-    wiring = closed_loop_wiring(design.controller_blocks(), plant="linear",
-                                q1=design._q1(q1))
+    wiring = closed_loop_wiring(_blocks(design), plant="linear", q1=design._q1(q1))
     if dt > 0:
         wiring = _sampled_wiring(wiring, dt)
     sub = assemble(wiring).select(outputs, inputs)
