@@ -102,7 +102,8 @@ def in_browser(repeat: int, wait: float = 6.0) -> None:
     for a in ("--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
               "--disable-component-update", "--disable-sync", "--no-first-run"):
         opts.add_argument(a)
-    opts.add_argument("--user-data-dir=" + tempfile.mkdtemp(prefix="qx-bench-"))
+    profile = tempfile.TemporaryDirectory(prefix="qx-bench-")
+    opts.add_argument(f"--user-data-dir={profile.name}")
     opts.binary_location = chromium
     driver = webdriver.Chrome(service=Service(driver_path), options=opts)
     try:
@@ -141,6 +142,7 @@ def in_browser(repeat: int, wait: float = 6.0) -> None:
         driver.quit()
         server.send_signal(2)
         server.wait(timeout=30)
+        profile.cleanup()
 
 
 def main() -> None:

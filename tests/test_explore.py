@@ -10,7 +10,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -258,7 +257,7 @@ return s.display === 'none' || s.visibility === 'hidden' ? '' :
   (m.shadowRoot || m).textContent;"""
 
 
-def _browser():
+def _browser(profile: Path):
     chromium = shutil.which("chromium")
     driver = shutil.which("chromedriver")
     if not (chromium and driver):
@@ -271,7 +270,7 @@ def _browser():
               "--disable-component-update", "--disable-sync", "--no-first-run",
               "--window-size=1500,1150"):
         opts.add_argument(a)
-    opts.add_argument("--user-data-dir=" + tempfile.mkdtemp(prefix="qx-chromium-"))
+    opts.add_argument(f"--user-data-dir={profile}")  # a fresh profile
     opts.binary_location = chromium
     opts.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     return webdriver.Chrome(service=Service(driver), options=opts)
@@ -313,10 +312,11 @@ def test_explorer_in_chromium(hover, tmp_path):
     """The page from `qarm-ctrl explore`: local resources only, the margins table follows
     the observer bandwidth as allmargin computes it, a negative bandwidth is refused with
     a message, no console error; the server stops on Ctrl-C."""
-    driver = _browser()
+    (tmp_path / "cwd").mkdir()
+    driver = _browser(tmp_path / "chromium-profile")
     server = subprocess.Popen([sys.executable, "-m", "qarm_ctrl", "explore", "--no-browser"],
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                              env=_env(), cwd=tmp_path)
+                              env=_env(), cwd=tmp_path / "cwd")
     try:
         url = None
         end = time.monotonic() + 300
