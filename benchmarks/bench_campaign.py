@@ -72,12 +72,20 @@ def per_sample(repeat: int) -> dict[str, float]:
     }
     # The campaign's linear prediction (qarm_ctrl/campaign/linear.py: fast closed loops,
     # the blocks built once per sample, the robustness map read from a per-process cache).
-    s = d.replace("params.m_2", 0.3, "params.I_y", 0.08)
+    # A sample as a campaign makes it: the observer's nominal model pinned to the design's.
+    p = d.params
+    s = d.replace("params.m_2", 0.3, "params.I_y", 0.08,
+                  "config.nominal_inertia", [p.I_x, p.I_y, p.I_z])
     maps = MapVerdicts()
+    maps.use_grid_for(d)                   # as a campaign's worker does for its design
     linear_prediction(s, [q1], maps=maps)  # the map of this controller structure, once
     three = [-math.pi / 2, 0.0, math.pi / 2]
     out["campaign linear: poles + map, 1 angle"] = median_time(
         lambda: linear_prediction(s, [q1], maps=maps), repeat)
+    out["campaign linear: poles only, 1 angle"] = median_time(
+        lambda: linear_prediction(s, [q1]), repeat)
+    out["campaign linear: poles + map evaluated exactly (a sampled period), 1 angle"] = \
+        median_time(lambda: linear_prediction(s, [q1], maps=MapVerdicts()), repeat)
     out["  of which controller_blocks (paper_controller)"] = median_time(
         s.controller_blocks, repeat)
     out["campaign linear: poles + map, 3 angles"] = median_time(
