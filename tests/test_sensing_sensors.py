@@ -47,18 +47,20 @@ def test_white_noise_std_and_welch_psd_match_the_one_sided_density(rate):
     sigma = white.std(axis=0)
     assert np.all(np.abs(sigma / (n_density * math.sqrt(rate / 2)) - 1) < 5 / math.sqrt(2 * N))
     # Welch's one-sided density equals n^2 in every bin.  Hann windows, 50 % overlap,
-    # K = 2N/nperseg - 1 segments: a bin's relative standard error is about
-    # sqrt(1/K * 1.9) (overlap correlation); the mean over the bins about that / sqrt(bins).
+    # K = 2N/nperseg - 1 segments: one bin's relative standard error is sqrt(1.06/K)
+    # (Welch 1967: the overlapping segments' correlation; measured 1.037/sqrt(K)), and
+    # the mean over the bins, whose neighbours are correlated (0.44), has about
+    # sqrt(1.9/K) / sqrt(bins).
     nperseg = 1024
     f, P = signal.welch(white, fs=rate, nperseg=nperseg, axis=0)
     inner = P[1:-1]  # DC and Nyquist bins have half the degrees of freedom
     K = 2 * N / nperseg - 1
-    se_bin = math.sqrt(1.9 / K)
-    assert np.all(np.abs(inner.mean(axis=0) / n_density**2 - 1) < 5 * se_bin / math.sqrt(len(f)))
+    se_bin, se_mean = math.sqrt(1.06 / K), math.sqrt(1.9 / K) / math.sqrt(len(f))
+    assert np.all(np.abs(inner.mean(axis=0) / n_density**2 - 1) < 5 * se_mean)
     assert np.all(np.abs(inner / n_density**2 - 1) < 6 * se_bin)
     # flat: no trend with frequency beyond the same statistics
     slope = np.polyfit(f[1:-1] / f[-1], inner / n_density**2, 1)[0]
-    assert np.all(np.abs(slope) < 5 * se_bin * math.sqrt(12 / len(f)))
+    assert np.all(np.abs(slope) < 5 * math.sqrt(1.9 / K) * math.sqrt(12 / len(f)))
 
 
 def test_bias_random_walk_variance_grows_as_K_squared_t():
