@@ -173,3 +173,11 @@ def test_compare_lists_what_differs_and_each_goals_worst_case():
 def test_cli_compare_needs_two_designs(capsys):
     assert main(["compare", "designs/paper-hover.toml", "--no-scenarios"]) == 2
     assert "need at least two designs" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["tune", "compare"])
+def test_help_has_an_example(command, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0
+    assert f"example: qarm-ctrl {command}" in capsys.readouterr().out

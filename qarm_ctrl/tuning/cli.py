@@ -40,7 +40,10 @@ def add_parser(subparsers, design_options: argparse.ArgumentParser | None = None
         description="Tune the free gains of a design against the goals of a goals file, "
                     "worst case over the arm angles and vehicle samples it lists, with an "
                     "epigraph minimax (SLSQP); the result is checked independently "
-                    "(python-control, allmargin). See docs/tuning.md.")
+                    "(python-control, allmargin). See docs/tuning.md.",
+        epilog="example: qarm-ctrl tune designs/paper-hover.toml --goals goals/hover.toml "
+               "--bound gains.g_1=0.3:300 --bound gains.g_2=0.3:300 --name tuned-hover "
+               "-o tuned-hover.toml")
     p.add_argument("design_file", metavar="DESIGN.toml",
                    help="the starting design (a file, or paper-hover / paper-force)")
     p.add_argument("--goals", required=True, metavar="GOALS.toml", help="the goals file")

@@ -35,7 +35,9 @@ def add_parser(subparsers, design_options: argparse.ArgumentParser | None = None
         "compare", help="designs side by side: differing keys, goal verdicts, scenarios",
         description="Compare two or more design files: the keys that differ, each goal's "
                     "worst case over the arm angles and vehicles with its verdict, and the "
-                    "scenario metrics. See docs/tuning.md.")
+                    "scenario metrics. See docs/tuning.md.",
+        epilog="example: qarm-ctrl compare designs/paper-hover.toml designs/tuned-hover.toml "
+               "--goals goals/hover.toml")
     p.add_argument("designs", nargs="+", metavar="DESIGN.toml",
                    help="design files (or paper-hover / paper-force)")
     p.add_argument("--goals", metavar="GOALS.toml", help="goals (default: the first "
