@@ -30,11 +30,14 @@ def hover():
 
 # -- the numbers ------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("point", ["tau_y", "ax"])
-def test_loop_is_design_loop(hover, point):
+@pytest.mark.parametrize("point, key, value", [("tau_y", "gains.g_2", 10.0),
+                                               ("ax", "gains.g_2", 10.0),
+                                               ("tau_y", "params.tau_m", 0.005)])
+def test_loop_is_design_loop(hover, point, key, value):
     """The explorer's L (the wiring closed by controller/fast.py) has Design.loop's
-    margins (python-control's interconnect) to 1e-9."""
-    d = hover.replace("gains.g_2", 10.0)
+    margins (python-control's interconnect) to 1e-9; with lagging rotors too (the loop
+    is then opened at the rotors' wrench)."""
+    d = hover.replace(key, value)
     m, v = allmargin(d.loop(point)), linear_views(d, point).margins
     for k in ("binding_gain_margin_db", "binding_phase_margin", "binding_delay_margin",
               "disk_margin"):
