@@ -21,7 +21,7 @@ import time
 from bench_fast import median_ms  # benchmarks/ is on sys.path when run as a script
 
 from qarm_ctrl.design import Design
-from qarm_ctrl.tuning import GoalEvaluator, load_goals, tune, vehicles_of
+from qarm_ctrl.tuning import DEFAULT_FREE, GoalEvaluator, load_goals, tune, vehicles_of
 
 
 def main() -> None:
@@ -39,7 +39,10 @@ def main() -> None:
     one = median_ms(lambda: ev.values(ctrl), 7)
     print(f"baseline: controller blocks {build:.1f} ms, goals of one closed loop {one:.1f} ms")
     t = time.perf_counter()
-    res = tune(d, goals, max_iter=args.max_iter, check=args.check)
+    # the bounds of the shipped run (docs/tuning.md §5)
+    bounds = {"gains.g_1": (0.3, 300.0), "gains.g_2": (0.3, 300.0)}
+    free = list(DEFAULT_FREE)
+    res = tune(d, goals, free, bounds, max_iter=args.max_iter, check=args.check)
     wall = time.perf_counter() - t
     n = res.solver["evaluations"]
     print(f"tune: solve {res.elapsed['solve']:.1f} s (target <= 60 s), {n} evaluations, "

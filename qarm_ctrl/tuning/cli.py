@@ -109,7 +109,7 @@ def run(args: argparse.Namespace) -> tuple[str, int]:
         A mistake in the input (the main command line prints it in one line, status 2).
     """
     from qarm_ctrl.tuning.goals import load_goals
-    from qarm_ctrl.tuning.tune import tune
+    from qarm_ctrl.tuning.tuner import tune
 
     design = _design(args.design_file)
     goals = load_goals(args.goals)

@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> tuple[str, int]:
         A mistake in the input.
     """
     from qarm_ctrl.tuning.cli import _design
-    from qarm_ctrl.tuning.compare import compare
+    from qarm_ctrl.tuning.comparison import compare
     from qarm_ctrl.tuning.goals import load_goals
 
     designs = [_design(p) for p in args.designs]
