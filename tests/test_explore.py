@@ -35,13 +35,14 @@ def hover():
                                                ("tau_y", "params.tau_m", 0.005)])
 def test_loop_is_design_loop(hover, point, key, value):
     """The explorer's L (the wiring closed by controller/fast.py) has Design.loop's
-    margins (python-control's interconnect) to 1e-9; with lagging rotors too (the loop
-    is then opened at the rotors' wrench)."""
+    margins (python-control's interconnect, whose matrices come from a numerical
+    linearisation) to 1e-7; with lagging rotors too (the loop is then opened at the
+    rotors' wrench; there the gain margin at 5 rad/s differs by 6e-9 relative)."""
     d = hover.replace(key, value)
     m, v = allmargin(d.loop(point)), linear_views(d, point).margins
     for k in ("binding_gain_margin_db", "binding_phase_margin", "binding_delay_margin",
               "disk_margin"):
-        assert getattr(v, k) == pytest.approx(getattr(m, k), rel=1e-9), k
+        assert getattr(v, k) == pytest.approx(getattr(m, k), rel=1e-7), k
 
 
 def test_sampled_wiring_closes_as_python_control_does(hover):
