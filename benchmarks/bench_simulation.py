@@ -8,6 +8,9 @@
 2. Fast vs python-control engine at tight tolerance (rtol 1e-9, atol 1e-11):
    wall times, the ratio, and the largest position difference.
 3. A batch of runs on one thread vs two (the compiled integrator releases the GIL).
+4. Rotor lag: the ``realistic`` parameter set (tau_m = 25 ms, four more states) vs
+   Table 2's instantaneous rotors, alternating, same process: median integration
+   times and their ratio, steps.
 
 The machine is shared: the load average is printed before and after, and the
 medians are the figures to quote (the minimum shows what the code does when
@@ -80,6 +83,7 @@ def main(quick: bool, reference: bool = True) -> None:
     if reference:
         _reference(duration)
     _batch(duration)
+    _rotor_lag(duration)
     print(f"\nend: {_load()}")
 
 
@@ -113,6 +117,28 @@ def _batch(duration) -> None:
     t2 = statistics.median(batch(2) for _ in range(3))
     print(f"\n3. Batch of {len(jobs)} runs: 1 thread {t1:.2f} s, 2 threads {t2:.2f} s "
           f"(speed-up {t1 / t2:.2f}x on this 2-core machine)")
+
+
+def _rotor_lag(duration) -> None:
+    from qarm_ctrl.params import QuadArmParams
+
+    sets = {"Table 2 (tau_m = 0)": QuadArmParams(),
+            "realistic (tau_m = 25 ms)": QuadArmParams.preset("realistic")}
+    times = {k: [] for k in sets}
+    last = {}
+    for _ in range(5):
+        for name, p in sets.items():
+            r = simulate("hover-arm", controller="dob", params=p, duration=duration)
+            times[name].append(r.meta["wall_time_s"])
+            last[name] = r
+    base = statistics.median(times["Table 2 (tau_m = 0)"])
+    print("\n4. Rotor lag, hover-arm with the observer, 5 rounds")
+    for name, ts in times.items():
+        r = last[name]
+        print(f"{name:<28} integrate med {statistics.median(ts):.3f} s "
+              f"(x{statistics.median(ts) / base:.2f}), steps {r.meta['accepted_steps']}, "
+              f"RMS x {r.metrics['rms_x_error']:.4g} m, max pitch "
+              f"{r.metrics['max_abs_pitch_deg']:.3g} deg")
 
 
 if __name__ == "__main__":

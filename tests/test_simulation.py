@@ -316,3 +316,49 @@ def test_a_run_too_large_for_memory_is_refused_before_it_starts():
                           "--duration", "1e9"], capture_output=True, text=True, timeout=120)
     assert run.returncode == 2 and "Traceback" not in run.stderr
     assert "more than the limit of" in run.stderr and len(run.stderr.strip().splitlines()) == 1
+
+
+_INTEGRALS = ("rms_x_error", "rms_y_error", "rms_z_error", "rms_torque", "control_energy",
+              "saturation_time")
+_PEAK_METRICS = ("max_abs_x_error", "max_abs_y_error", "max_abs_z_error", "max_abs_roll_deg",
+                 "max_abs_pitch_deg", "peak_torque", "peak_rotor_speed")
+
+
+def test_metrics_come_from_the_integrator_not_the_output_grid():
+    # issue 12 item 5: rms_torque moved 0.375 -> 0.215 N m between output_dt 0.02 and
+    # 0.001 s on force-track (the t = 0 derivative kick sampled or not).  Quadrature
+    # states leave the steps unchanged, and the steps do not depend on the grid.
+    kw = dict(controller="baseline", duration=3.0)
+    coarse = simulate("force-track", output_dt=0.02, **kw)
+    fine = simulate("force-track", output_dt=0.001, **kw)
+    assert coarse.meta["metrics_from"] == "integrator"
+    assert coarse.metrics["saturation_time"] > 0.005         # the kick saturates the rotors
+    for name in _INTEGRALS + _PEAK_METRICS:
+        assert coarse.metrics[name] == pytest.approx(fine.metrics[name], rel=1e-6), name
+    # Independent check: the trapezoid rule on a fine grid (1e-5 s over the kick and
+    # its saturation, where the integrands change fastest) gives the same integrals.
+    short = dict(controller="baseline", duration=0.05)
+    r = simulate("force-track", output_dt=1e-5, **short)
+    tau2 = r["tau_x_cmd"] ** 2 + r["tau_y_cmd"] ** 2 + r["tau_z_cmd"] ** 2
+    assert r.metrics["control_energy"] == pytest.approx(np.trapezoid(tau2, r.t), rel=1e-4)
+    ey2 = (r["y"] - r["y_ref"]) ** 2
+    assert r.metrics["rms_y_error"] ** 2 * 0.05 == pytest.approx(np.trapezoid(ey2, r.t),
+                                                                 rel=1e-6)
+    # The flag switches once each way: the rectangle rule is within a sample of it.
+    assert abs(r.metrics["saturation_time"] - np.sum(r["saturated"] > 0.5) * 1e-5) < 2e-5
+    assert r.metrics["peak_torque"] >= np.max(np.sqrt(tau2)) - 1e-12
+
+
+def test_peaks_are_found_between_the_samples():
+    # A 1 s output grid misses the pitch extremum of a 1 cm step by a factor 4; the
+    # peak metrics are the continuous extension's.  A 1 ms grid still misses it by
+    # 1.3e-5 (measured), a 0.1 ms grid by 6e-8: the peak is that grid's to 1e-6.
+    kw = dict(controller="baseline", duration=6.0)
+    sparse = simulate("position-step", output_dt=1.0, **kw)
+    dense = simulate("position-step", output_dt=1e-4, **kw)
+    theta_dense = np.degrees(np.max(np.abs(dense["theta"])))
+    assert np.degrees(np.max(np.abs(sparse["theta"]))) < 0.5 * theta_dense
+    for name in ("max_abs_pitch_deg", "max_abs_x_error", "peak_torque"):
+        assert sparse.metrics[name] == pytest.approx(dense.metrics[name], rel=1e-6), name
+    assert sparse.metrics["max_abs_pitch_deg"] == pytest.approx(theta_dense, rel=1e-6)
+    assert sparse.metrics["max_abs_pitch_deg"] >= theta_dense

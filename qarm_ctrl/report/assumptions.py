@@ -30,7 +30,7 @@ example "the `ω̇2` line of the acceleration recursion").
 Written as a specification for a Simulink study, the paper has gaps and slips. Each
 item below states what the paper says or leaves out, then the decision taken and where
 it is implemented and tested. "§n" in this file, and "docs/assumptions.md §n" anywhere
-else in the project, is item n below; the numbering (§1–§18) is fixed so that citations
+else in the project, is item n below; the numbering (§1–§23) is fixed so that citations
 stay valid. Points found while implementing (gravity and `F_e`, the joint torque) sit
 unnumbered beside the items they belong to. Frames and signs are in
 `docs/conventions.md`.
@@ -399,4 +399,41 @@ misalignments, temperature, vibration and a GNSS fix's time-correlated error (re
 receivers' errors wander over tens of seconds, so the white model is optimistic) are
 not modelled. Each sensor's errors come from its own seeded stream (`sensor_rng`), one
 draw per sensor sample.
+
+## Metrics and start (issue 12)
+
+How the results are measured and how a run begins: the paper defines neither.
+
+**§22 Metrics from the integrator.** The paper does not define how its Table 5 metrics
+are computed. Until now they came from the recorded samples (RMS over the `output_dt`
+grid, saturation time by the rectangle rule, peaks the largest sample), so they moved
+with `output_dt` (force-track's `rms_torque` 0.375 N m at 0.02 s, 0.215 N m at 0.001 s:
+the t = 0 derivative kick lasts a few milliseconds and weighs whatever one sample
+weighs). Decision: the fast engine integrates each integral metric's integrand (`e_x²`,
+`e_y²`, `e_z²`, `‖τ_cmd‖²`, the saturation flag) as a quadrature state with the
+closed loop's state, left out of the step-size control so the trajectory is unchanged
+bit for bit; `RMS = √(∫e² dt / T)`, `control_energy = ∫‖τ_cmd‖² dt` [N² m² s],
+`saturation_time = ∫ flag dt`. The steps do not depend on the output grid, so these
+numbers are the same for every `output_dt` (a progress callback, which splits the run
+into chunks, moves them at the tolerance level). The flag is discontinuous, so
+`saturation_time` is exact to about one step per switch. Peaks are the largest of every
+accepted step's end, the state errors' extrema inside a step on the continuous
+extension (a golden-section search of the dense-output polynomial where the derivative
+changes sign), and the samples. The python-control engine keeps the sample-based
+values (`meta["metrics_from"]` says which). Table 5's numbers move accordingly
+(`docs/realism.md`); nothing was tuned.
+
+**§23 How the controllers start.** The paper does not say; a Simulink model starts every
+integrator and filter at zero. Decision: scenario key `start`, `"cold"` (default: every
+controller state zero, the paper's reading, so Table 5 stays as it was reproduced) or
+`"bumpless"` (`qarm_ctrl/controller/start.py`): the integrating states (PID integrals,
+and the observer's states, which integrate once its loop through the command is closed)
+at the block's equilibrium with every error zero and the trim output (the hover wrench
+at the initial arm angle); the settling states (derivative and feed-forward filters) at
+rest for the inputs the block sees at t = 0. A run that starts hovering at its reference
+then does not move, even with the arm level (where a cold start lets the vehicle pitch
+until the integrator winds up), and force-track's t = 0 derivative kick (cold: 37 N m
+requested, the rotors saturated for 12 ms) disappears. `hover-arm` (arm hanging, no trim
+torque) is the same run either way. `qarm-ctrl reproduce` reports Table 5's
+control-effort row both ways.
 '''

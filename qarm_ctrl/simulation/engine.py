@@ -32,6 +32,12 @@ Dormand--Prince 5(4) scheme with PI step-size control (Hairer, Norsett & Wanner,
 times come from its fourth-order continuous extension (dense output), and the
 steps land exactly on the controller samples of a sampled run.
 
+The fast engine also integrates the metrics' integrands as quadrature states (left out
+of the step-size control) and tracks the peaks at every step and, for the state errors,
+inside the steps on the continuous extension, so the metrics do not depend on
+``output_dt`` (docs/assumptions.md §22).  Lagging rotors (``params.tau_m > 0``) are plant
+states (§19); the scenario's ``start`` sets the controller's initial states (§23).
+
 Every run watches for divergence: a non-finite state, |roll| or |pitch| above
 :data:`DIVERGENCE_ANGLE` (80 degrees), or a position error above
 :data:`DIVERGENCE_POSITION` (100 m) stops the run there; the histories up to that
@@ -63,6 +69,7 @@ from qarm_ctrl.controller.mixer import (
     _unsaturated_kernel,
     mix_kernel,
 )
+from qarm_ctrl.controller.start import bumpless_states
 from qarm_ctrl.controller.wiring import Wiring, closed_loop_wiring
 from qarm_ctrl.linear.trim import trim_arrays
 from qarm_ctrl.model.coupled import (
@@ -121,13 +128,16 @@ class SimulationDiverged(RuntimeError):
 # position in this file.
 _KIND, _ARG, _NIN, _NOUT, _PORTS = range(5)          # the fields of a program row
 (_NONE, _RAMPS, _LTI, _COMMAND, _HOLD, _MIXER, _PLANT, _DERIV, _EE,
- _ROTORS) = range(10)                                 # row kinds
+ _ROTORS, _QUAD) = range(11)                          # row kinds
 #: The stages in evaluation order (kinds); the controller part is rows 2-4.
 _PIPELINE = (_RAMPS, _ROTORS, _LTI, _COMMAND, _LTI, _HOLD, _LTI, _MIXER, _LTI, _PLANT, _DERIV,
-             _DERIV, _EE)
+             _DERIV, _QUAD, _EE)
 (_ROW_RAMPS, _ROW_ROTORS, _ROW_CTRL_A, _ROW_COMMAND, _ROW_CTRL_B, _ROW_HOLD, _ROW_LOOP_A,
- _ROW_MIXER, _ROW_LOOP_B, _ROW_PLANT, _ROW_DERIV, _ROW_ROTOR_DERIV,
+ _ROW_MIXER, _ROW_LOOP_B, _ROW_PLANT, _ROW_DERIV, _ROW_ROTOR_DERIV, _ROW_QUAD,
  _ROW_EE) = range(len(_PIPELINE))
+#: Integrand kinds of the quadrature states and of the tracked peaks: (a - b)^2 or
+#: |a - b|, a^2 + b^2 + c^2 or its root, a.
+_SQ_DIFF, _SUM_SQ, _PLAIN = range(3)
 _WIDTH = 32             # integers per row (rows are flat: fixed offsets compile to constants)
 #: The ports of the attitude-command kernel, in its argument order (``Block.ports``:
 #: the block itself may read ``psi_meas`` for ``psi``), and the counts of every kernel's.
@@ -244,6 +254,18 @@ def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F,
     else:
         _stage_rows(prog, _ROW_DERIV, ci, cv, src, dX)
     _stage_rows(prog, _ROW_ROTOR_DERIV, ci, cv, src, dX)   # the rotors never hold
+    p = _ROW_QUAD * _WIDTH                  # the metrics' integrands (quadrature states)
+    q0 = prog[p + _ARG]
+    for k in range(prog[p + _NOUT]):
+        i = p + _PORTS + 4 * k
+        kind, a, b, c = prog[i], prog[i + 1], prog[i + 2], prog[i + 3]
+        if kind == _SQ_DIFF:
+            e = src[a] - src[b]
+            dX[q0 + k] = e * e
+        elif kind == _SUM_SQ:
+            dX[q0 + k] = src[a] * src[a] + src[b] * src[b] + src[c] * src[c]
+        else:
+            dX[q0 + k] = src[a]
     p = _ROW_EE * _WIDTH                    # recorded only
     if record and prog[p + _NOUT] > 0:
         end_effector_kernel(src, pp, up)
@@ -371,6 +393,66 @@ def _dense_output(X, Xs, K, hh, th, out):  # pragma: no cover - compiled
         out[i] = X[i] + th * (dy + th1 * (b + th * (c + th1 * hh * d)))
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _update_peaks(src, peaks, peak_val):  # pragma: no cover - compiled
+    """Running maxima of the tracked signals at the point whose signals ``src`` holds."""
+    for k in range(peaks.shape[0]):
+        kind, a, b, c = peaks[k, 0], peaks[k, 1], peaks[k, 2], peaks[k, 3]
+        if kind == _SQ_DIFF:
+            v = abs(src[a] - src[b])
+        elif kind == _SUM_SQ:
+            v = math.sqrt(src[a] * src[a] + src[b] * src[b] + src[c] * src[c])
+        else:
+            v = src[a]
+        if v > peak_val[k]:
+            peak_val[k] = v
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _refine_peaks(t, X, Xs, K, hh, sc, peaks, peak_val):  # pragma: no cover - compiled
+    """Interior extrema of the tracked state errors inside a step, on the continuous
+    extension: where ``d(x_i - ref)/dt`` changes sign between the step's ends, a
+    golden-section search for the extremum of the dense-output polynomial."""
+    n = X.size
+    ne = sc.size // 2
+    g = 0.5 * (math.sqrt(5.0) - 1.0)
+    for k in range(peaks.shape[0]):
+        a, b = peaks[k, 1], peaks[k, 2]
+        if peaks[k, 0] != _SQ_DIFF or a >= n:
+            continue
+        e = b - n
+        r0, slope = (sc[e], sc[ne + e]) if 0 <= e < ne else (0.0, 0.0)
+        d0 = K[0, a] - slope
+        d1 = K[6, a] - slope
+        if not d0 * d1 < 0.0:
+            continue
+        sgn = 1.0 if d0 > 0.0 else -1.0
+        dy = Xs[a] - X[a]
+        bb = hh * K[0, a] - dy
+        cc = dy - hh * K[6, a] - bb
+        dd = 0.0
+        for r in range(7):
+            dd += _D[r] * K[r, a]
+        lo, hi = 0.0, 1.0
+        best = 0.0
+        for _ in range(48):
+            th = hi - g * (hi - lo)
+            th2 = lo + g * (hi - lo)
+            v1 = sgn * (X[a] + th * (dy + (1.0 - th) * (bb + th * (cc + (1.0 - th) * hh * dd)))
+                        - r0 - slope * (t + th * hh))
+            v2 = sgn * (X[a] + th2 * (dy + (1.0 - th2) * (bb + th2 * (cc + (1.0 - th2) * hh
+                                                                         * dd)))
+                        - r0 - slope * (t + th2 * hh))
+            if v1 > v2:
+                hi = th2
+                best = v1
+            else:
+                lo = th
+                best = v2
+        if abs(best) > peak_val[k]:
+            peak_val[k] = abs(best)
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _stop_sample(j, t, X, t_out, sig_out, X_end, pp, prog, ci, cv, kv, sc, rec, dX, sig,
                  held, src, up, Mw, F):  # pragma: no cover - compiled
@@ -388,7 +470,8 @@ def _stop_sample(j, t, X, t_out, sig_out, X_end, pp, prog, ci, cv, kv, sc, rec, 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limits,
                rtol, atol, h0, hmin, max_steps, sig_out, X_end, counts,
-               is_sample, zci, zcv, held, pending, delay, src0):  # pragma: no cover
+               is_sample, zci, zcv, held, pending, delay, src0, peaks,
+               peak_val):  # pragma: no cover
     """Adaptive DP5(4) from t_out[0] through t_out[-1]; signals at each t_out.
 
     Steps land exactly on the controller samples (``is_sample``) and on
@@ -405,6 +488,12 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
     ``counts[0]``): where the loop chatters in rotor saturation the error test
     would otherwise shrink the step without end.  ``counts[2] = 1`` marks a
     divergence found as a non-finite derivative (the state itself still finite).
+
+    The metrics' quadrature states (the last ones, row ``_ROW_QUAD``) are integrated
+    with the step but left out of its error test, so they do not change the steps.
+    ``peak_val`` holds the running maxima of the signals of ``peaks`` at every
+    accepted step's end, and at the interior extrema of the state errors on the
+    continuous extension (:func:`_refine_peaks`).
     """
     n = X0.size
     m = t_out.size
@@ -427,6 +516,8 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
     _load(X, src)
     _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, K[0], sig, True, held, up, Mw, F)
     sig_out[0] = sig
+    _update_peaks(src, peaks, peak_val)
+    n_err = n - prog[_ROW_QUAD * _WIDTH + _NOUT]     # not the quadrature states
     h = h0
     accepted = 0
     rejected = 0
@@ -465,14 +556,14 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
                 for i in range(n):
                     Ek[i] += c * K[r, i]
         err = 0.0
-        for i in range(n):
+        for i in range(n_err):
             q = Ek[i] / (atol + rtol * max(abs(X[i]), abs(Xs[i])))
             err += q * q
         if not math.isfinite(err):  # a stage blew up: no step size would pass
             counts[2] = 1
             return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, prog, ci, cv, kv, sc,
                                  rec, dXd, sig, held, src, up, Mw, F), accepted, rejected, 1, t, h)
-        err = max(math.sqrt(err / n), 1e-10)  # (0.0 ** -0.2 would raise)
+        err = max(math.sqrt(err / n_err), 1e-10)  # (0.0 ** -0.2 would raise)
         forced = err > 1.0 and hh <= hmin
         if forced:
             counts[0] += 1
@@ -482,6 +573,8 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
             h = max(hmin, hh / min(5.0, err ** _EXPO / _SAFE))
             continue
         t_new = t_stop if lands else t + hh
+        _update_peaks(src, peaks, peak_val)   # src: the signals at the step's end
+        _refine_peaks(t, X, Xs, K, hh, sc, peaks, peak_val)
         # Outputs strictly inside the step, from the continuous extension.
         while j < stop and t_out[j] <= t_new:
             _dense_output(X, Xs, K, hh, (t_out[j] - t) / hh, src)
@@ -514,6 +607,7 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
             _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, K[0], sig, True, held, up, Mw,
                       F)
             sig_out[stop] = sig
+            _update_peaks(src, peaks, peak_val)
             j = stop + 1
             stop = _next_stop(j, is_sample)
     X_end[:] = X
@@ -529,6 +623,27 @@ _DIVERGENCE_POSITIONS = (("x", "x_ref"), ("y", "y_ref"), ("z", "z_ref"))
 #: The recorded name of the mixer kernel's saturation flag (``mixer_iosys`` has no
 #: such output; the python-control engine recomputes it).
 _SATURATED = "saturated"
+#: The integrals the fast engine integrates with the state (quadrature states): name,
+#: integrand kind, the signals it reads.  :func:`compute_metrics` turns them into the
+#: integral metrics, exact to the integrator's accuracy and independent of output_dt.
+_QUADRATURES = (
+    ("x_error_sq", _SQ_DIFF, ("x", "x_ref")),
+    ("y_error_sq", _SQ_DIFF, ("y", "y_ref")),
+    ("z_error_sq", _SQ_DIFF, ("z", "z_ref")),
+    ("torque_sq", _SUM_SQ, ("tau_x_cmd", "tau_y_cmd", "tau_z_cmd")),
+    ("saturated", _PLAIN, (_SATURATED,)),
+)
+#: The peaks it tracks at every step (and, for the state errors, inside the steps on the
+#: continuous extension): name, kind, signals (None: zero).
+_PEAKS = (
+    ("max_abs_x_error", _SQ_DIFF, ("x", "x_ref")),
+    ("max_abs_y_error", _SQ_DIFF, ("y", "y_ref")),
+    ("max_abs_z_error", _SQ_DIFF, ("z", "z_ref")),
+    ("max_abs_roll", _SQ_DIFF, ("phi", None)),
+    ("max_abs_pitch", _SQ_DIFF, ("theta", None)),
+    ("peak_torque", _SUM_SQ, ("tau_x_cmd", "tau_y_cmd", "tau_z_cmd")),
+    *((f"peak_omega_{i}", _PLAIN, (f"omega_{i}",)) for i in range(1, 5)),
+)
 
 
 def _scenario_signals(sc: Scenario) -> dict[str, tuple[float, float]]:
@@ -600,7 +715,10 @@ class _Layout:
     plant's, then the linear blocks'), ``n_src`` (the signal vector), ``n_held`` (the
     sampled controller's outputs); ``lti`` (each linear block with states: A, B, its
     state slots, its input slots) and ``zero`` (the slot that stays 0);
-    ``rotor_states`` (the lagging rotors' speed states, if any) and their ``tau_m``.
+    ``rotor_states`` (the lagging rotors' speed states, if any) and their ``tau_m``;
+    ``quad_first`` (the first of the :data:`_QUADRATURES` states) and ``peaks`` (the
+    :data:`_PEAKS` table: kind and three slots a row); ``offsets`` (block name -> its
+    first state in the integrated state).
     """
 
     prog: np.ndarray
@@ -620,6 +738,9 @@ class _Layout:
     zero: int
     rotor_states: tuple[int, ...] = ()
     tau_m: float = 0.0
+    quad_first: int = 0
+    peaks: np.ndarray | None = None
+    offsets: dict | None = None
 
     def bind(self, drive: dict[str, tuple[float, float]]
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -690,6 +811,8 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
                                  "linear blocks'")
             offset[b.name] = n
             n += b.nstates
+    quad_first = n                       # the metrics' quadrature states come last
+    n += len(_QUADRATURES)
     n_states = n
     rotor_blocks = [b for b in wiring.blocks if b.kind == "rotors"]
     if len(rotor_blocks) > 1:
@@ -854,6 +977,21 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
             raise ValueError(f"{where}: the recorded signal {s!r} is produced by no block "
                              "and is not a scenario signal")
         rec.append(slot[wiring.carrier(s)])
+
+    def table(entries) -> list[list[int]]:
+        out = []
+        for name, kind, names in entries:
+            missing = [u for u in names if u is not None and wiring.carrier(u) not in slot]
+            if missing:
+                raise ValueError(f"{where}: the metric {name!r} reads {missing[0]!r}, which no "
+                                 "block produces")
+            ports = [slot[wiring.carrier(u)] if u is not None else zero for u in names]
+            out.append([kind, *(ports + [zero] * (3 - len(ports)))])
+        return out
+
+    prog[_ROW_QUAD] = [_QUAD, quad_first, 0, len(_QUADRATURES),
+                       *(v for row in table(_QUADRATURES) for v in row)]
+    peaks = np.array(table(_PEAKS), dtype=np.int64).reshape(-1, 4)
     for s in _DIVERGENCE_ANGLES:
         if s not in plant.states:
             raise ValueError(f"{where}: the divergence test reads the plant state {s!r}")
@@ -877,7 +1015,8 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
                            dtype=np.int64).reshape(-1, 2),
         scenario=scenario, plant_states=plant.states, n_states=n_states, n_src=n_src,
         n_held=len(held), lti=tuple(lti), zero=zero, rotor_states=tuple(rotor_states),
-        tau_m=rotor_blocks[0].constants[0] if rotor_blocks else 0.0)
+        tau_m=rotor_blocks[0].constants[0] if rotor_blocks else 0.0, quad_first=quad_first,
+        peaks=peaks, offsets={plant.name: 0, **offset})
 
 
 def _time_grid(duration: float, output_dt: float) -> np.ndarray:
@@ -942,6 +1081,12 @@ def _zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarra
     return _f64(E[:n, :n]), _f64(E[:n, n:])
 
 
+def _bumpless(ctrl: PaperController, sc: Scenario, drive: dict) -> dict[str, np.ndarray]:
+    """The controller blocks' initial states for ``start = "bumpless"``
+    (:func:`~qarm_ctrl.controller.start.bumpless_states`, docs/assumptions.md §23)."""
+    return bumpless_states(ctrl, sc.initial_state(), {s: v0 for s, (v0, _) in drive.items()})
+
+
 def _initial_rotor_speeds(params: QuadArmParams, state: np.ndarray) -> np.ndarray:
     """Speeds of lagging rotors at t = 0: those of the hover trim at the initial arm angle
     (the vehicle was hovering before the run; docs/assumptions.md §19), through the
@@ -966,6 +1111,9 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     pending = np.zeros(1 + lay.n_held)
     if lay.rotor_states:
         X[list(lay.rotor_states)] = _initial_rotor_speeds(ctrl.params, X[:len(lay.plant_states)])
+    if sc.start == "bumpless":
+        for name, x in _bumpless(ctrl, sc, drive).items():
+            X[lay.offsets[name]:lay.offsets[name] + x.size] = x
     limits = np.array([DIVERGENCE_ANGLE, DIVERGENCE_POSITION])
     if sample_time is None:
         grid, is_output = t_out, np.ones(t_out.size, dtype=bool)
@@ -990,6 +1138,7 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     status = 0
     h0 = 1e-3
     counts = np.zeros(3, dtype=np.int64)
+    peak_val = np.full(lay.peaks.shape[0], -np.inf)
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
         if b <= a:
             continue
@@ -999,7 +1148,8 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
         k, acc, rej, status, t_stop, h0 = _integrate(
             X, t_out[a:b + 1], lay.pp, prog, lay.ci, lay.cv, lay.kv, svec, lay.rec,
             lay.angles, lay.positions, limits, rtol, atol, h0, hmin, max_steps, chunk, X_end,
-            counts, flags, zci, zcv, held, pending, computation_delay, src)
+            counts, flags, zci, zcv, held, pending, computation_delay, src, lay.peaks,
+            peak_val)
         sig_out[a:a + k] = chunk[:k]
         written = a + k
         accepted += acc
@@ -1014,10 +1164,16 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
         t[-1] = t_stop  # the last sample is where the run stopped
     keep = is_output[:written].copy()
     keep[-1] = True
+    q = X[lay.quad_first:lay.quad_first + len(_QUADRATURES)]
+    exact = {"integrals": {name: float(v) for (name, _, _), v in zip(_QUADRATURES, q,
+                                                                    strict=True)},
+             "peaks": {name: float(v) for (name, _, _), v in zip(_PEAKS, peak_val,
+                                                                strict=True)}}
     return sig_out[:written][keep], t[keep], status, {"accepted_steps": accepted,
                                           "rejected_steps": rejected,
                                           "forced_steps": int(counts[0]), "hmin": hmin,
-                                          "nonfinite_derivative": bool(counts[2])}
+                                          "nonfinite_derivative": bool(counts[2]),
+                                          "exact_metrics": exact}
 
 
 def _python_control_system(ctrl: PaperController, *, saturate: bool,
@@ -1050,6 +1206,9 @@ def _run_python_control(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, 
     X0 = np.zeros(sys.nstates)
     X0[first:first + plant.nstates] = sc.initial_state()
     offsets = wiring.state_offsets()
+    if sc.start == "bumpless":
+        for name, x in _bumpless(ctrl, sc, drive).items():
+            X0[offsets[name]:offsets[name] + x.size] = x
     for b in wiring.blocks:
         if b.kind == "rotors":
             X0[offsets[b.name]:offsets[b.name] + b.nstates] = _initial_rotor_speeds(
@@ -1227,7 +1386,7 @@ def simulate(
                  "output_dt": output_dt, "duration": sc.duration, "saturate": saturate,
                  "stopped_early": bool(status), "status": int(status),
                  "sample_time": sample_time, "computation_delay": computation_delay,
-                 "gains": gains.to_dict(), "config": repr(config),
+                 "gains": gains.to_dict(), "config": repr(config), "start": sc.start,
                  "scenario_definition": sc.to_dict(), "params": params.to_dict()})
     if design is not None:
         meta["design"] = design.to_dict()
@@ -1248,7 +1407,10 @@ def simulate(
     if meta.get("forced_steps"):
         message += (f" ({meta['forced_steps']} steps at the minimum step {hmin:g} s: "
                     "reduced accuracy where the loop chatters in saturation)")
-    metrics = compute_metrics(t, signals, omega_max=params.omega_max, diverged_at=diverged_at)
+    exact = meta.pop("exact_metrics", None)
+    meta["metrics_from"] = "integrator" if exact is not None else "samples"
+    metrics = compute_metrics(t, signals, omega_max=params.omega_max, diverged_at=diverged_at,
+                              exact=exact)
     return SimulationResult(t=t, signals=signals, metrics=metrics, scenario=sc.name,
                             controller=controller, engine=engine, diverged_at=diverged_at,
                             message=message, meta=meta)

@@ -234,6 +234,28 @@ def _window_rms(r: SimulationResult, key: str, t0: float, t1: float) -> float:
     return float(np.sqrt(np.mean(e * e))) if mask.any() else math.nan
 
 
+def _effort_reading(cold: SimulationResult, warm: SimulationResult) -> str:
+    """How Table 5's effort words are read against the model's numbers (both starts)."""
+    c, w = cold.metrics, warm.metrics
+    return (
+        "the paper's 'High, unstable' / 'Stable, moderate' is read as the torque command "
+        "over the whole run; the paper does not say how its controllers start.  A cold "
+        "start (every controller state zero, the Simulink default and this reproduction's) "
+        "turns the reference's attitude command at t = 0 into a derivative kick through "
+        f"the attitude PID's filter (baseline: peak {c['peak_torque']:.3g} N m, rotors "
+        f"saturated {c['saturation_time'] * 1e3:.3g} ms); a bumpless start (filters and "
+        "observer at rest, integrators at the trim) removes it (peak "
+        f"{w['peak_torque']:.3g} N m, {w['saturation_time'] * 1e3:.3g} ms saturated); "
+        f"the RMS moves from {c['rms_torque']:.3g} to {w['rms_torque']:.3g} N m.")
+
+
+def _effort(r: SimulationResult) -> str:
+    m = r.metrics
+    return (f"RMS |tau| {m['rms_torque']:.3g} N m, peak {m['peak_torque']:.3g} N m, "
+            f"rotors saturated {m['saturation_time'] * 1e3:.3g} ms, "
+            + ("diverged" if r.diverged else "stable to the end"))
+
+
 def _max_real_pole(gains: str, controller: str, params: QuadArmParams) -> float:
     return float(closed_loop(params, gains_preset(gains), controller=controller).poles().real.max())
 
@@ -252,7 +274,8 @@ def reproduce_table5(params: QuadArmParams | None = None, *, workers: int = 2,
         (arm pose at t = 0, mass in T_d, derivative placement) to show how far
         they move the numbers.
     progress : callable(done, total), optional
-        Called as each run finishes (5 runs, 8 more with ``alternatives``).
+        Called as each run finishes (7 runs: the five of Table 5 and force-track's
+        two from a bumpless start for the effort row; 8 more with ``alternatives``).
     **options
         Passed to :func:`simulate` (e.g. ``engine``, ``rtol``, ``config``).
     """
@@ -260,13 +283,20 @@ def reproduce_table5(params: QuadArmParams | None = None, *, workers: int = 2,
     runs = [("hover-arm", "baseline"), ("hover-arm", "dob"), ("force-track", "baseline"),
             ("force-track", "feedforward"), ("force-track", "dob+feedforward")]
     jobs = [dict(scenario=s, controller=c, params=params, **options) for s, c in runs]
-    n_runs = len(runs) + (2 * len(ALTERNATIVES) if alternatives else 0)
+    # Table 5's control-effort row both ways (docs/assumptions.md §23): the runs above
+    # start cold, as the paper's Simulink model would; these start bumpless.
+    bumpless = [("force-track", "baseline"), ("force-track", PROPOSED["force-track"])]
+    warm = {**options, "overrides": {**options.get("overrides", {}), "start": "bumpless"}}
+    jobs += [dict(scenario=s, controller=c, params=params, **warm) for s, c in bumpless]
+    n_runs = len(jobs) + (2 * len(ALTERNATIVES) if alternatives else 0)
 
     def step(done, _total, offset=0):
         if progress is not None:
             progress(offset + done, n_runs)
 
-    results = dict(zip(runs, simulate_batch(jobs, workers=workers, progress=step), strict=True))
+    batch = simulate_batch(jobs, workers=workers, progress=step)
+    results = dict(zip(runs, batch[:len(runs)], strict=True))
+    started_bumpless = dict(zip(bumpless, batch[len(runs):], strict=True))
 
     rows = []
     for scenario, metric, key, paper_b, paper_p in PAPER_TABLE5:
@@ -274,14 +304,13 @@ def reproduce_table5(params: QuadArmParams | None = None, *, workers: int = 2,
         prop = results[(scenario, PROPOSED[scenario])]
         extra = {}
         if key == "rms_torque":
-            extra = {
-                "model baseline": f"RMS |tau| {base.metrics['rms_torque']:.3g} N m, peak "
-                                  f"{base.metrics['peak_torque']:.3g} N m, "
-                                  + ("diverged" if base.diverged else "stable to the end"),
-                "model proposed": f"RMS |tau| {prop.metrics['rms_torque']:.3g} N m, peak "
-                                  f"{prop.metrics['peak_torque']:.3g} N m, "
-                                  + ("diverged" if prop.diverged else "stable to the end"),
-            }
+            extra = {}
+            for start, runs_of in (("cold start", results), ("bumpless start",
+                                                             {**results, **started_bumpless})):
+                for who, c in (("baseline", "baseline"), ("proposed", PROPOSED[scenario])):
+                    r = runs_of[(scenario, c)]
+                    extra[f"model {who}, {start}"] = _effort(r)
+            extra["reading"] = _effort_reading(base, started_bumpless[(scenario, "baseline")])
         if scenario == "force-track":
             ff = results[(scenario, "feedforward")]
             extra[f"model feed-forward only: {key}"] = f"{ff.metrics[key]:.4g}"

@@ -59,26 +59,51 @@ METRIC_UNITS = {
     "rms_x_error": "m", "rms_y_error": "m", "rms_z_error": "m",
     "max_abs_x_error": "m", "max_abs_y_error": "m", "max_abs_z_error": "m",
     "max_abs_roll_deg": "deg", "max_abs_pitch_deg": "deg",
-    "rms_torque": "N m", "peak_torque": "N m", "peak_rotor_speed": "rad/s",
+    "rms_torque": "N m", "peak_torque": "N m", "control_energy": "N^2 m^2 s",
+    "peak_rotor_speed": "rad/s",
     "saturation_time": "s", "omega_max": "rad/s", "diverged_at": "s",
 }
 
 
 def compute_metrics(t: np.ndarray, s: dict[str, np.ndarray], *, omega_max: float,
-                    diverged_at: float | None) -> dict[str, float | None]:
-    """Scenario metrics from uniformly sampled histories.
+                    diverged_at: float | None, exact: dict | None = None
+                    ) -> dict[str, float | None]:
+    r"""Scenario metrics of a run.
 
-    Errors are against the scenario's reference trajectory; RMS values are
-    over the samples (uniform in time).  ``rms_torque`` and ``peak_torque`` are
-    of the Euclidean norm of the body-torque command
-    ``(tau_x_cmd, tau_y_cmd, tau_z_cmd)``.  ``saturation_time`` is the time with
-    any rotor at its speed limit (rectangle rule on the samples).
+    Errors are against the scenario's reference trajectory.  ``rms_torque``,
+    ``peak_torque`` and ``control_energy`` are of the Euclidean norm of the
+    body-torque command :math:`\tau = (\tau_{x,cmd}, \tau_{y,cmd}, \tau_{z,cmd})`;
+    ``control_energy`` is :math:`\int \lVert\tau\rVert^2 dt` [N^2 m^2 s];
+    ``saturation_time`` the time with any rotor at its speed limit.
+
+    With ``exact`` (the fast engine's integrator, docs/assumptions.md §22) every
+    integral metric is that of the run itself, :math:`\mathrm{RMS}(e) =
+    \sqrt{\tfrac{1}{T}\int_0^T e^2 dt}` from quadrature states integrated with the
+    state, so it does not depend on the output grid, and every peak is the largest of
+    the integrator's own points (each step's end, the state errors' extrema inside
+    the steps on the continuous extension) and the samples.  Without it (the
+    python-control engine) they come from the uniform samples: RMS over the samples,
+    ``saturation_time`` by the rectangle rule.
+
+    Parameters
+    ----------
+    t : ndarray, shape (n,)
+        Sample times [s], uniform.
+    s : dict of str -> ndarray (n,)
+        The recorded signals (:data:`SIGNALS`).
+    omega_max : float
+        The rotor speed limit [rad/s], reported alongside.
+    diverged_at : float or None
+        Time the run was stopped as diverging, if it was.
+    exact : dict, optional
+        ``{"integrals": {...}, "peaks": {...}}`` from the fast engine.
     """
     ex, ey, ez = s["x"] - s["x_ref"], s["y"] - s["y_ref"], s["z"] - s["z_ref"]
     tau = np.sqrt(s["tau_x_cmd"] ** 2 + s["tau_y_cmd"] ** 2 + s["tau_z_cmd"] ** 2)
     dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+    span = float(t[-1] - t[0]) if t.size > 1 else 0.0
     omega = np.vstack([s[f"omega_{i}"] for i in range(1, 5)])
-    return {
+    out = {
         "rms_x_error": _rms(ex), "rms_y_error": _rms(ey), "rms_z_error": _rms(ez),
         "max_abs_x_error": float(np.max(np.abs(ex))),
         "max_abs_y_error": float(np.max(np.abs(ey))),
@@ -86,11 +111,28 @@ def compute_metrics(t: np.ndarray, s: dict[str, np.ndarray], *, omega_max: float
         "max_abs_roll_deg": float(np.degrees(np.max(np.abs(s["phi"])))),
         "max_abs_pitch_deg": float(np.degrees(np.max(np.abs(s["theta"])))),
         "rms_torque": _rms(tau), "peak_torque": float(np.max(tau)),
+        "control_energy": _rms(tau) ** 2 * span,
         "peak_rotor_speed": float(np.max(omega)),
         "saturation_time": float(np.sum(s["saturated"] > 0.5) * dt),
         "omega_max": float(omega_max),
         "diverged_at": diverged_at,
     }
+    if exact is not None and span > 0.0:
+        q, pk = exact["integrals"], exact["peaks"]
+        for axis in "xyz":
+            out[f"rms_{axis}_error"] = math.sqrt(max(q[f"{axis}_error_sq"], 0.0) / span)
+            out[f"max_abs_{axis}_error"] = max(out[f"max_abs_{axis}_error"],
+                                               pk[f"max_abs_{axis}_error"])
+        out["rms_torque"] = math.sqrt(max(q["torque_sq"], 0.0) / span)
+        out["control_energy"] = q["torque_sq"]
+        out["saturation_time"] = q["saturated"]
+        out["peak_torque"] = max(out["peak_torque"], pk["peak_torque"])
+        for name in ("roll", "pitch"):
+            out[f"max_abs_{name}_deg"] = max(out[f"max_abs_{name}_deg"],
+                                             math.degrees(pk[f"max_abs_{name}"]))
+        out["peak_rotor_speed"] = max(out["peak_rotor_speed"],
+                                      *(pk[f"peak_omega_{i}"] for i in range(1, 5)))
+    return out
 
 
 @dataclass(frozen=True)

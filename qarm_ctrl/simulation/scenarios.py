@@ -44,7 +44,12 @@ _SECTIONS = {
     "force": ("start", "end"),
     "disturbance": ("torque",),
 }
-_TOP = ("name", "description", "duration", "gains", "controllers")
+_TOP = ("name", "description", "duration", "gains", "controllers", "start")
+#: How the controllers start (docs/assumptions.md §23): ``"cold"`` (every controller
+#: state at zero, as Simulink starts them: the paper's setting, the default) or
+#: ``"bumpless"`` (integrators at the trim, filters and observer at the steady state of
+#: the inputs they see at t = 0).
+STARTS = ("cold", "bumpless")
 
 
 def _vec3(value, what: str) -> tuple[float, float, float]:
@@ -92,6 +97,7 @@ class Scenario:
     #: scenario's own duration unless set, and kept when a run is shortened, so a
     #: shorter run is the start of the full one.
     ramp_duration: float | None = None
+    start: str = "cold"
     source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -101,6 +107,9 @@ class Scenario:
         if self.gains not in GAIN_PRESETS:
             raise ValueError(f"scenario {self.name!r}: gains = {self.gains!r}: must be one of "
                              f"{', '.join(GAIN_PRESETS)}")
+        if self.start not in STARTS:
+            raise ValueError(f"scenario {self.name!r}: start = {self.start!r}: must be one of "
+                             f"{', '.join(map(repr, STARTS))}")
         for c in self.controllers:
             if c not in VARIANTS:
                 raise ValueError(f"scenario {self.name!r}: controller {c!r} unknown; "
@@ -168,7 +177,7 @@ class Scenario:
         """Nested dict in the TOML layout."""
         return {
             "name": self.name, "description": self.description, "duration": self.duration,
-            "gains": self.gains, "controllers": list(self.controllers),
+            "gains": self.gains, "controllers": list(self.controllers), "start": self.start,
             "initial": {"position": list(self.initial_position), "psi": self.initial_psi},
             "reference": {"position": list(self.reference_position),
                           "velocity": list(self.reference_velocity), "psi": self.reference_psi},
@@ -186,7 +195,8 @@ class Scenario:
         data : dict
             The scenario as :meth:`to_dict` writes it: top-level ``name`` (required),
             ``description``, ``duration`` [s], ``gains`` (a preset name) and
-            ``controllers`` (list of variant names), and the tables ``initial``
+            ``controllers`` (list of variant names), ``start`` (``"cold"`` or
+            ``"bumpless"``: :data:`STARTS`), and the tables ``initial``
             (``position`` [m], ``psi`` [rad]), ``reference`` (``position`` [m],
             ``velocity`` [m/s], ``psi`` [rad]), ``arm`` (``q1`` [rad], ``dq1``
             [rad/s], ``ddq1`` [rad/s^2]), ``force`` (``start``, ``end`` [N]) and
@@ -224,6 +234,8 @@ class Scenario:
             kw["duration"] = _real(data["duration"], "duration")
         if "gains" in data:
             kw["gains"] = str(data["gains"])
+        if "start" in data:
+            kw["start"] = str(data["start"])
         if "controllers" in data:
             c = data["controllers"]
             if isinstance(c, str) or not all(isinstance(v, str) for v in c):
