@@ -11,6 +11,8 @@ or a straight line in time over the run:
   ``force_end`` over ``duration`` (world axes, applied *to* the end effector);
 * a constant external body torque ``torque_disturbance`` (for the small-step
   agreement tests);
+* how the controllers start, ``start``: ``"cold"`` (every state zero, the default)
+  or ``"bumpless"`` (:data:`STARTS`, docs/assumptions.md §23);
 * the gain preset and the controllers the paper compares.
 
 Shipped scenarios (``qarm_ctrl/data/scenarios``): ``"hover-arm"``,
@@ -35,7 +37,7 @@ import numpy as np
 from qarm_ctrl.controller.blocks import VARIANTS
 from qarm_ctrl.params import GAIN_PRESETS
 
-__all__ = ["Scenario", "SCENARIO_NAMES", "load_scenario", "scenario_names"]
+__all__ = ["Scenario", "SCENARIO_NAMES", "STARTS", "load_scenario", "scenario_names"]
 
 _SECTIONS = {
     "initial": ("position", "psi"),
