@@ -35,6 +35,7 @@ from qarm_ctrl.analysis._frequency import (
 )
 from qarm_ctrl.analysis.margins import LoopMargins, _disk_intercepts, allmargin
 from qarm_ctrl.controller.blocks import VARIANTS, ControllerConfig, paper_controller
+from qarm_ctrl.controller.fast import closed_loop_matrices
 from qarm_ctrl.controller.loops import ANALYSIS_POINTS, closed_loop
 from qarm_ctrl.controller.wiring import controller_side
 from qarm_ctrl.design import Design, resolve_design
@@ -546,9 +547,11 @@ def _choices(values, allowed, what: str) -> tuple:
 # The survey
 # --------------------------------------------------------------------------------------
 def _survey_closed_loop(label, ctrl, q1, points, requirements) -> list[SurveyRow]:
-    cl = closed_loop(ctrl=ctrl, q1=q1)
-    ins = [cl.input_labels.index(f"{p}_dis") for p in points]
-    outs = [cl.output_labels.index(controller_side(p, cl.output_labels)) for p in points]
+    # closed_loop's matrices, assembled from the same wiring without python-control's
+    # interconnect (equal to round-off: tests/test_fast.py)
+    cl = closed_loop_matrices(ctrl, q1)
+    ins = [cl.inputs.index(f"{p}_dis") for p in points]
+    outs = [cl.outputs.index(controller_side(p, cl.outputs)) for p in points]
     A = np.asarray(cl.A, float)
     ch = Channels(A, np.asarray(cl.B, float)[:, ins], np.asarray(cl.C, float)[outs],
                    np.asarray(cl.D, float)[np.ix_(outs, ins)])
