@@ -331,9 +331,20 @@ def _report(args: argparse.Namespace) -> str:
 
 
 def _reproduce(args: argparse.Namespace) -> str:
+    from qarm_ctrl.design import Design
     from qarm_ctrl.simulation.reproduce import reproduce_table5
 
     design, _, _ = _design(args)
+    paper = Design.paper("hover")
+    if (design.gains, design.config) not in ((paper.gains, paper.config),
+                                             (Design.paper("force").gains, paper.config)):
+        changed = [k for k in design.keys() if k.startswith(("gains.", "config."))
+                   and design.get(k) != paper.get(k)]
+        raise UserError(
+            f"reproduce flies the paper's controllers (Tables 3 and 4) on the design's "
+            f"vehicle; design {design.name!r} changes {', '.join(changed[:4])}"
+            f"{' ...' if len(changed) > 4 else ''}: to fly its own gains, use "
+            f"qarm-ctrl compare designs/paper-hover.toml YOUR-DESIGN.toml")
     progress = _Progress("Table 5: both scenarios with the paper's controllers")
     rep = reproduce_table5(design.params, alternatives=not args.quick, progress=progress)
     progress.done()

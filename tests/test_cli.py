@@ -197,3 +197,12 @@ def test_margins_over_an_arm_range(capsys):
     with pytest.raises(SystemExit):
         main(["margins", "--q1-range", "10:0:5"])
     assert "START <= STOP" in capsys.readouterr().err
+
+
+def test_reproduce_refuses_a_design_with_its_own_gains(capsys):
+    """reproduce flies the paper's controllers on the design's vehicle: a design with
+    other gains is refused with one line naming what changed (no silent default)."""
+    assert main(["reproduce", "--quick", "--set", "gains.g_2=10"]) == 2
+    err = capsys.readouterr().err
+    assert "changes gains.g_2" in err and "qarm-ctrl compare" in err
+    assert len(err.strip().splitlines()) == 1
