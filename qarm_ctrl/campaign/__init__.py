@@ -19,6 +19,7 @@ _WHERE = {
     "register_key_space": "keys", "CampaignResult": "result", "wilson_interval": "result",
     "evaluate_sample": "run", "run_campaign": "run", "Distribution": "sampling",
     "worst_case_search": "worst", "WorstCase": "worst",
+    "campaign_document": "report", "build_campaign_report": "report",
 }
 __all__ = sorted(_WHERE)
 

@@ -7,7 +7,7 @@ the ``campaign`` subcommand, :func:`run` carries it out and returns ``(text, sta
 .. code-block:: text
 
     qarm-ctrl campaign FILE.toml [--workers N] [--dask ADDRESS|local] [--resume] [--out DIR]
-    qarm-ctrl campaign report DIR
+    qarm-ctrl campaign report DIR [--out DIR] [--text]   # HTML + PDF (DIR/report), summary
     qarm-ctrl campaign rerun FILE.toml (--sample N | --set KEY=VALUE ...) [--controller C]
     qarm-ctrl campaign worst FILE.toml [--workers N] [--dask ADDRESS|local]
 
@@ -48,8 +48,9 @@ def add_parser(subparsers, design_options: argparse.ArgumentParser | None = None
         description="Run a robustness campaign: sample the uncertain keys of a campaign "
                     "file, run the linear analysis and the nonlinear scenario at each "
                     "sample, stream the rows to a Parquet dataset. 'campaign report DIR' "
-                    "summarises a folder; 'campaign rerun FILE --sample N' re-runs one "
-                    "sample and writes its histories; 'campaign worst FILE' searches the "
+                    "summarises a folder and writes its HTML and PDF report; "
+                    "'campaign rerun FILE --sample N' re-runs one sample and writes its "
+                    "histories; 'campaign worst FILE' searches the "
                     "bounds for the worst value of a metric (differential evolution). "
                     "See docs/campaigns.md.")
     p.add_argument("target", metavar="FILE.toml|report|rerun|worst",
@@ -73,6 +74,8 @@ def add_parser(subparsers, design_options: argparse.ArgumentParser | None = None
                    help="worst: search for the largest or the smallest value")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print as JSON")
+    p.add_argument("--text", action="store_true",
+                   help="report: print the summary only (no HTML and PDF)")
     if not parents:
         p.add_argument("--set", action="append", default=None, type=_setting,
                        metavar="KEY=VALUE")
@@ -197,7 +200,13 @@ def _report(args) -> tuple[str, int]:
     result = CampaignResult.load(args.path)
     if args.json:
         return json.dumps(_result_json(result), indent=2, default=str), 0
-    return result.summary(n_worst=5), 0
+    text = result.summary(n_worst=5)
+    if args.text:
+        return text, 0
+    from qarm_ctrl.campaign.report import build_campaign_report
+
+    html, pdf, pages = build_campaign_report(result, args.out)
+    return text + f"\nreport: {html}\n        {pdf} ({pages} pages)", 0
 
 
 def _rerun(args) -> tuple[str, int]:
