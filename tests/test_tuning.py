@@ -181,3 +181,13 @@ def test_help_has_an_example(command, capsys):
         main([command, "--help"])
     assert exc.value.code == 0
     assert f"example: qarm-ctrl {command}" in capsys.readouterr().out
+
+
+def test_a_table_without_the_check_never_says_met():
+    """The fast evaluation alone is "unchecked" in the table, never "met" (a goal is
+    reported met only after the independent allmargin check)."""
+    gs = GoalSet((Goal("damping", min=0.001),), arm_angles_deg=(0.0,))
+    r = tune(PAPER, gs, free=["gains.kp_z"], check=False)
+    assert not r.met
+    row = [ln for ln in r.table().splitlines() if "damping" in ln][0]
+    assert row.rstrip().endswith("unchecked") and " met" not in row

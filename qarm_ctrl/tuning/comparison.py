@@ -69,7 +69,8 @@ class Comparison:
             out.append(f"{key:34s}" + "".join(f"{_fmt(v):>{w + 1}s}" for v in vals))
         if not self.differences:
             out.append("  (none)")
-        out += ["", f"goals ({self.goals.name}): worst case over arm angles and vehicles", head]
+        out += ["", f"goals ({self.goals.name}): worst case over arm angles and vehicles, "
+                f"fast evaluation (ok/NO: not the independent check of qarm-ctrl tune)", head]
         for g in self.goals.goals:
             cells = []
             for wd in self.worst:

@@ -228,7 +228,10 @@ class TuningResult:
             r = chk.get(g.name) or after.get(g.name)
             where = "" if r is None or math.isnan(r.arm_angle_deg) else \
                 f"v{r.vehicle} {r.arm_angle_deg:+.0f} deg {r.point}".rstrip()
-            ok = "" if r is None else ("met" if r.met else "MISSED")
+            # "met" only from the independent check; the fast evaluation alone is
+            # "unchecked" (never reported as met: tests/test_tuning.py)
+            ok = "" if r is None else ("unchecked" if g.name not in chk
+                                       else ("met" if r.met else "MISSED"))
             lines.append(f"{(('' if g.hard else '(soft) ') + g.requirement())[:34]:34s} "
                          f"{fmt(before.get(g.name))} {fmt(after.get(g.name))} "
                          f"{fmt(chk.get(g.name))}  {where} {ok}")
