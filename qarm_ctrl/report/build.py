@@ -148,16 +148,28 @@ class _Context:
         """The controller structure: the design's, else the defaults."""
         return self.design.config if self.design is not None else ControllerConfig()
 
+    def _survey_jobs(self) -> list[dict]:
+        """The margin survey as one job per gain table (the survey's outermost loop, so
+        the rows of the jobs, concatenated, are the survey's rows in its order)."""
+        spec = self.definition.margins
+        return [dict(params=self.params, gains=[self.gains(g)], labels=[self.label(g)],
+                     controllers=spec.controllers, derivatives=spec.derivatives,
+                     q1s=tuple(math.radians(q) for q in spec.q1_deg), points=spec.points,
+                     requirements=self.definition.requirements, config=self.config)
+                for g in spec.gains]
+
+    def prefetch_survey(self, pool) -> None:
+        """Start the survey's jobs on ``pool`` (processes) while other sections compute."""
+        if self._survey is None:
+            self._survey = [pool.submit(_survey_rows, job) for job in self._survey_jobs()]
+
     def survey(self):
         """The margin survey's rows, computed once per build (summary, margins, appendix)."""
         if self._survey is None:
-            spec = self.definition.margins
-            self._survey = margin_survey(
-                params=self.params, gains=[self.gains(g) for g in spec.gains],
-                labels=[self.label(g) for g in spec.gains], controllers=spec.controllers,
-                derivatives=spec.derivatives, q1s=tuple(math.radians(q) for q in spec.q1_deg),
-                points=spec.points, requirements=self.definition.requirements,
-                config=self.config).rows
+            self._survey = [_survey_rows(job) for job in self._survey_jobs()]
+        if not isinstance(self._survey, tuple):
+            self._survey = tuple(row for part in self._survey for row in (
+                part.result() if hasattr(part, "result") else part))
         return self._survey
 
     def reproduction(self):
@@ -168,6 +180,12 @@ class _Context:
             self.table5 = reproduce_table5(self.params,
                                            alternatives=self.definition.table5.alternatives)
         return self.table5
+
+
+def _survey_rows(job: dict) -> tuple:
+    """:func:`margin_survey`'s rows for one job (a module-level function: it runs in the
+    figure workers' processes too)."""
+    return margin_survey(**job).rows
 
 
 def stderr_progress(step: int, total: int, label: str) -> None:
@@ -975,6 +993,8 @@ def report_document(
     times: dict[str, float] = {}
     pool = _figure_pool(figure_workers)
     try:
+        if pool is not None and {"summary", "margins", "margin_table"} & set(keys):
+            ctx.prefetch_survey(pool)   # the survey runs apart while the others compute
         with matplotlib.rc_context(FIGURE_RC):
             for step, key in enumerate(order, start=1):
                 if progress is not None:
@@ -1071,8 +1091,9 @@ def build_report(
         The design to report on (its vehicle, gains, controller and requirements; see
         docs/report.md, section '3. A design's report').
     figure_workers : int
-        Processes that draw the figures (as SVG) while the next sections compute; 0 draws
-        them in this process.  The files are the same either way.
+        Processes that draw the figures (as SVG) and run the margin survey while the
+        other sections compute; 0 does everything in this process.  The files are the
+        same either way.
 
     Returns
     -------

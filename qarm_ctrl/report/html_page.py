@@ -74,7 +74,8 @@ def _mml(node) -> str:
         return f"<mtext>{escape(node.text)}</mtext>"
     if isinstance(node, Op):
         t = {"-": "−"}.get(node.text, node.text)
-        return f"<mo>{escape(t)}</mo>"
+        fence = ' stretchy="false"' if t in "()" else ""   # G(s), not a tall bracket
+        return f"<mo{fence}>{escape(t)}</mo>"
     if isinstance(node, Row):
         return "<mrow>" + "".join(_mml(i) for i in node.items) + "</mrow>"
     if isinstance(node, Frac):

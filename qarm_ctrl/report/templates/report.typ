@@ -132,6 +132,11 @@
   for b in s.blocks { render-block(b) }
 }
 
+// The colophon closes the body (after the appendix, a landscape table would leave it a
+// page of its own).
+#v(1.5em)
+#text(size: 7.5pt, fill: luma(80), meta.colophon)
+
 #if appendix.len() > 0 {
   pagebreak(weak: true)
   counter(heading).update(0)
@@ -141,6 +146,3 @@
     for b in s.blocks { render-block(b) }
   }
 }
-
-#v(1.5em)
-#text(size: 7.5pt, fill: luma(80), meta.colophon)
