@@ -375,9 +375,13 @@ def test_two_builds_are_identical(tmp_path, monkeypatch):
     d = ReportDefinition.from_toml_string(QUICK)
     a = build_report(d, out_dir=tmp_path / "a")
     b = build_report(d, out_dir=tmp_path / "b", figure_workers=0)   # drawn here, not apart
-    assert a.html.read_bytes() == b.html.read_bytes()
-    assert a.json.read_bytes() == b.json.read_bytes()
-    assert a.pdf.read_bytes() == b.pdf.read_bytes()
+    for x, y in ((a.json, b.json), (a.html, b.html), (a.pdf, b.pdf)):
+        one, two = x.read_bytes(), y.read_bytes()
+        if one != two:
+            i = next((k for k, (p, q) in enumerate(zip(one, two, strict=False)) if p != q),
+                     min(len(one), len(two)))
+            raise AssertionError(f"{x.name} differs at byte {i}: {one[i - 120:i + 40]!r} "
+                                 f"vs {two[i - 120:i + 40]!r}")
     assert b"2026-01-01" in a.html.read_bytes() and a.document.date.isoformat() == "2026-01-01"
 
 
