@@ -9,8 +9,9 @@
    wall times, the ratio, and the largest position difference.
 3. A batch of runs on one thread vs two (the compiled integrator releases the GIL).
 4. Rotor lag: the ``realistic`` parameter set (tau_m = 25 ms, four more states) vs
-   Table 2's instantaneous rotors, alternating, same process: median integration
-   times and their ratio, steps.
+   Table 2's instantaneous rotors on force-track (arm hanging, where the lagged loop
+   is stable), alternating, same process: median integration times, their ratio,
+   steps and the time per step.
 
 The machine is shared: the load average is printed before and after, and the
 medians are the figures to quote (the minimum shows what the code does when
@@ -128,17 +129,19 @@ def _rotor_lag(duration) -> None:
     last = {}
     for _ in range(5):
         for name, p in sets.items():
-            r = simulate("hover-arm", controller="dob", params=p, duration=duration)
+            r = simulate("force-track", controller="dob+feedforward", params=p,
+                         duration=duration)
             times[name].append(r.meta["wall_time_s"])
             last[name] = r
     base = statistics.median(times["Table 2 (tau_m = 0)"])
-    print("\n4. Rotor lag, hover-arm with the observer, 5 rounds")
+    print("\n4. Rotor lag, force-track with observer and feed-forward, 5 rounds")
     for name, ts in times.items():
         r = last[name]
+        steps = r.meta["accepted_steps"] + r.meta["rejected_steps"]
         print(f"{name:<28} integrate med {statistics.median(ts):.3f} s "
-              f"(x{statistics.median(ts) / base:.2f}), steps {r.meta['accepted_steps']}, "
-              f"RMS x {r.metrics['rms_x_error']:.4g} m, max pitch "
-              f"{r.metrics['max_abs_pitch_deg']:.3g} deg")
+              f"(x{statistics.median(ts) / base:.2f}), steps {steps}, "
+              f"{statistics.median(ts) / steps * 1e6:.2f} us/step, {r.message}, RMS y "
+              f"{r.metrics['rms_y_error']:.4g} m, peak |tau| {r.metrics['peak_torque']:.3g} N m")
 
 
 if __name__ == "__main__":
