@@ -78,3 +78,16 @@ def test_a_stable_other_vehicle_misses_claims_without_the_papers_prose():
     assert "docs/analysis.md" not in "".join(c.reason for c in missed
                                              if not c.text.startswith("Without"))
     assert "m_2 = 0.25" in rep.vehicle
+
+
+def test_the_effort_row_is_reported_from_both_starts(heavy):
+    # docs/assumptions.md §23: the cold runs are Table 5's; two bumpless force-track runs
+    # give the effort row's other reading, with the text built from their numbers.
+    row = next(r for r in heavy.rows if r.key == "rms_torque")
+    assert {"model baseline, cold start", "model proposed, cold start",
+            "model baseline, bumpless start", "model proposed, bumpless start",
+            "reading"} <= set(row.extra)
+    base = heavy.results[("force-track", "baseline")]
+    assert base.meta["start"] == "cold" and row.model_baseline == base.metrics["rms_torque"]
+    assert f"peak {base.metrics['peak_torque']:.3g} N m" in row.extra["reading"]
+    assert "rotors saturated 0 ms" in row.extra["model baseline, bumpless start"]
