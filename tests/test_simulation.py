@@ -362,3 +362,14 @@ def test_peaks_are_found_between_the_samples():
         assert sparse.metrics[name] == pytest.approx(dense.metrics[name], rel=1e-6), name
     assert sparse.metrics["max_abs_pitch_deg"] == pytest.approx(theta_dense, rel=1e-6)
     assert sparse.metrics["max_abs_pitch_deg"] >= theta_dense
+
+
+def test_python_control_engine_reports_progress():
+    """The python-control engine (which once ran > 400 s silently) calls progress as it
+    integrates, monotonically, up to the end of the run."""
+    seen = []
+    simulate("torque-step", controller="dob", duration=0.5, engine="python-control",
+             progress=lambda t, t_end: seen.append((t, t_end)))
+    assert len(seen) >= 10
+    times = [t for t, _ in seen]
+    assert times == sorted(times) and seen[-1][1] == 0.5 and times[-1] > 0.45

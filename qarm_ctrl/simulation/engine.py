@@ -1190,7 +1190,8 @@ def _python_control_system(ctrl: PaperController, *, saturate: bool,
 
 
 def _run_python_control(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *,
-                        rtol: float, atol: float, method: str, saturate: bool):
+                        rtol: float, atol: float, method: str, saturate: bool,
+                        progress=None):
     drive = _scenario_signals(sc)
     sys, wiring = _python_control_system(ctrl, saturate=saturate, driven=_active(drive))
 
@@ -1217,7 +1218,13 @@ def _run_python_control(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, 
     i_angles = [first + plant.states.index(s) for s in _DIVERGENCE_ANGLES]
     i_pos = [(first + plant.states.index(s), r) for s, r in _DIVERGENCE_POSITIONS]
 
+    t_end, shown = float(t_out[-1]), [0.0]
+
     def diverged_event(t, x, *args):
+        # solve_ivp evaluates the event after every step: the progress hook rides on it
+        if progress is not None and t >= shown[0] + 0.01 * t_end:
+            shown[0] = t
+            progress(min(t, t_end), t_end)
         if not np.all(np.isfinite(x[i_states])):
             return -1.0
         err = max(abs(x[i] - driven(r, t)) for i, r in i_pos)
@@ -1322,7 +1329,8 @@ def simulate(
     overrides : dict, optional
         Dotted-key scenario overrides (``{"arm.q1": 0.0}``).
     progress : callable(t, t_end), optional
-        Called as the fast engine advances.
+        Called as the run advances (the python-control engine: after its solver's
+        steps, at most every 1 % of the duration).
 
     Returns
     -------
@@ -1381,7 +1389,8 @@ def simulate(
                                          progress=progress)
     else:
         sig, t, status, meta = _run_python_control(ctrl, sc, t_out, rtol=rtol, atol=atol,
-                                                     method=method, saturate=saturate)
+                                                     method=method, saturate=saturate,
+                                                     progress=progress)
     meta.update({"wall_time_s": time.perf_counter() - start, "rtol": rtol, "atol": atol,
                  "output_dt": output_dt, "duration": sc.duration, "saturate": saturate,
                  "stopped_early": bool(status), "status": int(status),
