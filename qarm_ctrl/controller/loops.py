@@ -1,32 +1,15 @@
 r"""Closed loops of the linearised vehicle with the paper's controller, with analysis points.
 
-:func:`closed_loop` interconnects, by signal name, the locked-joint
-linearisation of the vehicle (:func:`~qarm_ctrl.linear.linearize.linearize_hover`)
-with the blocks of :func:`~qarm_ctrl.controller.blocks.paper_controller`.  The
-blocks and the connection rule are :func:`~qarm_ctrl.controller.wiring.closed_loop_wiring`'s,
-the same wiring the simulation engines run with the nonlinear plant, command
-law and mixer.
-
-Analysis (loop-break) points sit where a loop can be opened one at a time
-with all the others closed:
-
-* at each plant input -- ``"T"``, ``"tau_x"``, ``"tau_y"``, ``"tau_z"`` -- between
-  the controller's command (``T_cmd``, ``tau_x_cmd``, ...) and the plant;
-* at each outer-loop acceleration command -- ``"ax"``, ``"ay"``, ``"az"`` --
-  between the position PID (``ax_d``, ...) and the attitude-command law.
-
-Each point is a small summing block ``plant_side = controller_side +
-disturbance``, so the closed loop also has the inputs ``tau_x_dis``, ...,
-``ax_dis``, ... for injecting disturbances at that point.  The controller reads
-the plant's states through a sensor block ``<state>_meas = <state> +
-<state>_noise``, so measurement noise (e.g. gyro noise ``wx_noise``) can be
-injected too.  With
-``open_at=point`` the block is left out: the plant side becomes an input and
-the controller side an output (with lagging rotors, ``params.tau_m > 0``, the
-rotors' wrench ``T_rot``, ``tau_*_rot``: the rotors are on the controller side of
-the point, as the mixer is in the nonlinear loop), and :func:`loop_transfer` returns
-:math:`L = -\,(\text{controller side} \leftarrow \text{plant side})`, the loop
-transfer in the negative-feedback convention, so that :math:`S = 1/(1 + L)`.
+:func:`closed_loop` interconnects, by signal name, the locked-joint linearisation of
+the vehicle (:func:`~qarm_ctrl.linear.linearize.linearize_hover`) with the blocks of
+:func:`~qarm_ctrl.controller.blocks.paper_controller`, through the one wiring
+(:func:`~qarm_ctrl.controller.wiring.closed_loop_wiring`) that the simulation engines
+run with the nonlinear plant.  Analysis points (``T``, ``tau_x``, ``tau_y``, ``tau_z``
+at the plant inputs; ``ax``, ``ay``, ``az`` at the acceleration commands) are summing
+blocks ``plant side = controller side + <point>_dis``; ``open_at=point`` leaves one
+open and :func:`loop_transfer` returns :math:`L = -(\text{controller side} \leftarrow
+\text{plant side})`, so that :math:`S = 1/(1 + L)`.  Measurement noise enters at
+``<state>_noise``.  See docs/controller.md.
 """
 
 from __future__ import annotations

@@ -1,32 +1,14 @@
 r"""Kinematics of the quadrotor carrying a single-joint arm.
 
-Frames and conventions (reference paper, "System Description and Dynamics
-Modeling", Table 1; docs/assumptions.md §5 and §9):
-
-* World frame :math:`\Sigma_g`: z up, gravity :math:`-g e_3`.
-* Body frame :math:`\Sigma_b` at the quadrotor's own centre of mass (without
-  the arm), thrust along :math:`+z_b`.  Body-to-world rotation
-  :math:`R = R_z(\psi) R_y(\theta) R_x(\phi)` (:func:`rotation_zyx`).
-* Angular velocity :math:`\omega` in body axes; ZYX Euler-rate kinematics
-  :math:`\dot\Theta = W(\phi, \theta)\,\omega` (:func:`euler_rate_matrix`),
-  which the paper omits (docs/assumptions.md §5).
-* Manipulator base frame :math:`\Sigma_{bm}` at the body origin with
-  :math:`x_{bm} = x_b`, :math:`z_{bm} = -z_b` (:data:`R_B_BM`), then the
-  standard D-H transforms of Table 1 (:func:`dh_transform`,
-  :func:`dh_parameters`).  Link 1 hangs rigidly from the body to the joint at
-  :math:`(0, 0, -L_1)`; the joint axis is :math:`z_1 = -y_b`; the end effector
-  sits at :math:`(L_2\cos q_1, 0, -L_1 + L_2\sin q_1)` in body axes, so
-  :math:`q_1 = 0` points the arm forward and :math:`q_1 = -\pi/2` hangs it
-  straight down (docs/assumptions.md §9).
-* Link centres of mass at mid-length.  Inertias are principal moments about
-  each body's own centre of mass: the quadrotor's and link 1's in body axes,
-  link 2's in its D-H frame 2 (:func:`inertia_tensors_body`).
-
-The plant state (14) is :data:`STATE_NAMES`: body-origin position and velocity
-in world axes, ZYX Euler angles, body-axis angular velocity, joint angle and
-rate.  The momentum and energy functions at the end of the module are built
-directly from the three bodies' kinematics, so that they can serve as
-independent checks (conservation laws) of the dynamics.
+Rotations (:func:`rotation_zyx`, body to world, ZYX), Euler-rate kinematics
+(:func:`euler_rate_matrix`, which the paper omits: docs/assumptions.md §5), the D-H
+transforms of the paper's Table 1 (:func:`dh_transform`, :func:`dh_parameters`), the
+arm's positions and inertias in body axes (:func:`inertia_tensors_body`), and the
+three bodies' momentum and energy, built from the kinematics alone so that they can
+check the dynamics independently (conservation laws).  The plant state (14) is
+:data:`STATE_NAMES`.  Frames, signs and the arm's angle convention
+(:math:`q_1 = -\pi/2` hangs it straight down) are in docs/conventions.md and
+docs/assumptions.md §9.
 """
 
 from __future__ import annotations

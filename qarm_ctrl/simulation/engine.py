@@ -4,44 +4,16 @@ Both engines run the closed loop of
 :func:`~qarm_ctrl.controller.wiring.closed_loop_wiring` with the nonlinear plant
 (prescribed joint: ``ddq1`` from the scenario), the nonlinear attitude-command law
 and the mixer -- the blocks and the connection by signal name that the linear
-analysis (:func:`~qarm_ctrl.controller.loops.closed_loop`) uses:
+analysis (:func:`~qarm_ctrl.controller.loops.closed_loop`) uses.
+``engine="python-control"`` interconnects their python-control systems and integrates
+with :func:`control.input_output_response`: the reference.  ``engine="fast"`` runs the
+same blocks compiled (numba), every signal index generated from the wiring's names
+(:func:`_layout`), with an adaptive Dormand--Prince 5(4) integrator, dense output, the
+metrics' integrands as quadrature states and a divergence watch
+(:data:`DIVERGENCE_ANGLE`, :data:`DIVERGENCE_POSITION`).
 
-.. code-block:: text
-
-    scenario --refs--> position PID --ax_d--> attitude command (kernel) --T_d, phi_d, theta_d-->
-    inner loop (attitude PID + observer + feed-forward) --tau_cmd--> mixer (kernel, saturation)
-    --T_rot, tau_rot--> (+ tau_dis: the analysis points) --T, tau--> plant
-
-Loop inputs the scenario leaves at zero (sensor noise, the other analysis points'
-disturbances) drop out (:meth:`~qarm_ctrl.controller.wiring.Wiring.driven`).
-
-``engine="python-control"`` interconnects the blocks' python-control systems
-(:meth:`~qarm_ctrl.controller.wiring.Wiring.interconnect`) and integrates with
-:func:`control.input_output_response` (``solve_ivp``; ``method``, ``rtol``,
-``atol``).  It is the reference.
-
-``engine="fast"`` runs the same blocks compiled (numba): the linear ones by their
-``A, B, C, D``, the plant, command law and mixer by the kernels their
-python-control systems wrap
-(:func:`~qarm_ctrl.model.coupled.prescribed_state_derivative_work`,
-:func:`~qarm_ctrl.controller.blocks.attitude_command_kernel`,
-:func:`~qarm_ctrl.controller.mixer.mix_kernel`), every signal index generated from
-the wiring's names (:func:`_layout`).  It integrates them with an adaptive
-Dormand--Prince 5(4) scheme with PI step-size control (Hairer, Norsett & Wanner,
-*Solving ODEs I*, II.4-5, as in their DOPRI5), also compiled; the uniform output
-times come from its fourth-order continuous extension (dense output), and the
-steps land exactly on the controller samples of a sampled run.
-
-The fast engine also integrates the metrics' integrands as quadrature states (left out
-of the step-size control) and tracks the peaks at every step and, for the state errors,
-inside the steps on the continuous extension, so the metrics do not depend on
-``output_dt`` (docs/assumptions.md §22).  Lagging rotors (``params.tau_m > 0``) are plant
-states (§19); the scenario's ``start`` sets the controller's initial states (§23).
-
-Every run watches for divergence: a non-finite state, |roll| or |pitch| above
-:data:`DIVERGENCE_ANGLE` (80 degrees), or a position error above
-:data:`DIVERGENCE_POSITION` (100 m) stops the run there; the histories up to that
-time are kept and the result says where and when.
+See docs/simulation.md (the engines, the integrator, divergence) and
+docs/realism.md (rotor lag, the bumpless start, metrics from the integrator).
 """
 
 from __future__ import annotations
