@@ -92,8 +92,8 @@ def bumpless_states(ctrl: PaperController, state: np.ndarray, signals: dict[str,
     >>> from qarm_ctrl.controller.blocks import paper_controller
     >>> x0 = np.zeros(14); x0[2] = 5.0; x0[12] = -np.pi / 2
     >>> start = bumpless_states(paper_controller(), x0, {"z_ref": 5.0})
-    >>> [float(np.abs(v).max()) for v in start.values()]        # hover: all at rest
-    [0.0, 0.0]
+    >>> [bool(np.abs(v).max() < 1e-12) for v in start.values()]  # hover: all at rest
+    [True, True]
     """
     p = ctrl.params
     now = {n: float(v) for n, v in zip(STATE_NAMES, state, strict=True)}

@@ -85,7 +85,7 @@ def linearize_rotors(
     Examples
     --------
     >>> R = linearize_rotors(QuadArmParams(tau_m=0.02))
-    >>> sorted(set(np.round(R.poles().real, 9)))
+    >>> sorted({float(p) for p in np.round(R.poles().real, 9)})
     [-50.0]
     """
     if not has_rotor_lag(params):
