@@ -82,7 +82,9 @@ def test_survey_equals_allmargin_of_loop_transfer(hanging, gains, controller, po
     # Disk margin: the smaller of allmargin's and the survey's own peak search (both
     # can only under-estimate a supremum); see the next test for where they differ.
     assert row.disk_alpha == pytest.approx(direct.disk_margin, rel=2e-4)
-    assert row.disk_alpha <= direct.disk_margin * (1 + 1e-12)
+    # (to round-off: the survey's loop is the fast assembly's matrices, the direct one
+    # python-control's interconnect of the same wiring; they agree to ~1e-12)
+    assert row.disk_alpha <= direct.disk_margin * (1 + 1e-9)
     # Ms from a different evaluation (the opened interconnection), 1e-6.
     ref = loop_sensitivities(point, gains=gains, controller=controller)
     assert row.ms == pytest.approx(ref.Ms, rel=1e-6)

@@ -26,7 +26,8 @@ _SPAN_FACTOR = 100.0        # ... and 100x beyond the slowest and fastest pole
 _DAMPED_BAND = 0.5          # closed-loop poles below this damping get a dense band
 _BAND_POINTS = 25
 _ZOOM_POINTS = 21
-_ZOOM_WIDTH = 1e-7          # zoom until a bracket is this narrow (relative)
+_ZOOM_WIDTH = 1e-6          # zoom until a bracket is this narrow (relative): the
+#                             peak value is then exact to ~(1e-6 / zeta)^2 relative
 _ZOOM_ROUNDS = 12
 _CHUNK = 2_000_000          # elements of the (N, n, n) work array per solve
 
@@ -183,7 +184,7 @@ def peaks(f: Callable[[np.ndarray], np.ndarray], w: np.ndarray, F: np.ndarray, *
 
     The ``maxima`` largest interior local maxima of each column are zoomed in on
     (21 log-spaced points across the bracket, all brackets of a round in one call of
-    ``f``) until a bracket is :math:`10^{-7}` wide relative to its frequency; ``f``
+    ``f``) until a bracket is :math:`10^{-6}` wide relative to its frequency; ``f``
     maps a 1-D array of frequencies to an (n, n_col) array.  ``ends``, shape
     (2, n_col), are the exact values at :math:`\omega = 0` and :math:`\infty`: a larger
     end wins, with frequency 0 or ``inf``.

@@ -78,6 +78,7 @@ SECTIONS = (
     ("trim", "Hover trim"),
     ("transfer", "Transfer functions G, G_n, Q, G_d"),
     ("margins", "Margins at every analysis point"),
+    ("arm_range", "Margins over the arm's range"),
     ("observer_loop", "The observer loop: Bode, Nyquist, Nichols"),
     ("robustness", "Sensitivity and robustness"),
     ("scenarios", "Nonlinear scenarios"),
@@ -128,6 +129,7 @@ class _Context:
     table5: Any = None
     design: Design | None = None
     _survey: Any = None
+    _arm_range: Any = None
 
     def gains(self, label: str):
         """The gains a definition's label names: a preset, or ``"design"``."""
@@ -163,6 +165,24 @@ class _Context:
         if self._survey is None:
             self._survey = [pool.submit(_survey_rows, job) for job in self._survey_jobs()]
 
+    def prefetch_arm_range(self, pool) -> None:
+        """Start the arm-range surveys on ``pool`` while other sections compute."""
+        if self._arm_range is None:
+            self._arm_range = {c: pool.submit(_design_survey, d)
+                               for c, d in self._arm_range_designs().items()}
+
+    def _arm_range_designs(self) -> dict[str, Design]:
+        controllers = [c for c in ("baseline", "dob") if c in self.definition.margins.controllers]
+        return {c: _arm_range_design(self, c) for c in controllers or ["dob"]}
+
+    def arm_range(self) -> dict:
+        """Controller -> (design, its survey over the design's arm angles)."""
+        designs = self._arm_range_designs()
+        if self._arm_range is None:
+            self._arm_range = {c: _design_survey(d) for c, d in designs.items()}
+        return {c: (designs[c], s.result() if hasattr(s, "result") else s)
+                for c, s in self._arm_range.items()}
+
     def survey(self):
         """The margin survey's rows, computed once per build (summary, margins, appendix)."""
         if self._survey is None:
@@ -180,6 +200,11 @@ class _Context:
             self.table5 = reproduce_table5(self.params,
                                            alternatives=self.definition.table5.alternatives)
         return self.table5
+
+
+def _design_survey(design: Design):
+    """``design.survey()`` (module level: it runs in the figure workers too)."""
+    return design.survey()
 
 
 def _survey_rows(job: dict) -> tuple:
@@ -592,6 +617,78 @@ def section_margin_table(ctx: _Context) -> Section:
     return s
 
 
+def _arm_range_design(ctx: _Context, controller: str) -> Design:
+    """The design whose margins are swept over the arm angles: the report's design, or
+    the vehicle with the first gain table of the margin survey."""
+    req = ctx.definition.requirements
+    if ctx.design is not None:
+        return ctx.design.replace(controller=controller, requirements=req)
+    label = ctx.definition.margins.gains[0]
+    return Design.paper("force" if label == "paper-force" else "hover").replace(
+        params=ctx.params, gains=ctx.gains(label), config=ctx.config, controller=controller,
+        requirements=req)
+
+
+def section_arm_range(ctx: _Context) -> Section:
+    """Margins at every point against the arm angle, for the baseline and the observer:
+    the survey over the design's arm angles (``hover-arm`` turns the arm through all of
+    them), the worst case per point and where it binds."""
+    s = Section("arm_range", "Margins over the arm's range")
+    body, classes, numbers, weak = [], [], {}, []
+    for c, (d, survey) in ctx.arm_range().items():
+        angles = ", ".join(f"{a:g}" for a in (d.arm_angles_deg[0], d.arm_angles_deg[-1]))
+        for point in dict.fromkeys(r.point for r in survey):
+            sel = [r for r in survey if r.point == point]
+            stable = [r for r in sel if r.stable]
+            unstable = [math.degrees(r.q1) for r in sel if not r.stable]
+            pm = min(stable, key=lambda r: abs(r.pm_deg)) if stable else None
+            dm = min(stable, key=lambda r: r.dm_s) if stable else None
+            ms = max(stable, key=lambda r: r.ms) if stable else None
+            n_fail = sum(not r.passed for r in sel)
+            if pm is not None and not pm.passed:
+                weak.append((abs(pm.pm_deg), c, point, math.degrees(pm.q1)))
+            body.append((
+                c, point, f"{n_fail} of {len(sel)}",
+                "-" if pm is None else f"{_g(abs(pm.pm_deg), '.1f')} at "
+                                       f"{math.degrees(pm.q1):+.0f}°",
+                "-" if dm is None else f"{_g(1e3 * dm.dm_s, '.3g')} at "
+                                       f"{math.degrees(dm.q1):+.0f}°",
+                "-" if ms is None else f"{_g(ms.ms, '.3f')} at {math.degrees(ms.q1):+.0f}°",
+                ", ".join(f"{a:+.0f}°" for a in unstable) or "none",
+                _badge(n_fail == 0, "PASS" if n_fail == 0 else "FAIL " + ",".join(
+                    sorted({REQUIREMENT_LABELS[n] for r in sel for n in r.failed})))))
+            classes.append("pass" if n_fail == 0 else "fail")
+        numbers[c] = [{**r.to_dict(), "q1_deg": round(math.degrees(r.q1), 9),
+                       "verdict": r.verdict} for r in survey]
+        s.blocks.append(FigureBlock(
+            f"Margins of {d.name!r} with controller {c!r} at every analysis point "
+            f"against the arm angle ({angles}° in steps of "
+            f"{d.arm_angles_deg[1] - d.arm_angles_deg[0]:g}°); requirements dashed, "
+            f"angles where the closed loop is unstable shaded.",
+            figures.arm_range(survey, f"{d.name}: {c}"), id=f"fig-arm-range-{c}"))
+    ref = "@[sec-margins]" if "margins" in ctx.definition.sections else "the margins section"
+    intro = (f"The survey of {ref} looks at the arm angles of the report definition; "
+             f"`hover-arm` turns the arm through every angle, and a requirement is met "
+             f"only if it holds over the whole range. Here every analysis point is "
+             f"surveyed at the design's arm angles, all other loops closed "
+             f"(`Design.survey()`); @[tab-arm-range] gives the worst case per point and "
+             f"the angle where it binds.")
+    if weak:
+        pm, c, point, q1 = min(weak)
+        intro += (f" The weakest loop is {point} with controller {c!r} at q1 = {q1:+.0f}°: "
+                  f"PM {_g(pm, '.1f')}°, below the "
+                  f"{_g(ctx.definition.requirements.phase_margin_deg, '.0f')}° required.")
+    s.blocks.insert(0, Paragraph(intro))
+    s.blocks.insert(1, Table(
+        "Worst case over the arm's range per controller and analysis point",
+        ("controller", "point", "loops failing", "min |PM| [deg] at q1", "min DM [ms] at q1",
+         "max Ms at q1", "unstable at", "verdict"), tuple(body), tuple(classes),
+        align=("left", "left", "right", "left", "left", "left", "left", "left"),
+        table_id="tab-arm-range"))
+    ctx.numbers["arm_range"] = numbers
+    return s
+
+
 def _crossover_table(m, what: str) -> Table:
     rows = [(float(w), "phase crossover", f"GM {_g(db(g), '+.4g')} dB", "-")
             for g, w in zip(m.gain_margin, m.gm_frequency, strict=True)]
@@ -995,6 +1092,8 @@ def report_document(
     try:
         if pool is not None and {"summary", "margins", "margin_table"} & set(keys):
             ctx.prefetch_survey(pool)   # the survey runs apart while the others compute
+        if pool is not None and "arm_range" in keys:
+            ctx.prefetch_arm_range(pool)
         with matplotlib.rc_context(FIGURE_RC):
             for step, key in enumerate(order, start=1):
                 if progress is not None:

@@ -41,8 +41,8 @@ GAIN_LABELS = (*GAIN_PRESETS, "design")
 #: The sections a report can hold, in report order (the appendix last):
 #: ``qarm_ctrl.report.SECTIONS`` pairs them with their titles.
 SECTION_KEYS = ("summary", "model", "parameters", "trim", "transfer", "margins",
-                "observer_loop", "robustness", "scenarios", "table5", "assumptions",
-                "margin_table")
+                "arm_range", "observer_loop", "robustness", "scenarios", "table5",
+                "assumptions", "margin_table")
 
 #: The paper-reproduction report: the default definition, verbatim the content of the
 #: repository's ``reports/paper-reproduction.toml`` (a test checks they agree).
@@ -56,8 +56,9 @@ nothing is tuned to match the paper. Linear analysis at hover, loop-at-a-time ma
 against the requirements below, the observer loop, sensitivity and robustness, and the \
 two nonlinear scenarios of the paper with its Table 5 side by side."""
 # The sections rendered, in this order (docs/report.md lists them); all by default.
-sections = ["summary", "model", "parameters", "trim", "transfer", "margins", "observer_loop",
-            "robustness", "scenarios", "table5", "assumptions", "margin_table"]
+sections = ["summary", "model", "parameters", "trim", "transfer", "margins", "arm_range",
+            "observer_loop", "robustness", "scenarios", "table5", "assumptions",
+            "margin_table"]
 
 [requirements]
 gain_margin_db = 6.0

@@ -15,7 +15,8 @@ from matplotlib.figure import Figure
 
 from qarm_ctrl import plots
 
-__all__ = ["bode", "nyquist", "nichols", "sensitivity", "robustness", "time_history"]
+__all__ = ["bode", "nyquist", "nichols", "sensitivity", "robustness", "time_history",
+           "arm_range"]
 
 
 def bode(L, margins, title: str) -> Figure:
@@ -59,3 +60,9 @@ def time_history(results, labels: Sequence[str], signals: Sequence[str],
     """Time histories of several runs of one scenario (errors against the reference)."""
     return plots.time_history_plot(list(results), tuple(signals), labels=list(labels),
                                    title=title).figure
+
+
+def arm_range(survey, title: str) -> Figure:
+    """PM, GM both ways, DM and Ms of a :class:`~qarm_ctrl.analysis.MarginSurvey`
+    against the arm angle, one line per analysis point."""
+    return plots.arm_range_plot(survey, title=title).figure
