@@ -20,6 +20,8 @@ from pathlib import Path
 
 import pytest
 
+from qarm_ctrl.analysis import allmargin
+from qarm_ctrl.controller import loop_transfer
 from qarm_ctrl.report import PAPER_REPRODUCTION_TOML, SECTIONS, ReportDefinition, build_report
 from qarm_ctrl.report import build as report_build
 from qarm_ctrl.report.assumptions import ASSUMPTIONS_MARKDOWN
@@ -574,3 +576,16 @@ def test_a_design_report_analyses_the_design(tmp_path):
     assert ("design 'fast'" in text) or ("design &#x27;fast&#x27;" in text)
     with pytest.raises(ValueError, match="names gains 'design' but no design"):
         build_report(definition, out_dir=tmp_path / "none")
+
+
+def test_default_report_shows_the_arm_up_weakness_allmargin_gives(default_report):
+    """The arm-range section's worst pitch loop is the one allmargin gives, computed here
+    independently on loop_transfer at q1 = +90 deg (baseline PM 21.8 deg < 45 deg)."""
+    out, _ = default_report
+    rows = [r for r in out.numbers["arm_range"]["baseline"] if r["point"] == "tau_y"]
+    worst = min((r for r in rows if r["stable"]), key=lambda r: abs(r["pm_deg"]))
+    assert worst["q1_deg"] == pytest.approx(90.0)
+    m = allmargin(loop_transfer("tau_y", controller="baseline", q1=math.pi / 2))
+    assert abs(worst["pm_deg"]) == pytest.approx(m.binding_phase_margin, rel=1e-6)
+    assert worst["verdict"] != "pass"
+    assert "Margins over the arm" in out.html.read_text(encoding="utf-8")
