@@ -84,8 +84,11 @@ def _crossover(L0, tau):
 @pytest.mark.parametrize("point", ["T", "tau_y"])
 def test_margins_fall_as_the_added_pole_predicts(point):
     L0 = loop_transfer(point, controller="baseline")
-    # The loop broken at a wrench point goes round the rotors: L = L0 / (tau_m s + 1)
-    # (the rotor lag is the same scalar on every channel, so it commutes).
+    # The loop broken at a wrench point goes round the rotors: L = L0 / (tau_m s + 1).
+    # Exact only where the other wrench channels do not couple into the broken one, as at
+    # the default arm angle q1 = -90 deg (hanging): there it holds to round-off.  At
+    # q1 = 0 or 45 deg the other (also lagged) channels couple in and the identity is off
+    # by 0.3-9 % (measured: T 1.7e-2 and 9.0e-2, tau_y 5.4e-3 and 2.8e-3).
     L = loop_transfer(point, LAG, controller="baseline")
     w = np.logspace(-2, 3, 40)
     np.testing.assert_allclose(L(1j * w) * (1 + 1j * w * TAU), L0(1j * w), rtol=1e-9)
@@ -104,7 +107,12 @@ def test_margins_fall_as_the_added_pole_predicts(point):
     assert abs(float(m.pm_frequency[0]) - wc) < 1e-6 * wc
     assert abs(float(m.phase_margin[0]) - pm) < 1e-5
     assert abs(float(m.delay_margin[0]) - math.radians(pm) / wc) < 1e-8
+    # The delay margin falls at T (87.2 -> 70.8 ms).  At tau_y it rises (6.0 -> 10.5 ms):
+    # the lag pulls the crossover down from 297 to 88 rad/s faster than it takes phase
+    # (PM 102.6 -> 52.9 deg), and DM = PM / w_c.
     assert float(m.delay_margin[0]) < float(m0.delay_margin[0]) or point == "tau_y"
+    if point == "tau_y":
+        assert float(m.pm_frequency[0]) < 0.5 * wc0 and m.delay_margin[0] > m0.delay_margin[0]
     assert float(m.phase_margin[0]) < float(m0.phase_margin[0]) - 20.0
 
 
