@@ -31,7 +31,8 @@ def discretize(block: control.StateSpace, Ts: float, method: str = "zoh",
     Parameters
     ----------
     block : control.StateSpace
-        Continuous-time (``dt = 0``).
+        Continuous-time (``dt = 0``), or a static gain with ``dt = None`` (the
+        linearised attitude-command law).
     Ts : float
         Sample period [s], > 0.
     method : {"zoh", "foh", "bilinear"}
@@ -59,7 +60,7 @@ def discretize(block: control.StateSpace, Ts: float, method: str = "zoh",
     """
     if not isinstance(block, control.StateSpace):
         raise ValueError(f"block: must be a control.StateSpace, got {type(block).__name__}")
-    if not control.isctime(block, strict=True):
+    if not (control.isctime(block, strict=True) or (block.dt is None and not block.nstates)):
         raise ValueError(f"block {block.name!r}: must be continuous-time (dt = 0), "
                          f"has dt = {block.dt!r}")
     if isinstance(Ts, bool) or not isinstance(Ts, (int, float, np.floating)) or not (

@@ -32,6 +32,7 @@ import numpy as np
 from scipy.linalg import expm, solve_continuous_are, solve_discrete_are
 
 from qarm_ctrl.model.kinematics import STATE_NAMES
+from qarm_ctrl.sensing.config import ESTIMATOR_KEYS, EstimatorConfig
 from qarm_ctrl.sensing.sensors import Accelerometer, PositionFix, white_noise_std
 
 __all__ = [
@@ -157,9 +158,9 @@ class ComplementaryFilter:
         IMU rate of :meth:`step` [Hz].
     """
 
-    tilt_bandwidth: float = 0.2
-    yaw_bandwidth: float = 0.2
-    damping: float = 1.0
+    tilt_bandwidth: float = EstimatorConfig.tilt_bandwidth
+    yaw_bandwidth: float = EstimatorConfig.yaw_bandwidth
+    damping: float = EstimatorConfig.damping
     g: float = 9.81
     rate: float = 1000.0
 
@@ -643,127 +644,3 @@ class PositionKalmanFilter:
         return control.ss(Ac, Bc, Cc, np.zeros((6, 8)),
                           inputs=[*ACCEL, "phi_hat", "theta_hat", *FIX],
                           outputs=list(POSITION_OUTPUTS), states=list(self.STATES), name=name)
-
-
-# ---------------------------------------------------------------------------------------
-# The [estimators] table
-# ---------------------------------------------------------------------------------------
-#: Keys of the ``[estimators]`` table (``estimators.<key>`` in a design).
-ESTIMATOR_KEYS = ("attitude.tilt_bandwidth", "attitude.yaw_bandwidth", "attitude.damping",
-                  "position.estimate_bias")
-
-
-@dataclass(frozen=True)
-class EstimatorConfig:
-    """The estimators' settings: the ``[estimators]`` table of a design.
-
-    Attributes
-    ----------
-    tilt_bandwidth, yaw_bandwidth : float
-        The complementary filter's crossovers [rad/s] (``estimators.attitude.*``).
-    damping : float
-        Its damping ratio [-].
-    estimate_bias : bool
-        The Kalman filter estimates the accelerometer bias
-        (``estimators.position.estimate_bias``).
-
-    Examples
-    --------
-    >>> cfg = EstimatorConfig.from_dict({"attitude": {"tilt_bandwidth": 0.1}})
-    >>> cf, kf = cfg.build()
-    >>> cf.tilt_bandwidth, kf.nx
-    (0.1, 3)
-    >>> EstimatorConfig.from_dict({"attitude.tilt_bandwith": 0.1})
-    Traceback (most recent call last):
-    ...
-    ValueError: estimators: unknown key 'estimators.attitude.tilt_bandwith' (did you mean \
-'estimators.attitude.tilt_bandwidth'?); allowed: estimators.attitude.tilt_bandwidth, \
-estimators.attitude.yaw_bandwidth, estimators.attitude.damping, \
-estimators.position.estimate_bias
-    """
-
-    tilt_bandwidth: float = ComplementaryFilter.tilt_bandwidth
-    yaw_bandwidth: float = ComplementaryFilter.yaw_bandwidth
-    damping: float = ComplementaryFilter.damping
-    estimate_bias: bool = True
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.estimate_bias, bool):
-            raise ValueError(f"estimators.position.estimate_bias = {self.estimate_bias!r}: "
-                             "must be true or false")
-        # the complementary filter validates (and names) the attitude settings
-        ComplementaryFilter(self.tilt_bandwidth, self.yaw_bandwidth, self.damping)
-
-    @classmethod
-    def from_dict(cls, values, *, source: str = "estimators") -> EstimatorConfig:
-        """Build from the ``[estimators]`` table (sub-tables or dotted keys).
-
-        Parameters
-        ----------
-        values : mapping
-            ``{"attitude": {...}, "position": {...}}`` or ``{"attitude.damping": ...}``
-            (a leading ``"estimators."`` is accepted).
-        source : str
-            Prefix of error messages.
-
-        Raises
-        ------
-        ValueError
-            Naming the dotted key of an unknown key or a bad value.
-        """
-        import difflib
-
-        flat = {}
-        for key, value in values.items():
-            k = key[len("estimators."):] if key.startswith("estimators.") else key
-            if k in ("attitude", "position") and isinstance(value, dict):
-                flat.update({f"{k}.{sub}": v for sub, v in value.items()})
-            else:
-                flat[k] = value
-        allowed = [f"estimators.{k}" for k in ESTIMATOR_KEYS]
-        for k in flat:
-            if k not in ESTIMATOR_KEYS:
-                near = difflib.get_close_matches(f"estimators.{k}", allowed, n=1, cutoff=0.6)
-                hint = f" (did you mean {near[0]!r}?)" if near else ""
-                raise ValueError(f"{source}: unknown key 'estimators.{k}'{hint}; allowed: "
-                                 + ", ".join(allowed))
-        kwargs = {k.split(".")[1]: v for k, v in flat.items()}
-        try:
-            return cls(**kwargs)
-        except ValueError as exc:
-            raise ValueError(f"{source}: {exc}") from None
-
-    def to_dict(self) -> dict:
-        """The ``[estimators]`` table as nested dicts.
-
-        Returns
-        -------
-        dict
-        """
-        return {"attitude": {"tilt_bandwidth": self.tilt_bandwidth,
-                             "yaw_bandwidth": self.yaw_bandwidth, "damping": self.damping},
-                "position": {"estimate_bias": self.estimate_bias}}
-
-    def build(self, sensors=None, g: float = 9.81
-              ) -> tuple[ComplementaryFilter, PositionKalmanFilter]:
-        """The two estimators for a sensor suite.
-
-        Parameters
-        ----------
-        sensors : SensorSuite, optional
-            The default suite if not given.
-        g : float
-            The plant's gravitational acceleration [m/s²].
-
-        Returns
-        -------
-        ComplementaryFilter, PositionKalmanFilter
-        """
-        from qarm_ctrl.sensing.sensors import SensorSuite
-
-        sensors = sensors or SensorSuite()
-        cf = ComplementaryFilter(self.tilt_bandwidth, self.yaw_bandwidth, self.damping, g,
-                                 sensors.gyro.rate)
-        kf = PositionKalmanFilter(sensors.accel, sensors.position, g=g,
-                                  estimate_bias=self.estimate_bias)
-        return cf, kf
