@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from qarm_ctrl.tuning.goals import Goal, GoalSet
 
@@ -50,6 +50,9 @@ class Comparison:
         (fast evaluation over the goal set's arm angles and vehicles).
     scenarios : dict
         Scenario name -> per design a dict of :data:`SCENARIO_METRICS` and ``diverged``.
+    runs : dict
+        Scenario name -> per design its :class:`~qarm_ctrl.simulation.SimulationResult`
+        (the histories the comparison report overlays; not in :meth:`to_dict`).
     """
 
     designs: tuple
@@ -57,6 +60,7 @@ class Comparison:
     differences: tuple
     worst: tuple
     scenarios: dict
+    runs: dict = field(default_factory=dict, repr=False)
 
     def table(self) -> str:
         """The comparison as text: differing keys, goal verdicts, scenario metrics."""
@@ -145,9 +149,10 @@ def compare(designs: Sequence, *, goals: GoalSet | None = None,
         ev = GoalEvaluator(goals, vehicles_of(d, goals), [math.radians(a) for a in angles])
         worst.append(worst_records(goals, ev.records(ev.values(d.controller_blocks(), d.get),
                                                      angles)))
+    metrics: dict = {}
     runs: dict = {}
     for s in scenarios:
-        per = []
+        per, results = [], []
         for d in designs:
             if progress is not None:
                 progress(f"scenario {s!r} with {d.name!r}")
@@ -155,5 +160,6 @@ def compare(designs: Sequence, *, goals: GoalSet | None = None,
             m = {k: float(res.metrics[k]) for k in SCENARIO_METRICS if k in res.metrics}
             m["diverged"] = bool(res.diverged)
             per.append(m)
-        runs[s] = per
-    return Comparison(designs, goals, diffs, tuple(worst), runs)
+            results.append(res)
+        metrics[s], runs[s] = per, results
+    return Comparison(designs, goals, diffs, tuple(worst), metrics, runs)
