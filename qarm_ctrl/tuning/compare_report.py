@@ -38,6 +38,11 @@ def _fmt(v, spec: str = ".4g") -> str:
     return str(v)
 
 
+def _origin(design) -> str:
+    source = design.source_of("name")
+    return "built in, Design.paper" if source == "default" else source
+
+
 def _margin_rows(surveys: list, names: list[str], point: str, q1: float):
     from qarm_ctrl.report.document import Badge
 
@@ -109,7 +114,7 @@ def comparison_document(comparison, *, arm_angles_deg=COMPARE_ARM_ANGLES_DEG,
     rows = tuple((key, *(_fmt(v) for v in vals)) for key, vals in comparison.differences)
     sections.append(Section("differences", "What differs", [
         Paragraph(f"{len(designs)} designs: " + ", ".join(
-            f"`{d.name}` ({d.controller}, from {d.source_of('name')})" for d in designs)
+            f"`{d.name}` ({d.controller}, from {_origin(d)})" for d in designs)
             + ". Every dotted key whose value differs between them:"),
         Table("Keys that differ", ("key", *names), rows or (("(none)",) + ("",) * len(names),),
               table_id="tab-differences")]))
@@ -208,7 +213,7 @@ def comparison_document(comparison, *, arm_angles_deg=COMPARE_ARM_ANGLES_DEG,
           "scenarios.",
         sections=sections, subject="compare " + " / ".join(names),
         date=output_date().date(), version=f"qarm_ctrl {__version__}",
-        source=", ".join(d.source_of("name") for d in designs))
+        source=", ".join(_origin(d) for d in designs))
 
 
 def build_comparison_report(comparison, out: str | Path, **options
@@ -232,9 +237,12 @@ def build_comparison_report(comparison, out: str | Path, **options
     """
     from qarm_ctrl.report.document import render_document
 
+    import matplotlib
+
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    doc = comparison_document(comparison, **options)
+    with matplotlib.rc_context({"figure.max_open_warning": 0}):  # closed when rendered
+        doc = comparison_document(comparison, **options)
     html, pdf = out / "compare.html", out / "compare.pdf"
     tmp_html, tmp_pdf = out / ".compare.html.tmp", out / ".compare.pdf.tmp"
     try:
