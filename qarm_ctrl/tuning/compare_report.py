@@ -235,9 +235,9 @@ def build_comparison_report(comparison, out: str | Path, **options
     pages : int
         Pages of the PDF.
     """
-    from qarm_ctrl.report.document import render_document
-
     import matplotlib
+
+    from qarm_ctrl.report.document import render_document
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
