@@ -133,15 +133,83 @@ def test_document_bad_input(comparison, options, message):
         comparison_document(comparison, **options)
 
 
+TINY_CAMPAIGN = """
+name = "tiny"
+design = "{design}"
+scenario = "hover-arm"
+controllers = ["baseline", "dob"]
+samples = 3
+seed = 11
+plan = "random"
+metrics = ["rms_x_error", "max_abs_pitch_deg"]
+[simulate]
+duration = 2.0
+[linear]
+enabled = false
+[uncertain."params.m_2"]
+distribution = "uniform"
+low = 0.0
+high = 0.3
+relative = "offset"
+[requirements]
+max_abs_pitch_deg = {{ max = 0.05 }}
+"""
+
+
+@pytest.fixture(scope="module")
+def campaign_dir(tmp_path_factory):
+    from concurrent.futures import ThreadPoolExecutor
+    from pathlib import Path
+
+    from qarm_ctrl.campaign import load_campaign, run_campaign
+
+    design = Path("designs/paper-hover.toml").resolve().as_posix()
+    c = load_campaign(text=TINY_CAMPAIGN.format(design=design), source="tiny.toml")
+    out = tmp_path_factory.mktemp("campaign")
+    with ThreadPoolExecutor(1) as ex:
+        run_campaign(c, ex, out=out)
+    return out
+
+
+def test_campaign_yields_are_the_parquet_rows_counted(campaign_dir):
+    """The yields shown are the rows on disk counted again here with pyarrow alone."""
+    import pyarrow.dataset as ds
+
+    from qarm_ctrl.report.document import Table
+    from qarm_ctrl.tuning.compare_report import comparison_document
+    from qarm_ctrl.tuning.comparison import compare
+
+    rows = ds.dataset(sorted(map(str, campaign_dir.glob("part-*.parquet"))),
+                      format="parquet").to_table().to_pylist()
+    cmp = compare([PAPER, TUNED], scenarios=(), campaigns=[campaign_dir])
+    (c,) = cmp.campaigns
+    assert c["name"] == "tiny" and c["compared"] == 0 and c["samples"] == 3
+    for ctrl in ("baseline", "dob"):
+        ok = [r for r in rows if r["controller"] == ctrl and r["status"] == "ok"]
+        for col, label in (("passed", "all"), ("ok_max_abs_pitch_deg", None)):
+            y = next(y for y in c["yields"] if y["controller"] == ctrl
+                     and (y["requirement"] == label if label else y["requirement"] != "all"))
+            assert (y["passed"], y["n"]) == (sum(bool(r[col]) for r in ok), len(ok))
+            assert 0.0 <= y["low"] <= y["passed"] / y["n"] <= y["high"] <= 1.0
+    doc = comparison_document(cmp, arm_angles_deg=(-90.0,), points=("tau_y",))
+    (t,) = [b for s in doc.sections for b in s.blocks
+            if isinstance(b, Table) and b.caption.startswith("Campaign")]
+    assert [(r[0], r[1], r[2]) for r in t.rows] == [
+        (y["controller"], y["requirement"], f"{y['passed']}/{y['n']}") for y in c["yields"]]
+    assert "campaign 'tiny'" in cmp.table()
+    with pytest.raises(ValueError, match="not a campaign folder"):
+        compare([PAPER, TUNED], scenarios=(), campaigns=[campaign_dir / "nope"])
+
+
 @pytest.mark.slow
-def test_cli_writes_the_report(tmp_path, capsys):
+def test_cli_writes_the_report(tmp_path, capsys, campaign_dir):
     from pypdf import PdfReader
 
     from qarm_ctrl.cli import main
 
     out = tmp_path / "cmp"
     assert main(["compare", "designs/paper-hover.toml", "designs/tuned-hover.toml",
-                 "--no-scenarios", "--out", str(out)]) == 0
+                 "--no-scenarios", "--campaign", str(campaign_dir), "--out", str(out)]) == 0
     assert "compare.pdf" in capsys.readouterr().out
     assert sorted(p.name for p in out.iterdir()) == ["compare.html", "compare.pdf"]
     html = (out / "compare.html").read_text(encoding="utf-8")
@@ -149,3 +217,4 @@ def test_cli_writes_the_report(tmp_path, capsys):
     assert html.count('<img src="data:image/svg+xml;base64,') == 3 * 7 + 1  # vector figures
     text = "".join(p.extract_text() for p in PdfReader(out / "compare.pdf").pages)
     assert "Bode overlay" in text and "Closed-loop poles" in text
+    assert "Campaign yields" in text and "tiny" in text

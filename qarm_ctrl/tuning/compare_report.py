@@ -206,11 +206,40 @@ def comparison_document(comparison, *, arm_angles_deg=COMPARE_ARM_ANGLES_DEG,
         sections.append(Section("scenarios", "Scenarios", [Paragraph(
             "Each design flies each scenario with its own controller (the compiled engine); "
             "Table 5's metrics side by side.")] + sblocks))
+
+    # -- campaign yields --
+    cblocks: list = []
+    for i, c in enumerate(getattr(comparison, "campaigns", ()) or ()):
+        which = (f"the compared design `{names[c['compared']]}`" if c["compared"] is not None
+                 else f"design `{c['design']}`, not one of the compared designs")
+        counts = "; ".join(f"{ctrl}: {n['ok']} valid, {n['failed']} failed, "
+                           f"{n['invalid']} invalid, {n['diverged']} diverged"
+                           for ctrl, n in c["counts"].items())
+        cblocks.append(Paragraph(
+            f"Campaign `{c['name']}` (`{c['out']}`) on {which}: {c['samples']} samples"
+            + ("" if c["complete"] else " (incomplete: only the rows on disk)")
+            + f". Rows: {counts or 'none'}."))
+        yrows, yclasses = [], []
+        for y in c["yields"]:
+            frac = y["passed"] / y["n"] if y["n"] else math.nan
+            yrows.append((y["controller"], y["requirement"], f"{y['passed']}/{y['n']}",
+                          _fmt(100 * frac, ".0f"),
+                          f"{100 * y['low']:.0f} to {100 * y['high']:.0f}"
+                          if y["n"] else "-"))
+            yclasses.append("" if y["n"] and y["passed"] == y["n"] else "fail")
+        cblocks.append(Table(f"Campaign `{c['name']}`: yields", (
+            "controller", "requirement", "passed / valid", "yield [%]", "95 % interval [%]"),
+            tuple(yrows), row_classes=tuple(yclasses), table_id=f"tab-campaign-{i}"))
+    if cblocks:
+        sections.append(Section("campaigns", "Campaign yields", [Paragraph(
+            "The fraction of valid samples of each campaign that meets each requirement "
+            "(a diverged run fails), with a 95 % Wilson interval; read from the campaign's "
+            "Parquet rows, not re-run (docs/campaigns.md).")] + cblocks))
     return Document(
         title="Designs compared: " + " / ".join(names),
         description="The designs " + ", ".join(f"`{n}`" for n in names)
-        + " side by side: what differs, the goals, the margins, the loops and the "
-          "scenarios.",
+        + " side by side: what differs, the goals, the margins, the loops, the "
+          "scenarios and the campaign yields given.",
         sections=sections, subject="compare " + " / ".join(names),
         date=output_date().date(), version=f"qarm_ctrl {__version__}",
         source=", ".join(_origin(d) for d in designs))
