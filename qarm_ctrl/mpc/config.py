@@ -108,6 +108,10 @@ class MPCConfig:
         OSQP tolerances.
     max_iter : int
         OSQP iteration limit per step; reaching it is a fallback (counted).
+    polish : bool
+        OSQP's solution polishing (one more factorisation per step: the active set's
+        exact solution; needed for the LTI-law match to 1e-6 on the lightly weighted
+        yaw, docs/mpc.md §6).
 
     Examples
     --------
@@ -137,6 +141,7 @@ class MPCConfig:
     eps_abs: float = 1e-5
     eps_rel: float = 1e-5
     max_iter: int = 4000
+    polish: bool = True
 
     def __post_init__(self) -> None:
         N = self.horizon
@@ -170,6 +175,8 @@ class MPCConfig:
             _positive(getattr(self, key), key)
         if not math.isfinite(self.q1):
             raise ValueError(f"MPCConfig.q1 = {self.q1!r}: must be finite [rad]")
+        if not isinstance(self.polish, bool):
+            raise ValueError(f"MPCConfig.polish = {self.polish!r}: must be true or false")
         it = self.max_iter
         if isinstance(it, bool) or not isinstance(it, (int, np.integer)) or it < 1:
             raise ValueError(f"MPCConfig.max_iter = {it!r}: must be an integer >= 1")
