@@ -36,6 +36,7 @@ from qarm_ctrl.controller.blocks import (
     attitude_command_kernel,
     paper_controller,
 )
+from qarm_ctrl.controller.digital import DigitalConfig, rate_group
 from qarm_ctrl.controller.mixer import (
     COMMAND_NAMES,
     _unsaturated_kernel,
@@ -57,7 +58,7 @@ from qarm_ctrl.simulation.result import SIGNALS, SimulationResult, compute_metri
 from qarm_ctrl.simulation.scenarios import Scenario, load_scenario
 
 __all__ = ["simulate", "ENGINES", "DIVERGENCE_ANGLE", "DIVERGENCE_POSITION",
-           "SimulationDiverged", "history_limit"]
+           "SimulationDiverged", "history_limit", "HOOK_REFERENCE", "HOOK_OUTPUTS"]
 
 ENGINES = ("fast", "python-control")
 #: |roll| or |pitch| beyond this [rad] stops a run as diverged (80 degrees).
@@ -101,12 +102,34 @@ class SimulationDiverged(RuntimeError):
 _KIND, _ARG, _NIN, _NOUT, _PORTS = range(5)          # the fields of a program row
 (_NONE, _RAMPS, _LTI, _COMMAND, _HOLD, _MIXER, _PLANT, _DERIV, _EE,
  _ROTORS, _QUAD) = range(11)                          # row kinds
-#: The stages in evaluation order (kinds); the controller part is rows 2-4.
+#: The stages in evaluation order (kinds); the controller part is rows 2-4: the position
+#: task (row 2: the linear rows before the command law) and the attitude task (rows 3-4:
+#: the command law, the linear rows after it), the rate groups of
+#: :func:`~qarm_ctrl.controller.digital.rate_group`.  The linear blocks' state derivatives
+#: come in three rows: the position task's, the attitude task's, the other blocks'.
 _PIPELINE = (_RAMPS, _ROTORS, _LTI, _COMMAND, _LTI, _HOLD, _LTI, _MIXER, _LTI, _PLANT, _DERIV,
-             _DERIV, _QUAD, _EE)
+             _DERIV, _DERIV, _DERIV, _QUAD, _EE)
 (_ROW_RAMPS, _ROW_ROTORS, _ROW_CTRL_A, _ROW_COMMAND, _ROW_CTRL_B, _ROW_HOLD, _ROW_LOOP_A,
- _ROW_MIXER, _ROW_LOOP_B, _ROW_PLANT, _ROW_DERIV, _ROW_ROTOR_DERIV, _ROW_QUAD,
- _ROW_EE) = range(len(_PIPELINE))
+ _ROW_MIXER, _ROW_LOOP_B, _ROW_PLANT, _ROW_DERIV, _ROW_DERIV_ATT, _ROW_DERIV_REST,
+ _ROW_ROTOR_DERIV, _ROW_QUAD, _ROW_EE) = range(len(_PIPELINE))
+#: The held values of a sampled controller: ``held = [position part held, command law
+#: held, attitude part held, the values of the hold row's slots]`` (flags 0 or 1).  The
+#: hold row's slots are the position task's outputs (``prog[hold + _ARG]`` of them), the
+#: command law's (``prog[hold + _NIN]``), then the attitude rows'.  ``pending`` likewise
+#: (the values computed at the last sample, applied at the next one with a computation
+#: delay).
+_H0 = 3
+#: Sample kinds of a grid point (bits): an attitude-task sample, a position-task sample.
+_ATT_SAMPLE, _POS_SAMPLE = 1, 2
+#: The sampled controller's configuration ``cfg`` (int64): one task (the whole
+#: controller, the ``sample_time=`` meaning), the attitude task's delay, the position
+#: task's delay, what comes from Python (:data:`_EXT_POSITION`: the position task and the
+#: command law; :data:`_EXT_CASCADE`: the whole controller).
+_CFG_JOINT, _CFG_DELAY_ATT, _CFG_DELAY_POS, _CFG_EXTERNAL = range(4)
+_EXT_NONE, _EXT_POSITION, _EXT_CASCADE = range(3)
+#: The parts of the controller a call of :func:`_program` computes (bits; 0 = the whole
+#: pipeline, each part held or computed by its flag).
+_DO_POS, _DO_CMD, _DO_ATT = 1, 2, 4
 #: Integrand kinds of the quadrature states and of the tracked peaks: (a - b)^2 or
 #: |a - b|, a^2 + b^2 + c^2 or its root, a.
 _SQ_DIFF, _SUM_SQ, _PLAIN = range(3)
@@ -144,14 +167,73 @@ def _stage_rows(prog, row, ci, cv, src, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _command(src, prog, kv):  # pragma: no cover - compiled
+    """The attitude-command law (the first part of the attitude task)."""
+    p = _ROW_COMMAND * _WIDTH           # attitude_command_iosys's ports
+    if prog[p + _KIND] == _COMMAND:
+        c, i, o = prog[p + _ARG], p + _PORTS, p + _PORTS + _COMMAND_IN
+        a0, a1, a2, a3, a4 = prog[i], prog[i + 1], prog[i + 2], prog[i + 3], prog[i + 4]
+        q0, q1, q2, q3 = prog[o], prog[o + 1], prog[o + 2], prog[o + 3]
+        T_d, phi_d, theta_d = attitude_command_kernel(src[a0], src[a1], src[a2], src[a3],
+                                                      kv[c], kv[c + 1])
+        psi_d = src[a4]
+        src[q0] = T_d
+        src[q1] = phi_d
+        src[q2] = theta_d
+        src[q3] = psi_d
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _write_held(src, prog, held, k0, k1):  # pragma: no cover - compiled
+    """The held values of the hold row's slots k0..k1-1 into the signal vector."""
+    p = _ROW_HOLD * _WIDTH
+    for k in range(k0, k1):
+        src[prog[p + _PORTS + k]] = held[_H0 + k]
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _controller(src, prog, ci, cv, kv, held, do_pos, do_cmd, do_att):  # pragma: no cover
+    """The controller part: each of its three parts computed, or its held values."""
+    ph = _ROW_HOLD * _WIDTH
+    npos, ncmd, nheld = prog[ph + _ARG], prog[ph + _NIN], prog[ph + _NOUT]
+    if do_pos:
+        _stage_rows(prog, _ROW_CTRL_A, ci, cv, src, src)
+    else:
+        _write_held(src, prog, held, 0, npos)
+    if do_cmd:
+        _command(src, prog, kv)
+    else:
+        _write_held(src, prog, held, npos, npos + ncmd)
+    if do_att:
+        _stage_rows(prog, _ROW_CTRL_B, ci, cv, src, src)
+    else:
+        _write_held(src, prog, held, npos + ncmd, nheld)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _state_rows(prog, row, held_task, ci, cv, src, dX):  # pragma: no cover - compiled
+    """A task's state derivatives: its linear rows, or zero while the task holds."""
+    p = row * _WIDTH
+    if held_task:
+        dest = 2 + ci[0]
+        for r in range(prog[p + _ARG], prog[p + _ARG] + prog[p + _NOUT]):
+            dX[ci[dest + r]] = 0.0
+    else:
+        _stage_rows(prog, row, ci, cv, src, dX)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F,
-             controller_only):  # pragma: no cover - compiled
+             part):  # pragma: no cover - compiled
     """Run the pipeline at (t, state ``src[:n]``): the blocks' outputs into ``src``, the
     derivative into ``dX`` (size n).
 
-    With ``held[0] == 1`` (a sampled controller) the controller part is skipped and
-    its outputs are the held values ``held[1:]``; its states do not move.  With
-    ``controller_only`` it stops after the controller part (a controller sample).
+    ``part = 0``: the whole pipeline.  A part of the controller whose flag is set
+    (``held[0]`` the position task, ``held[1]`` the command law, ``held[2]`` the
+    attitude rows: a sampled controller) is skipped and its outputs are the held values
+    ``held[_H0:]``; its states do not move.  ``part > 0`` (a controller sample): the
+    parts of bits :data:`_DO_POS`, :data:`_DO_CMD`, :data:`_DO_ATT` are computed, the
+    others' held values written, and it stops after the controller part.
     """
     n = dX.size
     ne = sc.size // 2                       # sc = [values at t = 0, slopes]
@@ -168,28 +250,13 @@ def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F,
         src[prog[o + 1]] = U2
         src[prog[o + 2]] = U3
         src[prog[o + 3]] = U4
-    sampled = held[0] > 0.5 and not controller_only
-    if sampled:
-        p = _ROW_HOLD * _WIDTH
-        for k in range(prog[p + _NOUT]):
-            src[prog[p + _PORTS + k]] = held[1 + k]
-    else:
-        _stage_rows(prog, _ROW_CTRL_A, ci, cv, src, src)
-        p = _ROW_COMMAND * _WIDTH           # attitude_command_iosys's ports
-        if prog[p + _KIND] == _COMMAND:
-            c, i, o = prog[p + _ARG], p + _PORTS, p + _PORTS + _COMMAND_IN
-            a0, a1, a2, a3, a4 = prog[i], prog[i + 1], prog[i + 2], prog[i + 3], prog[i + 4]
-            q0, q1, q2, q3 = prog[o], prog[o + 1], prog[o + 2], prog[o + 3]
-            T_d, phi_d, theta_d = attitude_command_kernel(src[a0], src[a1], src[a2], src[a3],
-                                                          kv[c], kv[c + 1])
-            psi_d = src[a4]
-            src[q0] = T_d
-            src[q1] = phi_d
-            src[q2] = theta_d
-            src[q3] = psi_d
-        _stage_rows(prog, _ROW_CTRL_B, ci, cv, src, src)
-        if controller_only:
-            return
+    if part:
+        _controller(src, prog, ci, cv, kv, held, (part & _DO_POS) != 0, (part & _DO_CMD) != 0,
+                    (part & _DO_ATT) != 0)
+        return
+    hold_pos = held[0] > 0.5
+    hold_att = held[2] > 0.5
+    _controller(src, prog, ci, cv, kv, held, not hold_pos, held[1] < 0.5, not hold_att)
     _stage_rows(prog, _ROW_LOOP_A, ci, cv, src, src)
     p = _ROW_MIXER * _WIDTH                 # mixer_iosys's ports, then the flag
     if prog[p + _KIND] == _MIXER:
@@ -218,13 +285,9 @@ def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F,
         up[k] = src[prog[p + _PORTS + k]]
     src[prog[p + _PORTS + _PLANT_IN]] = prescribed_state_derivative_work(
         src, up, pp, dX, Mw, F)
-    p = _ROW_DERIV * _WIDTH                 # the linear blocks' states
-    if sampled:
-        dest = 2 + ci[0]
-        for r in range(prog[p + _ARG], prog[p + _ARG] + prog[p + _NOUT]):
-            dX[ci[dest + r]] = 0.0
-    else:
-        _stage_rows(prog, _ROW_DERIV, ci, cv, src, dX)
+    _state_rows(prog, _ROW_DERIV, hold_pos, ci, cv, src, dX)      # the linear blocks' states
+    _state_rows(prog, _ROW_DERIV_ATT, hold_att, ci, cv, src, dX)
+    _stage_rows(prog, _ROW_DERIV_REST, ci, cv, src, dX)
     _stage_rows(prog, _ROW_ROTOR_DERIV, ci, cv, src, dX)   # the rotors never hold
     p = _ROW_QUAD * _WIDTH                  # the metrics' integrands (quadrature states)
     q0 = prog[p + _ARG]
@@ -258,7 +321,7 @@ def _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, dX, sig, record, held, up, 
     caller), up (>= every block's port count), Mw (7, 7), F (7,).  Nothing is
     allocated; the kernels it calls are inlined into it.
     """
-    _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F, False)
+    _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F, 0)
     if record:
         for k in range(rec.size):
             sig[k] = src[rec[k]]
@@ -271,28 +334,71 @@ def _load(X, src):  # pragma: no cover - compiled
         src[i] = X[i]
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _latch(src, prog, held, pending, k0, k1, delay, flag):  # pragma: no cover - compiled
+    """A task's new outputs (the hold row's slots k0..k1-1, computed in ``src``): held
+    at once, or, with ``delay``, the last sample's (``pending``) held and the new ones
+    pending.  The first sample of a run is applied at once (nothing is pending)."""
+    p = _ROW_HOLD * _WIDTH
+    if delay and pending[flag] > 0.5:
+        for k in range(k0, k1):
+            held[_H0 + k] = pending[_H0 + k]
+            pending[_H0 + k] = src[prog[p + _PORTS + k]]
+    else:
+        for k in range(k0, k1):
+            v = src[prog[p + _PORTS + k]]
+            held[_H0 + k] = v
+            pending[_H0 + k] = v
+    held[flag] = 1.0
+    pending[flag] = 1.0
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _sample_controller(t, X, pp, prog, ci, cv, kv, sc, dX, src, held, pending, up, Mw, F,
-                       zci, zcv, delay):  # pragma: no cover - compiled
-    """One controller sample at t: outputs from the current states, then the ZOH update.
+                       kind, cfg, zpi, zpv, zai, zav):  # pragma: no cover - compiled
+    """The controller samples at t (``kind``: bits :data:`_ATT_SAMPLE`,
+    :data:`_POS_SAMPLE`): outputs from the current states, then the ZOH update.
 
-    The outputs (the slots of the hold row) are applied at once, or one sample later
-    (``delay``: the computation delay), and held until the next sample; the controller
-    states in X advance by the rows ``zci, zcv`` (ZOH of the same A, B).
+    One task (``cfg[_CFG_JOINT]``, ``sample_time=``): the whole controller, its outputs
+    applied at once or one sample later (``cfg[_CFG_DELAY_ATT]``).  Two tasks: the
+    position task first (unless its outputs come from Python, ``cfg[_CFG_EXTERNAL]``),
+    then the attitude task (the command law and the attitude rows; only the attitude
+    rows if the command law's outputs come from Python), which reads the position
+    outputs in force; each task's outputs are applied at once or one of its samples
+    later (``cfg[_CFG_DELAY_POS]``, ``cfg[_CFG_DELAY_ATT]``) and held until its next
+    sample.  Each task's states in X advance by its rows ``zpi, zpv`` (position) or
+    ``zai, zav`` (attitude): the ZOH of the same A, B at its own period, from the inputs
+    it read at t.
     """
     _load(X, src)
-    _program(t, src, pp, prog, ci, cv, kv, sc, dX, False, held, up, Mw, F, True)
-    p = _ROW_HOLD * _WIDTH
-    if delay and pending[0] > 0.5:
-        held[:] = pending
-        for k in range(prog[p + _NOUT]):
-            pending[1 + k] = src[prog[p + _PORTS + k]]
-    else:
-        held[0] = 1.0
-        for k in range(prog[p + _NOUT]):
-            held[1 + k] = src[prog[p + _PORTS + k]]
-        pending[:] = held
-    _rows(zci, zcv, 0, zci[0], src, X)      # src holds the states and inputs at t
+    ph = _ROW_HOLD * _WIDTH
+    npos, ncmd, nheld = prog[ph + _ARG], prog[ph + _NIN], prog[ph + _NOUT]
+    ext = cfg[_CFG_EXTERNAL]
+    if cfg[_CFG_JOINT]:
+        _program(t, src, pp, prog, ci, cv, kv, sc, dX, False, held, up, Mw, F,
+                 _DO_POS | _DO_CMD | _DO_ATT)
+        _latch(src, prog, held, pending, 0, nheld, cfg[_CFG_DELAY_ATT] != 0, 0)
+        held[1] = held[2] = pending[1] = pending[2] = 1.0
+        _rows(zpi, zpv, 0, zpi[0], src, X)      # src holds the states and inputs at t
+        _rows(zai, zav, 0, zai[0], src, X)
+        return
+    pos = (kind & _POS_SAMPLE) != 0 and ext == _EXT_NONE
+    att = (kind & _ATT_SAMPLE) != 0 and ext != _EXT_CASCADE
+    if pos:
+        _program(t, src, pp, prog, ci, cv, kv, sc, dX, False, held, up, Mw, F, _DO_POS)
+        _latch(src, prog, held, pending, 0, npos, cfg[_CFG_DELAY_POS] != 0, 0)
+    if att:     # (writes the position outputs in force into src first)
+        if ext == _EXT_NONE:
+            _program(t, src, pp, prog, ci, cv, kv, sc, dX, False, held, up, Mw, F,
+                     _DO_CMD | _DO_ATT)
+            _latch(src, prog, held, pending, npos, npos + ncmd, cfg[_CFG_DELAY_ATT] != 0, 1)
+        else:
+            _program(t, src, pp, prog, ci, cv, kv, sc, dX, False, held, up, Mw, F, _DO_ATT)
+        _latch(src, prog, held, pending, npos + ncmd, nheld, cfg[_CFG_DELAY_ATT] != 0, 2)
+    if pos:     # the position rows read states, measurements and references only
+        _rows(zpi, zpv, 0, zpi[0], src, X)
+    if att:     # the attitude rows also read the position (command) outputs in force
+        _rows(zai, zav, 0, zai[0], src, X)
 
 
 # Dormand-Prince 5(4) tableau.
@@ -342,10 +448,10 @@ def _diverged(X, sc, t, angles, positions, limits):  # pragma: no cover - compil
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def _next_stop(j, is_sample):  # pragma: no cover - compiled
+def _next_stop(j, kinds):  # pragma: no cover - compiled
     """The first index >= j the step must land on: a controller sample or the end."""
-    m = is_sample.size
-    while j < m - 1 and not is_sample[j]:
+    m = kinds.size
+    while j < m - 1 and kinds[j] == 0:
         j += 1
     return j
 
@@ -441,12 +547,13 @@ def _stop_sample(j, t, X, t_out, sig_out, X_end, pp, prog, ci, cv, kv, sc, rec, 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limits,
-               rtol, atol, h0, hmin, max_steps, sig_out, X_end, counts,
-               is_sample, zci, zcv, held, pending, delay, src0, peaks,
+               rtol, atol, step, hmin, max_steps, sig_out, X_end, counts,
+               kinds, zpi, zpv, zai, zav, held, pending, cfg, src0, peaks,
                peak_val):  # pragma: no cover
     """Adaptive DP5(4) from t_out[0] through t_out[-1]; signals at each t_out.
 
-    Steps land exactly on the controller samples (``is_sample``) and on
+    Steps land exactly on the controller samples (``kinds != 0``: the sample kinds of
+    :func:`_sample_controller`) and on
     ``t_out[-1]``; every other output time is filled from the step that spans it
     by the continuous extension (dense output), so the output grid does not
     shorten the steps.
@@ -465,7 +572,10 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
     with the step but left out of its error test, so they do not change the steps.
     ``peak_val`` holds the running maxima of the signals of ``peaks`` at every
     accepted step's end, and at the interior extrema of the state errors on the
-    continuous extension (:func:`_refine_peaks`).
+    continuous extension (:func:`_refine_peaks`).  ``step = [h, err_old,
+    after_rejection]`` is the step controller's state, read at the start and written at
+    a completed end, so a run integrated in several calls (chunks) takes the steps of
+    one call.
     """
     n = X0.size
     m = t_out.size
@@ -482,21 +592,21 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
     Mw = np.empty((7, 7))
     F = np.empty(7)
     t = t_out[0]
-    if is_sample[0]:
+    if kinds[0] != 0:
         _sample_controller(t, X, pp, prog, ci, cv, kv, sc, dXd, src, held, pending, up, Mw,
-                           F, zci, zcv, delay)
+                           F, kinds[0], cfg, zpi, zpv, zai, zav)
     _load(X, src)
     _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, K[0], sig, True, held, up, Mw, F)
     sig_out[0] = sig
     _update_peaks(src, peaks, peak_val)
     n_err = n - prog[_ROW_QUAD * _WIDTH + _NOUT]     # not the quadrature states
-    h = h0
+    h = step[0]                    # the step controller's state, carried between calls
     accepted = 0
     rejected = 0
-    err_old = 1e-4
-    after_rejection = False
+    err_old = step[1]
+    after_rejection = step[2] > 0.5
     j = 1                          # the next output to write
-    stop = _next_stop(j, is_sample)
+    stop = _next_stop(j, kinds)
     while j < m:
         t_stop = t_out[stop]
         hh = min(h, t_stop - t)
@@ -570,9 +680,9 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
             return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, prog, ci, cv, kv, sc,
                                  rec, dXd, sig, held, src, up, Mw, F), accepted, rejected, 1, t, h)
         if lands:
-            if is_sample[stop]:
+            if kinds[stop] != 0:
                 _sample_controller(t, X, pp, prog, ci, cv, kv, sc, dXd, src, held, pending,
-                                   up, Mw, F, zci, zcv, delay)
+                                   up, Mw, F, kinds[stop], cfg, zpi, zpv, zai, zav)
             # Also refreshes K[0]: a sample changes the held commands and the
             # controller states.
             _load(X, src)
@@ -581,8 +691,11 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
             sig_out[stop] = sig
             _update_peaks(src, peaks, peak_val)
             j = stop + 1
-            stop = _next_stop(j, is_sample)
+            stop = _next_stop(j, kinds)
     X_end[:] = X
+    step[0] = h
+    step[1] = err_old
+    step[2] = 1.0 if after_rejection else 0.0
     return m, accepted, rejected, 0, t, h
 
 
@@ -713,6 +826,9 @@ class _Layout:
     quad_first: int = 0
     peaks: np.ndarray | None = None
     offsets: dict | None = None
+    n_pos_held: int = 0
+    held_names: tuple[str, ...] = ()
+    n_cmd_held: int = 0
 
     def bind(self, drive: dict[str, tuple[float, float]]
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -730,14 +846,28 @@ class _Layout:
         src[self.n_states:self.n_states + len(values)] = values
         return np.ascontiguousarray(prog.ravel()), _f64(values + slopes), src
 
-    def zoh(self, sample_time: float) -> tuple[np.ndarray, np.ndarray]:
-        """The linear blocks' state update over one sample (exact ZOH of their A, B)."""
+    def zoh(self, sample_time: float | None, task: str | None = None
+            ) -> tuple[np.ndarray, np.ndarray]:
+        """The controller blocks' state update over one sample (exact ZOH of their A, B):
+        those of ``task`` ("position" or "attitude"), or all; no rows for
+        ``sample_time=None``."""
         rows = []
-        for A, B, xs, ins in self.lti:
+        for A, B, xs, ins, group in self.lti:
+            if sample_time is None or (task is not None and group != task):
+                continue
             Ad, Bd = _zoh(A, B, sample_time)
             for k, dest in enumerate(xs):
                 rows.append((dest, _terms(Ad[k], xs, self.zero) + _terms(Bd[k], ins, self.zero)))
         return _csr(rows)
+
+
+def _known_group(name: str) -> str | None:
+    """The rate group of a controller block of controller/digital.py, or None (sensors,
+    analysis-point sums: the task they sit in)."""
+    try:
+        return rate_group(name)
+    except ValueError:
+        return None
 
 
 def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = SIGNALS
@@ -838,7 +968,13 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
 
     rows: list = []          # the linear blocks' output rows, stage after stage
     stage_rows: dict[int, list[int]] = {}
-    held: list[int] = []
+    held: list[int] = []     # the position task's outputs, then the attitude task's
+    held_att: list[int] = []
+    names: list[str] = []    # the signal each held slot carries
+    names_att: list[str] = []
+    held_cmd: list[int] = []  # the command law's outputs
+    names_cmd: list[str] = []
+    task: dict[str, str] = {}   # controller block -> "position" | "attitude"
     ee: list[int] = []
     arows: list = []         # the rotors' speed derivatives: (omega_cmd - omega) / tau_m
     plant_done = False
@@ -873,7 +1009,7 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
                     slot[s] = new()
                     stage_rows.setdefault(stage, []).append(len(rows))
                     rows.append((slot[s], terms))
-                    computed.append(slot[s])
+                    computed.append((s, slot[s]))
         elif b.kind == "command":
             if not in_controller or prog[_ROW_COMMAND][_KIND] != _NONE:
                 raise misplaced(b, "a second command law" if in_controller
@@ -885,9 +1021,10 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
                                      f"kernel's {what} are {', '.join(want)}; the block has "
                                      f"{', '.join(got)}")
             ins = [read(u, b) for u in b.inputs]
-            computed = [new() for _ in b.outputs]
-            slot.update(zip(b.outputs, computed, strict=True))
-            prog[_ROW_COMMAND] = [_COMMAND, len(kv), len(ins), len(computed), *ins, *computed]
+            outs = [new() for _ in b.outputs]
+            slot.update(zip(b.outputs, outs, strict=True))
+            computed = list(zip(b.outputs, outs, strict=True))
+            prog[_ROW_COMMAND] = [_COMMAND, len(kv), len(ins), len(outs), *ins, *outs]
             kv += b.constants
         elif b.kind == "mixer":
             if in_controller or prog[_ROW_MIXER][_KIND] != _NONE:
@@ -917,29 +1054,55 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
             ee = [slot[s] for s in b.outputs[b.nstates:-1]]
             prog[_ROW_PLANT] = [_PLANT, 0, len(ins), 1, *ins, slot[b.outputs[-1]]]
             plant_done = True
-        if in_controller:
-            held += computed
+        if in_controller:   # before the command law: the position task
+            position = b.kind != "command" and prog[_ROW_COMMAND][_KIND] == _NONE
+            group = "position" if position else "attitude"
+            known = _known_group(b.name)
+            if known is not None and known != group:
+                raise ValueError(f"{where}: block {b.name!r} is in the {known!r} rate group "
+                                 "(controller/digital.py) but the compiled pipeline runs it in "
+                                 f"the {group!r} task (the position blocks come before the "
+                                 "command law, the attitude blocks from it on)")
+            task[b.name] = group
+            if b.kind == "command":
+                names_cmd.extend(s for s, _ in computed)
+                held_cmd.extend(k for _, k in computed)
+            else:
+                (names if position else names_att).extend(s for s, _ in computed)
+                (held if position else held_att).extend(k for _, k in computed)
     for stage, idx in stage_rows.items():
         if idx != list(range(idx[0], idx[0] + len(idx))):  # (stages come in order)
             raise RuntimeError(f"{where}: the rows of stage {stage} are not contiguous")
         prog[stage] = [_LTI, idx[0], 0, len(idx)]
-    prog[_ROW_HOLD] = [_HOLD, 0, 0, len(held), *held]
+    n_pos_held = len(held)
+    held += held_cmd + held_att
+    names += names_cmd + names_att
+    if len(held) > _WIDTH - _PORTS:
+        raise ValueError(f"{where}: the controller has {len(held)} outputs; the compiled "
+                         f"pipeline holds at most {_WIDTH - _PORTS}")
+    prog[_ROW_HOLD] = [_HOLD, n_pos_held, len(held_cmd), len(held), *held]
     readers = {u: b.name for b in wiring.blocks for u in b.inputs}
     for s in plant.outputs[plant.nstates:-1]:
         if s in readers:
             raise ValueError(f"{where}: block {readers[s]!r} reads {s!r}; the compiled "
                              "engine computes the end-effector position for the record only")
-    # The linear blocks' state derivatives, from every signal (all computed by now).
+    # The linear blocks' state derivatives, from every signal (all computed by now): the
+    # position task's, the attitude task's, then the other blocks'.
     drows, lti = [], []
-    for b in order:
-        if b.kind == "lti" and b.nstates:
-            A, B, _, _ = _matrices(b.system)
-            xs = [offset[b.name] + k for k in range(b.nstates)]
-            ins = [read(u, b) for u in b.inputs]
-            for k, dest in enumerate(xs):
-                drows.append((dest, _terms(A[k], xs, zero) + _terms(B[k], ins, zero)))
-            lti.append((A, B, xs, ins))
-    prog[_ROW_DERIV] = [_DERIV, len(rows), 0, len(drows)]
+    first = len(rows)
+    for group, row in (("position", _ROW_DERIV), ("attitude", _ROW_DERIV_ATT),
+                       (None, _ROW_DERIV_REST)):
+        start = len(drows)
+        for b in order:
+            if b.kind == "lti" and b.nstates and task.get(b.name) == group:
+                A, B, _, _ = _matrices(b.system)
+                xs = [offset[b.name] + k for k in range(b.nstates)]
+                ins = [read(u, b) for u in b.inputs]
+                for k, dest in enumerate(xs):
+                    drows.append((dest, _terms(A[k], xs, zero) + _terms(B[k], ins, zero)))
+                if group is not None:
+                    lti.append((A, B, xs, ins, group))
+        prog[row] = [_DERIV, first + start, 0, len(drows) - start]
     prog[_ROW_ROTOR_DERIV] = [_DERIV, len(rows) + len(drows), 0, len(arows)]
     prog[_ROW_EE] = [_EE, 0, 0, len(ee), *ee]
     ci, cv = _csr(rows + drows + arows)
@@ -987,6 +1150,7 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
                            dtype=np.int64).reshape(-1, 2),
         scenario=scenario, plant_states=plant.states, n_states=n_states, n_src=n_src,
         n_held=len(held), lti=tuple(lti), zero=zero, rotor_states=tuple(rotor_states),
+        n_pos_held=n_pos_held, held_names=tuple(names), n_cmd_held=len(held_cmd),
         tau_m=rotor_blocks[0].constants[0] if rotor_blocks else 0.0, quad_first=quad_first,
         peaks=peaks, offsets={plant.name: 0, **offset})
 
@@ -1068,10 +1232,19 @@ def _initial_rotor_speeds(params: QuadArmParams, state: np.ndarray) -> np.ndarra
                                params.omega_min, params.omega_max)[:4])
 
 
+def _sample_grid(t_out: np.ndarray, period: float, every: int = 1
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """The sample instants ``k * period`` up to ``t_out[-1]`` and whether each is also a
+    slow sample (``k % every == 0``)."""
+    n_s = int(math.floor(t_out[-1] / period + 1e-9))
+    k = np.arange(n_s + 1)
+    return k * period, (k % every) == 0
+
+
 def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: float,
               atol: float, saturate: bool, hmin: float, max_steps: int,
               sample_time: float | None = None, computation_delay: bool = False,
-              progress=None):
+              digital: DigitalConfig | None = None, hook=None, progress=None):
     drive = _scenario_signals(sc)
     wiring = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate).driven(
         _active(drive))
@@ -1079,55 +1252,109 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     prog, svec, src = lay.bind(drive)
     X = np.zeros(lay.n_states)
     X[:len(lay.plant_states)] = sc.initial_state()
-    held = np.zeros(1 + lay.n_held)
-    pending = np.zeros(1 + lay.n_held)
+    held = np.zeros(_H0 + lay.n_held)
+    pending = np.zeros(_H0 + lay.n_held)
     if lay.rotor_states:
         X[list(lay.rotor_states)] = _initial_rotor_speeds(ctrl.params, X[:len(lay.plant_states)])
     if sc.start == "bumpless":
         for name, x in _bumpless(ctrl, sc, drive).items():
             X[lay.offsets[name]:lay.offsets[name] + x.size] = x
     limits = np.array([DIVERGENCE_ANGLE, DIVERGENCE_POSITION])
-    if sample_time is None:
-        grid, is_output = t_out, np.ones(t_out.size, dtype=bool)
-        is_sample = np.zeros(t_out.size, dtype=np.bool_)
-        zci, zcv = _csr([])
+    cfg = np.zeros(4, dtype=np.int64)
+    sampled = digital is not None and digital.sampled
+    # The controller's sample instants and kinds (bits _ATT_SAMPLE, _POS_SAMPLE), and the
+    # ZOH rows of each task at its own period.
+    if sample_time is not None:
+        samples, _ = _sample_grid(t_out, sample_time)
+        kinds_s = np.full(samples.size, _ATT_SAMPLE | _POS_SAMPLE, dtype=np.int64)
+        cfg[_CFG_JOINT] = 1
+        cfg[_CFG_DELAY_ATT] = int(computation_delay)
+        (zpi, zpv), (zai, zav) = lay.zoh(sample_time, "position"), lay.zoh(sample_time,
+                                                                            "attitude")
+    elif sampled:
+        rate_a, rate_p = digital.rate("attitude"), digital.rate("position")
+        every = int(round(rate_a / rate_p))
+        samples, slow = _sample_grid(t_out, 1.0 / rate_a, every)
+        kinds_s = np.where(slow, _ATT_SAMPLE | _POS_SAMPLE, _ATT_SAMPLE).astype(np.int64)
+        cfg[_CFG_DELAY_ATT] = cfg[_CFG_DELAY_POS] = int(digital.computation_delay)
+        (zpi, zpv), (zai, zav) = lay.zoh(1.0 / rate_p, "position"), lay.zoh(1.0 / rate_a,
+                                                                             "attitude")
     else:
-        # Merge the output times with the sample instants k Ts.
-        n_s = int(math.floor(t_out[-1] / sample_time + 1e-9))
-        samples = np.arange(n_s + 1) * sample_time
-        grid = np.unique(np.round(np.concatenate([t_out, samples]), 12))
-        is_output = np.isin(grid, np.round(t_out, 12))
-        is_sample = np.isin(grid, np.round(samples, 12))
-        zci, zcv = lay.zoh(sample_time)
-    t_out = grid
-    sig_out = np.full((t_out.size, _NSIG), np.nan)
+        samples, kinds_s = np.zeros(0), np.zeros(0, dtype=np.int64)
+        (zpi, zpv), (zai, zav) = lay.zoh(None), lay.zoh(None)
+    if hook is not None:
+        ext = _EXT_POSITION if hook.mode == "position" else _EXT_CASCADE
+        cfg[_CFG_EXTERNAL] = ext
+        hook_times, _ = _sample_grid(t_out, 1.0 / hook.rate)
+        if ext == _EXT_CASCADE:       # the compiled controller is off
+            samples, kinds_s = np.zeros(0), np.zeros(0, dtype=np.int64)
+            held[0:3] = pending[0:3] = 1.0
+        else:
+            kinds_s = kinds_s & _ATT_SAMPLE
+            held[0:2] = pending[0:2] = 1.0
+    else:
+        hook_times = np.zeros(0)
+    # Merge the output times with the sample instants.
+    if samples.size or hook_times.size:
+        r_out, r_s, r_h = (np.round(a, 12) for a in (t_out, samples, hook_times))
+        grid = np.unique(np.concatenate([r_out, r_s, r_h]))
+        is_output = np.isin(grid, r_out)
+        kinds = np.zeros(grid.size, dtype=np.int64)
+        kinds[np.searchsorted(grid, r_s)] = kinds_s
+        grid_hooks = np.searchsorted(grid, r_h)
+        t_grid = grid                    # (the rounded times, as sample_time= always used)
+    else:
+        t_grid, is_output = t_out, np.ones(t_out.size, dtype=bool)
+        kinds = np.zeros(t_out.size, dtype=np.int64)
+        grid_hooks = np.zeros(0, dtype=np.int64)
+    t_out = t_grid
+    m = t_out.size
+    sig_out = np.full((m, _NSIG), np.nan)
     X_end = np.empty_like(X)
-    # Integrate in chunks so a progress callback can report between them.
-    n_chunks = 50 if progress is not None else 1
-    bounds = np.linspace(0, t_out.size - 1, n_chunks + 1).round().astype(int)
+    # Integrate in segments: between the hook's samples (the hook is called at each
+    # segment's start; a hook sample at the run's end is a segment of one point), else in
+    # chunks so a progress callback can report between them.
+    hook_at = set(grid_hooks.tolist())
+    if hook is not None:
+        starts = sorted(hook_at | {m - 1})
+        segments = list(zip(starts[:-1], starts[1:], strict=True))
+        if m - 1 in hook_at:
+            segments.append((m - 1, m - 1))
+    else:
+        n_chunks = 50 if progress is not None else 1
+        bounds = np.linspace(0, m - 1, n_chunks + 1).round().astype(int)
+        segments = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)
+                    if b > a]
     accepted = rejected = 0
     written = 1
     status = 0
-    h0 = 1e-3
+    step = np.array([1e-3, 1e-4, 0.0])     # the step controller's state (h, err_old, rejected)
     counts = np.zeros(3, dtype=np.int64)
     peak_val = np.full(lay.peaks.shape[0], -np.inf)
-    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        if b <= a:
-            continue
+    hooked = _HookDriver(hook, lay, drive, held, pending) if hook is not None else None
+    shown = 0.0
+    for a, b in segments:
+        if hooked is not None and a in hook_at:
+            hooked.sample(t_out[a], X)
+        flags = kinds[a:b + 1].copy()
+        if a > 0 and a not in hook_at:
+            flags[0] = 0                 # a chunk's first point was sampled by the last chunk
+        if b != a and b in hook_at:
+            flags[-1] = 0                # sampled at the next segment's start, after the hook
         chunk = np.empty((b - a + 1, _NSIG))
-        flags = is_sample[a:b + 1].copy()
-        flags[0] = flags[0] and a == 0  # a chunk's first point was sampled by the last chunk
-        k, acc, rej, status, t_stop, h0 = _integrate(
+        k, acc, rej, status, t_stop, _ = _integrate(
             X, t_out[a:b + 1], lay.pp, prog, lay.ci, lay.cv, lay.kv, svec, lay.rec,
-            lay.angles, lay.positions, limits, rtol, atol, h0, hmin, max_steps, chunk, X_end,
-            counts, flags, zci, zcv, held, pending, computation_delay, src, lay.peaks,
+            lay.angles, lay.positions, limits, rtol, atol, step, hmin, max_steps, chunk, X_end,
+            counts, flags, zpi, zpv, zai, zav, held, pending, cfg, src, lay.peaks,
             peak_val)
         sig_out[a:a + k] = chunk[:k]
         written = a + k
         accepted += acc
         rejected += rej
         X = X_end.copy()
-        if progress is not None:
+        if progress is not None and (hook is None or t_out[a + k - 1] >= shown
+                                     + 0.01 * t_out[-1] or status or a + k == m):
+            shown = t_out[a + k - 1]
             progress(t_out[a + k - 1], t_out[-1])
         if status:
             break
@@ -1141,11 +1368,100 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
                                                                     strict=True)},
              "peaks": {name: float(v) for (name, _, _), v in zip(_PEAKS, peak_val,
                                                                 strict=True)}}
-    return sig_out[:written][keep], t[keep], status, {"accepted_steps": accepted,
-                                          "rejected_steps": rejected,
-                                          "forced_steps": int(counts[0]), "hmin": hmin,
-                                          "nonfinite_derivative": bool(counts[2]),
-                                          "exact_metrics": exact}
+    meta = {"accepted_steps": accepted, "rejected_steps": rejected,
+            "forced_steps": int(counts[0]), "hmin": hmin,
+            "nonfinite_derivative": bool(counts[2]), "exact_metrics": exact}
+    if hooked is not None:
+        meta["controller_hook"] = hooked.summary()
+    return sig_out[:written][keep], t[keep], status, meta
+
+
+#: The reference the hook reads, in this order.
+HOOK_REFERENCE = ("x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref", "vz_ref", "psi_ref")
+#: What a hook returns in each mode: the signals it replaces.
+HOOK_OUTPUTS = {"position": ("T_cmd", "phi_d", "theta_d", "psi_d"),
+                "cascade": ("T_cmd", "tau_x_cmd", "tau_y_cmd", "tau_z_cmd")}
+
+
+def _check_hook(hook, digital: DigitalConfig | None) -> None:
+    """A ValueError naming ``controller_hook`` for a hook that breaks the contract of
+    :func:`simulate`."""
+    if not callable(hook):
+        raise ValueError(f"controller_hook = {hook!r}: must be callable as hook(t, x, ref)")
+    for attr in ("rate", "mode"):
+        if not hasattr(hook, attr):
+            raise ValueError(f"controller_hook.{attr}: missing (the hook needs .rate [Hz] "
+                             "and .mode in ('position', 'cascade'))")
+    rate = hook.rate
+    if isinstance(rate, bool) or not isinstance(rate, int | float | np.floating | np.integer) \
+            or not (math.isfinite(rate) and rate > 0):
+        raise ValueError(f"controller_hook.rate = {rate!r}: must be a positive finite rate "
+                         "[Hz]")
+    if hook.mode not in HOOK_OUTPUTS:
+        raise ValueError(f"controller_hook.mode = {hook.mode!r}: must be one of "
+                         f"{', '.join(map(repr, HOOK_OUTPUTS))}")
+    if hook.mode == "position" and digital is not None and digital.sampled:
+        ratio = digital.attitude_rate / float(rate)
+        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+            raise ValueError(f"controller_hook.rate = {rate!r}: must divide "
+                             f"digital.attitude_rate = {digital.attitude_rate:g} Hz (the hook's "
+                             f"samples are attitude ticks; got {ratio:.6g} ticks)")
+
+
+class _HookDriver:
+    """Calls a Python sampled controller at its samples and writes its outputs into the
+    compiled engine's held values (see :func:`simulate`, ``controller_hook``)."""
+
+    def __init__(self, hook, lay: _Layout, drive: dict, held: np.ndarray,
+                 pending: np.ndarray):
+        self.hook, self.held, self.pending = hook, held, pending
+        self.mode = hook.mode
+        self.rate = float(hook.rate)
+        self.delay = bool(getattr(hook, "computation_delay", False))
+        names = list(lay.held_names)
+        targets = HOOK_OUTPUTS[self.mode]
+        missing = [s for s in targets if s not in names]
+        if missing:
+            raise ValueError(f"controller_hook.mode = {self.mode!r}: the compiled controller "
+                             f"has no held output {missing[0]!r} to replace")
+        self.index = np.array([_H0 + names.index(s) for s in targets])
+        # What the hook replaces and does not give: not computed, recorded as NaN.
+        off = (range(lay.n_pos_held) if self.mode == "position"
+               else range(lay.n_held))
+        for k in off:
+            if names[k] not in targets:
+                held[_H0 + k] = pending[_H0 + k] = np.nan
+        self.ref0 = np.array([drive[s][0] if s in drive else 0.0 for s in HOOK_REFERENCE])
+        self.ref1 = np.array([drive[s][1] if s in drive else 0.0 for s in HOOK_REFERENCE])
+        self.n_plant = len(lay.plant_states)
+        self.calls = 0
+        self.wall = 0.0
+        self.last = None
+        if hasattr(hook, "reset"):
+            hook.reset()
+
+    def sample(self, t: float, X: np.ndarray) -> None:
+        x = X[:self.n_plant].copy()
+        ref = self.ref0 + self.ref1 * t
+        start = time.perf_counter()
+        out = self.hook(float(t), x, ref)
+        self.wall += time.perf_counter() - start
+        self.calls += 1
+        try:
+            u = np.asarray(out, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            u = np.full(0, np.nan)
+        if u.shape != (4,) or not np.all(np.isfinite(u)):
+            raise ValueError(f"controller_hook returned {out!r} at t = {t:.6g} s: must be 4 "
+                             f"finite values {HOOK_OUTPUTS[self.mode]}")
+        apply = self.last if (self.delay and self.last is not None) else u
+        self.last = u.copy()
+        self.held[self.index] = apply
+        self.pending[self.index] = apply
+
+    def summary(self) -> dict:
+        return {"mode": self.mode, "rate": self.rate, "calls": self.calls,
+                "wall_time_s": self.wall, "computation_delay": self.delay}
 
 
 def _python_control_system(ctrl: PaperController, *, saturate: bool,
@@ -1251,6 +1567,8 @@ def simulate(
     max_steps: int = 2_000_000,
     sample_time: float | None = None,
     computation_delay: bool = False,
+    digital: DigitalConfig | None = None,
+    controller_hook=None,
     overrides: dict | None = None,
     progress=None,
 ) -> SimulationResult:
@@ -1298,6 +1616,30 @@ def simulate(
         ``A, B`` matrices.  Continuous time (the paper's Simulink setting) by default.
     computation_delay : bool
         With ``sample_time``: apply each sample's output one sample later.
+    digital : DigitalConfig or dict, optional
+        The multi-rate digital controller (fast engine only; the design's
+        ``design.digital`` by default, if it has one): the position group
+        (:func:`~qarm_ctrl.controller.digital.rate_group`: the position PID) at
+        ``position_rate``, the attitude group (the command law, the attitude PID, the
+        observer, the feed-forward) at ``attitude_rate``, each with a zero-order hold of
+        its outputs and its states advanced by the exact ZOH of the same continuous
+        ``A, B`` at its own period; with ``computation_delay`` each group applies the
+        output of its tick k at its tick k + 1.  The position group's outputs in force
+        are what the attitude group reads.  A continuous-time controller if
+        ``digital.attitude_rate == 0``.  Not with ``sample_time``.
+    controller_hook : callable, optional
+        A Python sampled controller (fast engine only): ``hook.rate`` [Hz],
+        ``hook.mode`` (``"position"`` or ``"cascade"``), optional
+        ``hook.computation_delay`` and ``hook.reset()``.  At each ``t_k = k / rate``
+        the engine calls ``hook(t_k, x, ref)`` with ``x`` the plant's state in the
+        order of :data:`~qarm_ctrl.model.coupled.STATE_NAMES` and ``ref`` the
+        reference :data:`HOOK_REFERENCE` at t_k; the four values it returns are held
+        until the next sample.  ``"position"``: ``(T_cmd, phi_d, theta_d, psi_d)``
+        in place of the position PID and the command law (the attitude PID and
+        observer stay compiled, sampled by ``digital`` if it is sampled);
+        ``"cascade"``: ``(T_cmd, tau_x_cmd, tau_y_cmd, tau_z_cmd)`` to the mixer.
+        The signals the hook replaces without giving are recorded as NaN;
+        ``meta["controller_hook"]`` counts the calls and the time spent in them.
     overrides : dict, optional
         Dotted-key scenario overrides (``{"arm.q1": 0.0}``).
     progress : callable(t, t_end), optional
@@ -1342,6 +1684,32 @@ def simulate(
             raise ValueError("sample_time: a sampled controller runs on engine='fast' only")
     elif computation_delay:
         raise ValueError("computation_delay needs a sample_time")
+    if digital is None:
+        digital = getattr(design, "digital", None)
+    elif isinstance(digital, dict):
+        digital = DigitalConfig.from_dict(digital)
+    if digital is not None and not isinstance(digital, DigitalConfig):
+        raise ValueError(f"digital = {digital!r}: must be a DigitalConfig or a [digital] "
+                         "table (dict)")
+    if digital is not None and digital.uses_estimators:
+        raise ValueError(f"digital.estimation = {digital.estimation!r}: the simulation engines "
+                         "do not run the estimators yet; use 'true-state'")
+    if digital is not None and digital.sampled:
+        if sample_time is not None:
+            raise ValueError("sample_time: give either sample_time (one rate) or a sampled "
+                             "digital config (digital.attitude_rate > 0), not both")
+        if engine != "fast":
+            raise ValueError(f"digital.attitude_rate = {digital.attitude_rate:g}: a sampled "
+                             "controller runs on engine='fast' only (docs/simulation.md, "
+                             "'Sampled controllers')")
+    if controller_hook is not None:
+        if engine != "fast":
+            raise ValueError("controller_hook: a Python sampled controller runs on "
+                             "engine='fast' only")
+        if sample_time is not None:
+            raise ValueError("controller_hook: not with sample_time (give the inner loop's "
+                             "rate as digital.attitude_rate)")
+        _check_hook(controller_hook, digital)
     if not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
         raise ValueError(f"max_steps = {max_steps!r}: must be a positive integer")
     rtol, atol = _check_positive(rtol, "rtol"), _check_positive(atol, "atol")
@@ -1349,7 +1717,12 @@ def simulate(
     if gains is None or isinstance(gains, str):
         gains = gains_preset(gains or sc.gains)
     config = config or ControllerConfig(design_q1=sc.q1)
-    _check_history_size(sc.duration, output_dt, sample_time)
+    periods = [sample_time] if sample_time is not None else []
+    if digital is not None and digital.sampled:
+        periods.append(1.0 / digital.attitude_rate)
+    if controller_hook is not None:
+        periods.append(1.0 / float(controller_hook.rate))
+    _check_history_size(sc.duration, output_dt, min(periods) if periods else None)
     ctrl = paper_controller(params, gains, variant=controller, config=config)
     t_out = _time_grid(sc.duration, min(output_dt, sc.duration))
     start = time.perf_counter()
@@ -1358,6 +1731,7 @@ def simulate(
                                          saturate=saturate, hmin=hmin, max_steps=max_steps,
                                          sample_time=sample_time,
                                          computation_delay=computation_delay,
+                                         digital=digital, hook=controller_hook,
                                          progress=progress)
     else:
         sig, t, status, meta = _run_python_control(ctrl, sc, t_out, rtol=rtol, atol=atol,
@@ -1367,6 +1741,7 @@ def simulate(
                  "output_dt": output_dt, "duration": sc.duration, "saturate": saturate,
                  "stopped_early": bool(status), "status": int(status),
                  "sample_time": sample_time, "computation_delay": computation_delay,
+                 "digital": digital.to_dict() if digital is not None else None,
                  "gains": gains.to_dict(), "config": repr(config), "start": sc.start,
                  "scenario_definition": sc.to_dict(), "params": params.to_dict()})
     if design is not None:
