@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 from qarm_ctrl._toml import parse, read_text
 from qarm_ctrl.controller.config import VARIANTS, ControllerConfig
+from qarm_ctrl.controller.digital import DIGITAL_KEYS, DigitalConfig
 from qarm_ctrl.params import GAIN_PRESETS, ControllerGains, QuadArmParams, gains_preset
 from qarm_ctrl.requirements import Requirements
 
@@ -41,7 +42,7 @@ NOMINAL_Q1 = -math.pi / 2
 DEFAULT_ARM_ANGLES_DEG = tuple(float(a) for a in range(-180, 180, 15))
 
 _TOP = ("name", "description", "controller", "arm_angles_deg")
-_SECTIONS = ("params", "gains", "config", "requirements")
+_SECTIONS = ("params", "gains", "config", "requirements", "digital")
 
 # ControllerConfig fields: (TOML type check, unit, meaning) for the file and its errors.
 _CONFIG_DOC = {
@@ -84,7 +85,8 @@ def _fields(cls) -> tuple[str, ...]:
 
 def _allowed(section: str) -> tuple[str, ...]:
     return {"params": _fields(QuadArmParams), "gains": ("preset",) + _fields(ControllerGains),
-            "config": _fields(ControllerConfig), "requirements": _fields(Requirements)}[section]
+            "config": _fields(ControllerConfig), "requirements": _fields(Requirements),
+            "digital": DIGITAL_KEYS}[section]
 
 
 def _unknown(key: str, allowed: Iterable[str], source: str) -> ValueError:
@@ -193,6 +195,10 @@ class Design:
     arm_angles_deg : tuple of float
         Arm angles the design is judged at [deg]; the arm's whole range every 15
         degrees by default (:data:`DEFAULT_ARM_ANGLES_DEG`).
+    digital : DigitalConfig
+        The digital controller: rate groups, computation delay, what it reads (the
+        ``[digital]`` table); the default is the paper's continuous-time controller
+        reading the true state, and a design file without the table has it.
     sources : mapping of str to str
         Where values that differ from the paper came from, by dotted key (a file name,
         ``"--set"``, ``"Design.replace()"``); not part of the design's value (equality
@@ -219,11 +225,13 @@ class Design:
     controller: str = "dob"
     requirements: Requirements = field(default_factory=Requirements)
     arm_angles_deg: tuple[float, ...] = DEFAULT_ARM_ANGLES_DEG
+    digital: DigitalConfig = field(default_factory=DigitalConfig)
     sources: Mapping[str, str] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for attr, cls in (("params", QuadArmParams), ("gains", ControllerGains),
-                          ("config", ControllerConfig), ("requirements", Requirements)):
+                          ("config", ControllerConfig), ("requirements", Requirements),
+                          ("digital", DigitalConfig)):
             if not isinstance(getattr(self, attr), cls):
                 raise ValueError(f"Design.{attr} = {getattr(self, attr)!r}: must be a "
                                  f"{cls.__name__}")
@@ -284,7 +292,7 @@ class Design:
         Parameters
         ----------
         data : mapping
-            Top-level keys and the tables ``params``, ``gains``, ``config``,
+            Top-level keys and the tables ``params``, ``gains``, ``config``, ``digital``,
             ``requirements`` (see ``docs/design.md``).
         source : str
             Where the data came from, for error messages (a file name).
@@ -325,9 +333,10 @@ class Design:
                              .replace("ControllerGains.", "gains.")) from None
         config = _config_from_dict(data.get("config", {}), source)
         requirements = Requirements.from_dict(data.get("requirements", {}), source=source)
+        digital = DigitalConfig.from_dict(data.get("digital", {}), source=source)
         top = {k: data[k] for k in _TOP if k in data}
-        sources = {f"{s}.{k}": source for s in _SECTIONS for k in data.get(s, {})
-                   if k != "preset"}
+        sources = {f"{s}.{k.removeprefix(s + '.')}": source for s in _SECTIONS
+                   for k in data.get(s, {}) if k != "preset"}
         sources.update({k: source for k in top})
         if preset != "paper-hover":
             table3, chosen = gains_preset("paper-hover"), gains_preset(preset)
@@ -336,7 +345,7 @@ class Design:
                     sources[f"gains.{k}"] = f"preset {preset!r}"
         try:
             return cls(params=params, gains=gains, config=config,
-                       requirements=requirements, sources=sources, **top)
+                       requirements=requirements, digital=digital, sources=sources, **top)
         except ValueError as exc:
             raise ValueError(f"{source}: {exc}") from None
 
@@ -369,7 +378,9 @@ class Design:
         return cls.from_dict(parse(text, source), source=source)
 
     def to_dict(self) -> dict[str, Any]:
-        """The nested mapping of the design file (every value explicit)."""
+        """The nested mapping of the design file (every value explicit; the ``digital``
+        table only when it is not the default continuous-time controller, so that the
+        paper's designs map, and write, exactly as before it existed)."""
         config = {}
         for f in dataclasses.fields(self.config):
             v = getattr(self.config, f.name)
@@ -379,7 +390,9 @@ class Design:
         return {"name": self.name, "description": self.description,
                 "controller": self.controller, "arm_angles_deg": list(self.arm_angles_deg),
                 "params": self.params.to_dict(), "gains": self.gains.to_dict(),
-                "config": config, "requirements": requirements}
+                "config": config, "requirements": requirements,
+                **({"digital": self.digital.to_dict()} if self.digital != DigitalConfig()
+                   else {})}
 
     def to_toml(self) -> str:
         """The design file: every value, each commented with its unit and meaning.
@@ -417,6 +430,12 @@ class Design:
         for k, v in self.to_dict()["requirements"].items():
             unit, doc = _REQUIREMENT_DOC[k]
             out.append(_line(k, v, unit, doc))
+        if self.digital != DigitalConfig():
+            out += ["", "[digital]  # DigitalConfig: the sampled controller (absent: continuous "
+                        "time, the paper's)"]
+            for k, v in self.digital.to_dict().items():
+                unit, doc = DigitalConfig.describe(k)
+                out.append(_line(k, v, unit, doc))
         return "\n".join(out) + "\n"
 
     def write_toml(self, path: str | Path) -> Path:
@@ -514,7 +533,7 @@ class Design:
             for s in _SECTIONS:
                 if s in whole:
                     data[s] = (_section_dict(self.replace(**{s: whole.pop(s)}), s))
-                data[s].update(nested[s])
+                data.setdefault(s, {}).update(nested[s])
             for k in list(whole):
                 data[k] = whole.pop(k)
             new = Design.from_dict(data, source="Design.replace()")
@@ -553,9 +572,9 @@ class Design:
     def is_paper(self) -> bool:
         """The vehicle, gains and structure are exactly one of the paper's designs
         (:meth:`paper`); the name, description, requirements and angles may differ."""
-        return any((self.params, self.gains, self.config) ==
-                   (p.params, p.gains, p.config) for p in (Design.paper("hover"),
-                                                           Design.paper("force")))
+        return any((self.params, self.gains, self.config, self.digital) ==
+                   (p.params, p.gains, p.config, p.digital) for p in (Design.paper("hover"),
+                                                                      Design.paper("force")))
 
     # -- analysis ---------------------------------------------------------------------------
     def _q1(self, q1: float | None) -> float:
@@ -719,7 +738,7 @@ class Design:
 
 
 def _section_dict(design: Design, section: str) -> dict[str, Any]:
-    return design.to_dict()[section]
+    return design.to_dict().get(section, {})
 
 
 def _umask() -> int:

@@ -177,3 +177,71 @@ def test_light_modules_load_no_numerics():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "[]"
+
+
+# -- the [digital] table of a design ---------------------------------------------------------
+
+def test_design_default_is_continuous_and_the_paper_file_is_unchanged():
+    from pathlib import Path
+
+    from qarm_ctrl.design import Design
+
+    root = Path(__file__).resolve().parents[1]
+    hover = Design.paper("hover")
+    assert hover.digital == DigitalConfig() and not hover.digital.sampled
+    # a design without the table writes no table: the shipped file byte for byte
+    assert hover.to_toml() == (root / "designs" / "paper-hover.toml").read_text()
+    assert "[digital]" not in Design.paper("force").to_toml()
+    assert "digital" not in hover.to_dict()
+    assert Design.from_toml(root / "designs" / "paper-force.toml").digital == DigitalConfig()
+
+
+def test_design_digital_table_round_trip_replace_and_sources():
+    from qarm_ctrl.design import Design
+
+    d = Design.paper("hover").replace("digital.attitude_rate", 500.0,
+                                      "digital.position_rate", 100.0)
+    assert d.digital == DigitalConfig(attitude_rate=500.0, position_rate=100.0)
+    assert d.get("digital.position_rate") == 100.0
+    assert d.source_of("digital.attitude_rate") == "Design.replace()"
+    assert not d.is_paper() and Design.paper("hover").is_paper()
+    text = d.to_toml()
+    assert "[digital]" in text
+    back = Design.from_toml_string(text, source="sampled.toml")
+    assert back == d and back.source_of("digital.position_rate") == "sampled.toml"
+    assert {f"digital.{k}" for k in DIGITAL_KEYS} <= set(Design.keys())
+    for key in DIGITAL_KEYS:
+        assert d.replace(f"digital.{key}", d.get(f"digital.{key}")) == d, key
+    whole = Design.paper("hover").replace(digital=DigitalConfig(250.0, 50.0, True))
+    assert whole.digital.ticks() == {"attitude": 1, "position": 5}
+    assert Design.from_toml_string(whole.to_toml()) == whole
+
+
+@pytest.mark.parametrize("text, message", [
+    ("[digital]\natitude_rate = 500.0\n",
+     "unknown key 'digital.atitude_rate' (did you mean 'digital.attitude_rate'"),
+    ("[digital]\nattitude_rate = -1.0\n", "digital.attitude_rate = -1.0"),
+    ("[digital]\nattitude_rate = 500.0\nposition_rate = 300.0\n",
+     "digital.position_rate = 300.0: must divide digital.attitude_rate"),
+    ("[digital]\ncomputation_delay = true\n", "digital.computation_delay"),
+    ("digital = 500.0\n", "'digital' must be a table"),
+])
+def test_design_digital_table_errors_name_the_key(text, message):
+    from qarm_ctrl.design import Design
+
+    with pytest.raises(ValueError) as info:
+        Design.from_toml_string(text, source="f.toml")
+    assert message in str(info.value) and str(info.value).startswith("f.toml: ")
+
+
+def test_design_replace_digital_errors_name_the_key():
+    from qarm_ctrl.design import Design
+
+    d = Design.paper("hover")
+    with pytest.raises(ValueError, match=r"unknown key 'digital\.atitude_rate' \(did you mean "
+                                         r"'digital\.attitude_rate'"):
+        d.replace("digital.atitude_rate", 500.0)
+    with pytest.raises(ValueError, match=r"digital\.position_rate = 7\.0: must divide"):
+        d.replace("digital.attitude_rate", 500.0, "digital.position_rate", 7.0)
+    with pytest.raises(ValueError, match="Design.digital"):
+        Design(digital={"attitude_rate": 500.0})

@@ -128,3 +128,53 @@ def test_a_nonlinear_wiring_and_a_wrong_block_are_clear_errors():
         fast.assemble(wiring).select(["nope"])
     with pytest.raises(ValueError, match="point = 'q'"):
         fast.loop_matrices("q", ctrl)
+
+
+@pytest.mark.parametrize("name", sorted(DESIGNS))
+def test_inner_loop_by_the_connection_algebra_equals_python_controls(name):
+    """blocks.inner_loop closes its blocks with fast.interconnect_lti; python-control's
+    interconnect (which linearises the interconnection by finite differences) is the
+    reference: the same names and state order, matrices to 1e-12 relative, every variant;
+    and the paper controller's closed loop from either inner loop has the same poles."""
+    from qarm_ctrl.controller.blocks import VARIANTS, inner_loop
+
+    d = DESIGNS[name]
+    for variant in VARIANTS:
+        got = inner_loop(d.params, d.gains, d.config, variant)
+        ref = inner_loop(d.params, d.gains, d.config, variant, assembly="interconnect")
+        assert got.state_labels == ref.state_labels
+        assert got.input_labels == ref.input_labels
+        assert got.output_labels == ref.output_labels
+        for x, y in zip((got.A, got.B, got.C, got.D), (ref.A, ref.B, ref.C, ref.D),
+                        strict=True):
+            assert _rel(x, y) <= 1e-12, variant
+    ctrl = d.controller_blocks()
+    slow = dataclasses.replace(ctrl, inner=inner_loop(d.params, d.gains, d.config,
+                                                      d.controller, assembly="interconnect"))
+    for q1 in (-math.pi / 2, 0.3):
+        a = np.sort_complex(fast.closed_loop_matrices(ctrl, q1).poles())
+        b = np.sort_complex(closed_loop(ctrl=slow, q1=q1).poles())
+        np.testing.assert_allclose(a, b, rtol=1e-8)
+
+
+def test_interconnect_lti_names_what_is_wrong():
+    a = control.ss(-1.0, 1.0, 1.0, 0.0, inputs="u", outputs="y", name="a")
+    b = control.ss([], [], [], 2.0, inputs="y", outputs="z", name="b")
+    c = control.ss([], [], [], 1.0, inputs="w", outputs="z2", name="c")
+    with pytest.raises(ValueError, match="input 'w' of block 'c' is connected to nothing"):
+        fast.interconnect_lti([a, b, c], inputs=["u"], outputs=["z"], name="t")
+    with pytest.raises(ValueError, match="input 'v' is read by no block"):
+        fast.interconnect_lti([a, b], inputs=["u", "v"], outputs=["z"], name="t")
+    with pytest.raises(ValueError, match="output 'y' of block 'a' is read by no block"):
+        fast.interconnect_lti([a], inputs=["u"], outputs=[], name="t")
+    with pytest.raises(ValueError, match="signal 'y' is an output of 'a' and of 'a2'"):
+        fast.interconnect_lti([a, a.copy(name="a2"), b], inputs=["u"], outputs=["z"],
+                              name="t")
+    with pytest.raises(ValueError, match="'fast' or 'interconnect'"):
+        from qarm_ctrl.controller.blocks import inner_loop
+
+        d = Design.paper("hover")
+        inner_loop(d.params, d.gains, d.config, "dob", assembly="numpy")
+    # the example's answer by hand: 1/(s + 1) then 2
+    sys = fast.interconnect_lti([a, b], inputs=["u"], outputs=["z"], name="ab")
+    assert complex(sys(1j)) == pytest.approx(2.0 / (1j + 1.0), rel=1e-14)

@@ -689,14 +689,16 @@ def test_plot_functions_honour_the_given_axes(sensitivities, disturbances, noise
     assert isinstance(a, Axes)
 
 
-SUBMODULES = ("loop", "nyquist", "sensitivity", "robustness", "time", "arm_range")
+SUBMODULES = ("loop", "nyquist", "sensitivity", "robustness", "time", "arm_range",
+              "compare")
 
 
 def test_public_api_and_doctests():
     assert set(plots.__all__) == {
         "bode_margins_plot", "nyquist_encirclements", "nyquist_plot", "nichols_plot",
         "sensitivity_plot", "disturbance_plot", "noise_plot", "robustness_map_plot",
-        "time_history_plot", "arm_range_plot"}
+        "time_history_plot", "arm_range_plot", "bode_overlay_plot", "nyquist_overlay_plot",
+        "pole_map_plot"}
     for name in plots.__all__:
         assert getattr(plots, name).__doc__
     from qarm_ctrl.plots import bode_margins_plot, nyquist_encirclements  # noqa: F401

@@ -345,15 +345,24 @@ def _sum(inputs: list[list[str]], signs: list[float], outputs: list[str],
 
 
 def inner_loop(params: QuadArmParams, gains: ControllerGains, config: ControllerConfig,
-               variant: str, *, name: str = "inner") -> control.StateSpace:
+               variant: str, *, name: str = "inner",
+               assembly: Literal["fast", "interconnect"] = "fast") -> control.StateSpace:
     """Attitude PID, observer and feed-forward interconnected into one LTI block.
 
     Inputs ``phi_d, theta_d, psi_d, phi, theta, psi, wx, wy, wz, fe_x, fe_y``
     (the observer reads the body rates, or the angles); outputs
     ``tau_x_cmd, tau_y_cmd, tau_z_cmd``.
+
+    ``assembly="fast"`` closes the blocks with the connection algebra of
+    :func:`~qarm_ctrl.controller.fast.interconnect_lti` (well under 1 ms);
+    ``"interconnect"`` with python-control's :func:`connect` (about 25 ms: it builds a
+    nonlinear interconnection and linearises it), the reference
+    ``tests/test_controller.py`` compares the two with.
     """
     if variant not in VARIANTS:
         raise ValueError(f"controller = {variant!r}: must be one of {', '.join(VARIANTS)}")
+    if assembly not in ("fast", "interconnect"):
+        raise ValueError(f"assembly = {assembly!r}: must be 'fast' or 'interconnect'")
     observer = "dob" in variant
     feedforward = "feedforward" in variant
     # tau_com = tau_des - tau_hat is what the observer reads as the command; the
@@ -391,9 +400,14 @@ def inner_loop(params: QuadArmParams, gains: ControllerGains, config: Controller
     inputs = ["phi_d", "theta_d", "psi_d", "phi", "theta", "psi", "wx", "wy", "wz",
               "fe_x", "fe_y"]
     outputs = [f"{_TORQUE[a]}_cmd" for a in AXES]
-    sys = connect(blocks, inputs=[i for i in inputs if i not in ignore], outputs=outputs,
-                  name=name)
-    ss = control.ss(sys)
+    if assembly == "fast":      # the connection algebra of controller/fast.py
+        from qarm_ctrl.controller.fast import interconnect_lti
+
+        ss = interconnect_lti(blocks, inputs=[i for i in inputs if i not in ignore],
+                              outputs=outputs, name=name)
+    else:                       # python-control's, the reference
+        ss = control.ss(connect(blocks, inputs=[i for i in inputs if i not in ignore],
+                                outputs=outputs, name=name))
     if ignore:  # keep one input signature for every variant: force inputs unused
         ss = control.ss(ss.A, np.hstack([ss.B, np.zeros((ss.nstates, 2))]), ss.C,
                         np.hstack([ss.D, np.zeros((3, 2))]), inputs=inputs, outputs=outputs,

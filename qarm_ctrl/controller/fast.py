@@ -28,6 +28,7 @@ __all__ = [
     "Connection",
     "LinearLoop",
     "assemble",
+    "interconnect_lti",
     "closed_loop_matrices",
     "loop_matrices",
     "point_loops",
@@ -224,6 +225,136 @@ def assemble(wiring, matrices: Mapping[str, tuple] | None = None) -> LinearLoop:
                          f"{', '.join(b.name for b in wiring.blocks)}")
     return _connection(wiring).close([matrices[b.name] if b.name in matrices
                                       else _matrices(b) for b in wiring.blocks])
+
+
+# --------------------------------------------------------------------------------------
+# Any set of named LTI blocks (the controller's inner loop), as blocks.connect gives it
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Names:
+    """A block's names, the part of a wiring's block :meth:`Connection.from_wiring` reads."""
+
+    name: str
+    inputs: tuple[str, ...]
+    outputs: tuple[str, ...]
+    states: tuple[str, ...]
+    kind: str = "lti"
+
+    @property
+    def nstates(self) -> int:
+        return len(self.states)
+
+
+@dataclass(frozen=True)
+class _NamedBlocks:
+    """Blocks and loop inputs by name: what :meth:`Connection.from_wiring` needs."""
+
+    name: str
+    blocks: tuple[_Names, ...]
+    inputs: tuple[str, ...]
+
+
+_LTI_CONNECTIONS: OrderedDict = OrderedDict()
+
+
+def _lti_connection(key: tuple, name: str) -> Connection:
+    """The connection of named blocks, checked and cached by their names."""
+    conn = _LTI_CONNECTIONS.get(key)
+    if conn is not None:
+        return conn
+    *blocks, loop_inputs, outputs = key
+    where = f"interconnection {name!r}"
+    names = [b[0] for b in blocks]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{where}: two blocks named {next(n for n in names if names.count(n) > 1)!r}")
+    produced: dict[str, str] = {}
+    for b in blocks:
+        for s in b[2]:
+            if s in produced:
+                raise ValueError(f"{where}: signal {s!r} is an output of {produced[s]!r} and "
+                                 f"of {b[0]!r}")
+            if s in loop_inputs:
+                raise ValueError(f"{where}: signal {s!r} is both an input of the "
+                                 f"interconnection and an output of block {b[0]!r}")
+            produced[s] = b[0]
+    read = {u for b in blocks for u in b[1]}
+    for b in blocks:
+        for u in b[1]:
+            if u not in produced and u not in loop_inputs:
+                raise ValueError(f"{where}: input {u!r} of block {b[0]!r} is connected to "
+                                 "nothing (neither a block output nor an input)")
+    for u in loop_inputs:
+        if u not in read:
+            raise ValueError(f"{where}: input {u!r} is read by no block")
+    for y in outputs:
+        if y not in produced:
+            raise ValueError(f"{where}: output {y!r} is produced by no block")
+    unread = [s for s, b in produced.items() if s not in read and s not in outputs]
+    if unread:
+        raise ValueError(f"{where}: output {unread[0]!r} of block {produced[unread[0]]!r} "
+                         "is read by no block and is not an output")
+    wiring = _NamedBlocks(name, tuple(_Names(*b) for b in blocks), tuple(loop_inputs))
+    conn = _LTI_CONNECTIONS[key] = Connection.from_wiring(wiring)
+    if len(_LTI_CONNECTIONS) > 64:
+        _LTI_CONNECTIONS.popitem(last=False)
+    return conn
+
+
+def interconnect_lti(systems: Sequence[control.StateSpace], *, inputs: Sequence[str],
+                     outputs: Sequence[str], name: str) -> control.StateSpace:
+    r"""Named LTI blocks interconnected by signal name, by the connection algebra.
+
+    What :func:`~qarm_ctrl.controller.blocks.connect` followed by ``control.ss`` gives
+    for blocks that are all ``control.StateSpace`` (the same matrices to round-off, the
+    same input, output and state names and state order: ``<block>_<state>`` in block
+    order), without python-control's interconnection, which builds a nonlinear system
+    and linearises it by finite differences (about 25 ms for the controller's inner
+    loop; this takes well under 1 ms once the names have been seen).  Each block input
+    is the block output of that name or the interconnection's input of that name
+    (:meth:`Connection.close`); the connection is computed once per set of names.
+
+    Parameters
+    ----------
+    systems : sequence of control.StateSpace
+        Continuous-time blocks with named signals (unique block names).
+    inputs : sequence of str
+        The interconnection's inputs, each read by at least one block.
+    outputs : sequence of str
+        Block outputs to expose, in order.
+    name : str
+        The interconnection's name.
+
+    Returns
+    -------
+    control.StateSpace
+
+    Raises
+    ------
+    ValueError
+        Naming the signal: a block input connected to nothing, an input no block reads,
+        a block output read by nobody and not an output (as ``connect``'s
+        ``check_unused`` would), a signal produced twice, a block not linear.
+
+    Examples
+    --------
+    >>> import control
+    >>> a = control.ss(-1.0, 1.0, 1.0, 0.0, inputs="u", outputs="y", name="a")
+    >>> b = control.ss([], [], [], 2.0, inputs="y", outputs="z", name="b")
+    >>> sys = interconnect_lti([a, b], inputs=["u"], outputs=["z"], name="ab")
+    >>> float(sys.dcgain())
+    2.0
+    """
+    for s in systems:
+        if not isinstance(s, control.StateSpace) or not s.isctime():
+            raise ValueError(f"interconnection {name!r}: block {getattr(s, 'name', s)!r} is "
+                             "not a continuous-time control.StateSpace")
+    key = tuple((s.name, tuple(s.input_labels), tuple(s.output_labels),
+                 tuple(s.state_labels)) for s in systems) + (tuple(inputs), tuple(outputs))
+    conn = _lti_connection(key, name)
+    loop = conn.close([tuple(np.asarray(x, dtype=float) for x in (s.A, s.B, s.C, s.D))
+                       for s in systems]).select(outputs)
+    return control.ss(loop.A, loop.B, loop.C, loop.D, inputs=list(inputs),
+                      outputs=list(outputs), states=list(loop.states) or None, name=name)
 
 
 # --------------------------------------------------------------------------------------

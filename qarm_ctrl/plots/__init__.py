@@ -10,12 +10,14 @@ pass ``ax`` to draw into existing axes.  Colours follow the default property cyc
 position (``C0``, ``C1``, ...), so a figure is the same on every run.
 
 One module per concept: ``loop`` (Bode, Nichols), ``nyquist``, ``sensitivity``,
-``robustness``, ``time`` and ``arm_range`` (margins against the arm angle).  The
+``robustness``, ``time``, ``arm_range`` (margins against the arm angle) and ``compare``
+(several designs' loops and poles overlaid).  The
 numerics behind them are in :mod:`qarm_ctrl.analysis` (docs/analysis.md, section 17).
 """
 
 from qarm_ctrl.analysis.responses import nyquist_encirclements
 from qarm_ctrl.plots.arm_range import arm_range_plot
+from qarm_ctrl.plots.compare import bode_overlay_plot, nyquist_overlay_plot, pole_map_plot
 from qarm_ctrl.plots.loop import bode_margins_plot, nichols_plot
 from qarm_ctrl.plots.nyquist import nyquist_plot
 from qarm_ctrl.plots.robustness import robustness_map_plot
@@ -33,4 +35,7 @@ __all__ = [
     "robustness_map_plot",
     "time_history_plot",
     "arm_range_plot",
+    "bode_overlay_plot",
+    "nyquist_overlay_plot",
+    "pole_map_plot",
 ]

@@ -3,11 +3,15 @@
 .. code-block:: text
 
     qarm-ctrl compare A.toml B.toml [C.toml ...] [--goals GOALS.toml] [--scenario NAME ...]
-                      [--no-scenarios] [--json FILE]
+                      [--no-scenarios] [--campaign DIR ...] [--json FILE] [--out DIR]
 
 Prints the keys that differ, each goal's worst case per design with its verdict (the
 first design's requirements when no goals file is given) and the scenario metrics
-(hover-arm and force-track by default, each design with its own controller).  Exit 0;
+(hover-arm and force-track by default, each design with its own controller), and the
+yields of the campaign results given with ``--campaign DIR`` (read, not run).  With
+``--out DIR``: also the comparison report, ``DIR/compare.html`` and ``DIR/compare.pdf``
+(margin tables, Bode / Nyquist / sensitivity overlays, poles, histories overlaid;
+docs/tuning.md, section 6).  Exit 0;
 a mistake in the input is one line, status 2.
 """
 
@@ -45,7 +49,12 @@ def add_parser(subparsers, design_options: argparse.ArgumentParser | None = None
     p.add_argument("--scenario", action="append", default=None, metavar="NAME",
                    help="scenario to fly (repeatable; default hover-arm and force-track)")
     p.add_argument("--no-scenarios", action="store_true", help="no simulation")
+    p.add_argument("--campaign", action="append", default=[], metavar="DIR",
+                   help="a campaign's output folder whose yields to show (repeatable; "
+                        "from qarm-ctrl campaign --out DIR)")
     p.add_argument("--json", metavar="FILE", help="write the comparison as JSON")
+    p.add_argument("--out", metavar="DIR", help="write the comparison report "
+                   "(compare.html, compare.pdf) into DIR")
     return p
 
 
@@ -69,9 +78,16 @@ def run(args: argparse.Namespace) -> tuple[str, int]:
     goals = load_goals(args.goals) if args.goals else None
     scenarios = () if args.no_scenarios else tuple(args.scenario or ("hover-arm",
                                                                      "force-track"))
-    result = compare(designs, goals=goals, scenarios=scenarios,
+    result = compare(designs, goals=goals, scenarios=scenarios, campaigns=args.campaign,
                      progress=lambda m: print(m, file=sys.stderr, flush=True))
     if args.json:
         Path(args.json).write_text(json.dumps(result.to_dict(), indent=1) + "\n",
                                    encoding="utf-8")
-    return result.table(), 0
+    text = result.table()
+    if args.out:
+        from qarm_ctrl.tuning.compare_report import build_comparison_report
+
+        print("rendering the comparison report", file=sys.stderr, flush=True)
+        html, pdf, pages = build_comparison_report(result, args.out)
+        text += f"\nreport: {html} and {pdf} ({pages} pages)"
+    return text, 0

@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from qarm_ctrl.tuning.goals import Goal, GoalSet
 
-__all__ = ["Comparison", "compare", "requirement_goals", "SCENARIO_METRICS"]
+__all__ = ["Comparison", "campaign_summary", "compare", "requirement_goals", "SCENARIO_METRICS"]
 
 #: Metrics of a scenario run shown side by side (the Table 5 ones first).
 SCENARIO_METRICS = ("rms_x_error", "rms_y_error", "max_abs_pitch_deg", "rms_torque",
@@ -50,6 +50,12 @@ class Comparison:
         (fast evaluation over the goal set's arm angles and vehicles).
     scenarios : dict
         Scenario name -> per design a dict of :data:`SCENARIO_METRICS` and ``diverged``.
+    runs : dict
+        Scenario name -> per design its :class:`~qarm_ctrl.simulation.SimulationResult`
+        (the histories the comparison report overlays; not in :meth:`to_dict`).
+    campaigns : tuple of dict
+        Per campaign result given to :func:`compare`: :func:`campaign_summary`'s dict
+        (name, design, which compared design it is, row counts, yields).
     """
 
     designs: tuple
@@ -57,6 +63,8 @@ class Comparison:
     differences: tuple
     worst: tuple
     scenarios: dict
+    runs: dict = field(default_factory=dict, repr=False)
+    campaigns: tuple = ()
 
     def table(self) -> str:
         """The comparison as text: differing keys, goal verdicts, scenario metrics."""
@@ -82,6 +90,13 @@ class Comparison:
             out += ["", f"scenario {scen!r}", head]
             for m in (*SCENARIO_METRICS, "diverged"):
                 out.append(f"{m:34s}" + "".join(f"{_fmt(p.get(m)):>{w + 1}s}" for p in per))
+        for c in self.campaigns:
+            out += ["", f"campaign {c['name']!r} ({c['out']}): design {c['design']!r}"
+                    + ("" if c["compared"] is not None else " (not one of the compared "
+                       "designs)") + f", {c['samples']} samples"]
+            for y in c["yields"]:
+                out.append(f"  {y['controller']:10s} {y['requirement'][:40]:40s} "
+                           f"{y['passed']:>4d}/{y['n']:<4d} {_pct(y)}")
         return "\n".join(out)
 
     def to_dict(self) -> dict:
@@ -92,7 +107,53 @@ class Comparison:
             "designs": [d.name for d in self.designs], "goals": self.goals.to_dict(),
             "differences": [{"key": k, "values": list(v)} for k, v in self.differences],
             "worst": [{k: r.to_dict() for k, r in wd.items()} for wd in self.worst],
-            "scenarios": self.scenarios})
+            "scenarios": self.scenarios, "campaigns": list(self.campaigns)})
+
+
+def _pct(y: dict) -> str:
+    """A yield as 'f % [low, high] %' (95 % Wilson interval), '-' with no valid row."""
+    if not y["n"]:
+        return "-"
+    return (f"{100 * y['passed'] / y['n']:.0f} % "
+            f"[{100 * y['low']:.0f}, {100 * y['high']:.0f}] %")
+
+
+def campaign_summary(result, designs: Sequence = ()) -> dict:
+    """What a comparison shows of one campaign: its yields, read from its rows.
+
+    Parameters
+    ----------
+    result : CampaignResult or str or Path
+        A campaign's result or its output folder (``qarm-ctrl campaign --out DIR``).
+    designs : sequence of Design
+        The compared designs: ``compared`` is the index of the one equal to the
+        campaign's nominal design, or None.
+
+    Returns
+    -------
+    dict
+        ``name``, ``out``, ``design`` (its name), ``compared``, ``samples`` (of the
+        definition), ``complete``, ``counts`` (per controller: ok, invalid, failed,
+        diverged) and ``yields`` (per controller and requirement, and ``"all"``:
+        passed, n valid rows, 95 % Wilson interval ``low``/``high``).
+
+    Raises
+    ------
+    ValueError
+        If a folder holds no campaign.
+    """
+    from qarm_ctrl.campaign.result import CampaignResult
+
+    if not isinstance(result, CampaignResult):
+        result = CampaignResult.load(result)
+    c = result.campaign
+    compared = next((i for i, d in enumerate(designs) if d == c.design), None)
+    return {"name": c.name, "out": str(result.out), "design": c.design.name,
+            "compared": compared, "samples": c.samples, "complete": result.complete,
+            "counts": result.counts(),
+            "yields": [{"controller": y.controller, "requirement": y.requirement,
+                        "passed": y.passed, "n": y.n, "low": y.low, "high": y.high}
+                       for y in result.yields()]}
 
 
 def _fmt(v) -> str:
@@ -104,8 +165,8 @@ def _fmt(v) -> str:
 
 
 def compare(designs: Sequence, *, goals: GoalSet | None = None,
-            scenarios: Sequence[str] = ("hover-arm", "force-track"), progress=None
-            ) -> Comparison:
+            scenarios: Sequence[str] = ("hover-arm", "force-track"), campaigns: Sequence = (),
+            progress=None) -> Comparison:
     """Compare designs: differing keys, each goal's worst case, scenario metrics.
 
     Parameters
@@ -116,6 +177,9 @@ def compare(designs: Sequence, *, goals: GoalSet | None = None,
         The first design's requirements (:func:`requirement_goals`) by default.
     scenarios : sequence of str
         Scenarios each design flies with its own controller (none: ``()``).
+    campaigns : sequence of CampaignResult or path
+        Campaign results (or their folders) whose yields the comparison shows
+        (:func:`campaign_summary`); they are read, not run.
     progress : callable(str), optional
         Called with a line before each step.
 
@@ -145,9 +209,10 @@ def compare(designs: Sequence, *, goals: GoalSet | None = None,
         ev = GoalEvaluator(goals, vehicles_of(d, goals), [math.radians(a) for a in angles])
         worst.append(worst_records(goals, ev.records(ev.values(d.controller_blocks(), d.get),
                                                      angles)))
+    metrics: dict = {}
     runs: dict = {}
     for s in scenarios:
-        per = []
+        per, results = [], []
         for d in designs:
             if progress is not None:
                 progress(f"scenario {s!r} with {d.name!r}")
@@ -155,5 +220,7 @@ def compare(designs: Sequence, *, goals: GoalSet | None = None,
             m = {k: float(res.metrics[k]) for k in SCENARIO_METRICS if k in res.metrics}
             m["diverged"] = bool(res.diverged)
             per.append(m)
-        runs[s] = per
-    return Comparison(designs, goals, diffs, tuple(worst), runs)
+            results.append(res)
+        metrics[s], runs[s] = per, results
+    camps = tuple(campaign_summary(c, designs) for c in campaigns)
+    return Comparison(designs, goals, diffs, tuple(worst), metrics, runs, camps)

@@ -1,0 +1,26 @@
+"""Model predictive control of the whole cascade (issue 16; docs/mpc.md).
+
+``model.py`` (the prediction model: hover linearisation, exact ZOH), ``config.py``
+(:class:`MPCConfig`, light; :func:`load_mpc_design`), ``controller.py`` (:class:`MPC`:
+the sparse QP in OSQP, the offset-free estimators, the LTI law), ``analysis.py`` (the
+LTI law's loops and margins at the analysis points, the linear discrete simulation).
+"""
+
+from qarm_ctrl.mpc.config import DISTURBANCE_MODELS, MPCConfig, load_mpc_design
+
+__all__ = ["MPCConfig", "DISTURBANCE_MODELS", "load_mpc_design", "prediction_model", "MPC",
+           "loop_at", "margins", "simulate_linear", "lti_system", "discrete_plant"]
+_ANALYSIS = ("loop_at", "margins", "simulate_linear", "lti_system", "discrete_plant")
+
+
+def __getattr__(name):  # PEP 562: OSQP and python-control load on first use
+    if name == "prediction_model":
+        from qarm_ctrl.mpc.model import prediction_model
+        return prediction_model
+    if name == "MPC":
+        from qarm_ctrl.mpc.controller import MPC
+        return MPC
+    if name in _ANALYSIS:
+        from qarm_ctrl.mpc import analysis
+        return getattr(analysis, name)
+    raise AttributeError(f"module 'qarm_ctrl.mpc' has no attribute {name!r}")

@@ -1,0 +1,233 @@
+r"""The unconstrained MPC as an LTI controller: its loops, margins and linear runs.
+
+One definition, two uses: the matrices here are those the :class:`~qarm_ctrl.mpc.MPC`
+object solves its QP with (``mpc.K``, ``mpc.P``, its estimator and steady-state target
+map, :meth:`~qarm_ctrl.mpc.controller.MPC.lti_law`); nothing is recomputed.
+
+* :func:`discrete_plant`: the vehicle's hover linearisation (with the rotor lag when
+  ``params.tau_m > 0``: the MPC does not model it, the plant has it) discretised with
+  the exact ZOH at the MPC's sample time, inputs the wrench and the disturbances.
+* :func:`loop_at`: the loop broken at one wrench input (``T``, ``tau_x``, ``tau_y``,
+  ``tau_z``, the analysis points of the cascade's wiring), the others closed: a
+  discrete SISO ``control.StateSpace`` for :func:`~qarm_ctrl.analysis.margins.allmargin`.
+* :func:`margins`: :func:`~qarm_ctrl.analysis.margins.allmargin` at each point.
+* :func:`simulate_linear`: the MPC (its QP, every step) or its LTI law in closed loop
+  with :func:`discrete_plant`, under constant disturbances (docs/mpc.md §4-§5).
+"""
+
+from __future__ import annotations
+
+import control
+import numpy as np
+
+from qarm_ctrl.mpc.model import INPUTS, STATES, zoh
+
+__all__ = ["POINTS", "discrete_plant", "lti_system", "closed_loop_matrix", "loop_at",
+           "margins", "simulate_linear"]
+
+#: The analysis points of the MPC's loop: its four wrench outputs.
+POINTS = INPUTS
+_DIST = ("fe_x", "fe_y", "fe_z", "tau_dx", "tau_dy", "tau_dz")
+
+
+def discrete_plant(mpc) -> control.StateSpace:
+    """The plant the MPC controls, linear, ZOH at its sample time.
+
+    Parameters
+    ----------
+    mpc : MPC
+        Its ``params``, ``config.q1`` and ``config.sample_time`` are used.
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete (``dt`` = the sample time); inputs ``T, tau_x, tau_y, tau_z`` (wrench
+        deviations from the trim) then ``fe_x, fe_y, fe_z`` (end-effector force, world
+        axes [N]) and ``tau_dx, tau_dy, tau_dz`` (body disturbance torques [N m], entering
+        as the wrench's torques); outputs the 12 rigid-body states (deviations); states
+        those and the rotor speeds when ``params.tau_m > 0`` (the disturbance torques
+        then bypass the rotors).
+    """
+    from qarm_ctrl.linear.linearize import linearize_hover
+
+    p, cfg = mpc.params, mpc.config
+    lin_r = linearize_hover(p, q1=cfg.q1, joint="locked", rotors=True)
+    lin = linearize_hover(p, q1=cfg.q1, joint="locked")
+    A = np.asarray(lin_r.A)
+    n = A.shape[0]
+    Bw = np.asarray(lin_r.B)[:, [lin_r.input_labels.index(k) for k in INPUTS]]
+    Bf = np.asarray(lin_r.B)[:, [lin_r.input_labels.index(k) for k in _DIST[:3]]]
+    Bt = np.zeros((n, 3))
+    Bt[:12] = np.asarray(lin.B)[:, [lin.input_labels.index(k) for k in INPUTS[1:]]]
+    Ad, Bd = zoh(A, np.hstack([Bw, Bf, Bt]), cfg.sample_time)
+    C = np.eye(n)[:12]
+    return control.ss(Ad, Bd, C, np.zeros((12, 10)), cfg.sample_time,
+                      states=list(lin_r.state_labels), inputs=list(INPUTS + _DIST),
+                      outputs=list(STATES), name="plant_d")
+
+
+def lti_system(mpc) -> control.StateSpace:
+    r"""The unconstrained MPC law as a discrete ``control.StateSpace``.
+
+    Parameters
+    ----------
+    mpc : MPC
+
+    Returns
+    -------
+    control.StateSpace
+        Inputs the 12 measured state deviations then the reference deviations
+        ``r_x, r_y, r_z, r_psi``; outputs the wrench deviations ``T .. tau_z``; states
+        the disturbance estimator's (none for ``disturbance="none"``).
+        :math:`\delta u = C_c\xi + D_c\,\delta x + M_r r`,
+        :math:`\xi^+ = A_c\xi + B_c\,\delta x + G_u M_r r`.
+    """
+    law = mpc.lti_law()
+    nxi = law.A_c.shape[0]
+    est = mpc.estimator
+    Gu = est.G_u if est is not None else np.zeros((0, 4))
+    B = np.hstack([law.B_c, Gu @ law.M_r]) if nxi else np.zeros((0, 16))
+    D = np.hstack([law.D_c, law.M_r])
+    return control.ss(law.A_c, B, law.C_c, D, law.sample_time,
+                      inputs=list(STATES) + ["r_x", "r_y", "r_z", "r_psi"],
+                      outputs=list(INPUTS),
+                      states=[f"xi_{i}" for i in range(nxi)], name="mpc_lti")
+
+
+def _open_loop(mpc):
+    """(A, B, C) of the series controller * plant, wrench in -> controller's wrench out
+    (positive feedback closes it), reference off."""
+    G, K = discrete_plant(mpc), lti_system(mpc)
+    Ag, Bg, Cg = np.asarray(G.A), np.asarray(G.B)[:, :4], np.asarray(G.C)
+    Ak, Bk, Ck, Dk = (np.asarray(K.A), np.asarray(K.B)[:, :12], np.asarray(K.C),
+                      np.asarray(K.D)[:, :12])
+    ng, nk = Ag.shape[0], Ak.shape[0]
+    A = np.block([[Ag, np.zeros((ng, nk))], [Bk @ Cg, Ak]])
+    B = np.vstack([Bg, np.zeros((nk, 4))])
+    C = np.hstack([Dk @ Cg, Ck])
+    return A, B, C
+
+
+def closed_loop_matrix(mpc) -> np.ndarray:
+    """The state matrix of the linear closed loop (plant states then the estimator's).
+
+    Parameters
+    ----------
+    mpc : MPC
+    """
+    A, B, C = _open_loop(mpc)
+    return A + B @ C
+
+
+def loop_at(mpc, point: str) -> control.StateSpace:
+    """The loop broken at one wrench input, the other three closed.
+
+    Parameters
+    ----------
+    mpc : MPC
+    point : {"T", "tau_x", "tau_y", "tau_z"}
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete SISO :math:`L(z)` for negative feedback (closed loop :math:`1/(1+L)`).
+    """
+    if point not in POINTS:
+        raise ValueError(f"point = {point!r}: must be one of {', '.join(POINTS)}")
+    A, B, C = _open_loop(mpc)
+    i = POINTS.index(point)
+    o = [j for j in range(4) if j != i]
+    Acl = A + B[:, o] @ C[o]
+    return control.ss(Acl, B[:, [i]], -C[[i]], [[0.0]], mpc.config.sample_time,
+                      inputs=[point], outputs=[f"{point}_loop"], name=f"L_{point}")
+
+
+def margins(mpc, points=POINTS) -> dict:
+    """:func:`~qarm_ctrl.analysis.margins.allmargin` of :func:`loop_at` at each point.
+
+    Parameters
+    ----------
+    mpc : MPC
+    points : sequence of str
+        Of :data:`POINTS`.
+
+    Returns
+    -------
+    dict
+        ``{point: LoopMargins}``.
+    """
+    from qarm_ctrl.analysis.margins import allmargin
+
+    return {pt: allmargin(loop_at(mpc, pt)) for pt in points}
+
+
+def simulate_linear(mpc, steps: int, *, position=(0.0, 0.0, 0.0), psi: float = 0.0,
+                    x0=None, force=(0.0, 0.0, 0.0), torque=(0.0, 0.0, 0.0),
+                    law: str = "qp") -> dict:
+    """The MPC in closed loop with the linear plant (:func:`discrete_plant`).
+
+    Parameters
+    ----------
+    mpc : MPC
+        Reset first; its statistics and solve times are those of this run.
+    steps : int
+        Samples to run, >= 1.
+    position : 3 floats
+        Position reference [m] (absolute: the trim is at the origin).
+    psi : float
+        Yaw reference [rad].
+    x0 : array_like, shape (12,), optional
+        Initial state deviation; zero (the trim) by default.
+    force : 3 floats
+        Constant end-effector force [N] (world axes), from ``t = 0``.
+    torque : 3 floats
+        Constant body disturbance torque [N m], from ``t = 0``.
+    law : {"qp", "lti"}
+        ``"qp"``: :meth:`MPC.step` every sample (the QP); ``"lti"``: the unconstrained
+        law :func:`lti_system`.
+
+    Returns
+    -------
+    dict
+        ``t`` (steps + 1,) [s]; ``x`` (steps + 1, 12) absolute states; ``u`` (steps, 4)
+        the wrench [N, N m]; ``stats`` (the MPC's counters, ``"qp"`` only).
+    """
+    if law not in ("qp", "lti"):
+        raise ValueError(f"law = {law!r}: must be 'qp' or 'lti'")
+    if isinstance(steps, bool) or int(steps) != steps or steps < 1:
+        raise ValueError(f"steps = {steps!r}: must be an integer >= 1")
+    G = discrete_plant(mpc)
+    Ag, Bg = np.asarray(G.A), np.asarray(G.B)
+    ng = Ag.shape[0]
+    w = np.concatenate([np.asarray(force, float), np.asarray(torque, float)])
+    xg = np.zeros(ng)
+    if x0 is not None:
+        xg[:12] = np.asarray(x0, dtype=float)
+    mpc.reset()
+    xt = mpc.x_trim
+    r = np.array([*position, psi], dtype=float) - xt[[STATES.index(k) for k in
+                                                      ("x", "y", "z", "psi")]]
+    if law == "lti":
+        K = lti_system(mpc)
+        Ak, Bk, Ck, Dk = (np.asarray(K.A), np.asarray(K.B), np.asarray(K.C),
+                          np.asarray(K.D))
+        xi = np.zeros(Ak.shape[0])
+    X = np.empty((steps + 1, 12))
+    U = np.empty((steps, 4))
+    X[0] = xg[:12] + xt
+    for k in range(steps):
+        dx = xg[:12]
+        if law == "qp":
+            du = mpc.step(dx + xt, position=position, psi=psi) - mpc.model.u_trim
+        else:
+            inp = np.concatenate([dx, r])
+            du = Ck @ xi + Dk @ inp
+            xi = Ak @ xi + Bk @ inp
+        U[k] = du + mpc.model.u_trim
+        xg = Ag @ xg + Bg @ np.concatenate([du, w])
+        X[k + 1] = xg[:12] + xt
+    t = np.arange(steps + 1) * mpc.config.sample_time
+    out = {"t": t, "x": X, "u": U}
+    if law == "qp":
+        out["stats"] = mpc.stats.to_dict()
+    return out

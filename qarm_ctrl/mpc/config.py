@@ -1,0 +1,255 @@
+r"""The MPC's settings: horizon, weights, constraints, disturbance model, solver.
+
+A light module (NumPy only) so that a design can carry an ``[mpc]`` table
+(:meth:`MPCConfig.from_dict`, :meth:`MPCConfig.to_dict`) without loading OSQP.
+See docs/mpc.md §3.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields
+
+import numpy as np
+
+__all__ = ["MPCConfig", "DISTURBANCE_MODELS", "DEFAULT_Q", "DEFAULT_R", "load_mpc_design"]
+
+#: The disturbance models (docs/mpc.md §5): ``"none"`` (plain MPC), ``"augmented"``
+#: (constant accelerations estimated by a Kalman filter on the augmented model, the
+#: classical offset-free MPC), ``"dob"`` (the paper's disturbance observer's torque
+#: estimate, with the same Q-filter observer on the translational channels).
+DISTURBANCE_MODELS = ("none", "augmented", "dob")
+
+#: Default state weights, per state of :data:`qarm_ctrl.mpc.model.STATES`:
+#: x, y, z [1/m^2]; phi, theta, psi [1/rad^2]; vx, vy, vz [s^2/m^2]; wx, wy, wz [s^2/rad^2].
+DEFAULT_Q = (40.0, 40.0, 40.0, 4.0, 4.0, 10.0, 10.0, 10.0, 10.0, 0.2, 0.2, 0.5)
+#: Default input weights: T [1/N^2]; tau_x, tau_y, tau_z [1/(N m)^2].
+DEFAULT_R = (0.5, 50.0, 50.0, 50.0)
+
+
+def _weight(value, n: int, key: str, *, definite: bool) -> np.ndarray:
+    """A weight given as ``n`` diagonal entries or an ``n x n`` matrix, checked."""
+    try:
+        W = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"MPCConfig.{key}: must be {n} numbers (diagonal) or an {n}x{n} "
+                         "matrix") from None
+    if W.shape == (n,):
+        W = np.diag(W)
+    if W.shape != (n, n) or not np.all(np.isfinite(W)):
+        raise ValueError(f"MPCConfig.{key}: must be {n} finite numbers (diagonal) or a finite "
+                         f"{n}x{n} matrix, got shape {np.shape(value)}")
+    if not np.allclose(W, W.T, rtol=0.0, atol=1e-12 * max(1.0, np.abs(W).max())):
+        raise ValueError(f"MPCConfig.{key}: must be symmetric")
+    lam = np.linalg.eigvalsh(W)
+    tol = 1e-12 * max(1.0, np.abs(lam).max())
+    if definite and lam.min() <= tol:
+        raise ValueError(f"MPCConfig.{key}: must be positive definite (smallest eigenvalue "
+                         f"{lam.min():.3g})")
+    if not definite and lam.min() < -tol:
+        raise ValueError(f"MPCConfig.{key}: must be positive semidefinite (smallest "
+                         f"eigenvalue {lam.min():.3g})")
+    return W
+
+
+def _positive(value, key: str, *, allow_inf: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"MPCConfig.{key} = {value!r}: must be a number > 0") from None
+    if not (v > 0 and (math.isfinite(v) or (allow_inf and v == math.inf))):
+        raise ValueError(f"MPCConfig.{key} = {value!r}: must be " +
+                         ("> 0 (inf: no limit)" if allow_inf else "finite and > 0"))
+    return v
+
+
+@dataclass(frozen=True)
+class MPCConfig:
+    r"""Settings of the linear MPC (docs/mpc.md §3).
+
+    Attributes
+    ----------
+    horizon : int
+        Prediction horizon :math:`N` [samples], >= 1.
+    sample_time : float
+        Controller sample time [s], > 0 (100 Hz by default).
+    Q : 12 numbers or 12x12
+        State weight (positive semidefinite), states of
+        :data:`~qarm_ctrl.mpc.model.STATES`; :data:`DEFAULT_Q` by default.
+    R : 4 numbers or 4x4
+        Input weight (positive definite) on the wrench ``T, tau_x, tau_y, tau_z``;
+        :data:`DEFAULT_R` by default.  The terminal weight is the DARE's solution
+        (not a setting): the unconstrained MPC is then the infinite-horizon LQR.
+    tilt_max : float
+        Limit on :math:`|\phi|` and :math:`|\theta|` [rad] over the horizon, in
+        ``(0, pi/2)``; softened by a slack (``slack_weight``).
+    omega_min, omega_max : float, optional
+        Rotor-speed limits [rad/s] of the constraint (hard, on the inputs); the
+        vehicle's ``params.omega_min`` / ``omega_max`` when ``None``.  They must admit
+        the hover trim.  ``rotor_constraints=False`` drops them.
+    rotor_constraints : bool
+    slack_weight : float
+        :math:`\rho` > 0 of the tilt slack :math:`s \ge 0`: the cost adds
+        :math:`\rho\,(s^2 + s)` per step (the linear term makes the penalty exact
+        for small violations).
+    disturbance : {"none", "augmented", "dob"}
+        See :data:`DISTURBANCE_MODELS`.
+    kalman_process, kalman_disturbance, kalman_measurement : float
+        Noise intensities of the ``"augmented"`` observer's steady-state Kalman
+        filter: state process, disturbance random walk and measurement variances
+        (per sample); only their ratios matter.
+    dob_translation_bandwidth : float
+        Corner [rad/s] of the ``"dob"`` variant's translational observer filter
+        (first order, as the paper's ``Q``); the rotational channels use the
+        design's ``g_1, g_2, g_3``.
+    q1 : float
+        Arm angle [rad] of the linearisation.
+    eps_abs, eps_rel : float
+        OSQP tolerances.
+    max_iter : int
+        OSQP iteration limit per step; reaching it is a fallback (counted).
+    polish : bool
+        OSQP's solution polishing (one more factorisation per step: the active set's
+        exact solution; needed for the LTI-law match to 1e-6 on the lightly weighted
+        yaw, docs/mpc.md §6).
+
+    Examples
+    --------
+    >>> MPCConfig(horizon=0)
+    Traceback (most recent call last):
+    ...
+    ValueError: MPCConfig.horizon = 0: must be an integer >= 1 [samples]
+    >>> MPCConfig.from_dict({"horizon": 30, "disturbance": "augmented"}).horizon
+    30
+    """
+
+    horizon: int = 20
+    sample_time: float = 0.01
+    Q: tuple = field(default=DEFAULT_Q)
+    R: tuple = field(default=DEFAULT_R)
+    tilt_max: float = math.radians(30.0)
+    omega_min: float | None = None
+    omega_max: float | None = None
+    rotor_constraints: bool = True
+    slack_weight: float = 1e5
+    disturbance: str = "none"
+    kalman_process: float = 1e-8
+    kalman_disturbance: float = 1e-4
+    kalman_measurement: float = 1e-6
+    dob_translation_bandwidth: float = 3.0
+    q1: float = -math.pi / 2
+    eps_abs: float = 1e-5
+    eps_rel: float = 1e-5
+    max_iter: int = 4000
+    polish: bool = True
+
+    def __post_init__(self) -> None:
+        N = self.horizon
+        if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
+            raise ValueError(f"MPCConfig.horizon = {N!r}: must be an integer >= 1 [samples]")
+        _positive(self.sample_time, "sample_time")
+        object.__setattr__(self, "Q", tuple(map(tuple, _weight(self.Q, 12, "Q",
+                                                                definite=False))))
+        object.__setattr__(self, "R", tuple(map(tuple, _weight(self.R, 4, "R",
+                                                                definite=True))))
+        t = self.tilt_max
+        if not (isinstance(t, (int, float)) and 0 < t < math.pi / 2):
+            raise ValueError(f"MPCConfig.tilt_max = {t!r}: must be in (0, pi/2) [rad] (0 or "
+                             "less excludes the level hover)")
+        for key in ("omega_min", "omega_max"):
+            v = getattr(self, key)
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v)
+                                      and v >= 0):
+                raise ValueError(f"MPCConfig.{key} = {v!r}: must be None (the vehicle's) or "
+                                 "a finite speed >= 0 [rad/s]")
+        if (self.omega_min is not None and self.omega_max is not None
+                and self.omega_min >= self.omega_max):
+            raise ValueError(f"MPCConfig.omega_min = {self.omega_min!r}: must be < "
+                             f"omega_max = {self.omega_max!r}")
+        _positive(self.slack_weight, "slack_weight")
+        if self.disturbance not in DISTURBANCE_MODELS:
+            raise ValueError(f"MPCConfig.disturbance = {self.disturbance!r}: must be one of "
+                             f"{', '.join(map(repr, DISTURBANCE_MODELS))}")
+        for key in ("kalman_process", "kalman_disturbance", "kalman_measurement",
+                    "dob_translation_bandwidth", "eps_abs", "eps_rel"):
+            _positive(getattr(self, key), key)
+        if not math.isfinite(self.q1):
+            raise ValueError(f"MPCConfig.q1 = {self.q1!r}: must be finite [rad]")
+        if not isinstance(self.polish, bool):
+            raise ValueError(f"MPCConfig.polish = {self.polish!r}: must be true or false")
+        it = self.max_iter
+        if isinstance(it, bool) or not isinstance(it, (int, np.integer)) or it < 1:
+            raise ValueError(f"MPCConfig.max_iter = {it!r}: must be an integer >= 1")
+
+    @property
+    def Q_matrix(self) -> np.ndarray:
+        return np.array(self.Q)
+
+    @property
+    def R_matrix(self) -> np.ndarray:
+        return np.array(self.R)
+
+    def replace(self, **changes) -> MPCConfig:
+        """A copy with ``changes`` (validated)."""
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        unknown = set(changes) - set(d)
+        if unknown:
+            raise ValueError(f"MPCConfig: unknown key(s) {', '.join(sorted(unknown))}; "
+                             f"allowed: {', '.join(d)}")
+        d.update(changes)
+        return MPCConfig(**d)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> MPCConfig:
+        """From an ``[mpc]`` table (keys as the attributes; weights as lists)."""
+        if not isinstance(data, dict):
+            raise ValueError(f"[mpc]: must be a table, got {type(data).__name__}")
+        return cls().replace(**data)
+
+    def to_dict(self) -> dict:
+        """A TOML-ready table: diagonal weights as lists of 12 / 4, else nested lists;
+        ``None`` limits left out."""
+        d = asdict(self)
+        for key in ("Q", "R"):
+            W = np.array(d[key])
+            d[key] = (np.diag(W).tolist() if np.count_nonzero(W - np.diag(np.diag(W))) == 0
+                      else W.tolist())
+        return {k: v for k, v in d.items() if v is not None}
+
+
+def load_mpc_design(path) -> tuple:
+    """A design file with an ``[mpc]`` table: ``(Design, MPCConfig)``.
+
+    The ``[mpc]`` table (keys as :class:`MPCConfig`'s attributes) is taken out and the
+    rest read by :meth:`qarm_ctrl.design.Design.from_dict`, so a design file for the
+    MPC is an ordinary design file plus one table (``designs/mpc-hover.toml``).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The TOML file.
+
+    Returns
+    -------
+    (Design, MPCConfig)
+
+    Raises
+    ------
+    ValueError
+        Naming the key (``mpc.<key>`` for the MPC's table) for a bad or unknown value.
+    """
+    import tomllib
+    from pathlib import Path
+
+    from qarm_ctrl.design import Design
+
+    path = Path(path)
+    with path.open("rb") as fh:
+        data = tomllib.load(fh)
+    table = data.pop("mpc", {})
+    try:
+        cfg = MPCConfig.from_dict(table)
+    except ValueError as exc:
+        raise ValueError(f"{path.name}: " + str(exc).replace("MPCConfig.", "mpc.")
+                         .replace("[mpc]", "mpc")) from None
+    return Design.from_dict(data, source=path.name), cfg

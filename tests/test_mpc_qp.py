@@ -1,0 +1,124 @@
+"""The MPC's QP, its unconstrained LTI law and that law's margins (issue 16 item 1).
+
+Independent checks: the QP's closed loop against the LTI law's (the DARE's ``K``, a
+different computation from OSQP's iterations) on the same discrete plant, 1e-6 of the
+peak; the margins of :func:`allmargin` against the eigenvalues of the closed loop with
+the loop gain scaled by each gain margin (a pole on the unit circle, 1e-6); the limits
+checked on the simulated trajectory, not on the QP's own prediction.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from qarm_ctrl.mpc import MPC, MPCConfig, loop_at, margins, simulate_linear
+from qarm_ctrl.mpc.analysis import POINTS, _open_loop, closed_loop_matrix
+from qarm_ctrl.mpc.model import STATES
+
+REF = dict(position=(0.1, 0.05, -0.05), psi=0.02)
+
+
+@pytest.fixture(scope="module")
+def mpc():
+    return MPC(MPCConfig())
+
+
+def test_undetectable_state_weight_is_refused():
+    # No weight on x and vx: the x double integrator is undetectable, the DARE's
+    # closed loop does not stabilise it.
+    Q = list(MPCConfig().Q_matrix.diagonal())
+    Q[STATES.index("x")] = Q[STATES.index("vx")] = 0.0
+    with pytest.raises(ValueError, match=r"MPCConfig\.Q"):
+        MPC(MPCConfig(Q=Q))
+
+
+def test_at_the_target_the_mpc_holds_the_trim(mpc):
+    mpc.reset()
+    u = mpc.step(mpc.x_trim, position=(0.0, 0.0, 0.0))
+    np.testing.assert_allclose(u, mpc.model.u_trim, atol=1e-9)
+
+
+@pytest.mark.parametrize("disturbance", ["none", "augmented", "dob"])
+def test_small_step_qp_equals_its_lti_law(disturbance):
+    m = MPC(MPCConfig(disturbance=disturbance))
+    a = simulate_linear(m, 300, **REF)
+    b = simulate_linear(m, 300, **REF, law="lti")
+    dx = a["x"] - a["x"][0]
+    peak = np.abs(dx).max(axis=0)
+    assert peak[STATES.index("x")] > 0.09              # the step was made
+    err = np.abs(a["x"] - b["x"]).max(axis=0)
+    assert np.all(err <= 1e-6 * np.maximum(peak, peak.max() * 1e-3)), err / peak
+    du = np.abs(a["u"] - b["u"]).max()
+    assert du <= 1e-6 * np.abs(b["u"] - m.model.u_trim).max()
+    s = a["stats"]
+    assert s["soft"] == s["fallback"] == s["tilt_active"] == s["rotor_active"] == 0
+
+
+@pytest.mark.parametrize("disturbance", ["none", "augmented"])
+def test_margins_agree_with_the_closed_loop_eigenvalues(disturbance):
+    m = MPC(MPCConfig(disturbance=disturbance))
+    A, B, C = _open_loop(m)
+    rho = np.abs(np.linalg.eigvals(closed_loop_matrix(m))).max()
+    assert rho < 1.0
+    res = margins(m)
+    for i, pt in enumerate(POINTS):
+        lm = res[pt]
+        assert lm.stable and lm.unstable_closed_loop_poles == 0
+        assert loop_at(m, pt).dt == m.config.sample_time
+        assert lm.gain_margin.size >= 1
+        for gm in lm.gain_margin:
+            k = np.ones(4)
+            k[i] = gm
+            r = np.abs(np.linalg.eigvals(A + B @ np.diag(k) @ C)).max()
+            assert r == pytest.approx(1.0, abs=1e-6), (pt, gm, r)
+        assert 0.3 < lm.disk_margin < 2.5 and min(lm.phase_margin) > 30.0
+
+
+def test_large_step_keeps_the_tilt_limit():
+    # A 20 m step in x: the unconstrained law tilts far beyond 30 deg; the QP keeps the
+    # simulated pitch within the limit (soft: to 1e-3 of it) and counts the activity.
+    m = MPC(MPCConfig(tilt_max=math.radians(30.0)))
+    ref = dict(position=(20.0, 0.0, 0.0))
+    a = simulate_linear(m, 400, **ref)
+    b = simulate_linear(m, 400, **ref, law="lti")
+    ith = STATES.index("theta")
+    assert np.abs(b["x"][:, ith]).max() > math.radians(45.0)
+    assert np.abs(a["x"][:, ith]).max() <= math.radians(30.0) * (1 + 1e-3)
+    assert a["stats"]["tilt_active"] > 10 and a["stats"]["fallback"] == 0
+
+
+def test_climb_keeps_the_rotor_speeds():
+    # A 10 m climb: full thrust, every rotor at omega_max while the QP asks; the speeds
+    # of the applied wrench (the mixer's inverse allocation, unsaturated) stay inside.
+    from qarm_ctrl.controller.mixer import mix
+
+    m = MPC(MPCConfig())
+    zsign = -1.0 if m.model.B[STATES.index("z"), 0] < 0 else 1.0   # z up or down
+    a = simulate_linear(m, 200, position=(0.0, 0.0, 10.0 * zsign))
+    w = np.array([mix(u, m.params, saturate=False).omega for u in a["u"]])
+    lo, hi = m.omega_limits
+    assert w.max() <= hi * (1 + 1e-5) and w.min() >= lo - 1e-6
+    assert w.max() >= hi * (1 - 1e-3)                      # the limit was reached
+    assert a["stats"]["rotor_active"] > 5 and a["stats"]["fallback"] == 0
+
+
+def test_unsolved_qp_falls_back_and_is_counted():
+    m = MPC(MPCConfig(max_iter=1))
+    a = simulate_linear(m, 20, position=(5.0, 0.0, 0.0))
+    assert a["stats"]["fallback"] == 20
+    assert np.all(np.isfinite(a["u"]))
+    from qarm_ctrl.controller.mixer import mix
+    w = np.array([mix(u, m.params, saturate=False).omega for u in a["u"]])
+    assert w.max() <= m.omega_limits[1] * (1 + 1e-9)
+
+
+def test_warm_start_cuts_the_iterations(mpc):
+    mpc.reset()
+    its = []
+    x = mpc.x_trim.copy()
+    x[STATES.index("x")] = -0.05
+    for _ in range(5):
+        mpc.step(x, position=(0.0, 0.0, 0.0))
+        its.append(mpc.last_info["iterations"])
+    assert its[-1] <= its[0]
