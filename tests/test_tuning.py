@@ -83,6 +83,57 @@ def test_fast_goal_values_equal_the_independent_check():
         assert f.met == r.met
 
 
+def test_exact_gradients_equal_central_differences_of_the_values():
+    """The tuner's gradients (tangents of the controller's blocks through the closed loop,
+    the eigenvalues, crossovers moved by the implicit-function theorem, peaks by the
+    envelope theorem) against central differences of the values themselves, for every
+    kind of goal: within 1e-3 of the instance's largest derivative (measured <= 8e-5,
+    the peaks' zoom resolution), floored at 1 % of the goal's largest."""
+    import numpy as np
+
+    from qarm_ctrl.tuning.tuner import _Problem, free_variables
+
+    gs = GoalSet((Goal("phase_margin", min=45), Goal("gain_margin", min=6),
+                  Goal("gain_reduction_margin", max=-6), Goal("delay_margin", min=0.02),
+                  Goal("disk_margin", min=0.4), Goal("max_sensitivity", max=2.0),
+                  Goal("max_complementary_sensitivity", max=2.0),
+                  Goal("crossover", min=0.1, points=("tau_x", "tau_y", "ax")),
+                  Goal("damping", min=0.3),
+                  Goal("peak_gain", max=1.0, input="tau_y_dis", output="x", band=(0.1, 10)),
+                  Goal("value", key="gains.g_2", min=100, hard=False)),
+                 arm_angles_deg=(0.0, 90.0), samples=({"params.I_x": 1.2, "params.I_y": 0.8},))
+    free = ["gains.kp_x", "gains.kd_z", "gains.kp_theta", "gains.kd_phi", "gains.g_2",
+            "gains.ki_psi"]
+    fv = free_variables(PAPER, free, {"gains.g_2": (0.3, 300.0)})
+    ev = GoalEvaluator(gs, vehicles_of(PAPER, gs), [0.0, math.pi / 2])
+    prob = _Problem(PAPER, gs, fv, {}, ev)
+    x = np.array([f.to_unit(float(PAPER.get(f.key))) for f in fv])
+    values = prob.values_of(x)
+    ctrl = prob.controller(values)
+    vals, jac = ev.values(ctrl, lambda k: values.get(k, PAPER.get(k)),
+                          tangents=prob.tangents(values, ctrl),
+                          value_gradient=lambda k: np.eye(len(fv))[free.index(k)] * values[k])
+    h = 1e-6
+    fd = {gi: np.zeros(jac[gi].shape) for gi in jac}
+    for k in range(len(fv)):
+        up, down = x.copy(), x.copy()
+        up[k] += h
+        down[k] -= h
+        vp, vm = prob.raw(up), prob.raw(down)
+        for gi in jac:
+            with np.errstate(invalid="ignore"):
+                fd[gi][..., k] = (vp[gi] - vm[gi]) / (2 * h)
+    for gi, g in enumerate(gs.goals):
+        ok = np.isfinite(vals[gi])
+        a, f = jac[gi][ok], fd[gi][ok]
+        assert a.size, g.name
+        # relative to the instance's largest derivative, floored at 1 % of the goal's
+        # (central differences of the refined values carry ~1e-7 of noise)
+        scale = np.maximum(np.abs(f).max(axis=1, keepdims=True), 1e-2 * np.abs(f).max())
+        assert (np.abs(a - f) / (scale + 1e-12)).max() < 1e-3, g.name
+    assert np.abs(jac[3]).max() > 0 and np.abs(jac[0]).max() > 0
+
+
 # -- tune -----------------------------------------------------------------------------------
 def test_tune_the_altitude_loop_and_the_check_agrees():
     # The paper's altitude pair has damping 0.017, the x pair 0.136; the x and z gains fix

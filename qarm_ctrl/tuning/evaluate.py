@@ -1,11 +1,14 @@
 r"""Goals evaluated fast (the tuner's inner loop) and independently (the final check).
 
 :class:`GoalEvaluator` computes every goal of a :class:`~qarm_ctrl.tuning.goals.GoalSet`
-for a controller at every (vehicle, arm angle, point) from the numpy closed loop
-(:class:`~qarm_ctrl.controller.fast.LoopFamily`): one eigendecomposition per closed
-loop gives the poles (damping) and every point's :math:`S = 1 + G` on a grid
-(:func:`~qarm_ctrl.controller.fast.point_loops`), from which the crossovers are
-refined by regula falsi and the peaks by zooming.  :func:`check_goals` recomputes the
+for a controller at every (vehicle, arm angle, point) from the numpy closed loop of the
+one wiring (:class:`~qarm_ctrl.controller.fast.Connection`, as
+:class:`~qarm_ctrl.controller.fast.LoopFamily` closes it): one eigendecomposition per
+closed loop gives the poles (damping) and every point's :math:`S = 1 + G` on a grid
+(the channels of :func:`~qarm_ctrl.controller.fast.point_loops`), from which the
+crossovers are refined by Newton steps and the peaks by zooming.  With tangents of the
+controller's blocks it also returns the exact first derivatives of every value (the
+tuner's gradients).  :func:`check_goals` recomputes the
 goals on the independent path: python-control's interconnection
 (:func:`~qarm_ctrl.controller.loops.closed_loop`) and
 :func:`~qarm_ctrl.analysis.margins.allmargin` through
@@ -21,7 +24,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from qarm_ctrl.controller.fast import point_loops
 from qarm_ctrl.tuning.goals import POINT_GOALS, Goal, GoalSet
 
 __all__ = ["GoalValue", "GoalEvaluator", "vehicles_of", "check_goals", "worst_records",
@@ -127,6 +129,7 @@ class _Modal:
 
     def __init__(self, sub, lam, V, Vinv):
         self.lam = lam
+        self.V, self.Vinv = V, Vinv
         self.Ct = sub.C @ V                  # (p, n)
         self.Bt = Vinv @ sub.B               # (n, m)
         self.D = sub.D
@@ -149,6 +152,14 @@ class _Modal:
 
     def dc_diag(self) -> np.ndarray:
         return self.d - (self.res / self.lam[None, :]).sum(axis=1)
+
+    def xy(self, w: np.ndarray, cols: np.ndarray):
+        """``x = (jw - A)^-1 B[:, k]`` and ``y = C[k] (jw - A)^-1`` for ``k = cols[i]`` at
+        ``w[i]`` (rows; zero at ``w = inf``)."""
+        with np.errstate(divide="ignore", invalid="ignore"):
+            R = np.where(np.isinf(w)[:, None], 0.0,
+                         1.0 / (1j * np.where(np.isinf(w), 0.0, w)[:, None] - self.lam[None, :]))
+        return (R * self.Bt[:, cols].T) @ self.V.T, (self.Ct[cols] * R) @ self.Vinv
 
 
 class _Dense:
@@ -181,6 +192,17 @@ class _Dense:
     def dc_diag(self):
         return np.diag(self.D - self.C @ np.linalg.solve(self.A, self.B))
 
+    def xy(self, w, cols):
+        inf = np.isinf(w)
+        wf = np.where(inf, 0.0, w)
+        M = 1j * wf[:, None, None] * np.eye(self.n) - self.A
+        x = np.linalg.solve(M, self.B.T[cols][:, :, None].astype(complex))[:, :, 0]
+        y = np.linalg.solve(np.swapaxes(M, 1, 2),
+                            self.C[cols][:, :, None].astype(complex))[:, :, 0]
+        x[inf] = 0.0
+        y[inf] = 0.0
+        return x, y
+
 
 def _roots(ch, cols: np.ndarray, a: np.ndarray, b: np.ndarray, fa: np.ndarray,
            fb: np.ndarray, part: str) -> np.ndarray:
@@ -205,29 +227,175 @@ def _roots(ch, cols: np.ndarray, a: np.ndarray, b: np.ndarray, fa: np.ndarray,
     return w
 
 
-def _zoom_max(F, w: np.ndarray, V: np.ndarray) -> np.ndarray:
+def _zoom_max(F, w: np.ndarray, V: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Sup over frequency of each column of ``V = F(w)`` (real, (n_w, k)), zooming on
     the largest sampled maximum of each column (golden-section-like shrinking of a
-    bracket of 9 points, then a parabola through the best three)."""
+    bracket of 9 points, then a parabola through the best three); and where it is."""
     best = V.max(axis=0)
     i = V.argmax(axis=0)
+    where = w[i].astype(float)
     inner = (i > 0) & (i < w.size - 1)
     if not inner.any():
-        return best
+        return best, where
     cols = np.nonzero(inner)[0]
     lo, hi = np.log(w[i[cols] - 1]), np.log(w[i[cols] + 1])
     grid = np.linspace(0, 1, _ZOOM)
+    rows = np.arange(cols.size)
     for _ in range(_ZOOM_ROUNDS):
         x = lo[:, None] + (hi - lo)[:, None] * grid[None, :]
         vals = F(np.exp(x.ravel()), np.repeat(cols, _ZOOM)).reshape(cols.size, _ZOOM)
-        j = np.clip(vals.argmax(axis=1), 1, _ZOOM - 2)
-        best[cols] = np.maximum(best[cols], vals.max(axis=1))
-        lo, hi = x[np.arange(cols.size), j - 1], x[np.arange(cols.size), j + 1]
-    return best
+        jm = vals.argmax(axis=1)
+        better = vals[rows, jm] > best[cols]
+        best[cols] = np.where(better, vals[rows, jm], best[cols])
+        where[cols] = np.where(better, np.exp(x[rows, jm]), where[cols])
+        j = np.clip(jm, 1, _ZOOM - 2)
+        lo, hi = x[rows, j - 1], x[rows, j + 1]
+    return best, where
+
+
+# --------------------------------------------------------------------------------------
+# Exact first derivatives of the goal values (the tuner's gradients)
+# --------------------------------------------------------------------------------------
+def _close_tangent(conn, mats, dmats: dict[int, tuple], nv: int):
+    r"""The closed loop of :meth:`~qarm_ctrl.controller.fast.Connection.close` and its
+    derivatives along ``nv`` directions of some blocks' matrices.
+
+    With :math:`M = (I - DK)^{-1} [C, DE]`, :math:`dM = (I - DK)^{-1}(dD\,K M + [dC, dD\,E])`
+    and :math:`A_{cl} = A + BKM_C`, :math:`B_{cl} = BKM_{DE} + BE`, :math:`C_{cl} = M_C`,
+    :math:`D_{cl} = M_{DE}` differentiated term by term.
+
+    Parameters
+    ----------
+    conn : Connection
+    mats : list of (A, B, C, D)
+        Every block's matrices, in the connection's block order.
+    dmats : dict
+        Block index -> (dA, dB, dC, dD), each stacked over the directions (first axis).
+    nv : int
+        Number of directions.
+
+    Returns
+    -------
+    (dA, dB, dC, dD) of the closed loop, each (nv, ...).
+    """
+    n, m, p = sum(conn.nstates), sum(conn.ninputs), sum(conn.noutputs)
+    A = np.zeros((n, n))
+    B = np.zeros((n, m))
+    C = np.zeros((p, n))
+    D = np.zeros((p, m))
+    dA = np.zeros((nv, n, n))
+    dB = np.zeros((nv, n, m))
+    dC = np.zeros((nv, p, n))
+    dD = np.zeros((nv, p, m))
+    i = j = k = 0
+    for bi, (ns, ni, no, mat) in enumerate(zip(conn.nstates, conn.ninputs, conn.noutputs,
+                                               mats, strict=True)):
+        a, b, c, d = mat
+        A[i:i + ns, i:i + ns] = a
+        B[i:i + ns, j:j + ni] = b
+        C[k:k + no, i:i + ns] = c
+        D[k:k + no, j:j + ni] = d
+        if bi in dmats:
+            da, db, dc, dd = dmats[bi]
+            dA[:, i:i + ns, i:i + ns] = da
+            dB[:, i:i + ns, j:j + ni] = db
+            dC[:, k:k + no, i:i + ns] = dc
+            dD[:, k:k + no, j:j + ni] = dd
+        i, j, k = i + ns, j + ni, k + no
+    K, E = conn.K, conn.E
+    IDKinv = np.linalg.inv(np.eye(p) - D @ K)
+    M = IDKinv @ np.hstack([C, D @ E])
+    dM = IDKinv @ (dD @ K @ M + np.concatenate([dC, dD @ E], axis=2))
+    MC, MDE = M[:, :n], M[:, n:]
+    dMC, dMDE = dM[:, :, :n], dM[:, :, n:]
+    BK, dBK = B @ K, dB @ K
+    return (dA + dBK @ MC + BK @ dMC, dBK @ MDE + BK @ dMDE + dB @ E, dMC, dMDE)
+
+
+def _channel_tangent(ch, dsub, w: np.ndarray, cols: np.ndarray, rows: np.ndarray | None = None):
+    """Values ``G``, frequency derivatives ``G'`` and tangents ``dG`` (nv, Q) of the
+    channels ``rows[i] <- cols[i]`` (diagonal by default) at ``w[i]`` (0 and inf allowed).
+    ``dG = dD + dC x + y dB + y dA x`` with ``x = (jw - A)^-1 B``, ``y = C (jw - A)^-1``."""
+    dA, dB, dC, dD = dsub
+    rows = cols if rows is None else rows
+    inf = np.isinf(w)
+    wf = np.where(inf, 1.0, w)
+    G, Gp = ch.diag_at(wf, cols, derivative=True)
+    G = np.where(inf, ch.d[cols], G)
+    Gp = np.where(inf, 0.0, Gp)
+    x, y = ch.xy(w, cols)
+    dG = (dD[:, rows, cols] + np.einsum("vqn,qn->vq", dC[:, rows, :], x)
+          + np.einsum("qn,vnq->vq", y, dB[:, :, cols])
+          + np.einsum("qa,vaq->vq", y, dA @ x.T))
+    return G, Gp, dG
+
+
+def _margin_tangents(ch, dsub, wit: dict, res: dict, nv: int) -> dict[str, np.ndarray]:
+    """Derivatives (m, nv) of every point goal's value from its witness (where the value
+    is attained): peaks by the envelope theorem at their frequency, crossovers moved by
+    the implicit-function theorem (``Re G = -1/2`` or ``Im G = 0`` held)."""
+    m = ch.d.size
+    out = {k: np.zeros((m, nv)) for k in POINT_GOALS}
+    ln10 = math.log(10.0)
+    for kind, shift in (("max_sensitivity", 1.0), ("max_complementary_sensitivity", 0.0),
+                        ("disk_margin", 0.5)):
+        w = wit[kind]
+        cols = np.nonzero(~np.isnan(w))[0]
+        if cols.size:
+            G, _, dG = _channel_tangent(ch, dsub, w[cols], cols)
+            h = shift + G
+            dabs = (np.conj(h)[None, :] * dG).real / np.abs(h)[None, :]
+            if kind == "disk_margin":
+                dabs = -dabs / np.abs(h)[None, :] ** 2
+            out[kind][cols] = dabs.T
+    for kind in ("phase_margin", "delay_margin", "crossover"):
+        w = wit[kind]
+        cols = np.nonzero(np.isfinite(w) & (w > 0))[0]
+        if not cols.size:
+            continue
+        G, Gp, dG = _channel_tangent(ch, dsub, w[cols], cols)
+        dw = -dG.real / Gp.real[None, :]
+        if kind == "crossover":
+            out[kind][cols] = dw.T
+            continue
+        dg = dG + Gp[None, :] * dw
+        dphase = (dg / (G * (1.0 + G))[None, :]).imag            # [rad]
+        phase = np.angle(G / (1.0 + G))
+        if kind == "phase_margin":
+            out[kind][cols] = (np.degrees(np.sign(phase))[None, :] * dphase).T
+        else:
+            dm = np.mod(phase, 2 * math.pi) / w[cols]
+            out[kind][cols] = ((dphase - dm[None, :] * dw) / w[cols][None, :]).T
+    for kind in ("gain_margin", "gain_reduction_margin"):
+        w = wit[kind]
+        cols = np.nonzero(~np.isnan(w))[0]
+        if not cols.size:
+            continue
+        G, Gp, dG = _channel_tangent(ch, dsub, w[cols], cols)
+        moving = np.isfinite(w[cols]) & (w[cols] > 0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dw = np.where(moving[None, :], -dG.imag / Gp.imag[None, :], 0.0)
+        g = G.real
+        dg = (dG + Gp[None, :] * dw).real
+        out[kind][cols] = (20.0 / ln10 * dg * (1.0 / (1.0 + g) - 1.0 / g)[None, :]).T
+    return out
+
+
+def _damping_tangent(lam, V, Vinv, dA, i: int) -> np.ndarray:
+    """d zeta of the pole ``lam[i]``: ``d lam = (V^-1 dA V)_ii``."""
+    dl = np.einsum("a,vab,b->v", Vinv[i], dA, V[:, i])
+    li = lam[i]
+    r = abs(li)
+    return -dl.real / r + li.real * (np.conj(li) * dl).real / r ** 3
 
 
 class GoalEvaluator:
     """Every goal of a goal set, for controllers, at fixed (vehicle, arm angle) pairs.
+
+    Each vehicle sample flies the controller built for that vehicle with the observer's
+    nominal inertias kept (as a campaign with ``nominal_model = "pinned"`` does): for an
+    inertia sample that is the nominal controller; a mass sample changes the
+    attitude-command law's mass (``command_linear``), which does not depend on the gains.
 
     Parameters
     ----------
@@ -242,25 +410,99 @@ class GoalEvaluator:
 
     def __init__(self, goals: GoalSet, vehicles: Sequence, q1s: Sequence[float],
                  configs: Sequence[tuple[int, int]] | None = None) -> None:
-        from qarm_ctrl.controller.fast import LoopFamily
-
         self.goals = goals
         self.vehicles = tuple(vehicles)
         self.q1s = tuple(float(q) for q in q1s)
         self.configs = tuple((int(v), int(a)) for v, a in configs) if configs is not None \
             else tuple((v, a) for v in range(len(self.vehicles)) for a in range(len(self.q1s)))
-        self._families = {}
-        for v in sorted({v for v, _ in self.configs}):
-            angles = sorted({a for vv, a in self.configs if vv == v})
-            self._families[v] = (LoopFamily([self.q1s[a] for a in angles],
-                                            [self.vehicles[v]]), angles)
+        self._templates: dict = {}
+        self._commands: dict = {}
         pts: list[str] = []
         for g in goals.goals:
             if g.kind in POINT_GOALS:
                 pts += [p for p in g.points if p not in pts]
         self.points = tuple(pts)
 
-    def values(self, ctrl, design_values=None) -> dict[int, np.ndarray]:
+    # -- the closed loops -----------------------------------------------------------------
+    def _vehicle_blocks(self, ctrl, v: int) -> dict:
+        """The controller's LTI blocks by system name for vehicle ``v``."""
+        systems = {s.name: s for s in (ctrl.outer, ctrl.command_linear, ctrl.inner)}
+        params = self.vehicles[v]
+        if v == 0 or params == ctrl.params:
+            return systems
+        key = (v, ctrl.config)
+        cmd = self._commands.get(key)
+        if cmd is None:
+            from qarm_ctrl.controller.blocks import attitude_command_linear
+
+            cmd = self._commands[key] = attitude_command_linear(params, ctrl.config)
+            if "feedforward" in ctrl.variant:
+                from qarm_ctrl.controller.blocks import paper_controller
+
+                config = ctrl.config if ctrl.config.nominal_inertia is not None else \
+                    dataclasses.replace(ctrl.config, nominal_inertia=(
+                        ctrl.params.I_x, ctrl.params.I_y, ctrl.params.I_z))
+                other = paper_controller(params, ctrl.gains, variant=ctrl.variant,
+                                         config=config)
+                if not _same_matrices(other.inner, ctrl.inner):
+                    raise ValueError("a vehicle sample changes the feed-forward's model (the "
+                                     "controller's inner block): the fast evaluation flies "
+                                     "one inner block for every vehicle; sample a variant "
+                                     "without feed-forward")
+        systems[cmd.name] = cmd
+        return systems
+
+    def _template(self, ctrl, c: int):
+        from qarm_ctrl.controller.fast import Connection
+        from qarm_ctrl.controller.wiring import closed_loop_wiring, controller_side
+
+        v, a = self.configs[c]
+        key = (c, ctrl.variant, ctrl.config,
+               tuple((s.nstates, s.ninputs, s.noutputs)
+                     for s in (ctrl.outer, ctrl.command_linear, ctrl.inner)))
+        t = self._templates.get(key)
+        if t is None:
+            wiring = closed_loop_wiring(dataclasses.replace(ctrl, params=self.vehicles[v]),
+                                        plant="linear", q1=self.q1s[a])
+            conn = Connection.from_wiring(wiring)
+            slots = {b.system.name: i for i, b in enumerate(wiring.blocks)
+                     if b.role == "controller"}
+            mats = [tuple(np.asarray(x, dtype=float) for x in
+                          (b.system.A, b.system.B, b.system.C, b.system.D))
+                    for b in wiring.blocks]
+            signals, inputs = list(conn.signals), list(conn.inputs)
+            rows = [signals.index(controller_side(p, signals)) for p in self.points]
+            cols = [inputs.index(f"{p}_dis") for p in self.points]
+            t = self._templates[key] = (conn, slots, mats, rows, cols)
+        return t
+
+    def _loops(self, ctrl, tangents):
+        out = []
+        for c, (v, _) in enumerate(self.configs):
+            conn, slots, base, rows, cols = self._template(ctrl, c)
+            systems = self._vehicle_blocks(ctrl, v)
+            mats = list(base)
+            for name, i in slots.items():
+                if name not in systems:
+                    raise ValueError(f"the controller has no LTI block {name!r}")
+                s = systems[name]
+                mats[i] = tuple(np.asarray(x, dtype=float) for x in (s.A, s.B, s.C, s.D))
+            loop = conn.close(mats)
+            d = None
+            if tangents is not None:
+                nv = len(tangents)
+                dm = {}
+                for name, i in slots.items():
+                    if any(name in t for t in tangents):
+                        dm[i] = tuple(np.stack([np.asarray(t[name][q], float) if name in t
+                                                else np.zeros_like(mats[i][q])
+                                                for t in tangents]) for q in range(4))
+                d = _close_tangent(conn, mats, dm, nv)
+            out.append((loop, d, rows, cols))
+        return out
+
+    # -- the goals --------------------------------------------------------------------------
+    def values(self, ctrl, design_values=None, *, tangents=None, value_gradient=None):
         """Goal index -> values, shape (n_configs, n_points_of_goal) (1 column for a goal
         without points; (1, 1) for a ``value`` goal).
 
@@ -270,61 +512,98 @@ class GoalEvaluator:
             Built for the nominal vehicle.
         design_values : callable(str) -> float, optional
             The value at a dotted key, for ``value`` goals.
-        """
-        from qarm_ctrl.controller.wiring import ANALYSIS_POINTS
+        tangents : sequence of dict, optional
+            Directions (e.g. one per solver variable): each a mapping of the controller's
+            system names (``"position_pid"``, ``"attitude_command"``, ``"inner"``) to
+            the derivatives ``(dA, dB, dC, dD)`` of that block's matrices; a block not
+            named does not change.
+        value_gradient : callable(str) -> ndarray, optional
+            The derivative of the value at a dotted key along each direction (``value``
+            goals; zero if not given).
 
-        loops = {}
-        for v, (fam, angles) in self._families.items():
-            for a, loop in zip(angles, fam.closed_loops(ctrl), strict=True):
-                loops[(v, a)] = loop
-        loops = [loops[c] for c in self.configs]
-        eigs = [np.linalg.eig(loop.A) for loop in loops]
-        per = [self._one(loop, lam, V, ANALYSIS_POINTS)
-               for loop, (lam, V) in zip(loops, eigs, strict=True)]
+        Returns
+        -------
+        dict, or (dict, dict) with ``tangents``
+            The values, and with ``tangents`` also their derivatives: goal index ->
+            array (n_configs, n_points_of_goal, n_directions) -- exact first derivatives
+            of the values as computed (where a value is attained at a kink, the
+            derivative of the branch attaining it).
+        """
+        from qarm_ctrl.controller.fast import LinearLoop
+
+        nv = None if tangents is None else len(tangents)
+        loops = self._loops(ctrl, tangents)
+        per, eigs = [], []
+        for loop, d, rows, cols in loops:
+            lam, V = np.linalg.eig(loop.A)
+            eigs.append((lam, V))
+            dsub = None if d is None else (d[0], d[1][:, :, cols], d[2][:, rows, :],
+                                           d[3][:, rows][:, :, cols])
+            sub = LinearLoop(loop.A, loop.B[:, cols], loop.C[rows], loop.D[np.ix_(rows, cols)],
+                             loop.states, tuple(loop.inputs[i] for i in cols),
+                             tuple(loop.outputs[i] for i in rows))
+            per.append(self._one(sub, lam, V, None if d is None else d[0], dsub, nv))
         out: dict[int, np.ndarray] = {}
+        jac: dict[int, np.ndarray] = {}
         for gi, g in enumerate(self.goals.goals):
             if g.kind == "value":
-                v = design_values(g.key) if design_values is not None else math.nan
-                out[gi] = np.full((1, 1), float(v))
+                val = design_values(g.key) if design_values is not None else math.nan
+                out[gi] = np.full((1, 1), float(val))
+                if nv is not None:
+                    grad = np.zeros(nv) if value_gradient is None else \
+                        np.asarray(value_gradient(g.key), float)
+                    jac[gi] = grad.reshape(1, 1, nv)
             elif g.kind in POINT_GOALS:
                 cols = [self.points.index(p) for p in g.points]
                 out[gi] = np.array([r[g.kind][cols] for r in per])
+                if nv is not None:
+                    jac[gi] = np.array([r["d_" + g.kind][cols] for r in per])
             elif g.kind == "damping":
                 out[gi] = np.array([r["damping"] for r in per])
+                if nv is not None:
+                    jac[gi] = np.array([r["d_damping"] for r in per])
             else:   # peak_gain
-                out[gi] = np.array([[self._peak(loop, g, lam, V)]
-                                    for loop, (lam, V) in zip(loops, eigs, strict=True)])
-        return out
+                pk = [self._peak(loop, g, lam, V, d) for (loop, d, _, _), (lam, V)
+                      in zip(loops, eigs, strict=True)]
+                out[gi] = np.array([[p[0]] for p in pk])
+                if nv is not None:
+                    jac[gi] = np.array([[p[1]] for p in pk])
+        return out if nv is None else (out, jac)
 
-    def _one(self, loop, lam, V, ANALYSIS_POINTS) -> dict[str, np.ndarray]:
+    def _one(self, loop, lam, V, dA, dsub, nv) -> dict[str, np.ndarray]:
         scale = max(1.0, float(np.abs(lam).max()))
         mod = np.abs(lam)
         zeta = np.where(mod > 1e-12 * scale, -lam.real / np.maximum(mod, 1e-300), 0.0)
         res: dict[str, np.ndarray] = {"damping": np.array([zeta.min()]),
                                       "stable": np.array([lam.real.max() < -1e-9 * scale])}
         m = len(self.points)
+        Vinv = None
+        if nv is not None:
+            i = int(zeta.argmin())
+            Vinv = np.linalg.inv(V)
+            res["d_damping"] = (np.zeros((1, nv)) if mod[i] <= 1e-12 * scale else
+                                _damping_tangent(lam, V, Vinv, dA, i)[None, :])
+            for k in POINT_GOALS:
+                res["d_" + k] = np.zeros((m, nv))
         if not m:
             return res
         if not res["stable"][0] or np.linalg.cond(V) > 1e10:
             for k in POINT_GOALS:
                 res[k] = np.full(m, _BAD[k])
             if res["stable"][0]:            # near-defective: fall back to a dense solve
-                return self._dense(loop, res)
+                ch = _Dense(loop)
+                self._margins(ch, ch.dc_diag(), ch.d, np.linalg.eigvals(ch.A), res, dsub, nv)
             return res
-        Vinv = np.linalg.inv(V)
-        ch = _Modal(point_loops(loop, self.points), lam, V, Vinv)
-        return self._margins(ch, ch.dc_diag(), ch.d, lam, res)
+        Vinv = np.linalg.inv(V) if Vinv is None else Vinv
+        ch = _Modal(loop, lam, V, Vinv)
+        return self._margins(ch, ch.dc_diag(), ch.d, lam, res, dsub, nv)
 
-    def _dense(self, loop, res):
-
-        ch = _Dense(point_loops(loop, self.points))
-        return self._margins(ch, ch.dc_diag(), ch.d, np.linalg.eigvals(ch.A), res)
-
-    def _margins(self, ch, G0, Ginf, lam, res):
+    def _margins(self, ch, G0, Ginf, lam, res, dsub=None, nv=None):
         diag, diag_at = ch.diag, ch.diag_at
         w = _grid(lam)
         G = diag(w)                                       # (n_w, m), G = -L/(1+L)
         m = G.shape[1]
+        wit: dict[str, np.ndarray] = {}
         # |S|, |T| = |G| and |S - 1/2| = |G + 1/2| side by side, zoomed together
         shift = np.array([1.0, 0.0, 0.5])
 
@@ -332,17 +611,27 @@ class GoalEvaluator:
             return np.abs(shift[c // m] + diag_at(x, c % m))
 
         V = np.abs(np.hstack([1.0 + G, G, 0.5 + G]))
-        ends = np.maximum(np.abs(np.concatenate([1.0 + G0, G0, 0.5 + G0])),
-                          np.abs(np.concatenate([1.0 + Ginf, Ginf, 0.5 + Ginf])))
-        top = np.maximum(_zoom_max(peaks, w, V), ends)
+        e0 = np.abs(np.concatenate([1.0 + G0, G0, 0.5 + G0]))
+        einf = np.abs(np.concatenate([1.0 + Ginf, Ginf, 0.5 + Ginf]))
+        top, where = _zoom_max(peaks, w, V)
+        where = np.where(e0 > top, 0.0, where)
+        top = np.maximum(top, e0)
+        where = np.where(einf > top, np.inf, where)
+        top = np.maximum(top, einf)
         res["max_sensitivity"] = top[:m]
         res["max_complementary_sensitivity"] = top[m:2 * m]
         res["disk_margin"] = 1.0 / top[2 * m:]
+        wit["max_sensitivity"] = where[:m]
+        wit["max_complementary_sensitivity"] = where[m:2 * m]
+        wit["disk_margin"] = where[2 * m:]
         pm = np.full(m, math.inf)
         dm = np.full(m, math.inf)
         wc = np.full(m, 0.0)
         up = np.full(m, math.inf)           # smallest GM >= 1
         lo = np.full(m, 0.0)                # largest GM < 1
+        for k in ("phase_margin", "delay_margin", "crossover", "gain_margin",
+                  "gain_reduction_margin"):
+            wit[k] = np.full(m, math.nan)
         # gain crossovers |L| = 1  <=>  Re G = -1/2
         f = G.real + 0.5
         ci, cj = np.nonzero(np.sign(f[:-1]) * np.sign(f[1:]) < 0)
@@ -352,69 +641,90 @@ class GoalEvaluator:
             phase = np.degrees(np.angle(g / (1.0 + g)))         # angle(-L) = PM
             delay = np.radians(np.mod(phase, 360.0)) / r
             for k in range(m):
-                sel = cj == k
-                if sel.any():
-                    pm[k] = np.abs(phase[sel]).min()
-                    dm[k] = delay[sel].min()
-                    wc[k] = r[sel].max()
+                sel = np.nonzero(cj == k)[0]
+                if sel.size:
+                    i = sel[np.abs(phase[sel]).argmin()]
+                    pm[k], wit["phase_margin"][k] = abs(phase[i]), r[i]
+                    i = sel[delay[sel].argmin()]
+                    dm[k], wit["delay_margin"][k] = delay[i], r[i]
+                    i = sel[r[sel].argmax()]
+                    wc[k], wit["crossover"][k] = r[i], r[i]
         # phase crossovers: L real <=> Im G = 0; L < 0 <=> G > 0 or G < -1
         f = G.imag
         # sign changes of round-off (|Im G| ~ 1e-17 where G -> -1 at low frequency) are not
         # crossings
         loud = np.maximum(np.abs(f[:-1]), np.abs(f[1:])) > 1e-10 * np.maximum(1.0, np.abs(G[:-1]))
         ci, cj = np.nonzero((np.sign(f[:-1]) * np.sign(f[1:]) < 0) & loud)
-        gm_vals, gm_cols = [], []
+        gm_vals, gm_cols, gm_w = [], [], []
         if ci.size:
             r = _roots(ch, cj, w[ci], w[ci + 1], f[ci, cj], f[ci + 1, cj], "im")
             g = diag_at(r, cj).real
             neg = ((g > 0) | (g < -1)) & (np.abs(g) > 1e-10)   # |L| ~ round-off: no crossing
             gm_vals.append(np.abs(1.0 + g[neg]) / np.maximum(np.abs(g[neg]), 1e-300))
             gm_cols.append(cj[neg])
-        for ends in (G0, Ginf):               # the ends of the Nyquist curve
+            gm_w.append(r[neg])
+        for ends, at in ((G0, 0.0), (Ginf, math.inf)):     # the ends of the Nyquist curve
             e = np.real(ends)
             neg = ((e > 0) | (e < -1)) & (np.abs(1.0 + e) > 1e-9) & (np.abs(e) > 1e-10)
             gm_vals.append(np.abs(1.0 + e[neg]) / np.maximum(np.abs(e[neg]), 1e-300))
             gm_cols.append(np.nonzero(neg)[0])
-        gv, gc = np.concatenate(gm_vals), np.concatenate(gm_cols)
+            gm_w.append(np.full(int(neg.sum()), at))
+        gv, gc, gw = np.concatenate(gm_vals), np.concatenate(gm_cols), np.concatenate(gm_w)
         for k in range(m):
-            v = gv[gc == k]
-            if (v >= 1).any():
-                up[k] = v[v >= 1].min()
-            if (v < 1).any():
-                lo[k] = v[v < 1].max()
+            sel = np.nonzero(gc == k)[0]
+            hi, low = sel[gv[sel] >= 1], sel[gv[sel] < 1]
+            if hi.size:
+                i = hi[gv[hi].argmin()]
+                up[k], wit["gain_margin"][k] = gv[i], gw[i]
+            if low.size:
+                i = low[gv[low].argmax()]
+                lo[k], wit["gain_reduction_margin"][k] = gv[i], gw[i]
         with np.errstate(divide="ignore"):
             res["gain_margin"] = 20 * np.log10(up)
             res["gain_reduction_margin"] = 20 * np.log10(lo)
         res["phase_margin"] = pm
         res["delay_margin"] = dm
         res["crossover"] = wc
+        if nv is not None:
+            for k, v in _margin_tangents(ch, dsub, wit, res, nv).items():
+                res["d_" + k] = v
         return res
 
-    def _peak(self, loop, goal: Goal, lam, V) -> float:
-        from qarm_ctrl.controller.fast import frequency_response
-
+    def _peak(self, loop, goal: Goal, lam, V, d=None) -> tuple[float, np.ndarray | None]:
+        nv = None if d is None else d[0].shape[0]
+        zero = None if nv is None else np.zeros(nv)
         if lam.real.max() >= -1e-9 * max(1.0, float(np.abs(lam).max())):
-            return 1e3
+            return 1e3, zero
+        io = loop.outputs.index(goal.output)
+        ii = loop.inputs.index(goal.input)
         sub = loop.select([goal.output], [goal.input])
         lo, hi = goal.band
         w = _grid(lam)
         w = np.unique(np.concatenate([w[(w > lo) & (w < hi)],
                                       [x for x in (lo, hi) if 0 < x < math.inf]]))
         if np.linalg.cond(V) < 1e10:
-            Ct, Bt = sub.C @ V, np.linalg.solve(V, sub.B)
-            res, d = Ct[0] * Bt[:, 0], sub.D[0, 0]
-
-            def H(x, _cols=None):
-                return np.abs((1.0 / (1j * x[:, None] - lam[None, :])) @ res + d)
+            Vinv = np.linalg.inv(V)
+            ch = _Modal(sub, lam, V, Vinv)
         else:
-            def H(x, _cols=None):
-                return np.abs(frequency_response(sub.A, sub.B, sub.C, sub.D, x)[:, 0, 0])
+            ch = _Dense(sub)
+
+        def H(x, _cols=None):
+            return np.abs(ch.diag_at(x, np.zeros(x.size, dtype=int)))
         vals = H(w)[:, None]
-        best = float(_zoom_max(lambda x, c: H(x), w, vals)[0]) if w.size else 0.0
+        if w.size:
+            best, where = _zoom_max(lambda x, c: H(x), w, vals)
+            best, where = float(best[0]), float(where[0])
+        else:
+            best, where = 0.0, math.nan
         if lo == 0:
-            dc = sub.D - sub.C @ np.linalg.solve(sub.A, sub.B)
-            best = max(best, float(abs(dc[0, 0])))
-        return best
+            dc = float(abs(sub.D[0, 0] - (sub.C @ np.linalg.solve(sub.A, sub.B))[0, 0]))
+            if dc > best:
+                best, where = dc, 0.0
+        if nv is None or math.isnan(where):
+            return best, zero
+        dsub = (d[0], d[1][:, :, [ii]], d[2][:, [io], :], d[3][:, [io]][:, :, [ii]])
+        G, _, dG = _channel_tangent(ch, dsub, np.array([where]), np.array([0]))
+        return best, ((np.conj(G)[None, :] * dG).real / np.abs(G)[None, :])[:, 0]
 
     def records(self, values: dict[int, np.ndarray], angles_deg: Sequence[float]
                 ) -> list[GoalValue]:
@@ -440,6 +750,11 @@ class GoalEvaluator:
                     v = float(arr[c, k])
                     out.append(GoalValue(g.name, vi, float(angles_deg[ai]), p, v, g.met(v)))
         return out
+
+
+def _same_matrices(a, b) -> bool:
+    return all(np.shape(x) == np.shape(y) and np.allclose(x, y, rtol=1e-12, atol=0)
+               for x, y in zip((a.A, a.B, a.C, a.D), (b.A, b.B, b.C, b.D), strict=True))
 
 
 def check_goals(design, goals: GoalSet, *, vehicles: Sequence[int] | None = None,

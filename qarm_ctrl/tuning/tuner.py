@@ -43,7 +43,8 @@ _DISCRETE = {"config.q_order": (1, 2, 3), "config.derivative": ("error", "measur
              "config.observer_measurement": ("rate", "angle"),
              "config.command_mass": ("total", "quadrotor")}
 _CONTINUOUS_CONFIG = ("config.derivative_filter",)
-_FD_STEP = 1e-5
+_FD_STEP = 1e-5          # forward differences of the whole evaluation (gradient="fd")
+_TANGENT_STEP = 1e-7     # relative step of the block-matrix tangents (gradient="exact")
 _HARD_MARGIN = 0.02      # phase 1 stops at t = -margin: every hard goal met with 2 % of its
                          # scale to spare, so the independent check's round-off cannot flip it
 _STALL_WINDOW, _STALL_TOL = 5, 1e-3
@@ -306,13 +307,16 @@ class _Problem:
     """Hard and soft violation vectors of a candidate on an evaluator, cached."""
 
     def __init__(self, design, goals: GoalSet, cont: Sequence[FreeVariable],
-                 fixed: Mapping[str, Any], evaluator: GoalEvaluator, counter=None):
+                 fixed: Mapping[str, Any], evaluator: GoalEvaluator, counter=None,
+                 gradient: str = "exact"):
         self.design, self.goals, self.cont, self.fixed = design, goals, tuple(cont), fixed
         self.evaluator = evaluator
         self._cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
         self.counter = [0] if counter is None else counter    # shared across problems
         self._outer_only: frozenset | None = None
         self._rest_cache: dict = {}
+        self._jac_cache: dict = {}
+        self.gradient = gradient
 
     def values_of(self, x: np.ndarray) -> dict[str, Any]:
         out = dict(self.fixed)
@@ -385,7 +389,69 @@ class _Problem:
                 self._cache.clear()
         return hit
 
+    def tangents(self, values: Mapping[str, Any], ctrl) -> list[dict]:
+        """Per continuous variable, the derivatives of the controller's LTI blocks'
+        matrices in the solver's scale: a forward difference of the block build, 1e-7
+        relative in the key's value (the blocks are computed to round-off and nearly
+        linear in the gains), chained with ``d value / d x``; a position-PID-only key
+        rebuilds only :func:`~qarm_ctrl.controller.blocks.position_pid`."""
+        from qarm_ctrl.controller.blocks import position_pid
+
+        base = {s.name: s for s in (ctrl.outer, ctrl.command_linear, ctrl.inner)}
+        out = []
+        for f in self.cont:
+            v = float(values[f.key])
+            dvdx = v if f.log else (f.high - f.low)
+            eps = _TANGENT_STEP * (abs(v) if v != 0 else (f.high - f.low))
+            if f.key in self._outer_only:
+                g = dataclasses.replace(ctrl.gains, **{f.key.partition(".")[2]: v + eps})
+                other = {"position_pid": position_pid(g)}
+            else:
+                vals = dict(values)
+                vals[f.key] = v + eps
+                c2 = self._build(vals)[2]
+                other = {s.name: s for s in (c2.outer, c2.command_linear, c2.inner)}
+            t = {}
+            for name, s2 in other.items():
+                s1 = base[name]
+                t[name] = tuple((np.asarray(b, float) - np.asarray(a, float)) * (dvdx / eps)
+                                for a, b in zip((s1.A, s1.B, s1.C, s1.D),
+                                                (s2.A, s2.B, s2.C, s2.D), strict=True))
+            out.append(t)
+        return out
+
     def jacobians(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.gradient == "fd":
+            return self._fd_jacobians(x)
+        key = np.asarray(x, float).tobytes()
+        hit = self._jac_cache.get(key)
+        if hit is not None:
+            return hit
+        values = self.values_of(x)
+        ctrl = self.controller(values)
+        self.counter[0] += 1
+        keys = [f.key for f in self.cont]
+
+        def grad(k):
+            g = np.zeros(len(keys))
+            if k in keys:
+                f = self.cont[keys.index(k)]
+                g[keys.index(k)] = float(values[k]) if f.log else (f.high - f.low)
+            return g
+
+        vals, jac = self.evaluator.values(
+            ctrl, lambda k: values[k] if k in values else self.design.get(k),
+            tangents=self.tangents(values, ctrl), value_gradient=grad)
+        h, s, Jh, Js = violation_jacobians(self.goals, vals, jac)
+        self._cache.setdefault(key, (h, s))
+        if len(self._jac_cache) > 64:
+            self._jac_cache.clear()
+        hit = self._jac_cache[key] = (Jh, Js)
+        return hit
+
+    def _fd_jacobians(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Forward differences of the whole evaluation (the path before exact gradients,
+        kept for comparison: ``tune(..., gradient="fd")``)."""
         h0, s0 = self.vectors(x)
         Jh = np.zeros((h0.size, x.size))
         Js = np.zeros((s0.size, x.size))
@@ -412,6 +478,34 @@ def violation_vectors(goals: GoalSet, values: dict[int, np.ndarray]
         v = [x for val in values[gi].ravel() for x in g.violations(float(val))]
         (hard if g.hard else soft).extend(v if g.hard else [g.weight * x for x in v])
     return np.asarray(hard, float), np.asarray(soft, float)
+
+
+def violation_jacobians(goals: GoalSet, values: dict[int, np.ndarray],
+                        jac: dict[int, np.ndarray]):
+    """(hard, soft) violations as :func:`violation_vectors` and their Jacobians (rows in
+    the same order; zero where a violation is clipped at -1 or the value is not finite)."""
+    hard, soft, jh, js = [], [], [], []
+    for gi, g in enumerate(goals.goals):
+        vals = values[gi].ravel()
+        d = jac[gi].reshape(vals.size, -1)
+        for val, dv in zip(vals, d, strict=True):
+            val = float(val)
+            for sign, bound in ((-1.0, g.min), (1.0, g.max)):
+                if bound is None:
+                    continue
+                raw = sign * (val - bound) / g.scale
+                clipped = math.isnan(raw) or raw < -1.0 or not math.isfinite(val)
+                v = 10.0 if math.isnan(raw) else max(-1.0, raw)
+                grad = np.zeros_like(dv) if clipped else sign * dv / g.scale
+                if g.hard:
+                    hard.append(v)
+                    jh.append(grad)
+                else:
+                    soft.append(g.weight * v)
+                    js.append(g.weight * grad)
+    nv = next(iter(jac.values())).shape[-1] if jac else 0
+    return (np.asarray(hard, float), np.asarray(soft, float),
+            np.array(jh).reshape(len(hard), nv), np.array(js).reshape(len(soft), nv))
 
 
 def _slsqp(problem: _Problem, x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, phase: int,
@@ -498,7 +592,8 @@ def _active(goals: GoalSet, values: dict[int, np.ndarray], nv: int, na: int
 def tune(design, goals: GoalSet, free: Iterable[str] | None = None,
          bounds: Mapping[str, Any] | None = None, *, seed: int = 0, starts: int = 1,
          max_iter: int = 40, rounds: int = 3, check: bool = True, name: str | None = None,
-         progress: Callable[[dict], None] | None = None) -> TuningResult:
+         progress: Callable[[dict], None] | None = None, gradient: str = "exact"
+         ) -> TuningResult:
     """Tune a design's free keys against goals, worst case over arm angles and vehicles.
 
     Parameters
@@ -527,6 +622,10 @@ def tune(design, goals: GoalSet, free: Iterable[str] | None = None,
         Name of the tuned design (``"<start>-tuned"`` by default).
     progress : callable(dict), optional
         Called after each solver iteration with its history record.
+    gradient : {"exact", "fd"}
+        ``"exact"``: first derivatives of every goal value from the tangents of the
+        controller's blocks (docs/tuning.md §4); ``"fd"``: forward differences of the
+        whole evaluation (slower; kept for comparison).
 
     Returns
     -------
@@ -542,6 +641,8 @@ def tune(design, goals: GoalSet, free: Iterable[str] | None = None,
         raise ValueError(f"goals = {goals!r}: must be a GoalSet (load_goals)")
     if int(starts) < 1 or int(max_iter) < 1 or int(rounds) < 1:
         raise ValueError("starts, max_iter and rounds must be >= 1")
+    if gradient not in ("exact", "fd"):
+        raise ValueError(f"gradient = {gradient!r}: must be 'exact' or 'fd'")
     fv = free_variables(design, free, bounds)
     for g in goals.goals:
         if g.kind == "value":
@@ -578,7 +679,7 @@ def tune(design, goals: GoalSet, free: Iterable[str] | None = None,
             x = x0.copy()
             for _ in range(int(rounds)):
                 ev = GoalEvaluator(goals, vehicles, q1s, configs=sorted(act))
-                prob = _Problem(design, goals, cont, fixed, ev, counter)
+                prob = _Problem(design, goals, cont, fixed, ev, counter, gradient)
                 x = _slsqp(prob, x, lb, ub, 1, int(max_iter), history, t0, progress)
                 if goals.soft and prob.vectors(x)[0].max() <= 0:
                     x2 = _slsqp(prob, x, lb, ub, 2, int(max_iter), history, t0, progress)
@@ -627,7 +728,9 @@ def tune(design, goals: GoalSet, free: Iterable[str] | None = None,
         if met and not fast_ok:
             verdict += " (the fast evaluation disagreed)"
     solver = {"method": "epigraph minimax, SLSQP", "starts": int(starts),
-              "max_iter": int(max_iter), "rounds": int(rounds), "fd_step": _FD_STEP,
+              "max_iter": int(max_iter), "rounds": int(rounds), "gradient": gradient,
+              **({"fd_step": _FD_STEP} if gradient == "fd" else
+                 {"tangent_step": _TANGENT_STEP}),
               "hard_margin": _HARD_MARGIN, "stall": f"{_STALL_TOL:g} in {_STALL_WINDOW} iterations",
               "evaluations": counter[0]}
     return TuningResult(tuned, design, goals, fv, int(seed), solver, angles,
