@@ -7,6 +7,7 @@ there, and a missed hard goal must be reported as missed.
 """
 
 import math
+from pathlib import Path
 
 import pytest
 
@@ -52,6 +53,51 @@ def test_goal_file_round_trip_and_shipped_goals():
 def test_bad_goals_are_one_clear_error(table, message):
     with pytest.raises(ValueError, match=message):
         GoalSet.from_dict(table, source="g.toml")
+
+
+def test_samples_drawn_from_a_campaign_are_the_campaigns_own_draws(tmp_path):
+    """``samples = {campaign = ..., n, seed}`` draws as the campaign draws: with the
+    campaign's own n and seed, the vehicles are its sample table's (read by the campaign
+    module itself), as factors on the design's values."""
+    import tomllib
+
+    from qarm_ctrl.campaign import load_campaign
+
+    c = load_campaign("campaigns/payload-and-inertia.toml")
+    (tmp_path / "goals").mkdir()
+    f = tmp_path / "goals" / "g.toml"      # a campaign path is relative to the goals file
+    f.write_text('samples = {campaign = "../camp.toml", n = 64}\n'
+                 '[[goal]]\nkind = "damping"\nmin = 0.3\n')
+    design = Path("designs/paper-hover.toml").resolve()
+    (tmp_path / "camp.toml").write_text(open("campaigns/payload-and-inertia.toml").read()
+                                        .replace('"../designs/paper-hover.toml"', f'"{design}"'))
+    gs = load_goals(f)
+    assert gs.drawn == {"campaign": "../camp.toml", "n": 64} and len(gs.samples) == 64
+    vehicles = vehicles_of(PAPER, gs)
+    for row, v in zip(c.sample_table(), vehicles[1:], strict=True):
+        for k in c.keys():
+            assert getattr(v, k.partition(".")[2]) == pytest.approx(row[k], rel=1e-14), k
+    # the record round-trips: the draw, not 64 expanded tables
+    text = gs.to_toml()
+    assert "[[sample]]" not in text and "[samples]" in text
+    assert GoalSet.from_dict(tomllib.loads(text), base=tmp_path / "goals") == gs
+    # another seed draws other samples
+    other = GoalSet.from_dict({"goal": [{"kind": "damping", "min": 0.3}],
+                               "samples": {"campaign": "campaigns/payload-and-inertia.toml",
+                                           "n": 4, "seed": 1}})
+    assert len(other.samples) == 4 and other.samples[0] != gs.samples[0]
+
+
+@pytest.mark.parametrize("spec, message", [
+    ({"campaign": "campaigns/payload-and-inertia.toml", "n": 0}, "n = 0: must be an integer"),
+    ({"campaign": "campaigns/payload-and-inertia.toml", "n": 2, "sed": 1}, "unknown key 'sed'"),
+    ({"campaign": "campaigns/implementation.toml", "n": 2}, "varies 'simulate.sample_time'"),
+    ({"campaign": "campaigns/nope.toml", "n": 2}, "samples.campaign"),
+])
+def test_bad_campaign_samples_are_one_clear_error(spec, message):
+    with pytest.raises(ValueError, match=message):
+        GoalSet.from_dict({"goal": [{"kind": "damping", "min": 0.3}], "samples": spec},
+                          source="g.toml")
 
 
 def test_toml_writer_quotes_dotted_keys():
@@ -132,6 +178,24 @@ def test_exact_gradients_equal_central_differences_of_the_values():
         scale = np.maximum(np.abs(f).max(axis=1, keepdims=True), 1e-2 * np.abs(f).max())
         assert (np.abs(a - f) / (scale + 1e-12)).max() < 1e-3, g.name
     assert np.abs(jac[3]).max() > 0 and np.abs(jac[0]).max() > 0
+
+
+def test_a_payload_sample_flies_the_command_mass_it_carries():
+    """A mass sample (a campaign's payload) changes the command law's mass, as in the
+    campaign's run: the fast values equal the independent path's (python-control's
+    closed loop of the controller built for that vehicle, allmargin) to 1e-9."""
+    gs = GoalSet((Goal("phase_margin", min=45, points=("az", "tau_y")),
+                  Goal("damping", min=0.3)), arm_angles_deg=(90.0,),
+                 samples=({"params.m_2": 1.5, "params.I_y": 0.8},))
+    ev = GoalEvaluator(gs, vehicles_of(PAPER, gs), [math.pi / 2])
+    fast = {_key(r): r.value for r in ev.records(ev.values(PAPER.controller_blocks()), (90.0,))}
+    ind = check_goals(PAPER, gs)
+    assert len(ind) == len(fast) == 2 * 3
+    for r in ind:
+        assert fast[_key(r)] == pytest.approx(r.value, rel=1e-9), _key(r)
+    # the payload changes the altitude loop: its PM differs from the nominal vehicle's
+    assert fast[("phase_margin", 1, 90.0, "az")] != pytest.approx(
+        fast[("phase_margin", 0, 90.0, "az")], rel=1e-3)
 
 
 # -- tune -----------------------------------------------------------------------------------

@@ -9,6 +9,7 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "Goal": "goals",
     "GoalSet": "goals",
     "load_goals": "goals",
+    "draw_samples": "goals",
     "GoalValue": "evaluate",
     "GoalEvaluator": "evaluate",
     "check_goals": "evaluate",

@@ -767,8 +767,9 @@ def check_goals(design, goals: GoalSet, *, vehicles: Sequence[int] | None = None
     :func:`~qarm_ctrl.analysis.survey.margin_survey` (python-control's interconnection
     of the one wiring, every other loop closed); damping, Mt, crossover and peak gains
     from :func:`~qarm_ctrl.controller.loops.closed_loop` and python-control's own
-    frequency evaluation.  Each vehicle sample flies the nominal controller: the
-    design's observer keeps the nominal inertias (``config.nominal_inertia``).
+    frequency evaluation.  Each vehicle sample flies the controller built for its
+    vehicle with the observer's nominal inertias pinned to the design's
+    (``config.nominal_inertia``), as :class:`GoalEvaluator` does.
 
     Parameters
     ----------
@@ -785,6 +786,7 @@ def check_goals(design, goals: GoalSet, *, vehicles: Sequence[int] | None = None
     list of GoalValue
     """
     from qarm_ctrl.analysis.survey import margin_survey
+    from qarm_ctrl.controller.blocks import paper_controller
     from qarm_ctrl.controller.loops import ANALYSIS_POINTS, closed_loop
 
     angles = tuple(arm_angles_deg if arm_angles_deg is not None else
@@ -804,9 +806,10 @@ def check_goals(design, goals: GoalSet, *, vehicles: Sequence[int] | None = None
     total, done = len(which) * len(angles), 0
     for vi in which:
         params = all_vehicles[vi]
-        ctrl = nominal_ctrl if vi == 0 else dataclasses.replace(nominal_ctrl, params=params)
-        if vi:
-            _same_controller(nominal_ctrl, params, design, pinned)
+        # the controller built for the sample's vehicle, the observer's inertias pinned:
+        # what margin_survey builds too (and a campaign with nominal_model = "pinned")
+        ctrl = nominal_ctrl if vi == 0 else paper_controller(
+            params, design.gains, variant=design.controller, config=pinned)
         for a in angles:
             q1 = math.radians(a)
             rows = {}
@@ -835,21 +838,6 @@ def check_goals(design, goals: GoalSet, *, vehicles: Sequence[int] | None = None
             v = float(design.get(g.key))
             out.append(GoalValue(g.name, 0, math.nan, "", v, g.met(v)))
     return out
-
-
-def _same_controller(nominal_ctrl, params, design, pinned) -> None:
-    """The independent path builds the controller for a sample's vehicle with the
-    observer's nominal inertias pinned: it must be the nominal controller."""
-    from qarm_ctrl.controller.blocks import paper_controller
-
-    other = paper_controller(params, design.gains, variant=design.controller, config=pinned)
-    for name in ("outer", "command_linear", "inner"):
-        a, b = getattr(nominal_ctrl, name), getattr(other, name)
-        for x, y in zip((a.A, a.B, a.C, a.D), (b.A, b.B, b.C, b.D), strict=True):
-            if np.shape(x) != np.shape(y) or not np.allclose(x, y, rtol=1e-12, atol=0):
-                raise ValueError("a vehicle sample changes what the controller knows (its "
-                                 f"{name} block): sample only parameters the controller "
-                                 "does not use (the inertias), not masses")
 
 
 def _independent_point_value(g: Goal, row, cl, point, ANALYSIS_POINTS) -> float:

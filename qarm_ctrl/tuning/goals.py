@@ -16,7 +16,7 @@ from typing import Any
 
 from qarm_ctrl import _toml
 
-__all__ = ["GOAL_KINDS", "POINT_GOALS", "Goal", "GoalSet", "load_goals"]
+__all__ = ["GOAL_KINDS", "POINT_GOALS", "Goal", "GoalSet", "load_goals", "draw_samples"]
 
 #: Goal kind -> (sense, unit, default scale of the normalised violation, what it is).
 GOAL_KINDS: dict[str, tuple[str, str, float, str]] = {
@@ -216,14 +216,19 @@ class GoalSet:
         Arm angles [deg]; ``None``: the design's :attr:`~qarm_ctrl.design.Design.arm_angles_deg`.
     samples : tuple of dict
         Vehicle samples: each a mapping ``"params.<field>" -> factor`` on the design's
-        value; the nominal vehicle is always included first.
+        value; the nominal vehicle is always included first.  With ``drawn``, the last
+        ``drawn["n"]`` of them are the campaign's draws.
     name : str
+    drawn : dict or None
+        Where drawn samples came from: ``{"campaign": path, "n": n, "seed": seed}`` (the
+        goals file's ``samples`` table, see :func:`draw_samples`).
     """
 
     goals: tuple[Goal, ...]
     arm_angles_deg: tuple[float, ...] | None = None
     samples: tuple[Mapping[str, float], ...] = ()
     name: str = "goals"
+    drawn: Mapping[str, Any] | None = None
 
     def __post_init__(self) -> None:
         goals = tuple(self.goals)
@@ -269,23 +274,28 @@ class GoalSet:
         return tuple(g for g in self.goals if not g.hard)
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any], *, source: str = "goals") -> GoalSet:
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "goals",
+                  base: str | Path | None = None) -> GoalSet:
         """Build from the TOML layout (docs/tuning.md §2).
 
         Parameters
         ----------
         data : mapping
-            ``name``, ``arm_angles_deg``, ``[[goal]]`` tables, ``[[sample]]`` tables.
+            ``name``, ``arm_angles_deg``, ``[[goal]]`` tables, ``[[sample]]`` tables, a
+            ``samples = {campaign = ..., n = ..., seed = ...}`` table.
         source : str
             For messages.
+        base : str or Path, optional
+            Folder a relative campaign path is read from (the goals file's; the working
+            folder by default).
         """
-        allowed = {"name", "arm_angles_deg", "goal", "sample", "tuning"}
+        allowed = {"name", "arm_angles_deg", "goal", "sample", "samples", "tuning"}
         unknown = set(data) - allowed
         if unknown:
             raise ValueError(f"{source}: unknown key {sorted(unknown)[0]!r}; allowed: "
                              f"{', '.join(sorted(allowed))}")
         if "tuning" in data:      # a tuned design's record: its goals section
-            return cls.from_dict(data["tuning"].get("goals", {}), source=source)
+            return cls.from_dict(data["tuning"].get("goals", {}), source=source, base=base)
         goals = []
         for i, g in enumerate(data.get("goal", [])):
             if not isinstance(g, Mapping):
@@ -307,9 +317,14 @@ class GoalSet:
             except ValueError as exc:
                 raise ValueError(f"{source}: goal[{i}]: {exc}") from None
         angles = data.get("arm_angles_deg")
+        samples = list(data.get("sample", ()))
+        drawn = None
+        if "samples" in data:
+            drawn, extra = draw_samples(data["samples"], base=base, source=source)
+            samples += extra
         try:
             return cls(tuple(goals), None if angles is None else tuple(angles),
-                       tuple(data.get("sample", ())), str(data.get("name", "goals")))
+                       tuple(samples), str(data.get("name", "goals")), drawn)
         except (ValueError, TypeError) as exc:
             raise ValueError(f"{source}: {exc}") from None
 
@@ -319,8 +334,11 @@ class GoalSet:
         if self.arm_angles_deg is not None:
             d["arm_angles_deg"] = list(self.arm_angles_deg)
         d["goal"] = [g.to_dict() for g in self.goals]
-        if self.samples:
-            d["sample"] = [dict(s) for s in self.samples]
+        explicit = self.samples[:len(self.samples) - (self.drawn["n"] if self.drawn else 0)]
+        if explicit:
+            d["sample"] = [dict(s) for s in explicit]
+        if self.drawn:
+            d["samples"] = dict(self.drawn)
         return d
 
     def to_toml(self) -> str:
@@ -332,6 +350,81 @@ class GoalSet:
         return "\n".join(f"{'hard' if g.hard else 'soft'}  {g.requirement()}"
                          + (f" at {', '.join(g.points)}" if g.points else "")
                          for g in self.goals)
+
+
+def draw_samples(spec: Mapping[str, Any], *, base: str | Path | None = None,
+                 source: str = "goals") -> tuple[dict[str, Any], list[dict[str, float]]]:
+    """Vehicle samples drawn from a campaign's distributions.
+
+    ``samples = {campaign = "campaigns/payload-and-inertia.toml", n = 4, seed = 1}``: the
+    campaign's plan (``random``, ``lhs``, ``sobol``) draws ``n`` samples of its uncertain
+    quantities from ``seed`` (the campaign's own seed if absent), as the campaign draws its
+    own; each sample becomes factors on the campaign design's values of its ``params.*``
+    keys (an offset such as a payload mass too: ``(0.22 + 0.1) / 0.22``).  As in a campaign
+    with ``nominal_model = "pinned"``, the observer keeps the nominal inertias while the
+    command law's mass follows the sample.
+
+    Parameters
+    ----------
+    spec : mapping
+        ``campaign`` (a campaign file; relative to ``base``), ``n`` (>= 1), ``seed`` (>= 0).
+    base : str or Path, optional
+        Folder of a relative campaign path (the working folder by default).
+    source : str
+        For messages.
+
+    Returns
+    -------
+    (dict, list of dict)
+        The spec as given (for the record) and the samples.
+
+    Raises
+    ------
+    ValueError
+        For an unknown key, a bad ``n`` or ``seed``, a campaign that cannot be read, a
+        campaign that varies anything but vehicle parameters, or one whose observer
+        follows the sample (``nominal_model = "sampled"``).
+    """
+    where = f"{source}: samples"
+    if not isinstance(spec, Mapping):
+        raise ValueError(f"{where} must be a table: {{campaign = \"...toml\", n = 4, seed = 1}}")
+    bad = set(spec) - {"campaign", "n", "seed"}
+    if bad:
+        raise ValueError(f"{where}: unknown key {sorted(bad)[0]!r}; allowed: campaign, n, seed")
+    path = spec.get("campaign")
+    if not isinstance(path, str) or not path:
+        raise ValueError(f"{where}.campaign = {path!r}: must be a campaign file's path")
+    n = spec.get("n")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"{where}.n = {n!r}: must be an integer >= 1")
+    from qarm_ctrl.campaign.definition import load_campaign
+    from qarm_ctrl.campaign.sampling import unit_table
+
+    full = Path(path) if Path(path).is_absolute() or base is None else Path(base) / path
+    try:
+        c = load_campaign(full)
+    except ValueError as exc:
+        raise ValueError(f"{where}.campaign: {exc}") from None
+    seed = spec.get("seed", c.seed)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"{where}.seed = {seed!r}: must be an integer >= 0")
+    if c.nominal_model != "pinned":
+        raise ValueError(f"{where}.campaign {path!r}: nominal_model = {c.nominal_model!r}; goal "
+                         "samples keep the observer's nominal model (nominal_model = 'pinned')")
+    for k in c.keys():
+        if not k.startswith("params."):
+            raise ValueError(f"{where}.campaign {path!r} varies {k!r}: only vehicle "
+                             "parameters ('params.*') can be goal samples")
+    u = unit_table(c.plan, n, len(c.uncertain), seed)
+    cols = [q.distribution.ppf(u[:, j]) for j, q in enumerate(c.uncertain)]
+    out = []
+    for i in range(n):
+        values = c.values_of({q.name: cols[j][i] for j, q in enumerate(c.uncertain)})
+        out.append({k: float(v) / float(c.design.get(k)) for k, v in values.items()})
+    record = {"campaign": path, "n": n}
+    if "seed" in spec:
+        record["seed"] = seed
+    return record, out
 
 
 def _value(v) -> str:
@@ -382,4 +475,5 @@ def load_goals(path: str | Path) -> GoalSet:
         For a file that cannot be read, is not TOML, or holds an invalid goal (naming it).
     """
     text = _toml.read_text(path, "goals file")
-    return GoalSet.from_dict(_toml.parse(text, str(path)), source=str(path))
+    return GoalSet.from_dict(_toml.parse(text, str(path)), source=str(path),
+                             base=Path(path).resolve().parent)
