@@ -200,3 +200,67 @@ def test_digital_options_are_validated():
                  digital={"attitude_rate": 500.0, "position_rate": 300.0})
     with pytest.raises(ValueError, match="digital = "):
         simulate("torque-step", duration=0.1, digital=500.0)
+
+
+def _lifted_spectral_radius(attitude_rate, position_rate, variant="dob"):
+    """Spectral radius of the multi-rate loop linearised at hover (arm hanging), lifted
+    over one position period: the plant ``linearize_hover`` ZOH-discretised at the
+    attitude period, the command law's linearisation, the blocks sampled by
+    ``control.sample_system`` -- linear algebra only, no simulation."""
+    import math
+
+    from qarm_ctrl.linear.linearize import linearize_hover
+
+    q1 = -math.pi / 2
+    p = QuadArmParams()
+    ctrl = paper_controller(p, gains_preset("paper-hover"), variant=variant,
+                            config=ControllerConfig(design_q1=q1))
+    P = linearize_hover(p, q1=q1)
+    states, inputs = list(P.state_labels), list(P.input_labels)
+    Ta, N = 1.0 / attitude_rate, round(attitude_rate / position_rate)
+    Pd = control.sample_system(P, Ta, method="zoh")
+    Ap = np.asarray(Pd.A)
+    Bp = np.asarray(Pd.B)[:, [inputs.index(s) for s in ("T", "tau_x", "tau_y", "tau_z")]]
+    O = control.sample_system(ctrl.outer, N * Ta, method="zoh")
+    In = control.sample_system(ctrl.inner, Ta, method="zoh")
+    Cl = ctrl.command_linear
+    n, no = len(states), O.nstates
+    zero = dict.fromkeys(("x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref", "vz_ref",
+                          "psi_ref", "fe_x", "fe_y"), 0.0)
+
+    def lifted(z):
+        x, xo, xi = z[:n], z[n:n + no], z[n + no:]
+        d = {**zero, **dict(zip(states, x, strict=True))}
+        u = np.array([d[s] for s in ctrl.outer.input_labels])
+        a = O.C @ xo + O.D @ u
+        xo = O.A @ xo + O.B @ u
+        for _ in range(N):
+            d = {**zero, **dict(zip(states, x, strict=True)),
+                 **dict(zip(("ax", "ay", "az"), a, strict=True))}
+            c = np.asarray(Cl.D) @ np.array([d[s] for s in Cl.input_labels])
+            d.update(zip(Cl.output_labels, c, strict=True))
+            ui = np.array([d[s] for s in ctrl.inner.input_labels])
+            tau = In.C @ xi + In.D @ ui
+            xi = In.A @ xi + In.B @ ui
+            x = Ap @ x + Bp @ np.concatenate([[d["T_cmd"]], tau])
+        return np.concatenate([x, xo, xi])
+
+    m = n + no + In.nstates
+    M = np.column_stack([lifted(e) for e in np.eye(m)])
+    return float(np.abs(np.linalg.eigvals(M)).max())
+
+
+@pytest.mark.parametrize("rates, stable", [((500.0, 100.0), False), ((1000.0, 100.0), True),
+                                           ((500.0, 250.0), True)])
+def test_multirate_divergence_is_the_lifted_linear_loops(rates, stable):
+    """The paper's hover design with the attitude group at 500 Hz is stable with the
+    position PID at 500 or 250 Hz but not at 100 Hz (lifted spectral radius 1.034 per
+    10 ms, measured): the position PID's held steps every 10 ms excite the 500 Hz pitch
+    loop near its crossover.  At 1000/100 Hz it is stable again.  The nonlinear run does
+    what the lifted linear loop says."""
+    rho = _lifted_spectral_radius(*rates)
+    assert (rho < 1.0) == stable, rho
+    if not stable:
+        assert rho > 1.01                      # clearly, not by round-off
+    r = simulate("position-step", duration=8.0, digital=DigitalConfig(*rates))
+    assert (r.diverged_at is None) == stable, r.message
