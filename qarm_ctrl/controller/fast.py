@@ -265,8 +265,9 @@ def _lti_connection(key: tuple, name: str) -> Connection:
     *blocks, loop_inputs, outputs = key
     where = f"interconnection {name!r}"
     names = [b[0] for b in blocks]
-    if len(set(names)) != len(names):
-        raise ValueError(f"{where}: two blocks named {next(n for n in names if names.count(n) > 1)!r}")
+    twice = [n for n in names if names.count(n) > 1]
+    if twice:
+        raise ValueError(f"{where}: two blocks named {twice[0]!r}")
     produced: dict[str, str] = {}
     for b in blocks:
         for s in b[2]:
