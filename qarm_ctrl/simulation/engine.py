@@ -56,6 +56,7 @@ from qarm_ctrl.model.rotors import ROTOR_COMMAND_NAMES, ROTOR_STATE_NAMES, wrenc
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
 from qarm_ctrl.simulation.result import SIGNALS, SimulationResult, compute_metrics
 from qarm_ctrl.simulation.scenarios import Scenario, load_scenario
+from qarm_ctrl.simulation.signals import Signal, pack_signals, signal_rate, signal_value
 
 __all__ = ["simulate", "ENGINES", "DIVERGENCE_ANGLE", "DIVERGENCE_POSITION",
            "SimulationDiverged", "history_limit", "HOOK_REFERENCE", "HOOK_OUTPUTS"]
@@ -236,11 +237,10 @@ def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F,
     others' held values written, and it stops after the controller part.
     """
     n = dX.size
-    ne = sc.size // 2                       # sc = [values at t = 0, slopes]
-    p = _ROW_RAMPS * _WIDTH                 # (the constant scenario signals stay put)
-    for k in range(prog[p + _NOUT]):
+    p = _ROW_RAMPS * _WIDTH                 # the scenario signals that vary (the
+    for k in range(prog[p + _NOUT]):        # constant ones stay put): signals.py
         e = prog[p + _PORTS + k]
-        src[n + e] = sc[e] + sc[ne + e] * t
+        src[n + e] = signal_value(sc, e, t)
     p = _ROW_ROTORS * _WIDTH                # the rotors' wrench, from their speed states
     if prog[p + _KIND] == _ROTORS:
         c, i, o = prog[p + _ARG], p + _PORTS, p + _PORTS + 4
@@ -439,10 +439,9 @@ def _diverged(X, sc, t, angles, positions, limits):  # pragma: no cover - compil
     for k in range(angles.size):
         if abs(X[angles[k]]) > limits[0]:
             return True
-    ne = sc.size // 2
     for k in range(positions.shape[0]):
         e = positions[k, 1]
-        if abs(X[positions[k, 0]] - (sc[e] + sc[ne + e] * t)) > limits[1]:
+        if abs(X[positions[k, 0]] - signal_value(sc, e, t)) > limits[1]:
             return True
     return False
 
@@ -492,16 +491,16 @@ def _refine_peaks(t, X, Xs, K, hh, sc, peaks, peak_val):  # pragma: no cover - c
     extension: where ``d(x_i - ref)/dt`` changes sign between the step's ends, a
     golden-section search for the extremum of the dense-output polynomial."""
     n = X.size
-    ne = sc.size // 2
+    ne = int(sc[0])                         # the scenario's signals (signals.py)
     g = 0.5 * (math.sqrt(5.0) - 1.0)
     for k in range(peaks.shape[0]):
         a, b = peaks[k, 1], peaks[k, 2]
         if peaks[k, 0] != _SQ_DIFF or a >= n:
             continue
         e = b - n
-        r0, slope = (sc[e], sc[ne + e]) if 0 <= e < ne else (0.0, 0.0)
-        d0 = K[0, a] - slope
-        d1 = K[6, a] - slope
+        driven = 0 <= e < ne                # else the reference is 0
+        d0 = K[0, a] - (signal_rate(sc, e, t) if driven else 0.0)
+        d1 = K[6, a] - (signal_rate(sc, e, t + hh) if driven else 0.0)
         if not d0 * d1 < 0.0:
             continue
         sgn = 1.0 if d0 > 0.0 else -1.0
@@ -516,11 +515,13 @@ def _refine_peaks(t, X, Xs, K, hh, sc, peaks, peak_val):  # pragma: no cover - c
         for _ in range(48):
             th = hi - g * (hi - lo)
             th2 = lo + g * (hi - lo)
+            r1 = signal_value(sc, e, t + th * hh) if driven else 0.0
+            r2 = signal_value(sc, e, t + th2 * hh) if driven else 0.0
             v1 = sgn * (X[a] + th * (dy + (1.0 - th) * (bb + th * (cc + (1.0 - th) * hh * dd)))
-                        - r0 - slope * (t + th * hh))
+                        - r1)
             v2 = sgn * (X[a] + th2 * (dy + (1.0 - th2) * (bb + th2 * (cc + (1.0 - th2) * hh
                                                                          * dd)))
-                        - r0 - slope * (t + th2 * hh))
+                        - r2)
             if v1 > v2:
                 hi = th2
                 best = v1
@@ -731,29 +732,10 @@ _PEAKS = (
 )
 
 
-def _scenario_signals(sc: Scenario) -> dict[str, tuple[float, float]]:
-    """Every signal the scenario drives, each a straight line in time:
-    name -> (value at t = 0, slope).  Both engines take their inputs from it."""
-    pos, vel, f0, rate = (sc.reference_position, sc.reference_velocity, sc.force_start,
-                          sc.force_rate)
-    out: dict[str, tuple[float, float]] = {}
-    for k, axis in enumerate("xyz"):
-        out[f"{axis}_ref"] = (float(pos[k]), float(vel[k]))
-    for k, axis in enumerate("xyz"):
-        out[f"v{axis}_ref"] = (float(vel[k]), 0.0)
-    out["psi_ref"] = (float(sc.reference_psi), 0.0)
-    out["ddq1"] = (float(sc.ddq1), 0.0)
-    for k, axis in enumerate("xyz"):
-        out[f"fe_{axis}"] = (float(f0[k]), float(rate[k]))
-    for k, axis in enumerate("xyz"):
-        out[f"tau_{axis}_dis"] = (float(sc.torque_disturbance[k]), 0.0)
-    return out
-
-
-def _active(drive: dict[str, tuple[float, float]]) -> list[str]:
+def _active(drive: dict[str, Signal]) -> list[str]:
     """The scenario signals that are not identically zero: the loop inputs it drives
     (:meth:`Wiring.driven`; a sum with a zero input is its other input)."""
-    return [s for s, (v0, slope) in drive.items() if v0 != 0.0 or slope != 0.0]
+    return [s for s, sig in drive.items() if not sig.is_zero]
 
 
 def _f64(a) -> np.ndarray:
@@ -830,21 +812,21 @@ class _Layout:
     held_names: tuple[str, ...] = ()
     n_cmd_held: int = 0
 
-    def bind(self, drive: dict[str, tuple[float, float]]
+    def bind(self, drive: dict[str, Signal]
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """For a scenario's signals (name -> (value at t = 0, slope)): the program with
-        its ramps (the scenario signals with a slope, recomputed at each evaluation),
-        the scenario vector ``[values, slopes]`` and the signal vector with the
-        constant signals written."""
-        values = [float(drive[s][0]) for s in self.scenario]
-        slopes = [float(drive[s][1]) for s in self.scenario]
+        """For a scenario's signals (name -> :class:`Signal`): the program with its ramps
+        (the signals that vary, recomputed at each evaluation), the scenario vector
+        (:func:`~qarm_ctrl.simulation.signals.pack_signals`) and the signal vector with
+        the constant signals written."""
+        sigs = [drive[s] for s in self.scenario]
+        values = [sig.initial for sig in sigs]
         prog = self.prog.copy()
-        ramps = [e for e, v in enumerate(slopes) if v != 0.0]
+        ramps = [e for e, sig in enumerate(sigs) if not sig.is_constant]
         prog[_ROW_RAMPS, _NOUT] = len(ramps)
         prog[_ROW_RAMPS, _PORTS:_PORTS + len(ramps)] = ramps
         src = np.zeros(self.n_src)
         src[self.n_states:self.n_states + len(values)] = values
-        return np.ascontiguousarray(prog.ravel()), _f64(values + slopes), src
+        return np.ascontiguousarray(prog.ravel()), pack_signals(sigs), src
 
     def zoh(self, sample_time: float | None, task: str | None = None
             ) -> tuple[np.ndarray, np.ndarray]:
@@ -1220,7 +1202,7 @@ def _zoh(A: np.ndarray, B: np.ndarray, Ts: float) -> tuple[np.ndarray, np.ndarra
 def _bumpless(ctrl: PaperController, sc: Scenario, drive: dict) -> dict[str, np.ndarray]:
     """The controller blocks' initial states for ``start = "bumpless"``
     (:func:`~qarm_ctrl.controller.start.bumpless_states`, docs/assumptions.md §23)."""
-    return bumpless_states(ctrl, sc.initial_state(), {s: v0 for s, (v0, _) in drive.items()})
+    return bumpless_states(ctrl, sc.initial_state(), {s: sig.initial for s, sig in drive.items()})
 
 
 def _initial_rotor_speeds(params: QuadArmParams, state: np.ndarray) -> np.ndarray:
@@ -1245,7 +1227,7 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
               atol: float, saturate: bool, hmin: float, max_steps: int,
               sample_time: float | None = None, computation_delay: bool = False,
               digital: DigitalConfig | None = None, hook=None, progress=None):
-    drive = _scenario_signals(sc)
+    drive = sc.signals()
     wiring = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate).driven(
         _active(drive))
     lay = _layout(wiring, tuple(drive))
@@ -1431,8 +1413,7 @@ class _HookDriver:
         for k in off:
             if names[k] not in targets:
                 held[_H0 + k] = pending[_H0 + k] = np.nan
-        self.ref0 = np.array([drive[s][0] if s in drive else 0.0 for s in HOOK_REFERENCE])
-        self.ref1 = np.array([drive[s][1] if s in drive else 0.0 for s in HOOK_REFERENCE])
+        self.reference = [drive.get(s) for s in HOOK_REFERENCE]
         self.n_plant = len(lay.plant_states)
         self.calls = 0
         self.wall = 0.0
@@ -1442,7 +1423,7 @@ class _HookDriver:
 
     def sample(self, t: float, X: np.ndarray) -> None:
         x = X[:self.n_plant].copy()
-        ref = self.ref0 + self.ref1 * t
+        ref = np.array([0.0 if r is None else float(r(t)[0]) for r in self.reference])
         start = time.perf_counter()
         out = self.hook(float(t), x, ref)
         self.wall += time.perf_counter() - start
@@ -1480,12 +1461,11 @@ def _python_control_system(ctrl: PaperController, *, saturate: bool,
 def _run_python_control(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *,
                         rtol: float, atol: float, method: str, saturate: bool,
                         progress=None):
-    drive = _scenario_signals(sc)
+    drive = sc.signals()
     sys, wiring = _python_control_system(ctrl, saturate=saturate, driven=_active(drive))
 
     def driven(name, t):
-        v0, slope = drive[name]
-        return v0 + slope * t
+        return drive[name](t) if np.ndim(t) else float(drive[name](t)[0])
 
     # Every loop input the scenario does not drive (noise, other disturbances) is zero.
     U = np.vstack([driven(s, t_out) if s in drive else np.zeros(t_out.size)

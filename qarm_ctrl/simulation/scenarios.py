@@ -1,14 +1,21 @@
 """Simulation scenarios as data: shipped TOML files, selectable by name.
 
-A scenario fixes everything exogenous to the closed loop, each as a constant
-or a straight line in time over the run:
+A scenario fixes everything exogenous to the closed loop, each a
+:class:`~qarm_ctrl.simulation.signals.Signal` of time (:meth:`Scenario.signals`,
+the one definition both engines read):
 
 * the initial state (position, yaw, arm angle and rate; the vehicle at rest);
-* the position reference ``r(t) = position + velocity * t`` and the yaw reference;
+* the position reference ``r(t) = position + velocity * t`` and the yaw reference,
+  or waypoints ``[reference] waypoints = [[t, x, y, z, psi], ...]`` joined by
+  rest-to-rest minimum-jerk segments (the velocity reference is their derivative);
 * the arm motion: the joint acceleration ``ddq1`` imposed exactly (the plant's
-  prescribed-joint form, as the paper's first scenario reads);
+  prescribed-joint form, as the paper's first scenario reads), or waypoints
+  ``[arm] waypoints = [[t, q1], ...]`` (minimum jerk: ``ddq1`` is the second
+  derivative, so q1 passes through each waypoint at rest);
 * the end-effector force, ramping linearly from ``force_start`` to
-  ``force_end`` over ``duration`` (world axes, applied *to* the end effector);
+  ``force_end`` over ``duration`` (world axes, applied *to* the end effector), or a
+  time table ``[force] table = [[t, fx, fy, fz], ...]`` interpolated linearly and
+  held after its last row;
 * a constant external body torque ``torque_disturbance`` (for the small-step
   agreement tests);
 * how the controllers start, ``start``: ``"cold"`` (every state zero, the default)
@@ -36,14 +43,15 @@ import numpy as np
 
 from qarm_ctrl.controller.blocks import VARIANTS
 from qarm_ctrl.params import GAIN_PRESETS
+from qarm_ctrl.simulation.signals import Signal, _check_finite_rows
 
 __all__ = ["Scenario", "SCENARIO_NAMES", "STARTS", "load_scenario", "scenario_names"]
 
 _SECTIONS = {
     "initial": ("position", "psi"),
-    "reference": ("position", "velocity", "psi"),
-    "arm": ("q1", "dq1", "ddq1"),
-    "force": ("start", "end"),
+    "reference": ("position", "velocity", "psi", "waypoints"),
+    "arm": ("q1", "dq1", "ddq1", "waypoints"),
+    "force": ("start", "end", "table"),
     "disturbance": ("torque",),
 }
 _TOP = ("name", "description", "duration", "gains", "controllers", "start")
@@ -100,6 +108,14 @@ class Scenario:
     #: shorter run is the start of the full one.
     ramp_duration: float | None = None
     start: str = "cold"
+    #: Rows ``(t, x, y, z, psi)`` [s, m, rad] of the reference's waypoints (minimum jerk
+    #: between them); None: the straight line of reference_position / velocity / psi.
+    reference_waypoints: tuple[tuple[float, ...], ...] | None = None
+    #: Rows ``(t, q1)`` [s, rad] of the arm's waypoints, the first at t = 0 and q1;
+    #: None: the constant ``ddq1``.
+    arm_waypoints: tuple[tuple[float, ...], ...] | None = None
+    #: Rows ``(t, fx, fy, fz)`` [s, N] of the end-effector force; None: the ramp.
+    force_table: tuple[tuple[float, ...], ...] | None = None
     source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -116,6 +132,94 @@ class Scenario:
             if c not in VARIANTS:
                 raise ValueError(f"scenario {self.name!r}: controller {c!r} unknown; "
                                  f"available: {', '.join(VARIANTS)}")
+        for attr, key, width in (("reference_waypoints", "reference.waypoints", 5),
+                                 ("arm_waypoints", "arm.waypoints", 2),
+                                 ("force_table", "force.table", 4)):
+            rows = getattr(self, attr)
+            if rows is None:
+                continue
+            a = _check_finite_rows(rows, width, key)
+            if np.any(np.diff(a[:, 0]) <= 0.0):
+                k = int(np.argmax(np.diff(a[:, 0]) <= 0.0))
+                raise ValueError(f"scenario {self.name!r}: {key}: the times must increase; "
+                                 f"row {k + 2} (t = {a[k + 1, 0]:g} s) does not come after "
+                                 f"row {k + 1} (t = {a[k, 0]:g} s)")
+            if a[0, 0] < 0.0:
+                raise ValueError(f"scenario {self.name!r}: {key}: the first time is "
+                                 f"{a[0, 0]:g} s; must be >= 0")
+            object.__setattr__(self, attr, tuple(tuple(float(v) for v in r) for r in a))
+        if self.arm_waypoints is not None:
+            t0, q0 = self.arm_waypoints[0]
+            if t0 != 0.0 or q0 != self.q1 or self.dq1 != 0.0 or self.ddq1 != 0.0:
+                raise ValueError(
+                    f"scenario {self.name!r}: arm.waypoints must start at t = 0 at rest at "
+                    f"the initial angle (arm.q1 = {self.q1:g} rad, arm.dq1 = 0, arm.ddq1 = 0)"
+                    f"; got the first waypoint ({t0:g} s, {q0:g} rad), dq1 = {self.dq1:g}, "
+                    f"ddq1 = {self.ddq1:g}")
+
+    def signals(self) -> dict[str, Signal]:
+        """Every signal the scenario drives, by the wiring's input names: the reference
+        (``x_ref``, ``y_ref``, ``z_ref``, ``vx_ref``, ``vy_ref``, ``vz_ref``,
+        ``psi_ref``), the joint acceleration ``ddq1``, the end-effector force
+        (``fe_x``, ``fe_y``, ``fe_z``) and the disturbance torque (``tau_x_dis``, ...).
+        Both engines take their inputs from it.
+
+        Returns
+        -------
+        dict of str to Signal
+        """
+        out: dict[str, Signal] = {}
+        if self.reference_waypoints is None:
+            pos, vel = self.reference_position, self.reference_velocity
+            for k, axis in enumerate("xyz"):
+                out[f"{axis}_ref"] = Signal.line(pos[k], vel[k])
+            for k, axis in enumerate("xyz"):
+                out[f"v{axis}_ref"] = Signal.line(vel[k])
+            out["psi_ref"] = Signal.line(self.reference_psi)
+        else:
+            w = np.array(self.reference_waypoints)
+            paths = [Signal.min_jerk(w[:, 0], w[:, 1 + k], what="reference.waypoints")
+                     for k in range(4)]
+            for k, axis in enumerate("xyz"):
+                out[f"{axis}_ref"] = paths[k]
+            for k, axis in enumerate("xyz"):
+                out[f"v{axis}_ref"] = paths[k].derivative()
+            out["psi_ref"] = paths[3]
+        if self.arm_waypoints is None:
+            out["ddq1"] = Signal.line(self.ddq1)
+        else:
+            w = np.array(self.arm_waypoints)
+            out["ddq1"] = Signal.min_jerk(w[:, 0], w[:, 1], what="arm.waypoints"
+                                          ).derivative().derivative()
+        if self.force_table is None:
+            f0, rate = self.force_start, self.force_rate
+            for k, axis in enumerate("xyz"):
+                out[f"fe_{axis}"] = Signal.line(f0[k], rate[k])
+        else:
+            w = np.array(self.force_table)
+            for k, axis in enumerate("xyz"):
+                out[f"fe_{axis}"] = Signal.table(w[:, 0], w[:, 1 + k], what="force.table")
+        for k, axis in enumerate("xyz"):
+            out[f"tau_{axis}_dis"] = Signal.line(self.torque_disturbance[k])
+        return out
+
+    def arm_angle(self, t):
+        """The arm's angle q1 [rad] at times ``t`` the scenario imposes (exact: the
+        integral of its ``ddq1`` from the initial q1 and dq1).
+
+        Parameters
+        ----------
+        t : float or array_like of float, shape (n,)
+
+        Returns
+        -------
+        ndarray, shape (n,)
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        if self.arm_waypoints is None:
+            return self.q1 + self.dq1 * t + 0.5 * self.ddq1 * t**2
+        w = np.array(self.arm_waypoints)
+        return Signal.min_jerk(w[:, 0], w[:, 1], what="arm.waypoints")(t)
 
     # -- exogenous signals ------------------------------------------------------
     def reference(self, t):
@@ -129,13 +233,14 @@ class Scenario:
         Returns
         -------
         position : ndarray, shape (3, n)
-            :math:`r(t)` = ``reference_position + reference_velocity * t`` [m], world axes.
+            :math:`r(t)` [m], world axes: ``reference_position + reference_velocity * t``,
+            or the minimum-jerk path through the waypoints.
         velocity : ndarray, shape (3, n)
-            :math:`\\dot r(t)` = ``reference_velocity`` at every time [m/s].
+            :math:`\\dot r(t)` [m/s].
         """
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        p0, v = np.array(self.reference_position), np.array(self.reference_velocity)
-        return p0[:, None] + v[:, None] * t, np.repeat(v[:, None], t.size, axis=1)
+        sig = self.signals()
+        return (np.array([sig[f"{a}_ref"](t) for a in "xyz"]),
+                np.array([sig[f"v{a}_ref"](t) for a in "xyz"]))
 
     def force(self, t):
         """End-effector force (3, n) at times ``t`` [N], linear over :attr:`ramp_time`.
@@ -150,11 +255,10 @@ class Scenario:
         ndarray, shape (3, n)
             Force applied to the end effector in world axes [N]: ``force_start`` at
             t = 0, ``force_end`` at t = :attr:`ramp_time`, linear in ``t`` (continued
-            at the same rate beyond it).
+            at the same rate beyond it); or the time table interpolated.
         """
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        f0, f1 = np.array(self.force_start), np.array(self.force_end)
-        return f0[:, None] + (f1 - f0)[:, None] * (t / self.ramp_time)
+        sig = self.signals()
+        return np.array([sig[f"fe_{a}"](t) for a in "xyz"])
 
     @property
     def force_rate(self) -> np.ndarray:
@@ -177,7 +281,7 @@ class Scenario:
     # -- data -------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
         """Nested dict in the TOML layout."""
-        return {
+        out = {
             "name": self.name, "description": self.description, "duration": self.duration,
             "gains": self.gains, "controllers": list(self.controllers), "start": self.start,
             "initial": {"position": list(self.initial_position), "psi": self.initial_psi},
@@ -187,6 +291,13 @@ class Scenario:
             "force": {"start": list(self.force_start), "end": list(self.force_end)},
             "disturbance": {"torque": list(self.torque_disturbance)},
         }
+        if self.reference_waypoints is not None:
+            out["reference"] = {"waypoints": [list(r) for r in self.reference_waypoints]}
+        if self.arm_waypoints is not None:
+            out["arm"]["waypoints"] = [list(r) for r in self.arm_waypoints]
+        if self.force_table is not None:
+            out["force"] = {"table": [list(r) for r in self.force_table]}
+        return out
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], *, source: str = "input") -> Scenario:
@@ -200,8 +311,10 @@ class Scenario:
             ``controllers`` (list of variant names), ``start`` (``"cold"`` or
             ``"bumpless"``: :data:`STARTS`), and the tables ``initial``
             (``position`` [m], ``psi`` [rad]), ``reference`` (``position`` [m],
-            ``velocity`` [m/s], ``psi`` [rad]), ``arm`` (``q1`` [rad], ``dq1``
-            [rad/s], ``ddq1`` [rad/s^2]), ``force`` (``start``, ``end`` [N]) and
+            ``velocity`` [m/s], ``psi`` [rad]; or ``waypoints``: rows ``[t, x, y, z,
+            psi]``), ``arm`` (``q1`` [rad], ``dq1`` [rad/s], ``ddq1`` [rad/s^2]; or
+            ``waypoints``: rows ``[t, q1]``, the first at t = 0), ``force`` (``start``,
+            ``end`` [N]; or ``table``: rows ``[t, fx, fy, fz]``) and
             ``disturbance`` (``torque`` [N m]); vectors are three numbers.  Missing
             keys keep the :class:`Scenario` defaults.
         source : str
@@ -250,12 +363,28 @@ class Scenario:
                ("disturbance", "torque"): "torque_disturbance"}
         num = {("initial", "psi"): "initial_psi", ("reference", "psi"): "reference_psi",
                ("arm", "q1"): "q1", ("arm", "dq1"): "dq1", ("arm", "ddq1"): "ddq1"}
+        rows = {("reference", "waypoints"): "reference_waypoints",
+                ("arm", "waypoints"): "arm_waypoints", ("force", "table"): "force_table"}
+        for (s, k), clash in ((("reference", "waypoints"), ("position", "velocity", "psi")),
+                              (("force", "table"), ("start", "end"))):
+            both = [c for c in clash if c in sec[s]]
+            if k in sec[s] and both:
+                raise ValueError(f"{source}: {s}.{k} and {s}.{both[0]} are two definitions "
+                                 f"of the same signal; give one")
         for (s, k), attr in vec.items():
             if k in sec[s]:
                 kw[attr] = _vec3(sec[s][k], f"{s}.{k}")
         for (s, k), attr in num.items():
             if k in sec[s]:
                 kw[attr] = _real(sec[s][k], f"{s}.{k}")
+        for (s, k), attr in rows.items():
+            if k in sec[s]:
+                kw[attr] = sec[s][k]
+        if "waypoints" in sec["arm"] and "q1" not in sec["arm"]:
+            try:
+                kw["q1"] = _real(sec["arm"]["waypoints"][0][1], "arm.waypoints")
+            except (TypeError, IndexError, KeyError):
+                pass                        # the row check names the key
         try:
             return cls(**kw)
         except ValueError as exc:

@@ -1,0 +1,141 @@
+"""Scenarios beyond constant rates (issue 12 item 7): waypoints with minimum-jerk
+segments for the reference and the arm, a force time table.
+
+References independent of the implementation: Flash and Hogan's minimum-jerk
+closed form written out here (position, speed, acceleration), ``numpy.interp`` for
+the time table, the python-control engine (solve_ivp on the same model, inputs
+interpolated on its output grid) for the compiled engine's evaluation of the same
+signals, and the arm angle the integrator reaches against the closed form.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from qarm_ctrl.simulation import Scenario, load_scenario, simulate
+from qarm_ctrl.simulation.signals import Signal, pack_signals, signal_rate, signal_value
+
+
+def min_jerk(t, t0, t1, p0, p1):
+    """Flash & Hogan: position, speed and acceleration of a rest-to-rest move."""
+    T = t1 - t0
+    s = np.clip((np.asarray(t, float) - t0) / T, 0.0, 1.0)
+    d = p1 - p0
+    inside = (np.asarray(t) >= t0) & (np.asarray(t) <= t1)
+    pos = p0 + d * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    vel = np.where(inside, d / T * (30 * s**2 - 60 * s**3 + 30 * s**4), 0.0)
+    acc = np.where(inside, d / T**2 * (60 * s - 180 * s**2 + 120 * s**3), 0.0)
+    return pos, vel, acc
+
+
+def test_min_jerk_is_flash_and_hogan_with_its_derivatives():
+    t = np.linspace(0.0, 9.0, 901)
+    s = Signal.min_jerk([0.0, 2.0, 5.0], [1.0, 3.0, -0.5])
+    a_pos, a_vel, a_acc = min_jerk(t, 0.0, 2.0, 1.0, 3.0)
+    b_pos, b_vel, b_acc = min_jerk(t, 2.0, 5.0, 3.0, -0.5)
+    first = t <= 2.0
+    np.testing.assert_allclose(s(t), np.where(first, a_pos, b_pos), atol=1e-12)
+    np.testing.assert_allclose(s.derivative()(t), np.where(first, a_vel, b_vel), atol=1e-12)
+    np.testing.assert_allclose(s.derivative().derivative()(t),
+                               np.where(first, a_acc, b_acc), atol=1e-12)
+    assert s(9.0)[0] == -0.5                      # held after the last waypoint
+
+
+def test_table_is_numpy_interp_held_at_both_ends():
+    times, values = [1.0, 2.0, 2.5, 4.0], [0.0, 3.0, -1.0, 2.0]
+    s = Signal.table(times, values)
+    t = np.linspace(0.0, 6.0, 601)
+    np.testing.assert_allclose(s(t), np.interp(t, times, values), atol=1e-12)
+
+
+def test_compiled_evaluation_matches_the_signal():
+    sigs = [Signal.line(2.0, -0.5), Signal.min_jerk([0.0, 1.5, 3.0], [0.0, 1.0, 0.2]),
+            Signal.table([0.5, 1.0, 2.0], [1.0, -1.0, 4.0])]
+    sc = pack_signals(sigs)
+    for e, s in enumerate(sigs):
+        for t in np.linspace(0.0, 4.0, 81):
+            assert signal_value(sc, e, t) == pytest.approx(s(t)[0], abs=1e-13)
+            assert signal_rate(sc, e, t) == pytest.approx(s.derivative()(t)[0], abs=1e-12)
+
+
+@pytest.mark.parametrize("make, message", [
+    (lambda: Signal.min_jerk([0.0, 1.0, 1.0], [0, 1, 2]), "row 2 at t = 1 s"),
+    (lambda: Signal.table([0.0], [1.0]), "at least two"),
+    (lambda: Signal.min_jerk([0.0, 1.0], [0.0, math.nan]), "finite value"),
+])
+def test_signal_bad_input(make, message):
+    with pytest.raises(ValueError, match=message):
+        make()
+
+
+def _scenario(**sections):
+    data = {"name": "t", "duration": 3.0, "initial": {"position": [0.0, 0.0, 5.0]}}
+    data.update(sections)
+    return Scenario.from_dict(data, source="t.toml")
+
+
+@pytest.mark.parametrize("sections, message", [
+    ({"reference": {"waypoints": [[0, 0, 0, 5, 0], [2, 1, 0, 5, 0], [1, 0, 0, 5, 0]]}},
+     r"reference.waypoints: the times must increase; row 3 \(t = 1 s\)"),
+    ({"reference": {"waypoints": [[0, 0, 0, 5, 0], [2, 1, 0, 5]]}},
+     "reference.waypoints.*rows of 5"),
+    ({"reference": {"waypoints": [[0, 0, 0, 5, 0], [2, 1, 0, 5, 0]],
+                    "position": [0, 0, 5]}}, "two definitions of the same signal"),
+    ({"force": {"table": [[0, 0, 0, 0], [1, 1, 0, 0]], "end": [1, 0, 0]}},
+     "force.table and force.end"),
+    ({"arm": {"waypoints": [[0.5, -1.0], [2.0, 0.0]]}}, "must start at t = 0"),
+    ({"arm": {"waypoints": [[0.0, -1.0], [2.0, 0.0]], "q1": -1.5}}, "initial angle"),
+    ({"arm": {"waypoints": [[0.0, -1.5707963267948966], [2.0, 0.0]], "ddq1": 0.1}},
+     "ddq1 = 0.1"),
+    ({"force": {"table": [[0, 0, 0, 0], [-1, 1, 0, 0]]}}, "times must increase"),
+])
+def test_scenario_tables_bad_input_names_the_key(sections, message):
+    with pytest.raises(ValueError, match=message):
+        _scenario(**sections)
+
+
+def test_shipped_waypoints_scenario_round_trips_and_its_signals():
+    sc = load_scenario("waypoints")
+    again = Scenario.from_dict(sc.to_dict(), source="again")
+    assert again == sc and again.signals().keys() == sc.signals().keys()
+    assert sc.q1 == sc.arm_waypoints[0][1]
+    pos, vel = sc.reference([4.0, 8.0])
+    np.testing.assert_allclose(pos[:, 0], [1.0, 0.0, 5.0], atol=1e-12)
+    np.testing.assert_allclose(pos[:, 1], [1.0, 1.0, 5.5], atol=1e-12)
+    np.testing.assert_allclose(vel, 0.0, atol=1e-12)       # at rest at each waypoint
+    np.testing.assert_allclose(sc.force([10.0, 18.0, 30.0])[0], [0.0, 0.5, 0.0], atol=1e-12)
+    # an override keeps the tables
+    assert sc.with_overrides({"duration": 5.0}).reference_waypoints == sc.reference_waypoints
+
+
+def test_arm_follows_its_waypoints_in_the_simulation():
+    """The integrated arm angle is the minimum-jerk path through the waypoints."""
+    sc = _scenario(arm={"waypoints": [[0.0, -math.pi / 2], [1.0, -math.pi / 2],
+                                      [2.5, 0.3]]})
+    r = simulate(sc, controller="dob", rtol=1e-10, atol=1e-12, output_dt=0.01)
+    pos, vel, _ = min_jerk(r.t, 1.0, 2.5, -math.pi / 2, 0.3)
+    np.testing.assert_allclose(r["q1"], pos, atol=1e-8)
+    np.testing.assert_allclose(r["dq1"], vel, atol=1e-8)
+
+
+def test_engines_agree_on_waypoints_and_a_force_table():
+    """The compiled engine evaluates the packed polynomials inside its integrator; the
+    python-control engine interpolates the same signals on its output grid (1 ms), so
+    they agree to the interpolation's error, not to round-off."""
+    sc = _scenario(reference={"waypoints": [[0, 0, 0, 5, 0], [1.5, 0.3, -0.2, 5.1, 0.1]]},
+                   arm={"waypoints": [[0.0, -math.pi / 2], [2.0, -1.0]]},
+                   force={"table": [[0, 0, 0, 0], [1.0, 0.0, 0.3, 0.0], [2.0, 0.2, 0.3, 0]]})
+    kw = dict(controller="dob", duration=2.5, rtol=1e-10, atol=1e-12, output_dt=0.001)
+    ref = simulate(sc, engine="python-control", **kw)
+    fast = simulate(sc, **kw)
+    assert abs(fast["x"]).max() > 0.25 and abs(fast["y"]).max() > 0.15
+    for name in ("x", "y", "z", "psi"):
+        np.testing.assert_allclose(fast[name], ref[name], atol=2e-6)
+    for name in ("x_ref", "fe_y"):                          # the signals themselves
+        np.testing.assert_allclose(fast[name], ref[name], atol=1e-9)
+    # q1 integrates ddq1 twice: the interpolated input costs python-control ~1e-6 rad
+    # (the compiled engine's q1 is the closed form to 1e-8: the test above)
+    np.testing.assert_allclose(fast["q1"], ref["q1"], atol=2e-6)
