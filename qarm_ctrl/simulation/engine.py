@@ -1413,7 +1413,8 @@ class _HookDriver:
         for k in off:
             if names[k] not in targets:
                 held[_H0 + k] = pending[_H0 + k] = np.nan
-        self.reference = [drive.get(s) for s in HOOK_REFERENCE]
+        self.reference = pack_signals([drive.get(s) or Signal.line(0.0)
+                                       for s in HOOK_REFERENCE])
         self.n_plant = len(lay.plant_states)
         self.calls = 0
         self.wall = 0.0
@@ -1423,7 +1424,8 @@ class _HookDriver:
 
     def sample(self, t: float, X: np.ndarray) -> None:
         x = X[:self.n_plant].copy()
-        ref = np.array([0.0 if r is None else float(r(t)[0]) for r in self.reference])
+        ref = np.array([signal_value(self.reference, e, t)
+                        for e in range(len(HOOK_REFERENCE))])
         start = time.perf_counter()
         out = self.hook(float(t), x, ref)
         self.wall += time.perf_counter() - start
