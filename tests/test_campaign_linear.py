@@ -56,33 +56,63 @@ def test_axis_inertias_equal_the_linearised_plant(m_2):
         np.testing.assert_allclose(axis_inertias(p, q1), want, rtol=1e-9)
 
 
+def _check_linear_columns(c, i, row, d):
+    """Every linear column of ``row`` against ``d``'s python-control loops and margins."""
+    omega = np.logspace(-3, 4, 400)
+    poles = max(float(np.max(np.real(d.closed_loop(q1).poles()))) for q1 in c.linear_q1)
+    assert row["lin_max_real_pole"] == pytest.approx(poles, rel=1e-7, abs=1e-9)
+    for p in c.linear_points:
+        want: dict[str, list[float]] = {}
+        passed = True
+        for q1 in c.linear_q1:
+            L = d.loop(p, q1)
+            resp = np.squeeze(L.frequency_response(omega).complex)
+            ms = float(np.max(np.abs(1.0 / (1.0 + resp))))
+            for chk in d.requirements.check(d.margins(p, q1), ms):
+                want.setdefault(chk.name, []).append(float(chk.value))
+                passed = passed and chk.passed
+        for col in LINEAR_COLUMNS:
+            pick = max if col in ("gain_reduction_margin", "max_sensitivity") else min
+            assert row[f"lin_{p}_{col}"] == pytest.approx(pick(want[col]), rel=1e-7), \
+                (i, p, col)
+        assert row[f"lin_{p}_passed"] == passed
+
+
 def test_linear_columns_equal_design_margins_and_poles():
     """The campaign's columns (fast closed loops) against Design.margins and
     Design.closed_loop (python-control's interconnection), judged by the same
     requirements: every column to 1e-7 relative."""
     c = load_campaign(text=LINEAR)
-    omega = np.logspace(-3, 4, 400)
     for i, values in enumerate(c.sample_table()[:2]):
-        ctx = c.context(values, "dob")
         row = evaluate_sample(c, i, "dob", values)
-        d = ctx.design
-        poles = max(float(np.max(np.real(d.closed_loop(q1).poles()))) for q1 in c.linear_q1)
-        assert row["lin_max_real_pole"] == pytest.approx(poles, rel=1e-7, abs=1e-9)
-        for p in c.linear_points:
-            want: dict[str, list[float]] = {}
-            passed = True
-            for q1 in c.linear_q1:
-                L = d.loop(p, q1)
-                resp = np.squeeze(L.frequency_response(omega).complex)
-                ms = float(np.max(np.abs(1.0 / (1.0 + resp))))
-                for chk in d.requirements.check(d.margins(p, q1), ms):
-                    want.setdefault(chk.name, []).append(float(chk.value))
-                    passed = passed and chk.passed
-            for col in LINEAR_COLUMNS:
-                pick = max if col in ("gain_reduction_margin", "max_sensitivity") else min
-                assert row[f"lin_{p}_{col}"] == pytest.approx(pick(want[col]), rel=1e-7), \
-                    (i, p, col)
-            assert row[f"lin_{p}_passed"] == passed
+        _check_linear_columns(c, i, row, c.context(values, "dob").design)
+
+
+def test_linear_columns_equal_python_control_with_the_old_inner_loop(monkeypatch):
+    """The whole new path (the inner loop closed by fast.interconnect_lti, the loops by
+    fast.py) against the whole old one: the reference's controller blocks have the
+    inner loop interconnected by python-control (assembly="interconnect"), its loops and
+    margins are python-control's; every column to 1e-7 relative, on two samples."""
+    import dataclasses
+
+    from qarm_ctrl.controller.blocks import inner_loop
+
+    c = load_campaign(text=LINEAR)
+    rows = [(i, values, evaluate_sample(c, i, "dob", values))
+            for i, values in enumerate(c.sample_table()[1:3], start=1)]
+    original = Design.controller_blocks
+    calls = []
+
+    def old_blocks(self):
+        calls.append(1)
+        ctrl = original(self)
+        return dataclasses.replace(ctrl, inner=inner_loop(
+            self.params, self.gains, self.config, self.controller, assembly="interconnect"))
+
+    monkeypatch.setattr(Design, "controller_blocks", old_blocks)
+    for i, values, row in rows:
+        _check_linear_columns(c, i, row, c.context(values, "dob").design)
+    assert calls    # the reference did build the old inner loop
 
 
 @pytest.mark.parametrize("axis, sample_time, delay", [
