@@ -41,7 +41,7 @@ def test_at_the_target_the_mpc_holds_the_trim(mpc):
 
 @pytest.mark.parametrize("disturbance", ["none", "augmented", "dob"])
 def test_small_step_qp_equals_its_lti_law(disturbance):
-    m = MPC(MPCConfig(disturbance=disturbance))
+    m = MPC(MPCConfig(disturbance=disturbance, shortcut=False))    # OSQP at every step
     a = simulate_linear(m, 300, **REF)
     b = simulate_linear(m, 300, **REF, law="lti")
     dx = a["x"] - a["x"][0]
@@ -53,6 +53,42 @@ def test_small_step_qp_equals_its_lti_law(disturbance):
     assert du <= 1e-6 * np.abs(b["u"] - m.model.u_trim).max()
     s = a["stats"]
     assert s["soft"] == s["fallback"] == s["tilt_active"] == s["rotor_active"] == 0
+    assert s["qp_solves"] == 300
+
+
+@pytest.mark.parametrize("case", ["velocity", "tilt"])
+def test_closed_form_shortcut_equals_osqp(case):
+    # The unconstrained solution in closed form (Riccati recursion of the tracking
+    # term) against OSQP's, with a velocity reference; and on a step where the tilt
+    # limit binds (then the shortcut hands over to OSQP and must not change a thing).
+    from qarm_ctrl.mpc.analysis import discrete_plant
+
+    runs = []
+    for shortcut in (True, False):
+        m = MPC(MPCConfig(shortcut=shortcut, disturbance="augmented"))
+        G = discrete_plant(m)
+        A, B = np.asarray(G.A), np.asarray(G.B)
+        x, X = np.zeros(12), []
+        for k in range(250):
+            if case == "velocity":
+                ref = dict(position=(0.0, 0.1 * k * 0.01, 0.0), velocity=(0.0, 0.1, 0.0))
+            else:
+                ref = dict(position=(20.0, 0.0, 0.0))
+            du = m.step(x + m.x_trim, **ref) - m.model.u_trim
+            x = A @ x + B @ np.concatenate([du, [0.5, 0, 0, 0.01, 0, 0]])
+            X.append(x.copy())
+        runs.append((np.array(X), m.stats.to_dict()))
+    (Xa, sa), (Xb, sb) = runs
+    # Unconstrained: both exact (1e-6).  With the tilt limit binding both runs solve
+    # with OSQP, from different warm starts: equal to OSQP's accuracy (eps 1e-5, its
+    # polishing when the active set is guessed right): 1e-3 of each state's peak.
+    tol = 1e-6 if case == "velocity" else 1e-3
+    assert np.all(np.abs(Xa - Xb).max(axis=0) <= tol * np.abs(Xb).max(axis=0) + 1e-12)
+    assert sb["qp_solves"] == 250
+    if case == "velocity":
+        assert sa["qp_solves"] == 0
+    else:
+        assert 0 < sa["qp_solves"] < 250 and sa["tilt_active"] == sb["tilt_active"] > 0
 
 
 @pytest.mark.parametrize("disturbance", ["none", "augmented"])

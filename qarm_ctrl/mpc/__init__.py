@@ -3,13 +3,17 @@
 ``model.py`` (the prediction model: hover linearisation, exact ZOH), ``config.py``
 (:class:`MPCConfig`, light; :func:`load_mpc_design`), ``controller.py`` (:class:`MPC`:
 the sparse QP in OSQP, the offset-free estimators, the LTI law), ``analysis.py`` (the
-LTI law's loops and margins at the analysis points, the linear discrete simulation).
+LTI law's loops and margins at the analysis points, the linear discrete simulation),
+``simulate.py`` (the fast engine's sampled-controller hook, an independent sampled
+nonlinear simulation).
 """
 
 from qarm_ctrl.mpc.config import DISTURBANCE_MODELS, MPCConfig, load_mpc_design
 
 __all__ = ["MPCConfig", "DISTURBANCE_MODELS", "load_mpc_design", "prediction_model", "MPC",
-           "loop_at", "margins", "simulate_linear", "lti_system", "discrete_plant"]
+           "loop_at", "margins", "simulate_linear", "lti_system", "discrete_plant",
+           "MPCHook", "simulate_mpc", "simulate_sampled"]
+_SIMULATE = ("MPCHook", "simulate_mpc", "simulate_sampled")
 _ANALYSIS = ("loop_at", "margins", "simulate_linear", "lti_system", "discrete_plant")
 
 
@@ -20,6 +24,9 @@ def __getattr__(name):  # PEP 562: OSQP and python-control load on first use
     if name == "MPC":
         from qarm_ctrl.mpc.controller import MPC
         return MPC
+    if name in _SIMULATE:
+        from qarm_ctrl.mpc import simulate
+        return getattr(simulate, name)
     if name in _ANALYSIS:
         from qarm_ctrl.mpc import analysis
         return getattr(analysis, name)

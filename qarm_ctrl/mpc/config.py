@@ -112,6 +112,11 @@ class MPCConfig:
         OSQP's solution polishing (one more factorisation per step: the active set's
         exact solution; needed for the LTI-law match to 1e-6 on the lightly weighted
         yaw, docs/mpc.md §6).
+    shortcut : bool
+        First evaluate the unconstrained solution in closed form (the DARE's ``K`` and
+        the velocity reference's feed-forward, precomputed) and call OSQP only if a
+        limit would bind over the horizon: exact, and ~20x cheaper on the steps where
+        no limit binds (docs/mpc.md §6).  ``False``: OSQP at every step.
 
     Examples
     --------
@@ -142,6 +147,7 @@ class MPCConfig:
     eps_rel: float = 1e-5
     max_iter: int = 4000
     polish: bool = True
+    shortcut: bool = True
 
     def __post_init__(self) -> None:
         N = self.horizon
@@ -175,8 +181,10 @@ class MPCConfig:
             _positive(getattr(self, key), key)
         if not math.isfinite(self.q1):
             raise ValueError(f"MPCConfig.q1 = {self.q1!r}: must be finite [rad]")
-        if not isinstance(self.polish, bool):
-            raise ValueError(f"MPCConfig.polish = {self.polish!r}: must be true or false")
+        for key in ("polish", "shortcut", "rotor_constraints"):
+            if not isinstance(getattr(self, key), bool):
+                raise ValueError(f"MPCConfig.{key} = {getattr(self, key)!r}: must be true or "
+                                 "false")
         it = self.max_iter
         if isinstance(it, bool) or not isinstance(it, (int, np.integer)) or it < 1:
             raise ValueError(f"MPCConfig.max_iter = {it!r}: must be an integer >= 1")

@@ -102,6 +102,7 @@ class MPCStats:
     """What the MPC did over a run (counted per step)."""
 
     steps: int = 0
+    qp_solves: int = 0
     soft: int = 0
     fallback: int = 0
     inaccurate: int = 0
@@ -235,6 +236,7 @@ class MPC:
             raise ValueError("MPCConfig.Q: the LQR closed loop is not stable with this Q "
                              "(a mode of the model is not penalised)")
         self.P, self.K = P, K
+        self._build_unconstrained(A, B, Q, P, K, N, cfg.sample_time)
 
         # Rotor-speed polytope in the wrench: w2 = s0 + M u (exact).
         M, s0 = model.rotor_map()
@@ -313,6 +315,56 @@ class MPC:
         self._inacc = osqp.SolverStatus.OSQP_SOLVED_INACCURATE
         self.reset()
 
+    def _build_unconstrained(self, A, B, Q, P, K, N, Ts) -> None:
+        r"""The unconstrained QP's whole solution as a linear map of ``z = (dx0, v)``.
+
+        With the terminal weight ``P`` of the DARE the value function of the tracking
+        problem is :math:`x^T P x + 2 s_k^T x + c_k` at every stage, with
+        :math:`s_N = -P r_N`, :math:`s_k = -Q r_k + (A - BK)^T s_{k+1}` and the moves
+        :math:`u_k = -K x_k - (R + B^T P B)^{-1} B^T s_{k+1}`; ``r_k`` (the velocity
+        reference's drift of the position) is linear in ``v``.  Stacked, the predicted
+        angles and inputs are ``T z``: checking them against the limits is a few
+        small products, and when none binds this *is* the QP's solution.
+        """
+        nx, nu = B.shape
+        G = np.linalg.inv(self.config.R_matrix + B.T @ P @ B)
+        Lr = []
+        for k in range(N + 1):
+            L = np.zeros((nx, 3))
+            L[_IP, :] = np.eye(3) * (k * Ts)
+            L[_IV, :] = np.eye(3)
+            Lr.append(L)
+        S = [None] * (N + 1)
+        S[N] = -P @ Lr[N]
+        Acl_T = (A - B @ K).T
+        for k in range(N - 1, 0, -1):
+            S[k] = -Q @ Lr[k] + Acl_T @ S[k + 1]
+        X = np.hstack([np.eye(nx), np.zeros((nx, 3))])        # x_k as a map of z
+        Us, angs = [], []
+        for k in range(N):
+            Uk = -K @ X + np.hstack([np.zeros((nu, nx)), -G @ B.T @ S[k + 1]])
+            Us.append(Uk)
+            X = A @ X + B @ Uk
+            angs.append(X[[_IPHI, _ITHETA]])
+        self._Tu = np.vstack(Us)                               # (nu N, nx + 3)
+        self._Tang = np.vstack(angs)                           # (2 N, nx + 3)
+
+    def _unconstrained(self, dx0, v, x_s, u_s):
+        """The unconstrained solution's first move, or None if a limit would bind."""
+        z = np.concatenate([dx0, v])
+        cfg = self.config
+        ang = self._Tang @ z + np.tile((x_s + self.x_trim)[[_IPHI, _ITHETA]], cfg.horizon)
+        if np.max(np.abs(ang)) >= cfg.tilt_max * (1 - 1e-6):
+            return None
+        U = self._Tu @ z
+        if self._n_rot:
+            nu = self.model.nu
+            w2 = (self._s0 + self._M @ u_s)[None, :] + U.reshape(-1, nu) @ self._M.T
+            lo, hi = self._w2
+            if np.min(w2) <= lo + 1e-6 * hi or np.max(w2) >= hi * (1 - 1e-6):
+                return None
+        return U[:self.model.nu]
+
     # -- state ---------------------------------------------------------------------
     def reset(self) -> None:
         """Forget the observer state, the warm start and the statistics."""
@@ -373,7 +425,7 @@ class MPC:
             over the horizon.
         """
         t0 = time.perf_counter()
-        cfg, nx, nu, N = self.config, self.model.nx, self.model.nu, self.config.horizon
+        cfg, nx = self.config, self.model.nx
         x = np.asarray(x, dtype=float)
         if x.shape != (nx,) or not np.all(np.isfinite(x)):
             raise ValueError(f"MPC.step: x must be {nx} finite states {STATES}, got "
@@ -386,11 +438,40 @@ class MPC:
         d_hat = self.disturbance_estimate(dx)
         x_s, u_s = self.targets(r, d_hat)
         dx0 = dx - x_s
+        v = np.zeros(3) if velocity is None else np.asarray(velocity, dtype=float)
+        st = self.stats
+        st.steps += 1
+        du = self._unconstrained(dx0, v, x_s, u_s) if cfg.shortcut else None
+        if du is not None:       # no limit binds: the QP's solution in closed form
+            status, slack, iters = "unconstrained", 0.0, 0
+            solved = True
+        else:
+            st.qp_solves += 1
+            du, status, slack, iters, solved = self._solve_qp(dx0, v, x_s, u_s)
+        u_dev = u_s + du
+        if self._n_rot:
+            w2 = self._s0 + self._M @ u_dev
+            lo, hi = self._w2
+            if np.any(w2 <= lo * (1 + 1e-6) + 1e-9) or np.any(w2 >= hi * (1 - 1e-6)):
+                st.rotor_active += 1
+            if not solved:
+                u_dev = np.linalg.solve(self._M, np.clip(w2, lo, hi) - self._s0)
+        if self.estimator is not None:
+            est = self.estimator
+            self._xi = est.F @ self._xi + est.G_x @ dx + est.G_u @ u_dev
+        self._first = False
+        self.last_info = {"status": str(status), "iterations": iters, "slack": slack,
+                          "d_hat": d_hat, "x_s": x_s, "u_s": u_s}
+        self.solve_times.append(time.perf_counter() - t0)
+        return self.model.u_trim + u_dev
+
+    def _solve_qp(self, dx0, v, x_s, u_s):
+        """OSQP on the sparse QP: ``(du, status, slack, iterations, solved)``."""
+        cfg, nx, nu, N = self.config, self.model.nx, self.model.nu, self.config.horizon
         self._set_bounds(dx0, x_s, u_s)
         q = self._q
         q[:self._iu0] = 0.0
-        if velocity is not None and np.any(np.asarray(velocity) != 0.0):
-            v = np.asarray(velocity, dtype=float)
+        if np.any(v != 0.0):
             Q2, P2 = 2 * cfg.Q_matrix, 2 * self.P
             for k in range(N + 1):
                 dr = np.zeros(nx)
@@ -400,7 +481,6 @@ class MPC:
         self._solver.update(q=q, l=self._l, u=self._u)
         res = self._solver.solve(raise_error=False)
         st = self.stats
-        st.steps += 1
         status = res.info.status_val
         if status in self._ok:
             du = res.x[self._iu0:self._iu0 + nu]
@@ -419,22 +499,7 @@ class MPC:
             st.fallback += 1
             du = -self.K @ dx0
             slack, iters = float("nan"), res.info.iter
-        u_dev = u_s + du
-        if self._n_rot:
-            w2 = self._s0 + self._M @ u_dev
-            lo, hi = self._w2
-            if np.any(w2 <= lo * (1 + 1e-6) + 1e-9) or np.any(w2 >= hi * (1 - 1e-6)):
-                st.rotor_active += 1
-            if status not in self._ok:
-                u_dev = np.linalg.solve(self._M, np.clip(w2, lo, hi) - self._s0)
-        if self.estimator is not None:
-            est = self.estimator
-            self._xi = est.F @ self._xi + est.G_x @ dx + est.G_u @ u_dev
-        self._first = False
-        self.last_info = {"status": str(status), "iterations": iters, "slack": slack,
-                          "d_hat": d_hat, "x_s": x_s, "u_s": u_s}
-        self.solve_times.append(time.perf_counter() - t0)
-        return self.model.u_trim + u_dev
+        return du, status, slack, iters, status in self._ok
 
     # -- one definition, two uses ------------------------------------------------------
     def lti_law(self) -> LTILaw:

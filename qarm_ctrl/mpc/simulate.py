@@ -1,0 +1,242 @@
+r"""The MPC in the nonlinear simulation (issue 16 item 3; docs/mpc.md §7).
+
+* :class:`MPCHook`: the fast engine's Python sampled-controller hook
+  (``simulate(scenario, design=..., controller_hook=MPCHook(mpc))``, mode
+  ``"cascade"``: the MPC's wrench goes straight to the mixer; the integration between
+  samples stays compiled).  The same :class:`~qarm_ctrl.mpc.MPC` object, so the same
+  QP, estimator and law as the analysis (one definition, two uses).
+* :func:`simulate_sampled`: a second, independent sampled simulation of the same
+  closed loop (fixed-step RK4 on :func:`~qarm_ctrl.model.coupled.prescribed_state_derivative`
+  between samples, the mixer's saturation from :func:`~qarm_ctrl.controller.mixer.mix`),
+  to check the engine's hook against and to run the MPC where the hook is absent.
+* :func:`simulate_mpc`: the scenario through the engine's hook.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+__all__ = ["MPCHook", "simulate_sampled", "simulate_mpc", "sampled_metrics"]
+
+
+class MPCHook:
+    """The fast engine's sampled-controller hook around one :class:`MPC` object.
+
+    Parameters
+    ----------
+    mpc : MPC
+        Called at its ``config.sample_time``; reset at the start of each run.
+    computation_delay : bool
+        Apply each sample's wrench one sample later (the engine's option).
+
+    Attributes
+    ----------
+    rate : float
+        [Hz], ``1 / mpc.config.sample_time``.
+    mode : str
+        ``"cascade"``: the output is the wrench ``(T, tau_x, tau_y, tau_z)`` [N, N m].
+    """
+
+    mode = "cascade"
+
+    def __init__(self, mpc, *, computation_delay: bool = False):
+        self.mpc = mpc
+        self.rate = 1.0 / mpc.config.sample_time
+        self.computation_delay = bool(computation_delay)
+
+    def reset(self) -> None:
+        """Reset the MPC (observer, warm start, counters) before a run."""
+        self.mpc.reset()
+
+    def __call__(self, t: float, x: np.ndarray, ref: np.ndarray) -> np.ndarray:
+        """One sample: the wrench for the plant state ``x`` (14,) and reference ``ref``
+        (7,) = ``(x, y, z, vx, vy, vz, psi)`` [m, m/s, rad] at time ``t`` [s].
+
+        Parameters
+        ----------
+        t : float
+        x : ndarray, shape (14,)
+        ref : ndarray, shape (7,)
+        """
+        v = ref[3:6]
+        return self.mpc.step(x[:12], position=ref[:3], psi=float(ref[6]),
+                             velocity=v if np.any(v) else None)
+
+
+def _rk4_sample(x, t, h, substeps, U, tq, sc, p):
+    """``substeps`` classical RK4 steps of the plant over one sample, wrench ``U`` held,
+    the end-effector force evaluated at each stage's time."""
+    from qarm_ctrl.model.coupled import prescribed_state_derivative
+
+    head = np.concatenate([U[:1], U[1:] + tq, [sc.ddq1]])
+
+    def f(s, ts):
+        return prescribed_state_derivative(s, np.concatenate([head, sc.force(ts)[:, 0]]),
+                                           p)[0]
+
+    for i in range(substeps):
+        ta = t + i * h
+        k1 = f(x, ta)
+        k2 = f(x + 0.5 * h * k1, ta + 0.5 * h)
+        k3 = f(x + 0.5 * h * k2, ta + 0.5 * h)
+        k4 = f(x + h * k3, ta + h)
+        x = x + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def simulate_sampled(scenario, mpc, *, duration: float | None = None, substeps: int = 10,
+                     saturate: bool = True) -> dict:
+    """The MPC flying a scenario on the nonlinear model, independent of the engine.
+
+    At each sample ``t_k = k Ts`` the MPC reads the true state and the scenario's
+    reference; its wrench goes through the mixer (speed limits when ``saturate``) and is
+    held; ``substeps`` classical RK4 steps integrate the plant with the joint
+    acceleration imposed, the end-effector force and the disturbance torque of the
+    scenario (the force evaluated at each RK4 stage).
+
+    Parameters
+    ----------
+    scenario : str or Scenario
+    mpc : MPC
+        Reset first.
+    duration : float, optional
+        Overrides the scenario's [s].
+    substeps : int
+        RK4 steps per sample, >= 1.
+    saturate : bool
+        Apply the rotor-speed limits in the mixer.
+
+    Returns
+    -------
+    dict
+        ``t`` (n + 1,) sample times [s]; ``x`` (n + 1, 14) plant states; ``u`` (n, 4)
+        the applied wrench (after the mixer); ``ref`` (n + 1, 7); ``stats``; ``metrics``
+        (:func:`sampled_metrics`); ``solve_times`` [s]; ``wall_time`` [s].
+
+    Raises
+    ------
+    ValueError
+        If the vehicle has a rotor lag (``params.tau_m > 0``: not modelled here) or
+        ``substeps`` < 1.
+    """
+    from qarm_ctrl.controller.mixer import mix
+    from qarm_ctrl.simulation.scenarios import load_scenario
+
+    p = mpc.params
+    if p.tau_m > 0:
+        raise ValueError("simulate_sampled: params.tau_m > 0 (rotor lag) is not modelled "
+                         "here; use simulate_mpc (the engine)")
+    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps = {substeps!r}: must be an integer >= 1")
+    sc = load_scenario(scenario)
+    if duration is not None:
+        sc = sc.replace(duration=float(duration))
+    Ts = mpc.config.sample_time
+    n = int(math.floor(sc.duration / Ts + 1e-9))
+    h = Ts / substeps
+    tq = np.array(sc.torque_disturbance, dtype=float)
+    x = sc.initial_state()
+    X, U, R = np.empty((n + 1, 14)), np.empty((n, 4)), np.empty((n + 1, 7))
+    hook = MPCHook(mpc)
+    hook.reset()
+    t0 = time.perf_counter()
+    for k in range(n + 1):
+        t = k * Ts
+        pos, vel = sc.reference(t)
+        R[k] = [*pos[:, 0], *vel[:, 0], sc.reference_psi]
+        X[k] = x
+        if k == n:
+            break
+        u = hook(t, x.copy(), R[k])
+        Ua = mix(u, p, saturate=saturate).U if saturate else u
+        U[k] = Ua
+        x = _rk4_sample(x, t, h, substeps, Ua, tq, sc, p)
+        if not np.all(np.isfinite(x)):
+            X, U, R, n = X[:k + 2], U[:k + 1], R[:k + 2], k + 1
+            X[-1] = x
+            break
+    wall = time.perf_counter() - t0
+    t = np.arange(X.shape[0]) * Ts
+    out = {"t": t, "x": X, "u": U, "ref": R, "stats": mpc.stats.to_dict(),
+           "solve_times": np.array(mpc.solve_times), "wall_time": wall}
+    out["metrics"] = sampled_metrics(t, X, U, R)
+    return out
+
+
+def sampled_metrics(t, x, u, ref) -> dict:
+    """Table 5's metrics from sampled histories (trapezoidal means over the run).
+
+    Parameters
+    ----------
+    t : ndarray, shape (n + 1,)
+    x : ndarray, shape (n + 1, 14)
+    u : ndarray, shape (n, 4)
+        The wrench held over each sample.
+    ref : ndarray, shape (n + 1, 7)
+
+    Returns
+    -------
+    dict
+        ``rms_x_error, rms_y_error, rms_z_error`` [m], ``max_abs_pitch_deg``,
+        ``max_abs_roll_deg`` [deg], ``rms_torque`` [N m] (norm of the torque, held
+        values), ``max_abs_x_error``, ``max_abs_y_error`` [m].
+    """
+    span = t[-1] - t[0]
+    e = x[:, :3] - ref[:, :3]
+
+    def rms(v):
+        return float(math.sqrt(np.trapezoid(v**2, t) / span))
+
+    tau = np.linalg.norm(u[:, 1:], axis=1)
+    return {"rms_x_error": rms(e[:, 0]), "rms_y_error": rms(e[:, 1]),
+            "rms_z_error": rms(e[:, 2]),
+            "max_abs_x_error": float(np.abs(e[:, 0]).max()),
+            "max_abs_y_error": float(np.abs(e[:, 1]).max()),
+            "max_abs_roll_deg": float(np.degrees(np.abs(x[:, 3]).max())),
+            "max_abs_pitch_deg": float(np.degrees(np.abs(x[:, 4]).max())),
+            "rms_torque": float(math.sqrt(np.sum(tau**2) / tau.size))}
+
+
+def simulate_mpc(scenario, mpc, *, design=None, **kwargs):
+    """The MPC flying a scenario in the fast engine, through its sampled-controller hook.
+
+    Parameters
+    ----------
+    scenario : str or Scenario
+    mpc : MPC
+    design : Design, optional
+        For the vehicle; a design with the MPC's ``params`` by default.
+    **kwargs
+        Passed to :func:`qarm_ctrl.simulation.engine.simulate`.
+
+    Returns
+    -------
+    SimulationResult
+        With ``meta["mpc"]``: the MPC's counters and solve times (median, 99th
+        percentile, worst [s]).
+
+    Raises
+    ------
+    RuntimeError
+        If this installation's engine has no ``controller_hook`` yet.
+    """
+    import inspect
+
+    from qarm_ctrl.simulation.engine import simulate
+
+    if "controller_hook" not in inspect.signature(simulate).parameters:
+        raise RuntimeError("the fast engine has no controller_hook (issue 16 item 3) in "
+                           "this version; use simulate_sampled")
+    if design is None:
+        from qarm_ctrl.design import Design
+        design = Design(params=mpc.params)
+    r = simulate(scenario, design=design, controller_hook=MPCHook(mpc), **kwargs)
+    st = np.array(mpc.solve_times)
+    r.meta["mpc"] = {**mpc.stats.to_dict(),
+                     "solve_time_median_s": float(np.median(st)) if st.size else math.nan,
+                     "solve_time_p99_s": float(np.percentile(st, 99)) if st.size else math.nan,
+                     "solve_time_max_s": float(st.max()) if st.size else math.nan}
+    return r
