@@ -372,16 +372,13 @@ def test_readme_page_image(default_report):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=False, reason="known intermittent defect: about one build pair in "
-                   "five differs in a byte (a last-bit difference in a computed value, "
-                   "not yet pinned down); tracked in the session note")
 def test_two_builds_are_identical(tmp_path, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1767225600")    # 2026-01-01
     d = ReportDefinition.from_toml_string(QUICK)
-    # Same inputs, same bytes.  (Built once with the figure workers and once without,
-    # the files have differed in one byte once in several runs: a last-bit difference
-    # between a value computed in a worker and in this process, not yet pinned down;
-    # the requirement is the same bytes for the same build, which is checked here.)
+    # Same inputs, same bytes.  The figures are drawn in forked workers from pickles;
+    # before load_figure repaired the unpickled transforms' parent links, a marker's clip
+    # box could be stale in some builds (a different SVG clip path, so HTML and PDF
+    # differed; see test_unpickled_figure_draws_as_the_original).
     a = build_report(d, out_dir=tmp_path / "a")
     b = build_report(d, out_dir=tmp_path / "b")
     for x, y in ((a.json, b.json), (a.html, b.html), (a.pdf, b.pdf)):
@@ -392,6 +389,39 @@ def test_two_builds_are_identical(tmp_path, monkeypatch):
             raise AssertionError(f"{x.name} differs at byte {i}: {one[i - 120:i + 40]!r} "
                                  f"vs {two[i - 120:i + 40]!r}")
     assert b"2026-01-01" in a.html.read_bytes() and a.document.date.isoformat() == "2026-01-01"
+
+
+def test_unpickled_figure_draws_as_the_original():
+    """load_figure keys every transform's parents by their ids (matplotlib's invariant,
+    which plain unpickling breaks: the keys are the pickling process's ids, and a later
+    transform that gets one of them evicts a live parent, which then draws from a stale
+    cache), and the figure it loads draws the same SVG as the original."""
+    import gc
+    import pickle
+
+    import matplotlib
+    import matplotlib.pyplot as plt
+    from matplotlib.transforms import TransformNode
+
+    from qarm_ctrl.report.document import FIGURE_RC, draw_svg, load_figure
+
+    def stale() -> int:
+        return sum(1 for o in gc.get_objects() if isinstance(o, TransformNode)
+                   for k, r in o._parents.items() if r() is not None and k != id(r()))
+
+    with matplotlib.rc_context(FIGURE_RC):
+        fig, ax = plt.subplots(layout="constrained", figsize=(4, 3))
+        ax.semilogx([1, 10, 100], [0, -3, 2], label="S")
+        ax.plot([10], [2], "s", mfc="white", label="Mt")
+        ax.legend(loc="best")
+        data = pickle.dumps(fig)
+        plain = pickle.loads(data)           # matplotlib's own unpickling
+        assert stale() > 0
+        loaded = load_figure(data)
+        assert stale() == 0                  # every transform in the process, re-keyed
+        assert draw_svg(loaded) == draw_svg(fig) == draw_svg(data)
+    for f in (fig, plain, loaded):
+        plt.close(f)
 
 
 def test_a_definition_asking_for_some_sections_renders_only_those(tmp_path):

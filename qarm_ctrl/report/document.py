@@ -26,7 +26,7 @@ from matplotlib.figure import Figure
 __all__ = [
     "Document", "Section", "Heading", "Paragraph", "BulletList", "Table", "Badge",
     "Equation", "FigureBlock", "Preformatted", "Sym", "Num", "Frac", "Row", "Op", "Sup",
-    "Hat", "Text", "draw_svg", "inline_spans", "number_parts", "section_numbers",
+    "Hat", "Text", "draw_svg", "load_figure", "inline_spans", "number_parts", "section_numbers",
     "check_references", "markdown_blocks", "number_items", "FIGURE_RC",
     "render_document",
 ]
@@ -288,13 +288,49 @@ class Preformatted:
     text: str
 
 
+def load_figure(data: bytes) -> Figure:
+    """Unpickle a figure and repair its transforms' links to their parents.
+
+    Matplotlib keeps, in every transform, its parents (the transforms computed from it,
+    invalidated when it changes) in a dict keyed by ``id(parent)``.  Unpickling restores
+    those keys as they were in the process that pickled the figure, so they no longer
+    match the new objects' ids.  When a transform created later (at every draw) happens
+    to get one of those old ids, it overwrites the entry of a live parent, which then
+    misses its invalidations and draws from a stale cache: in a report's figure worker
+    (forked, so old ids are free there), a marker of the sensitivity figure in one build
+    of three was clipped to the axes box of an earlier layout pass (a second
+    ``clipPath`` 0.12 pt off: a different SVG, HTML and PDF).
+    Here every unpickled transform's parents are keyed again by their present ids (the
+    invariant matplotlib's ``set_children`` keeps), so no later id can collide.
+    """
+    import gc
+    import pickle
+    import weakref
+
+    from matplotlib.transforms import TransformNode
+
+    figure = pickle.loads(data)
+    for node in gc.get_objects():
+        if not isinstance(node, TransformNode):
+            continue
+        old = node._parents
+        if all(r() is not None and k == id(r()) for k, r in old.items()):
+            continue
+        parents: dict = {}
+        for ref in old.values():
+            p = ref()
+            if p is not None:
+                key = id(p)
+                parents[key] = weakref.ref(p, lambda _, pop=parents.pop, k=key: pop(k, None))
+        node._parents = parents
+    return figure
+
+
 def draw_svg(figure: Figure | bytes) -> bytes:
     """A figure (or a pickled one) as SVG with :data:`FIGURE_RC`: a tight box, so that
     legends and titles placed outside the axes are kept whole."""
     if isinstance(figure, bytes):
-        import pickle
-
-        figure = pickle.loads(figure)
+        figure = load_figure(figure)
     buf = io.BytesIO()
     with matplotlib.rc_context(FIGURE_RC):
         figure.savefig(buf, format="svg", metadata={"Date": None}, bbox_inches="tight",
