@@ -139,3 +139,81 @@ def test_engines_agree_on_waypoints_and_a_force_table():
     # q1 integrates ddq1 twice: the interpolated input costs python-control ~1e-6 rad
     # (the compiled engine's q1 is the closed form to 1e-8: the test above)
     np.testing.assert_allclose(fast["q1"], ref["q1"], atol=2e-6)
+
+
+# -- a wall: spring-damper contact --------------------------------------------------------
+
+def test_end_effector_velocity_is_the_derivative_of_its_position():
+    """The closed-form v_e against a central difference of the kinematics module's
+    end-effector position along the state's own rates (5e-9 m/s)."""
+    from qarm_ctrl.model.coupled import _kinematic_rates
+    from qarm_ctrl.model.kinematics import end_effector_position
+    from qarm_ctrl.params import QuadArmParams
+    from qarm_ctrl.simulation.contact import end_effector_velocity_kernel
+
+    p = QuadArmParams()
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        x = rng.normal(size=14) * np.r_[1, 1, 1, 0.3, 0.3, 1, 1, 1, 1, 1, 1, 1, 2, 1]
+        rates = np.zeros(14)
+        _kinematic_rates(x, rates)
+        h = 1e-6
+        fd = (end_effector_position(x + h * rates, p)
+              - end_effector_position(x - h * rates, p)) / (2 * h)
+        out = np.empty(6)
+        end_effector_velocity_kernel(x, p.as_array(), out)
+        np.testing.assert_allclose(out[:3], end_effector_position(x, p), atol=1e-14)
+        np.testing.assert_allclose(out[3:], fd, atol=5e-9)
+
+
+def _push(hold: float, **contact):
+    wall = {"position": [1.0, 0.0, 0.0], "normal": [-1.0, 0.0, 0.0], "stiffness": 200.0,
+            "damping": 10.0}
+    wall.update(contact)
+    return _scenario(duration=hold,
+                     reference={"waypoints": [[0, 0, 0, 5, 0], [3, 0, 0, 5, 0],
+                                              [8, 0.618, 0, 5, 0]]},
+                     arm={"waypoints": [[0.0, -math.pi / 2], [3.0, 0.0]]}, contact=wall)
+
+
+def test_wall_push_reaches_the_static_balance():
+    """Held against the wall, the vehicle is at rest: thrust balances weight and the
+    wall's push (Newton on the whole vehicle), and with the position integral the body
+    sits at the reference, so the push is k times the penetration that this x and the
+    balance's tilt give -- solved here from geometry and statics alone."""
+    from scipy.optimize import brentq
+
+    from qarm_ctrl.params import QuadArmParams
+
+    p = QuadArmParams()
+    r = simulate(_push(120.0), controller="dob")
+    F = -r["fe_x"][-1]
+    assert r["fe_x"][r["ee_x"] < 1.0].max() == 0.0 and abs(r["fe_y"]).max() == 0.0
+
+    def residual(f):
+        th = math.atan2(f, p.m_total * p.g)
+        ee = 0.618 + p.L_2 * math.cos(th) - p.L_1 * math.sin(th)
+        return f - 200.0 * (ee - 1.0)
+
+    F_static = brentq(residual, 0.1, 10.0, xtol=1e-12)
+    assert F == pytest.approx(F_static, rel=2e-3)           # measured 6e-4 (still settling)
+    th = r["theta"][-1]                                     # Newton, x and z
+    assert r["T"][-1] * math.sin(th) == pytest.approx(F, rel=2e-3)
+    assert r["T"][-1] * math.cos(th) == pytest.approx(p.m_total * p.g, rel=1e-3)
+
+
+def test_shipped_contact_push_and_wall_errors():
+    sc = load_scenario("contact-push")
+    assert Scenario.from_dict(sc.to_dict(), source="again") == sc
+    with pytest.raises(ValueError, match="starts 0.5 m inside the wall"):
+        simulate(_push(1.0, position=[-0.5, 0.0, 0.0]))      # the vehicle is behind it
+    with pytest.raises(ValueError, match="engine='fast' only"):
+        simulate(_push(1.0), engine="python-control")
+    for change, message in (({"stiffness": 0.0}, "contact.stiffness = 0.0: must be"),
+                            ({"damping": -1.0}, "contact.damping = -1.0"),
+                            ({"normal": [0, 0, 0]}, "contact.normal"),
+                            ({"position": [1, 2]}, "contact.position")):
+        with pytest.raises(ValueError, match=message):
+            _push(1.0, **change)
+    with pytest.raises(ValueError, match=r"\[contact\] needs normal"):
+        _scenario(contact={"position": [1, 0, 0], "stiffness": 1.0})

@@ -51,9 +51,12 @@ from qarm_ctrl.model.coupled import (
     end_effector_kernel,
     prescribed_state_derivative_work,
 )
+from qarm_ctrl.model.kinematics import end_effector_position
 from qarm_ctrl.model.plant import PLANT_OUTPUT_NAMES
 from qarm_ctrl.model.rotors import ROTOR_COMMAND_NAMES, ROTOR_STATE_NAMES, wrench_kernel
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
+from qarm_ctrl.simulation.contact import PACKED as _CONTACT_PACKED
+from qarm_ctrl.simulation.contact import contact_force_kernel
 from qarm_ctrl.simulation.result import SIGNALS, SimulationResult, compute_metrics
 from qarm_ctrl.simulation.scenarios import Scenario, load_scenario
 from qarm_ctrl.simulation.signals import Signal, pack_signals, signal_rate, signal_value
@@ -241,6 +244,11 @@ def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F,
     for k in range(prog[p + _NOUT]):        # constant ones stay put): signals.py
         e = prog[p + _PORTS + k]
         src[n + e] = signal_value(sc, e, t)
+    o = prog[p + _ARG]                      # a wall (contact.py): its force adds to the
+    if o > 0:                               # end-effector force signals fe_x, fe_y, fe_z
+        contact_force_kernel(src, pp, sc, o, up)
+        for k in range(3):
+            src[n + int(sc[o + _CONTACT_PACKED + k])] += up[6 + k]
     p = _ROW_ROTORS * _WIDTH                # the rotors' wrench, from their speed states
     if prog[p + _KIND] == _ROTORS:
         c, i, o = prog[p + _ARG], p + _PORTS, p + _PORTS + 4
@@ -812,21 +820,29 @@ class _Layout:
     held_names: tuple[str, ...] = ()
     n_cmd_held: int = 0
 
-    def bind(self, drive: dict[str, Signal]
+    def bind(self, drive: dict[str, Signal], contact=None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """For a scenario's signals (name -> :class:`Signal`): the program with its ramps
-        (the signals that vary, recomputed at each evaluation), the scenario vector
-        (:func:`~qarm_ctrl.simulation.signals.pack_signals`) and the signal vector with
-        the constant signals written."""
+        """For a scenario's signals (name -> :class:`Signal`) and its wall (a
+        :class:`~qarm_ctrl.simulation.contact.Contact` or None): the program with its
+        ramps (the signals that vary, recomputed at each evaluation; with a wall, the
+        end-effector force too, which the wall's force is added to), the scenario vector
+        (:func:`~qarm_ctrl.simulation.signals.pack_signals`, then the wall's record and
+        the indices of ``fe_x, fe_y, fe_z``) and the signal vector with the constant
+        signals written."""
         sigs = [drive[s] for s in self.scenario]
         values = [sig.initial for sig in sigs]
         prog = self.prog.copy()
-        ramps = [e for e, sig in enumerate(sigs) if not sig.is_constant]
+        fe = [self.scenario.index(f"fe_{a}") for a in "xyz"] if contact is not None else []
+        ramps = [e for e, sig in enumerate(sigs) if not sig.is_constant or e in fe]
         prog[_ROW_RAMPS, _NOUT] = len(ramps)
         prog[_ROW_RAMPS, _PORTS:_PORTS + len(ramps)] = ramps
+        svec = pack_signals(sigs)
+        if contact is not None:
+            prog[_ROW_RAMPS, _ARG] = svec.size
+            svec = np.concatenate([svec, contact.pack(), np.array(fe, dtype=float)])
         src = np.zeros(self.n_src)
         src[self.n_states:self.n_states + len(values)] = values
-        return np.ascontiguousarray(prog.ravel()), pack_signals(sigs), src
+        return np.ascontiguousarray(prog.ravel()), svec, src
 
     def zoh(self, sample_time: float | None, task: str | None = None
             ) -> tuple[np.ndarray, np.ndarray]:
@@ -1228,10 +1244,12 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
               sample_time: float | None = None, computation_delay: bool = False,
               digital: DigitalConfig | None = None, hook=None, progress=None):
     drive = sc.signals()
-    wiring = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate).driven(
-        _active(drive))
+    active = _active(drive)
+    if sc.contact is not None:              # the wall's force rides on fe_*: keep them
+        active += [f"fe_{a}" for a in "xyz" if f"fe_{a}" not in active]
+    wiring = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate).driven(active)
     lay = _layout(wiring, tuple(drive))
-    prog, svec, src = lay.bind(drive)
+    prog, svec, src = lay.bind(drive, sc.contact)
     X = np.zeros(lay.n_states)
     X[:len(lay.plant_states)] = sc.initial_state()
     held = np.zeros(_H0 + lay.n_held)
@@ -1696,6 +1714,17 @@ def simulate(
         raise ValueError(f"max_steps = {max_steps!r}: must be a positive integer")
     rtol, atol = _check_positive(rtol, "rtol"), _check_positive(atol, "atol")
     params = params or QuadArmParams()
+    if sc.contact is not None:
+        if engine != "fast":
+            raise ValueError("contact: the wall is modelled by engine='fast' only "
+                             "(docs/simulation.md, section 2.2)")
+        ee = end_effector_position(sc.initial_state(), params)
+        depth = float(sc.contact.penetration(ee))
+        if depth >= 0.0:
+            raise ValueError(
+                f"contact.position = {list(sc.contact.position)}: the end effector starts "
+                f"{depth:.4g} m inside the wall (at {np.round(ee, 4).tolist()} m, normal "
+                f"{list(np.round(sc.contact.normal, 4))}); the wall must be in front of it")
     if gains is None or isinstance(gains, str):
         gains = gains_preset(gains or sc.gains)
     config = config or ControllerConfig(design_q1=sc.q1)

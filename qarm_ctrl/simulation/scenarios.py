@@ -43,6 +43,7 @@ import numpy as np
 
 from qarm_ctrl.controller.blocks import VARIANTS
 from qarm_ctrl.params import GAIN_PRESETS
+from qarm_ctrl.simulation.contact import CONTACT_KEYS, Contact
 from qarm_ctrl.simulation.signals import Signal, _check_finite_rows
 
 __all__ = ["Scenario", "SCENARIO_NAMES", "STARTS", "load_scenario", "scenario_names"]
@@ -53,6 +54,7 @@ _SECTIONS = {
     "arm": ("q1", "dq1", "ddq1", "waypoints"),
     "force": ("start", "end", "table"),
     "disturbance": ("torque",),
+    "contact": CONTACT_KEYS,
 }
 _TOP = ("name", "description", "duration", "gains", "controllers", "start")
 #: How the controllers start (docs/assumptions.md §23): ``"cold"`` (every controller
@@ -116,6 +118,9 @@ class Scenario:
     arm_waypoints: tuple[tuple[float, ...], ...] | None = None
     #: Rows ``(t, fx, fy, fz)`` [s, N] of the end-effector force; None: the ramp.
     force_table: tuple[tuple[float, ...], ...] | None = None
+    #: A wall the end effector can push (:class:`~qarm_ctrl.simulation.contact.Contact`);
+    #: None: free space.
+    contact: Contact | None = None
     source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -297,6 +302,8 @@ class Scenario:
             out["arm"]["waypoints"] = [list(r) for r in self.arm_waypoints]
         if self.force_table is not None:
             out["force"] = {"table": [list(r) for r in self.force_table]}
+        if self.contact is not None:
+            out["contact"] = self.contact.to_dict()
         return out
 
     @classmethod
@@ -380,6 +387,19 @@ class Scenario:
         for (s, k), attr in rows.items():
             if k in sec[s]:
                 kw[attr] = sec[s][k]
+        if "contact" in data:
+            c = sec["contact"]
+            missing = [k for k in ("position", "normal", "stiffness") if k not in c]
+            if missing:
+                raise ValueError(f"{source}: [contact] needs {', '.join(missing)} "
+                                 f"(keys: {', '.join(CONTACT_KEYS)})")
+            try:
+                kw["contact"] = Contact(_vec3(c["position"], "contact.position"),
+                                        tuple(c["normal"]) if isinstance(c["normal"], list)
+                                        else c["normal"], c["stiffness"],
+                                        c.get("damping", 0.0))
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{source}: {exc}") from None
         if "waypoints" in sec["arm"] and "q1" not in sec["arm"]:
             try:
                 kw["q1"] = _real(sec["arm"]["waypoints"][0][1], "arm.waypoints")
@@ -441,7 +461,7 @@ class Scenario:
                                                     for k in ks]))
                 data[parts[0]] = value
             elif len(parts) == 2 and parts[0] in _SECTIONS and parts[1] in _SECTIONS[parts[0]]:
-                data[parts[0]][parts[1]] = value
+                data.setdefault(parts[0], {})[parts[1]] = value
             else:
                 raise ValueError(f"cannot set {key!r}: allowed keys are "
                                  + ", ".join([k for k in _TOP if k != "name"]
