@@ -169,7 +169,7 @@ def test_simulate_divergence_keeps_histories_and_exits_3(tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv, message", [
-    (["simulate", "hovr"], "unknown scenario 'hovr'; available: force-track"),
+    (["simulate", "hovr"], "unknown scenario 'hovr'; available: contact-push, force-track"),
     (["simulate", "hover-arm", "--controller", "pid"], "unknown controller 'pid'"),
     (["simulate", "hover-arm", "--set", "arm.qq=1"], "cannot set 'arm.qq'"),
     (["margins", "--point", "tau_q"], "unknown analysis point 'tau_q'"),

@@ -152,7 +152,8 @@ def test_scenarios_ship_and_round_trip():
 
 
 def test_bad_input_gets_one_clear_error(tmp_path):
-    with pytest.raises(ValueError, match=r"unknown scenario 'hover'; available: force-track"):
+    with pytest.raises(ValueError,
+                       match=r"unknown scenario 'hover'; available: contact-push, force-track"):
         simulate("hover")
     with pytest.raises(ValueError, match=r"unknown controller 'pid'; available: baseline"):
         simulate("hover-arm", controller="pid")
