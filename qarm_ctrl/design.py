@@ -589,7 +589,8 @@ class Design:
 
     def closed_loop(self, q1: float | None = None, *, open_at: str | None = None
                     ) -> control.LinearICSystem:
-        """The linear closed loop at hover (:func:`~qarm_ctrl.controller.loops.closed_loop`).
+        """The linear closed loop at hover (:func:`~qarm_ctrl.controller.loops.closed_loop`);
+        discrete-time when :attr:`digital` is sampled.
 
         Parameters
         ----------
@@ -600,11 +601,13 @@ class Design:
         """
         from qarm_ctrl.controller.loops import closed_loop
 
-        return closed_loop(ctrl=self.controller_blocks(), q1=self._q1(q1), open_at=open_at)
+        return closed_loop(ctrl=self.controller_blocks(), q1=self._q1(q1), open_at=open_at,
+                           digital=self.digital)
 
     def loop(self, point: str, q1: float | None = None) -> control.StateSpace:
         """The loop transfer at an analysis point, every other loop closed
-        (:func:`~qarm_ctrl.controller.loops.loop_transfer`).
+        (:func:`~qarm_ctrl.controller.loops.loop_transfer`); discrete-time when
+        :attr:`digital` is sampled.
 
         Parameters
         ----------
@@ -615,11 +618,13 @@ class Design:
         """
         from qarm_ctrl.controller.loops import loop_transfer
 
-        return loop_transfer(point, ctrl=self.controller_blocks(), q1=self._q1(q1))
+        return loop_transfer(point, ctrl=self.controller_blocks(), q1=self._q1(q1),
+                             digital=self.digital)
 
     def margins(self, point: str | None = None, q1: float | None = None
                 ) -> LoopMargins | dict[str, LoopMargins]:
-        """:func:`~qarm_ctrl.analysis.margins.allmargin` at one analysis point.
+        """:func:`~qarm_ctrl.analysis.margins.allmargin` at one analysis point (of the
+        sampled loop when :attr:`digital` is sampled).
 
         Parameters
         ----------
@@ -633,7 +638,8 @@ class Design:
 
         ctrl = self.controller_blocks()
         points = list(ANALYSIS_POINTS) if point is None else [point]
-        out = {p: allmargin(loop_transfer(p, ctrl=ctrl, q1=self._q1(q1))) for p in points}
+        out = {p: allmargin(loop_transfer(p, ctrl=ctrl, q1=self._q1(q1), digital=self.digital))
+               for p in points}
         return out if point is None else out[point]
 
     def survey(self, *, points: Iterable[str] | None = None,

@@ -10,13 +10,29 @@ blocks ``plant side = controller side + <point>_dis``; ``open_at=point`` leaves 
 open and :func:`loop_transfer` returns :math:`L = -(\text{controller side} \leftarrow
 \text{plant side})`, so that :math:`S = 1/(1 + L)`.  Measurement noise enters at
 ``<state>_noise``.  See docs/controller.md.
+
+**The sampled loop.**  With a sampled digital controller (``digital.attitude_rate >
+0``, a design's ``[digital]`` table) both functions return the loop in discrete time
+(:func:`sampled_wiring`): the continuous part of the wiring (plant, lagging rotors,
+sensors, analysis points) discretised as one system with a zero-order hold at the base
+period, each controller block discretised (ZOH, :func:`~qarm_ctrl.sensing.discrete.discretize`)
+at its rate group's period, its output held between its ticks and, with
+``computation_delay``, applied one of its own ticks later.  A loop is opened at the
+held command (the ZOH's input), where a sampled loop's signal is a sequence.  With a
+position group slower than the attitude group the loop is periodic; it is lifted over
+one position period (exact, :math:`T_p`) for the closed loop and the position points
+``ax, ay, az``, and the attitude points are analysed at the attitude rate with the
+position PID run at that rate too (docs/sensing.md, "The sampled loop's analysis").
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import dataclass
 
 import control
+import numpy as np
 
 from qarm_ctrl.controller.blocks import (
     VARIANTS,
@@ -24,12 +40,16 @@ from qarm_ctrl.controller.blocks import (
     PaperController,
     paper_controller,
 )
+from qarm_ctrl.controller.digital import DigitalConfig, rate_group
+from qarm_ctrl.controller.fast import LinearLoop, assemble
 from qarm_ctrl.controller.wiring import (
     ANALYSIS_POINTS,
     FORCE_INPUTS,
     MEASURED,
     MIXED,
     REFERENCE_INPUTS,
+    Block,
+    Wiring,
     closed_loop_wiring,
     controller_side,
 )
@@ -37,7 +57,8 @@ from qarm_ctrl.design import Design, resolve_design
 from qarm_ctrl.params import ControllerGains, QuadArmParams
 
 __all__ = ["ANALYSIS_POINTS", "REFERENCE_INPUTS", "FORCE_INPUTS", "MEASURED", "closed_loop",
-           "loop_transfer"]
+           "loop_transfer", "SampledWiring", "sampled_wiring", "open_at_command",
+           "sampled_loop"]
 
 #: The controller signals every closed loop reports besides the plant's outputs.
 CONTROLLER_OUTPUTS = ("T_cmd", "tau_x_cmd", "tau_y_cmd", "tau_z_cmd", "ax_d", "ay_d", "az_d",
@@ -53,8 +74,12 @@ def closed_loop(
     q1: float = -math.pi / 2,
     open_at: str | None = None,
     ctrl: PaperController | None = None,
-) -> control.LinearICSystem:
+    digital: DigitalConfig | None = None,
+) -> control.LinearICSystem | control.StateSpace:
     """The linear closed loop of the vehicle (arm locked at ``q1``) and the controller.
+
+    Continuous time for the paper's continuous controller; discrete time for a sampled
+    one (``digital``, or the design's ``[digital]`` table): see :func:`sampled_loop`.
 
     Parameters
     ----------
@@ -70,10 +95,15 @@ def closed_loop(
     ctrl : PaperController, optional
         Prebuilt controller blocks (then ``params``, ``gains``, ``controller`` and
         ``config`` are taken from it).
+    digital : DigitalConfig, optional
+        The digital controller; the design's (``params`` a Design), else the
+        continuous-time one.  Sampled: the result is discrete-time, with ``dt`` the
+        base period, or with a slower position group the position period (the loop
+        lifted over it: inputs held over the period, outputs at its start).
 
     Returns
     -------
-    control.LinearICSystem
+    control.LinearICSystem or control.StateSpace
         Inputs: the references :data:`REFERENCE_INPUTS`, the end-effector force
         ``fe_x, fe_y, fe_z`` (acting on the plant and, with feed-forward, read by
         the controller), the disturbance inputs ``<point>_dis`` of every closed
@@ -90,11 +120,16 @@ def closed_loop(
         design = params
         params, gains, config = resolve_design(design, None, gains, config)
         controller = controller or design.controller
+        digital = design.digital if digital is None else digital
     controller = controller or "dob"
     if ctrl is None:
         if controller not in VARIANTS:
             raise ValueError(f"controller = {controller!r}: must be one of {', '.join(VARIANTS)}")
         ctrl = paper_controller(params, gains, variant=controller, config=config)
+    if digital is not None and _check_digital(digital).sampled:
+        loop = sampled_loop(ctrl, digital, q1=q1, open_at=open_at)
+        return _named(loop, _closed_outputs(loop, open_at), None,
+                      f"closed_loop_{ctrl.variant}_sampled")
     wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1, open_at=open_at)
     outputs = list(wiring.block("plant").outputs) + list(CONTROLLER_OUTPUTS)
     # Lagging rotors: their wrench, the controller side of the wrench points.
@@ -110,8 +145,12 @@ def closed_loop(
 def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
                   gains: ControllerGains | None = None, *, controller: str | None = None,
                   config: ControllerConfig | None = None, q1: float = -math.pi / 2,
-                  ctrl: PaperController | None = None) -> control.StateSpace:
+                  ctrl: PaperController | None = None,
+                  digital: DigitalConfig | None = None) -> control.StateSpace:
     """Loop transfer at an analysis point with every other loop closed.
+
+    In discrete time for a sampled controller (``digital``, or the design's
+    ``[digital]`` table), opened at the held command: :func:`sampled_loop`.
 
     Returns the SISO :math:`L(s) = -(\\text{controller side} \\leftarrow
     \\text{plant side})` as a state-space model, so that the loop closed at the
@@ -130,11 +169,14 @@ def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
     ctrl : PaperController, optional
         Prebuilt controller blocks (then ``params``, ``gains``, ``controller`` and
         ``config`` are taken from it).
+    digital : DigitalConfig, optional
+        As for :func:`closed_loop`.
 
     Returns
     -------
     control.StateSpace
-        :math:`L`, from the plant side (input) to the controller side (output).
+        :math:`L`, from the plant side (input) to the controller side (output);
+        discrete-time (``dt`` the period of the point's rate group) when sampled.
 
     Examples
     --------
@@ -142,8 +184,25 @@ def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
     >>> L.ninputs, L.noutputs
     (1, 1)
     """
+    if isinstance(params, Design):
+        digital = params.digital if digital is None else digital
+    if digital is not None and _check_digital(digital).sampled:
+        if point not in ANALYSIS_POINTS:
+            raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
+        if ctrl is None:
+            if isinstance(params, Design):
+                ctrl = params.controller_blocks() if controller is None else paper_controller(
+                    params.params, params.gains, variant=controller, config=params.config)
+            else:
+                ctrl = paper_controller(params, gains, variant=controller or "dob",
+                                        config=config)
+        ctrl_side, plant_side = ANALYSIS_POINTS[point]
+        loop = sampled_loop(ctrl, digital, q1=q1, open_at=point).select([ctrl_side],
+                                                                        [plant_side])
+        return control.ss(loop.A, loop.B, -loop.C, -loop.D, loop_dt(loop),
+                          inputs=[plant_side], outputs=[ctrl_side], name=f"L_{point}")
     sys = closed_loop(params, gains, controller=controller, config=config, q1=q1,
-                      open_at=point, ctrl=ctrl)
+                      open_at=point, ctrl=ctrl, digital=DigitalConfig())
     ctrl_side, plant_side = ANALYSIS_POINTS[point]
     # With lagging rotors the loop's controller side is the rotors' wrench (T_rot, ...);
     # L keeps the command's name.
@@ -152,3 +211,340 @@ def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
     L = control.ss(-control.ss(sub))
     return control.ss(L.A, L.B, L.C, L.D, inputs=[plant_side], outputs=[ctrl_side],
                       name=f"L_{point}")
+
+
+# --------------------------------------------------------------------------------------
+# The sampled loop
+# --------------------------------------------------------------------------------------
+def _check_digital(digital) -> DigitalConfig:
+    if not isinstance(digital, DigitalConfig):
+        raise ValueError(f"digital = {digital!r}: must be a DigitalConfig (a design's "
+                         "[digital] table)")
+    if digital.sampled and digital.uses_estimators:
+        raise ValueError("digital.estimation = 'estimators': the estimators are not yet "
+                         "blocks of the analysed loop; analyse with 'true-state'")
+    return digital
+
+
+def loop_dt(loop: LinearLoop) -> float:
+    """The sample period of a loop from :func:`sampled_loop` [s]."""
+    return float(getattr(loop, "dt", 0.0))
+
+
+@dataclass(frozen=True, eq=False)
+class SampledLoop(LinearLoop):
+    """A :class:`~qarm_ctrl.controller.fast.LinearLoop` in discrete time.
+
+    Attributes
+    ----------
+    dt : float
+        Its sample period [s].
+    plant_outputs : tuple of str
+        The vehicle's outputs among :attr:`outputs` (states, end-effector position).
+    """
+
+    dt: float = 0.0
+    plant_outputs: tuple = ()
+
+    def select(self, outputs=None, inputs=None) -> SampledLoop:
+        """The channels from ``inputs`` to ``outputs``, still sampled.
+
+        Parameters
+        ----------
+        outputs, inputs : iterable of str, optional
+        """
+        sub = LinearLoop.select(self, outputs, inputs)
+        return SampledLoop(sub.A, sub.B, sub.C, sub.D, sub.states, sub.inputs, sub.outputs,
+                           self.dt, self.plant_outputs)
+
+
+@dataclass(frozen=True, eq=False)
+class SampledWiring:
+    """A wiring sampled on the base clock, and how its controller blocks tick.
+
+    Attributes
+    ----------
+    wiring : Wiring
+        Discrete-time at :attr:`dt`: the continuous part as one block ``"plant"``
+        (zero-order hold), each controller block in its *update* form (what it does
+        on a tick of its group).
+    dt : float
+        The base period [s].
+    ticks : dict of str to int
+        Controller block -> base ticks per tick of its group.
+    hold : dict of str to tuple of ndarray
+        Controller block -> its *hold* form ``(A, B, C, D)`` (state frozen, output
+        the held value), for the base ticks on which its group does not tick.
+    """
+
+    wiring: Wiring
+    dt: float
+    ticks: dict
+    hold: dict
+
+    @property
+    def period(self) -> int:
+        """Base ticks after which the tick pattern repeats (the slowest group's)."""
+        return max(self.ticks.values(), default=1)
+
+    def tick_loops(self) -> list[LinearLoop]:
+        """The closed loop of each base tick of one :attr:`period` (tick 0: every
+        group ticks)."""
+        out = []
+        for k in range(self.period):
+            held = {n: m for n, m in self.hold.items() if k % self.ticks[n]}
+            out.append(assemble(self.wiring, held))
+        return out
+
+    def lifted(self) -> SampledLoop:
+        r"""The loop over one :attr:`period` :math:`P`: inputs held over it, outputs at
+        its first tick; exact, since the tick pattern repeats with it.
+
+        .. math::
+
+            X_{j+1} = \Phi X_j + \Gamma w_j,\quad y_j = C_0 X_j + D_0 w_j,\qquad
+            \Phi = A_{P-1}\cdots A_0,\quad
+            \Gamma = \sum_k A_{P-1}\cdots A_{k+1} B_k
+        """
+        loops = self.tick_loops()
+        first = loops[0]
+        Phi, Gam = first.A, first.B
+        for lp in loops[1:]:
+            Phi, Gam = lp.A @ Phi, lp.A @ Gam + lp.B
+        return SampledLoop(Phi, Gam, first.C, first.D, first.states, first.inputs,
+                           first.outputs, self.dt * self.period)
+
+
+def _zoh(A, B, C, D, Ts: float, inputs, outputs, states, name: str) -> control.StateSpace:
+    from qarm_ctrl.sensing.discrete import discretize
+
+    cont = control.ss(A, B, C, D, inputs=list(inputs), outputs=list(outputs),
+                      states=list(states) or None, name=name)
+    if not cont.nstates:
+        return control.ss(np.zeros((0, 0)), np.zeros((0, len(inputs))),
+                          np.zeros((len(outputs), 0)), D, Ts, inputs=list(inputs),
+                          outputs=list(outputs), name=name)
+    return discretize(cont, Ts, "zoh", name=name)
+
+
+def _continuous_part(wiring: Wiring) -> list[Block]:
+    """The blocks that see continuous signals: every non-controller block with states,
+    and the static ones between them (a summing point between the lagging rotors and
+    the plant).  The rest of the static blocks (sensors, the points at held commands)
+    act on sampled signals only."""
+    other = [b for b in wiring.blocks if b.role != "controller"]
+    part = {b.name for b in other if b.nstates}
+    grown = True
+    while grown:
+        grown = False
+        out_of = {s for b in other if b.name in part for s in b.outputs}
+        read_by = {u for b in other if b.name in part for u in b.inputs}
+        for b in other:
+            if b.name not in part and set(b.inputs) & out_of and set(b.outputs) & read_by:
+                part.add(b.name)
+                grown = True
+    return [b for b in wiring.blocks if b.name in part]
+
+
+def sampled_wiring(wiring: Wiring, digital: DigitalConfig) -> SampledWiring:
+    """The wiring with the digital controller ``digital``: every part sampled exactly.
+
+    The continuous part (the plant, lagging rotors, and the static blocks between
+    them) becomes one block ``"plant"``, its closed interconnection discretised with a
+    zero-order hold at the base period (its inputs, the controller's commands and the
+    loop's inputs, held between base ticks); the other static blocks (sensors, the
+    analysis points at held commands) stay as they are, on sampled signals;
+    each controller block is discretised (ZOH) at its rate group's period
+    (:func:`~qarm_ctrl.controller.digital.rate_group`) and, when that is more than one
+    base tick or with ``computation_delay``, gets hold states ``h`` for its outputs:
+
+    * tick of its group: ``x+ = Ad x + Bd u``, ``h+ = C x + D u``, output ``C x + D u``
+      (or ``h``, the previous tick's, with ``computation_delay``, for the outputs that
+      leave the group: the group's blocks read each other's outputs of the same tick);
+      with computation delay and more than one base tick per tick, ``a+ = h`` too;
+    * other base ticks: ``x+ = x``, ``h+ = h``, ``a+ = a``, output ``h`` (``a``,
+      the value applied since the group's last tick, for a delayed output).
+
+    Parameters
+    ----------
+    wiring : Wiring
+        A linear wiring (:func:`~qarm_ctrl.controller.wiring.closed_loop_wiring` with
+        ``plant="linear"``), continuous time.
+    digital : DigitalConfig
+        Sampled (``attitude_rate > 0``).
+
+    Returns
+    -------
+    SampledWiring
+
+    Raises
+    ------
+    ValueError
+        For a continuous-time ``digital``, or one that reads the estimators.
+    """
+    digital = _check_digital(digital)
+    if not digital.sampled:
+        raise ValueError("digital.attitude_rate = 0: a continuous-time controller has no "
+                         "sampled wiring")
+    base = digital.base_rate()
+    dt = 1.0 / base
+    group_ticks = digital.ticks()
+    cont = _continuous_part(wiring)
+    produced = {s for b in cont for s in b.outputs}
+    inputs = tuple(dict.fromkeys(u for b in cont for u in b.inputs if u not in produced))
+    part = assemble(Wiring(tuple(cont), inputs, wiring.name + "_continuous_part"))
+    delim = control.config.defaults["iosys.state_name_delim"]
+    states = [s.removeprefix("plant" + delim) for s in part.states]
+    plant = _zoh(part.A, part.B, part.C, part.D, dt, part.inputs, part.outputs, states,
+                 "plant")
+    blocks = [Block(plant, "lti", "plant")]
+    names = {b.name for b in cont}
+    for b in wiring.blocks:          # static blocks between sampled signals: as they are
+        if b.role != "controller" and b.name not in names:
+            blocks.append(Block(control.ss(np.zeros((0, 0)), np.zeros((0, len(b.inputs))),
+                                           np.zeros((len(b.outputs), 0)),
+                                           np.asarray(b.system.D, float), dt,
+                                           inputs=list(b.inputs), outputs=list(b.outputs),
+                                           name=b.name), "lti", b.role))
+    ticks, hold = {}, {}
+    group_of = {b.name: rate_group(b.name) for b in wiring.blocks if b.role == "controller"}
+    for b in wiring.blocks:
+        if b.role != "controller":
+            continue
+        n = group_ticks[group_of[b.name]]
+        sysd = _zoh(*(np.asarray(m, float) for m in (b.system.A, b.system.B, b.system.C,
+                                                      b.system.D)),
+                    n * dt, b.inputs, b.outputs, b.states, b.name)
+        ticks[b.name] = n
+        # With computation delay, what leaves the group (read by another group, the
+        # vehicle, a point, or nobody: an output of the loop) is the previous tick's;
+        # what the group's own blocks read is of this tick.
+        delayed = np.array([digital.computation_delay and not (
+            (readers := [r for r in wiring.blocks if y in r.inputs])
+            and all(group_of.get(r.name) == group_of[b.name] for r in readers))
+            for y in b.outputs], dtype=bool)
+        if n == 1 and not delayed.any():
+            sysd = control.ss(sysd.A, sysd.B, sysd.C, sysd.D, dt, inputs=list(b.inputs),
+                              outputs=list(b.outputs), states=list(b.states) or None,
+                              name=b.name)
+            blocks.append(Block(sysd, "lti", "controller"))
+            continue
+        Ad, Bd, C, D = (np.asarray(m, float) for m in (sysd.A, sysd.B, sysd.C, sysd.D))
+        nx, ny, nu = Ad.shape[0], C.shape[0], Bd.shape[1]
+        na = ny if (n > 1 and delayed.any()) else 0     # applied values, between ticks
+        Z, eye = np.zeros, np.eye
+        # states [x, h, a]: h the output computed at the group's last tick, a the one
+        # applied since (the tick before's, with computation delay)
+        Au = np.block([[Ad, Z((nx, ny)), Z((nx, na))],
+                       [C, Z((ny, ny)), Z((ny, na))],
+                       [Z((na, nx)), eye(na, ny), Z((na, na))]])
+        Bu = np.vstack([Bd, D, Z((na, nu))])
+        h_row = np.hstack([Z((ny, nx)), eye(ny), Z((ny, na))])
+        Cu = np.where(delayed[:, None], h_row, np.hstack([C, Z((ny, ny)), Z((ny, na))]))
+        Du = np.where(delayed[:, None], 0.0, D)
+        names = [*b.states, *(f"{y}_held" for y in b.outputs)]
+        names += [f"{y}_applied" for y in b.outputs][:na]
+        sysu = control.ss(Au, Bu, Cu, Du, dt, inputs=list(b.inputs), outputs=list(b.outputs),
+                          states=names, name=b.name)
+        blocks.append(Block(sysu, "lti", "controller"))
+        a_row = np.hstack([Z((ny, nx + ny)), eye(ny)]) if na else h_row
+        Ch = np.where(delayed[:, None], a_row, h_row)
+        hold[b.name] = (eye(nx + ny + na), Z((nx + ny + na, nu)), Ch, Z((ny, nu)))
+    return SampledWiring(Wiring(tuple(blocks), wiring.inputs, wiring.name + "_sampled"),
+                         dt, ticks, hold)
+
+
+def open_at_command(wiring: Wiring, point: str) -> Wiring:
+    """The closed ``wiring`` opened at the command of ``point``, the held signal a
+    sampled controller writes (``T_cmd``, ``tau_y_cmd``, ``ax_d``, ...).
+
+    Its summing block ``ap_<point>`` is left out: the loop input named for the point's
+    plant side (``tau_y``, ``ax``, ...) drives what read the command, and what read the
+    plant side reads what the summing block added (the command itself, or with lagging
+    rotors their wrench, ``tau_y_rot``).  Without rotors this is the wiring of
+    ``closed_loop_wiring(open_at=point)``; with them the rotors are inside the loop
+    opened here, as they are in the continuous loop opened at their wrench.
+
+    Parameters
+    ----------
+    wiring : Wiring
+        With every analysis point closed.
+    point : str
+        One of :data:`ANALYSIS_POINTS`.
+    """
+    if point not in ANALYSIS_POINTS:
+        raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
+    command, plant_side = ANALYSIS_POINTS[point]
+    ap = wiring.block(f"ap_{point}")
+    summed = ap.inputs[0]                     # the command, or the rotors' wrench
+    blocks = []
+    for b in wiring.blocks:
+        if b is ap:
+            continue
+        mapping = {}
+        if summed != command and command in b.inputs and b.role != "controller":
+            mapping[command] = plant_side
+        if summed != command and plant_side in b.inputs:
+            mapping[plant_side] = summed
+        blocks.append(b.renamed(mapping))
+    inputs = [s for s in wiring.inputs if s != f"{point}_dis"] + [plant_side]
+    return Wiring(tuple(blocks), tuple(inputs), f"{wiring.name}_open_{point}")
+
+
+def sampled_loop(ctrl: PaperController, digital: DigitalConfig, *,
+                 q1: float = -math.pi / 2, open_at: str | None = None) -> SampledLoop:
+    """The linear loop with the digital controller ``digital``, in discrete time.
+
+    * Every group at one rate (``position_rate`` 0 or equal to ``attitude_rate``):
+      exact, at the base period.
+    * A slower position group: the loop repeats every position period :math:`T_p`;
+      the closed loop (``open_at=None``) and the loops opened at the position points
+      (``ax, ay, az``: the held ``ax_d`` is constant over :math:`T_p`) are lifted over
+      it (:meth:`SampledWiring.lifted`), exact at the position ticks.  A loop opened at
+      an attitude point (``T, tau_*``) is analysed at the attitude rate with the
+      position PID run at the attitude rate as well (its own hold and delay replaced
+      by the attitude group's): the position loop crosses over two decades below the
+      attitude loops, where the difference is a fraction of a degree
+      (docs/sensing.md).
+
+    Parameters
+    ----------
+    ctrl : PaperController
+        The controller blocks.
+    digital : DigitalConfig
+        Sampled.
+    q1 : float
+        Arm angle of the linearisation [rad].
+    open_at : str, optional
+        An analysis point to open, at its held command (:func:`open_at_command`).
+
+    Returns
+    -------
+    SampledLoop
+        Every signal as an output; ``dt`` the period it steps at.
+    """
+    digital = _check_digital(digital)
+    wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1)
+    plant_outputs = wiring.block("plant").outputs
+    if open_at is not None:
+        wiring = open_at_command(wiring, open_at)
+        command = ANALYSIS_POINTS[open_at][0]
+        group = rate_group(wiring.producer(command)[0].name)
+        if group == "attitude" and digital.multirate:
+            digital = dataclasses.replace(digital, position_rate=0.0)
+    return dataclasses.replace(sampled_wiring(wiring, digital).lifted(),
+                               plant_outputs=plant_outputs)
+
+
+def _closed_outputs(loop: SampledLoop, open_at: str | None) -> list[str]:
+    outputs = list(loop.plant_outputs) + list(CONTROLLER_OUTPUTS)
+    outputs += [s for s in MIXED.values() if s in loop.outputs]
+    if open_at is not None and ANALYSIS_POINTS[open_at][0] not in outputs:
+        outputs.append(ANALYSIS_POINTS[open_at][0])
+    return outputs
+
+
+def _named(loop: SampledLoop, outputs, inputs, name: str) -> control.StateSpace:
+    sub = loop.select(outputs, inputs)
+    return control.ss(sub.A, sub.B, sub.C, sub.D, sub.dt, inputs=list(sub.inputs),
+                      outputs=list(sub.outputs), states=list(sub.states) or None, name=name)

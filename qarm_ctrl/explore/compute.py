@@ -8,9 +8,11 @@ arm angle, a loop delay and a sample time and returns :class:`LinearViews`: the 
 poles.  :func:`response_views` adds the sensitivity functions
 (``loop_sensitivities``), the disturbance responses (``disturbance_responses``) and the
 step and disturbance-step time responses of the linear closed loop.  With a sample
-time the loop is the sampled-data one: every block of the one wiring
-(:func:`~qarm_ctrl.controller.wiring.closed_loop_wiring`) discretised with a
-zero-order hold, as the simulation's sampled controller runs (docs/explore.md §3).
+time, or a design whose ``[digital]`` table is sampled, the loop is the sampled-data
+one of the analysis itself (:func:`~qarm_ctrl.controller.loops.sampled_loop`: the
+continuous part of the one wiring held and sampled, each controller block discretised
+at its rate; docs/sensing.md, "The sampled loop's analysis"); a sample time here is a
+single-rate controller at ``1 / sample_time`` without computation delay.
 """
 
 from __future__ import annotations
@@ -40,7 +42,9 @@ from qarm_ctrl.analysis.sensitivity import (
     LoopSensitivity,
     disturbance_responses,
 )
+from qarm_ctrl.controller.digital import DigitalConfig
 from qarm_ctrl.controller.fast import assemble
+from qarm_ctrl.controller.loops import loop_transfer, sampled_loop, sampled_wiring
 from qarm_ctrl.controller.wiring import ANALYSIS_POINTS, Wiring, closed_loop_wiring
 from qarm_ctrl.design import Design
 from qarm_ctrl.requirements import RequirementCheck
@@ -111,15 +115,15 @@ def nominal_inertia_scale(design: Design, scale: float) -> Design:
 
 
 def _sampled_wiring(wiring: Wiring, dt: float) -> Wiring:
-    """Every block of ``wiring`` discretised with a zero-order hold at ``dt`` [s]."""
-    blocks = []
-    for b in wiring.blocks:
-        sysd = control.c2d(b.system, dt, "zoh")
-        sysd = control.ss(sysd.A, sysd.B, sysd.C, sysd.D, dt, inputs=list(b.inputs),
-                          outputs=list(b.outputs), states=list(b.system.state_labels),
-                          name=b.system.name)
-        blocks.append(dataclasses.replace(b, system=sysd))
-    return Wiring(tuple(blocks), wiring.inputs, wiring.name + "_sampled", wiring.aliases)
+    """``wiring`` with a single-rate digital controller at ``1 / dt``
+    (:func:`~qarm_ctrl.controller.loops.sampled_wiring`'s wiring)."""
+    return sampled_wiring(wiring, DigitalConfig(attitude_rate=1.0 / dt)).wiring
+
+
+def _digital(design: Design, dt: float) -> DigitalConfig:
+    """The digital controller shown: single rate at ``1 / dt`` for a sample time, else
+    the design's own (continuous for the paper's designs)."""
+    return DigitalConfig(attitude_rate=1.0 / dt) if dt > 0 else design.digital
 
 
 @functools.lru_cache(maxsize=16)
@@ -138,10 +142,14 @@ def _blocks(design: Design):
 def _loop(design: Design, point: str, q1: float, dt: float) -> control.StateSpace:
     """``Design.loop``'s :math:`L` (``loop_transfer``: the one wiring opened at ``point``)
     closed by :mod:`qarm_ctrl.controller.fast` (the same blocks and rule, numpy's
-    algebra); with ``dt > 0`` every block of the same wiring sampled first."""
+    algebra); sampled (``dt > 0`` or the design's ``[digital]``): ``loop_transfer``'s
+    sampled loop."""
+    digital = _digital(design, dt)
+    if digital.sampled:
+        L = loop_transfer(point, ctrl=_blocks(design), q1=q1, digital=digital)
+        return control.ss(L.A, L.B, L.C, L.D, L.dt, inputs=L.input_labels,
+                          outputs=L.output_labels, name=f"L_{point}_sampled")
     wiring = closed_loop_wiring(_blocks(design), plant="linear", q1=q1, open_at=point)
-    if dt > 0:
-        wiring = _sampled_wiring(wiring, dt)
     plant_side = ANALYSIS_POINTS[point][1]
     sub = assemble(wiring).select([wiring.controller_side(point)], [plant_side])
     return control.ss(sub.A, sub.B, -sub.C, -sub.D, dt, inputs=[plant_side],
@@ -153,8 +161,9 @@ def sampled_closed_loop(design: Design, q1: float | None = None, dt: float = 0.0
                         *, inputs: Sequence[str] | None = None,
                         outputs: Sequence[str] | None = None) -> control.StateSpace:
     """Channels of the linear closed loop (every point closed) of ``Design.closed_loop``,
-    closed by :mod:`qarm_ctrl.controller.fast`; with a sample time ``dt`` [s] > 0 every
-    block of the same wiring discretised (ZOH).
+    closed by :mod:`qarm_ctrl.controller.fast`; with a sample time ``dt`` [s] > 0 (or a
+    sampled ``[digital]`` table) the sampled loop of
+    :func:`~qarm_ctrl.controller.loops.sampled_loop`.
 
     Parameters
     ----------
@@ -167,10 +176,13 @@ def sampled_closed_loop(design: Design, q1: float | None = None, dt: float = 0.0
         The channels (every loop input and every signal by default).
     """
     dt = _check_time(dt, "sample time")
-    wiring = closed_loop_wiring(_blocks(design), plant="linear", q1=design._q1(q1))
-    if dt > 0:
-        wiring = _sampled_wiring(wiring, dt)
-    sub = assemble(wiring).select(outputs, inputs)
+    digital = _digital(design, dt)
+    if digital.sampled:
+        sub = sampled_loop(_blocks(design), digital, q1=design._q1(q1)).select(outputs, inputs)
+        dt = sub.dt
+    else:
+        wiring = closed_loop_wiring(_blocks(design), plant="linear", q1=design._q1(q1))
+        sub = assemble(wiring).select(outputs, inputs)
     return control.ss(sub.A, sub.B, sub.C, sub.D, dt, inputs=list(sub.inputs),
                       outputs=list(sub.outputs), name=f"closed_loop_{design.controller}")
 
@@ -280,6 +292,7 @@ def linear_views(design: Design, point: str = "tau_y", q1: float | None = None, 
     dt = _check_time(sample_time, "sample time")
     q = design._q1(q1)
     L = _loop(design, point, q, dt)
+    dt = float(L.dt or 0.0)          # a sampled [digital] table: its period
     # A sampled loop has poles at z = 0 (s = -inf): allmargin maps them with ln(z)/dt,
     # which numpy reports as a division warning (docs/explore.md §3).
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -408,7 +421,7 @@ def response_views(design: Design, point: str = "tau_y", q1: float | None = None
                          step_label=f"{out} after a unit step of {ref}", disturbance_time=t_d,
                          disturbance_step=y_d,
                          disturbance_label=f"{y} after a unit step of {point}_dis",
-                         sample_time=dt)
+                         sample_time=float(cl.dt or 0.0))
 
 
 def apply_changes(design: Design, changes: Mapping[str, Any]) -> Design:
