@@ -26,7 +26,7 @@ import tempfile
 import time
 
 from qarm_ctrl.campaign import evaluate_sample, load_campaign, run_campaign
-from qarm_ctrl.campaign.linear import MapVerdicts, linear_prediction
+from qarm_ctrl.campaign.linear import LinearLoops, MapVerdicts, linear_prediction
 from qarm_ctrl.campaign.run import warm_worker
 from qarm_ctrl.controller.blocks import inner_loop
 from qarm_ctrl.design import Design
@@ -86,12 +86,18 @@ def per_sample(repeat: int) -> dict[str, float]:
     maps.use_grid_for(d)                   # as a campaign's worker does for its design
     linear_prediction(s, [q1], maps=maps)  # the map of this controller structure, once
     three = [-math.pi / 2, 0.0, math.pi / 2]
+    loops = LinearLoops()                  # the worker's kept wirings, as a campaign's
+    for angles in ([q1], three):
+        linear_prediction(d, angles, ["tau_y"], maps=maps, loops=loops)   # built once
     out["campaign linear: poles + map, 1 angle"] = median_time(
+        lambda: linear_prediction(s, [q1], maps=maps, loops=loops), repeat)
+    out["  the same, each loop wired afresh (no LinearLoops: the old path)"] = median_time(
         lambda: linear_prediction(s, [q1], maps=maps), repeat)
     out["campaign linear: poles only, 1 angle"] = median_time(
-        lambda: linear_prediction(s, [q1]), repeat)
+        lambda: linear_prediction(s, [q1], loops=loops), repeat)
     out["campaign linear: poles + map evaluated exactly (a sampled period), 1 angle"] = \
-        median_time(lambda: linear_prediction(s, [q1], maps=MapVerdicts()), repeat)
+        median_time(lambda: linear_prediction(s, [q1], maps=MapVerdicts(), loops=loops),
+                    repeat)
     out["  of which controller_blocks (paper_controller)"] = median_time(
         s.controller_blocks, repeat)
     args = (s.params, s.gains, s.config, s.controller)
@@ -100,9 +106,11 @@ def per_sample(repeat: int) -> dict[str, float]:
     out["inner_loop, python-control interconnect (the old path)"] = median_time(
         lambda: inner_loop(*args, assembly="interconnect"), repeat)
     out["campaign linear: poles + map, 3 angles"] = median_time(
+        lambda: linear_prediction(s, three, maps=maps, loops=loops), repeat)
+    out["  the same, each loop wired afresh (the old path)"] = median_time(
         lambda: linear_prediction(s, three, maps=maps), repeat)
     out["campaign linear: poles + map + margins at tau_y, 1 angle"] = median_time(
-        lambda: linear_prediction(s, [q1], ["tau_y"], maps=maps), repeat)
+        lambda: linear_prediction(s, [q1], ["tau_y"], maps=maps, loops=loops), repeat)
     walls, integ = [], []
     for _ in range(repeat):
         t = time.perf_counter()
@@ -171,7 +179,7 @@ def profile_sample(top: int = 12) -> None:
     ctx = c.context(table[1], "dob", nominal=prep.nominal_context("dob"))
     parts = {
         "linear prediction (poles + map, 1 angle)": lambda: linear_prediction(
-            ctx.design, c.linear_q1, c.linear_points, maps=prep.maps),
+            ctx.design, c.linear_q1, c.linear_points, maps=prep.maps, loops=prep.loops),
         "simulate (hover-arm, 200 s)": lambda: ctx.design.simulate(ctx.scenario,
                                                                     **dict(ctx.options)),
     }

@@ -232,3 +232,41 @@ def test_linear_prediction_without_points_builds_the_blocks_once(monkeypatch):
                         lambda self: calls.append(1) or original(self))
     linear_prediction(d, [-math.pi / 2, 0.0, math.pi / 2], ["tau_y"], maps=MapVerdicts())
     assert len(calls) == 1
+
+
+def test_kept_wirings_give_bit_identical_loops():
+    """LinearLoops (a process's wirings, each sample's plant, rotors and controller put in
+    by name) against closed_loop_matrices / loop_matrices wired afresh: bit for bit, for
+    vehicles and controllers in any order (the first sample of a structure builds its
+    wiring), with and without rotor lag, closed and open at a point; and the same row."""
+    from qarm_ctrl.campaign.linear import LinearLoops
+    from qarm_ctrl.controller import fast
+
+    base = Design.paper("hover")
+    p = base.params
+    pinned = [p.I_x, p.I_y, p.I_z]
+    designs = [base.replace("params.m_2", m, "params.I_y", p.I_y * f, "config.nominal_inertia",
+                            pinned, "controller", c, "params.tau_m", tau)
+               for m, f, c, tau in [(0.22, 1.0, "dob", 0.0), (0.4, 1.2, "dob", 0.0),
+                                    (0.3, 0.8, "baseline", 0.0), (0.5, 1.1, "dob", 0.004),
+                                    (0.25, 0.9, "dob", 0.002), (0.35, 1.3, "baseline", 0.0)]]
+    loops = LinearLoops()
+    for d in designs + designs[::-1]:
+        ctrl = d.controller_blocks()
+        for q1 in (-math.pi / 2, 1.0):
+            got, want = loops.closed_loop(ctrl, q1), fast.closed_loop_matrices(ctrl, q1)
+            assert (got.states, got.inputs, got.outputs) == (want.states, want.inputs,
+                                                             want.outputs)
+            for x, y in zip((got.A, got.B, got.C, got.D), (want.A, want.B, want.C, want.D),
+                            strict=True):
+                np.testing.assert_array_equal(x, y)
+        for point in ("tau_y", "T"):
+            got, want = loops.loop(point, ctrl, 1.0), fast.loop_matrices(point, ctrl, 1.0)
+            for x, y in zip((got.A, got.B, got.C, got.D), (want.A, want.B, want.C, want.D),
+                            strict=True):
+                np.testing.assert_array_equal(x, y)
+    assert all(w is not False for w in loops._wirings.values())   # every one was reused
+    maps = MapVerdicts()
+    d = designs[1]
+    row = linear_prediction(d, [-math.pi / 2, 1.0], ["tau_y"], maps=maps, loops=loops)
+    assert row == linear_prediction(d, [-math.pi / 2, 1.0], ["tau_y"], maps=maps)

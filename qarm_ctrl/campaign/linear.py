@@ -20,7 +20,8 @@ import numpy as np
 
 from qarm_ctrl.campaign.definition import LINEAR_COLUMNS
 
-__all__ = ["linear_columns", "linear_prediction", "axis_inertias", "MapVerdicts"]
+__all__ = ["linear_columns", "linear_prediction", "axis_inertias", "MapVerdicts",
+           "LinearLoops"]
 
 _AXES = ("roll", "pitch", "yaw")
 _OMEGA = np.logspace(-3, 4, 400)   # the max-sensitivity grid [rad/s]
@@ -169,18 +170,126 @@ class MapVerdicts:
         return rho, stable, dm
 
 
+class LinearLoops:
+    r"""The linear closed loops of one process's samples, from wirings kept per structure.
+
+    :func:`~qarm_ctrl.controller.wiring.closed_loop_wiring` builds about fifteen
+    python-control blocks per loop (3-5 ms at the campaign's load, most of a sample's
+    per-angle cost).  For samples of one structure -- the controller blocks' names and
+    signals, the rotor lag or none -- at one arm angle and open point, the wiring is
+    built once (from the first sample) and each later sample's own blocks are put in by
+    name (:func:`~qarm_ctrl.controller.fast.wiring_loop`): its plant linearised at the
+    angle (``linearize_hover``, as the wiring makes it), its rotors' linearisation when
+    they lag, its controller blocks.  The other blocks (sensors, analysis-point sums) are
+    constants.  On first use of a structure the substitute matrices of that first sample
+    are checked equal, bit for bit, to the wiring's own; a structure that fails the check
+    or holds a block of another role is always wired afresh.  The loops are therefore
+    bit-identical to :func:`~qarm_ctrl.controller.fast.closed_loop_matrices` and
+    :func:`~qarm_ctrl.controller.fast.loop_matrices` (``tests/test_campaign_linear.py``),
+    and a row does not depend on what its worker ran before.
+    """
+
+    _FIXED = ("sensors", "point")
+    _SAMPLED = ("plant", "controller", "actuator")
+
+    def __init__(self) -> None:
+        self._wirings: dict[Any, Any] = {}
+
+    @staticmethod
+    def _controller_systems(ctrl) -> dict[str, Any]:
+        return {s.name: s for s in (ctrl.outer, ctrl.command_linear, ctrl.inner)}
+
+    def _own(self, ctrl, q1: float, wiring) -> dict[str, tuple]:
+        """The sample's matrices of every block that depends on it, by block name."""
+        from qarm_ctrl.controller.mixer import COMMAND_NAMES
+        from qarm_ctrl.controller.wiring import MIXED
+        from qarm_ctrl.linear.linearize import linearize_hover, linearize_rotors
+
+        systems = self._controller_systems(ctrl)
+        out = {}
+        for b in wiring.blocks:
+            if b.role == "plant":
+                sys = linearize_hover(ctrl.params, q1=q1, joint="locked", name="plant")
+            elif b.role == "controller":
+                sys = systems[b.name]
+            elif b.role == "actuator":
+                sys = linearize_rotors(ctrl.params, q1=q1, inputs=COMMAND_NAMES,
+                                       outputs=tuple(MIXED[c] for c in COMMAND_NAMES))
+            else:
+                continue
+            out[b.name] = tuple(np.asarray(m, dtype=float) for m in (sys.A, sys.B, sys.C,
+                                                                     sys.D))
+        return out
+
+    def closed_loop(self, ctrl, q1: float, open_at: str | None = None):
+        """:func:`~qarm_ctrl.controller.fast.closed_loop_matrices` of ``ctrl`` at ``q1``.
+
+        Parameters
+        ----------
+        ctrl : PaperController
+        q1 : float
+            Arm angle [rad].
+        open_at : str, optional
+            An analysis point to leave open.
+        """
+        from qarm_ctrl.controller.fast import wiring_loop
+        from qarm_ctrl.controller.wiring import closed_loop_wiring
+        from qarm_ctrl.model.rotors import has_rotor_lag
+
+        key = (float(q1), open_at, has_rotor_lag(ctrl.params),
+               tuple((s.name, tuple(s.input_labels), tuple(s.output_labels),
+                      tuple(s.state_labels))
+                     for s in self._controller_systems(ctrl).values()))
+        wiring = self._wirings.get(key)
+        if wiring is None:
+            wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1, open_at=open_at)
+            usable = all(b.role in self._FIXED + self._SAMPLED and b.kind == "lti"
+                         for b in wiring.blocks)
+            if usable:
+                own = self._own(ctrl, q1, wiring)
+                for b in wiring.blocks:
+                    if b.name in own:
+                        s = b.system
+                        usable = usable and all(
+                            np.array_equal(np.asarray(m, dtype=float), o)
+                            for m, o in zip((s.A, s.B, s.C, s.D), own[b.name], strict=True))
+            self._wirings[key] = wiring if usable else False
+            return wiring_loop(wiring, open_at)
+        if wiring is False:
+            return wiring_loop(closed_loop_wiring(ctrl, plant="linear", q1=q1,
+                                                  open_at=open_at), open_at)
+        return wiring_loop(wiring, open_at, self._own(ctrl, q1, wiring))
+
+    def loop(self, point: str, ctrl, q1: float):
+        """:func:`~qarm_ctrl.controller.fast.loop_matrices` of ``ctrl`` at ``q1``.
+
+        Parameters
+        ----------
+        point : str
+            An analysis point.
+        ctrl : PaperController
+        q1 : float
+            Arm angle [rad].
+        """
+        from qarm_ctrl.controller.fast import open_loop
+        from qarm_ctrl.controller.wiring import ANALYSIS_POINTS
+
+        if point not in ANALYSIS_POINTS:
+            raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
+        return open_loop(self.closed_loop(ctrl, q1, open_at=point), point)
+
+
 def _bandwidth(design, axis: str) -> float:
     return float(getattr(design.gains, {"roll": "g_1", "pitch": "g_2", "yaw": "g_3"}[axis]))
 
 
-def _margins_at(ctrl, requirements, point: str, q1s) -> dict[str, Any]:
+def _margins_at(ctrl, requirements, point: str, q1s, loops: LinearLoops) -> dict[str, Any]:
     from qarm_ctrl.analysis.margins import allmargin
-    from qarm_ctrl.controller.fast import loop_matrices
 
     vals: dict[str, float] = {}
     ok = True
     for q1 in q1s:
-        L = loop_matrices(point, ctrl, q1)
+        L = loops.loop(point, ctrl, q1)
         lm = allmargin(L.to_statespace())
         ms = float(np.max(np.abs(1.0 / (1.0 + L.response(_OMEGA)[:, 0, 0]))))
         for c in requirements.check(lm, ms):
@@ -194,8 +303,8 @@ def _margins_at(ctrl, requirements, point: str, q1s) -> dict[str, Any]:
 
 
 def linear_prediction(design, q1s, points=(), *, sample_time: float | None = None,
-                      computation_delay: bool = False, maps: MapVerdicts | None = None
-                      ) -> dict[str, Any]:
+                      computation_delay: bool = False, maps: MapVerdicts | None = None,
+                      loops: LinearLoops | None = None) -> dict[str, Any]:
     """The linear columns of one sample (:func:`linear_columns`).
 
     Parameters
@@ -213,6 +322,9 @@ def linear_prediction(design, q1s, points=(), *, sample_time: float | None = Non
         One sample of computation delay (with ``sample_time``).
     maps : MapVerdicts, optional
         A process's cache of maps; ``None``: no robustness-map columns.
+    loops : LinearLoops, optional
+        A process's wirings of the linear loop (the same loops, faster); a fresh one by
+        default.
 
     Returns
     -------
@@ -222,20 +334,19 @@ def linear_prediction(design, q1s, points=(), *, sample_time: float | None = Non
         ``map_worst_axis`` and per axis ``map_<axis>_ratio`` and
         ``map_<axis>_delay_margin`` -- all None for a controller without the observer.
     """
-    from qarm_ctrl.controller.fast import closed_loop_matrices
-
+    loops = LinearLoops() if loops is None else loops
     ctrl = design.controller_blocks()  # once, for every angle and point
     row: dict[str, Any] = {}
     worst, worst_q1 = -math.inf, math.nan
     for q1 in q1s:
-        re = float(np.max(np.real(closed_loop_matrices(ctrl, q1).poles())))
+        re = float(np.max(np.real(loops.closed_loop(ctrl, q1).poles())))
         if re > worst or math.isnan(re):
             worst, worst_q1 = re, q1
     row["lin_max_real_pole"] = worst
     row["lin_stable"] = bool(worst < 0)
     row["lin_worst_q1_deg"] = math.degrees(worst_q1)
     for p in points:
-        row.update(_margins_at(ctrl, design.requirements, p, q1s))
+        row.update(_margins_at(ctrl, design.requirements, p, q1s, loops))
     if maps is not None and "dob" in design.controller:
         J = np.array([axis_inertias(design.params, q1) for q1 in q1s])   # (n_q1, 3)
         binding = (math.inf, None)

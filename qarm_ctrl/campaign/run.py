@@ -28,7 +28,12 @@ from pathlib import Path
 from typing import Any
 
 from qarm_ctrl.campaign.definition import Campaign
-from qarm_ctrl.campaign.linear import MapVerdicts, linear_columns, linear_prediction
+from qarm_ctrl.campaign.linear import (
+    LinearLoops,
+    MapVerdicts,
+    linear_columns,
+    linear_prediction,
+)
 
 __all__ = ["run_campaign", "evaluate_sample", "schema", "TIMING_COLUMNS", "CampaignStopped",
            "warm_worker"]
@@ -92,7 +97,8 @@ def columns(campaign: Campaign) -> list[tuple[str, str]]:
 
 class _Prepared:
     """What every sample of one campaign shares, built once per process: the columns and
-    their types, the per-sample seeds, the nominal context of each controller."""
+    their types, the per-sample seeds, the nominal context of each controller, the
+    robustness maps and the linear loops' wirings."""
 
     def __init__(self, campaign: Campaign) -> None:
         self.columns = columns(campaign)
@@ -102,6 +108,7 @@ class _Prepared:
         self._campaign = campaign
         self._contexts: dict[str, Any] = {}
         self.maps = MapVerdicts()
+        self.loops = LinearLoops()
         for c in campaign.controllers:  # the nominal structure's map is read from a grid
             if "dob" in c:
                 self.maps.use_grid_for(self.nominal_context(c).design,
@@ -192,7 +199,7 @@ def evaluate_sample(campaign: Campaign, index: int, controller: str,
                 ctx.design, campaign.linear_q1, campaign.linear_points,
                 sample_time=ctx.options.get("sample_time"),
                 computation_delay=bool(ctx.options.get("computation_delay")),
-                maps=prep.maps))
+                maps=prep.maps, loops=prep.loops))
             row["wall_linear_s"] = time.perf_counter() - t0
         stage = "simulation"
         t0 = time.perf_counter()

@@ -31,6 +31,8 @@ __all__ = [
     "interconnect_lti",
     "closed_loop_matrices",
     "loop_matrices",
+    "wiring_loop",
+    "open_loop",
     "point_loops",
     "frequency_response",
     "LoopFamily",
@@ -525,7 +527,31 @@ def closed_loop_matrices(source, q1: float = -math.pi / 2, *, open_at: str | Non
     from qarm_ctrl.controller.wiring import closed_loop_wiring
 
     wiring = closed_loop_wiring(_controller_of(source), plant="linear", q1=q1, open_at=open_at)
-    return assemble(wiring).select(_outputs(wiring, open_at))
+    return wiring_loop(wiring, open_at)
+
+
+def wiring_loop(wiring, open_at: str | None = None,
+                matrices: Mapping[str, tuple] | None = None) -> LinearLoop:
+    """:func:`closed_loop_matrices` of a wiring built already, with some blocks' matrices
+    replaced: for many samples of one structure, whose wiring is kept and whose
+    sample-dependent blocks (plant, controller) are put in by name.
+
+    Parameters
+    ----------
+    wiring : Wiring
+        From :func:`~qarm_ctrl.controller.wiring.closed_loop_wiring` with
+        ``plant="linear"`` and this ``open_at``.
+    open_at : str, optional
+        The point the wiring leaves open.
+    matrices : mapping of str to (A, B, C, D), optional
+        Block name -> matrices (:func:`assemble`).
+
+    Returns
+    -------
+    LinearLoop
+        As :func:`closed_loop_matrices`.
+    """
+    return assemble(wiring, matrices).select(_outputs(wiring, open_at))
 
 
 def loop_matrices(point: str, source, q1: float = -math.pi / 2) -> LinearLoop:
@@ -546,13 +572,34 @@ def loop_matrices(point: str, source, q1: float = -math.pi / 2) -> LinearLoop:
     LinearLoop
         SISO, input the plant side, output the controller side.
     """
+    from qarm_ctrl.controller.wiring import ANALYSIS_POINTS
+
+    if point not in ANALYSIS_POINTS:
+        raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
+    return open_loop(closed_loop_matrices(source, q1, open_at=point), point)
+
+
+def open_loop(loop: LinearLoop, point: str) -> LinearLoop:
+    r""":math:`L` at ``point`` from the loop left open there
+    (:func:`closed_loop_matrices` or :func:`wiring_loop` with ``open_at=point``):
+    :math:`L = -(\text{controller side} \leftarrow \text{plant side})`.
+
+    Parameters
+    ----------
+    loop : LinearLoop
+    point : str
+        The open analysis point.
+
+    Returns
+    -------
+    LinearLoop
+        SISO, input the plant side, output the controller side.
+    """
     from qarm_ctrl.controller.wiring import ANALYSIS_POINTS, controller_side
 
     if point not in ANALYSIS_POINTS:
         raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
-    ctrl_side, plant_side = ANALYSIS_POINTS[point]
-    loop = closed_loop_matrices(source, q1, open_at=point)
-    sub = loop.select([controller_side(point, loop.outputs)], [plant_side])
+    sub = loop.select([controller_side(point, loop.outputs)], [ANALYSIS_POINTS[point][1]])
     return dataclasses.replace(sub, C=-sub.C, D=-sub.D)
 
 
