@@ -370,6 +370,7 @@ class MPC:
         """Forget the observer state, the warm start and the statistics."""
         self.stats = MPCStats()
         self.solve_times: list[float] = []
+        self.solve_cpu_times: list[float] = []
         self._xi = None if self.estimator is None else np.zeros(self.estimator.nstates)
         self._first = True
         self.last_info: dict = {}
@@ -424,7 +425,7 @@ class MPC:
             Velocity reference [m/s]; the predicted position reference moves along it
             over the horizon.
         """
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         cfg, nx = self.config, self.model.nx
         x = np.asarray(x, dtype=float)
         if x.shape != (nx,) or not np.all(np.isfinite(x)):
@@ -463,6 +464,7 @@ class MPC:
         self.last_info = {"status": str(status), "iterations": iters, "slack": slack,
                           "d_hat": d_hat, "x_s": x_s, "u_s": u_s}
         self.solve_times.append(time.perf_counter() - t0)
+        self.solve_cpu_times.append(time.thread_time() - c0)
         return self.model.u_trim + u_dev
 
     def _solve_qp(self, dx0, v, x_s, u_s):

@@ -1,0 +1,132 @@
+"""Cost of the MPC (issue 16): solve time per step and a 200 s hover-arm run, one process.
+
+Horizon 20 at 100 Hz (designs/mpc-hover.toml's settings).  Cases, round-robin over
+``--rounds`` rounds (a slow spell of the shared machine falls on all alike):
+
+- ``PID + DOB``: the paper's continuous controller, ``simulate("hover-arm")``: the
+  baseline of the ratios;
+- ``MPC`` / ``MPC augmented`` / ``MPC dob``: the three disturbance models through the
+  fast engine's hook (:func:`qarm_ctrl.mpc.simulate_mpc`), closed-form shortcut on
+  (OSQP only on the steps where a limit would bind);
+- ``MPC augmented, OSQP every step``: ``shortcut = False``, the QP's own cost;
+- ``tilt-bound step``: a 20 m step (position-step, 8 s), the tilt limit binding for
+  several seconds: OSQP's cost where it is needed.
+
+Per case: the wall time of the whole run (median over rounds, issue 16's target for a
+200 s hover-arm run with MPC: <= 10 s) and, over every MPC step of every round, the
+solve time per step (median, 99th percentile, worst; targets <= 1 ms and <= 3 ms),
+measured inside :meth:`MPC.step` (the QP or shortcut plus the observer and target),
+as wall time (``perf_counter``: what a real-time loop sees, including the time the
+shared machine's scheduler takes the core away) and as the thread's CPU time
+(``thread_time``: the computation alone).
+The load average is printed before and after (2 cores shared by several sessions).
+
+    python benchmarks/bench_mpc.py                 # 200 s runs, 3 rounds
+    python benchmarks/bench_mpc.py --quick         # 20 s runs, 2 rounds
+    python benchmarks/bench_mpc.py --compare       # also docs/mpc.md's comparison table
+"""
+
+import math
+import os
+import statistics
+import sys
+import time
+
+import numpy as np
+
+from qarm_ctrl.mpc import MPC, MPCConfig, simulate_mpc
+from qarm_ctrl.simulation import simulate
+from qarm_ctrl.simulation.scenarios import load_scenario
+
+
+def _load():
+    return "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
+
+
+def _cases(duration):
+    step = load_scenario("position-step").replace(reference_position=(20.0, 0.0, 5.0),
+                                                  duration=min(8.0, duration))
+    return [
+        ("PID + DOB", None, "hover-arm"),
+        ("MPC", MPCConfig(), "hover-arm"),
+        ("MPC augmented", MPCConfig(disturbance="augmented"), "hover-arm"),
+        ("MPC dob", MPCConfig(disturbance="dob"), "hover-arm"),
+        ("MPC augmented, OSQP every step", MPCConfig(disturbance="augmented",
+                                                     shortcut=False), "hover-arm"),
+        ("tilt-bound step (MPC augmented)", MPCConfig(disturbance="augmented"), step),
+    ]
+
+
+def bench(duration, rounds):
+    cases = _cases(duration)
+    walls = {c[0]: [] for c in cases}
+    solves = {c[0]: [] for c in cases}
+    cpus = {c[0]: [] for c in cases}
+    info = {}
+    simulate("hover-arm", controller="dob", duration=1.0)          # compile / load caches
+    simulate_mpc("hover-arm", MPC(MPCConfig()), duration=0.1)
+    for _ in range(rounds):
+        for name, cfg, sc in cases:
+            t0 = time.perf_counter()
+            if cfg is None:
+                r = simulate(sc, controller="dob", duration=duration)
+                walls[name].append(time.perf_counter() - t0)
+                continue
+            m = MPC(cfg)
+            r = simulate_mpc(sc, m, duration=None if not isinstance(sc, str) else duration)
+            walls[name].append(time.perf_counter() - t0)
+            solves[name].extend(m.solve_times)
+            cpus[name].extend(m.solve_cpu_times)
+            info[name] = r.meta["mpc"]
+    base = statistics.median(walls["PID + DOB"])
+    print(f"\nhover-arm {duration:g} s, horizon 20 at 100 Hz, {rounds} rounds")
+    print(f"{'case':34s} {'wall [s]':>9s} {'x base':>7s} {'median':>8s} {'p99':>8s} "
+          f"{'worst':>8s} [ms/step, wall]  cpu: {'median':>6s} {'p99':>6s} {'worst':>6s}"
+          "  QP solves / steps")
+    for name, *_ in cases:
+        w = statistics.median(walls[name])
+        st = np.array(solves[name]) * 1e3
+        if st.size:
+            i = info[name]
+            ct = np.array(cpus[name]) * 1e3
+            print(f"{name:34s} {w:9.2f} {w / base:7.1f} {np.median(st):8.3f} "
+                  f"{np.percentile(st, 99):8.3f} {st.max():8.3f}{'':17s}"
+                  f"{np.median(ct):6.3f} {np.percentile(ct, 99):6.3f} {ct.max():6.3f}"
+                  f"  {i['qp_solves']} / {i['steps']}")
+        else:
+            print(f"{name:34s} {w:9.2f} {1.0:7.1f}")
+
+
+def compare(duration):
+    """docs/mpc.md's table: Table 5's metrics for the PID variants and the MPCs."""
+    print(f"\nComparison, {duration:g} s runs (Table 5's metrics)")
+    rows = []
+    for sc, pids in (("hover-arm", ("baseline", "dob")),
+                     ("force-track", ("baseline", "feedforward", "dob+feedforward"))):
+        for c in pids:
+            r = simulate(sc, controller=c, duration=duration)
+            rows.append((sc, c, r.metrics, None, r))
+        for label, d in (("MPC", "none"), ("MPC augmented", "augmented"),
+                         ("MPC dob", "dob")):
+            m = MPC(MPCConfig(disturbance=d))
+            r = simulate_mpc(sc, m, duration=duration)
+            rows.append((sc, label, r.metrics, r.meta["mpc"], r))
+    keys = ("rms_x_error", "rms_y_error", "max_abs_pitch_deg", "max_abs_roll_deg",
+            "rms_torque", "peak_rotor_speed")
+    print(f"{'scenario':12s} {'controller':18s} " + " ".join(f"{k:>17s}" for k in keys)
+          + "  diverged  QP/steps soft")
+    for sc, c, mt, mi, r in rows:
+        vals = " ".join(f"{mt.get(k, math.nan):17.4g}" for k in keys)
+        extra = f"  {mi['qp_solves']}/{mi['steps']} {mi['soft']}" if mi else ""
+        div = "yes" if r.diverged else "no"
+        print(f"{sc:12s} {c:18s} {vals}  {div:8s}{extra}")
+
+
+if __name__ == "__main__":
+    quick = "--quick" in sys.argv
+    print(_load())
+    bench(20.0 if quick else 200.0, 2 if quick else 3)
+    print(_load())
+    if "--compare" in sys.argv:
+        compare(20.0 if quick else 200.0)
+        print(_load())
