@@ -17,7 +17,13 @@ import pytest
 
 from qarm_ctrl.analysis.margins import allmargin
 from qarm_ctrl.controller.digital import DigitalConfig
-from qarm_ctrl.controller.loops import ANALYSIS_POINTS, closed_loop, loop_transfer, sampled_loop
+from qarm_ctrl.controller.loops import (
+    ANALYSIS_POINTS,
+    closed_loop,
+    loop_transfer,
+    periodic_margins,
+    sampled_loop,
+)
 from qarm_ctrl.design import Design
 from qarm_ctrl.linear.linearize import linearize_hover, linearize_rotors
 
@@ -116,11 +122,13 @@ def test_sampled_loop_is_sample_system_of_the_pieces(hover, tau_m, delay, point)
         assert getattr(a, k) == pytest.approx(getattr(b, k), rel=1e-7), k
 
 
-def _tick_simulation(design: Design, fa: float, fp: float, delay: bool, x0, ticks: int):
+def _tick_simulation(design: Design, fa: float, fp: float, delay: bool, x0, ticks: int,
+                     tau_y_gain: float = 1.0):
     """The multi-rate controller stepped tick by tick, written from the pieces: the
     vehicle ZOH at 1/fa, the position PID ZOH at 1/fp (updated every N ticks, output held),
     the command law and attitude blocks every tick; with computation delay each group's
-    outputs are applied one of its ticks later.  Returns the plant state at every tick."""
+    outputs are applied one of its ticks later; ``tau_y_gain`` multiplies the pitch
+    torque command.  Returns the plant state at every tick."""
     ctrl = design.controller_blocks()
     dt, n = 1.0 / fa, round(fa / fp)
     P = control.sample_system(linearize_hover(design.params, q1=Q1, joint="locked"), dt, "zoh")
@@ -148,6 +156,7 @@ def _tick_simulation(design: Design, fa: float, fp: float, delay: bool, x0, tick
         u = vec(inner.input_labels, env)
         tau = inner.C @ xi + inner.D @ u
         xi = inner.A @ xi + inner.B @ u
+        tau[1] *= tau_y_gain
         wrench = np.r_[env["T_cmd"], tau]
         if delay:
             wrench, pending_w = pending_w, wrench
@@ -263,3 +272,60 @@ def test_functions_take_the_digital_config_and_refuse_the_estimators(hover):
                       ).loop("tau_y")
     with pytest.raises(ValueError, match="must be a DigitalConfig"):
         loop_transfer("tau_y", ctrl=ctrl, digital={"attitude_rate": 500.0})
+
+
+def _gain_margins_db(m):
+    g = np.asarray(m.gain_margin)
+    up = 20 * np.log10(g[g > 1].min()) if (g > 1).any() else math.inf
+    down = 20 * np.log10(g[g < 1].max()) if (g < 1).any() else -math.inf
+    return up, down
+
+
+@pytest.mark.parametrize("delay, point", [(False, "tau_y"), (False, "T"), (True, "tau_z"),
+                                          (True, "ax")])
+def test_periodic_margins_at_one_rate_are_allmargins(hover, delay, point):
+    """Single rate (500 Hz), where the loop is time-invariant: the gains at which the
+    closed loop's eigenvalues leave the unit circle are allmargin's gain margins (from
+    the frequency response's phase crossovers) to 1e-6 dB, and the fewest whole ticks of
+    added delay that destabilise are ceil(delay margin / T)."""
+    d = hover.replace("digital.attitude_rate", 500.0, "digital.computation_delay", delay)
+    p = periodic_margins(point, d)
+    m = _quiet(allmargin, d.loop(point))
+    up, down = _gain_margins_db(m)
+    assert p.stable and p.period == p.dt == 0.002
+    assert p.gain_margin_db == pytest.approx(up, abs=1e-6)
+    assert p.gain_reduction_margin_db == pytest.approx(down, abs=1e-6)
+    assert p.delay_ticks == math.ceil(m.binding_delay_margin / 0.002)
+
+
+def test_periodic_margins_of_the_multirate_loop(hover):
+    """500 Hz attitude / 125 Hz position (stable).  At a position point the lifted loop is
+    exact and SISO: its gain margin is where the eigenvalues leave the unit circle and
+    also 1/|L(-1)| of the lifted loop's frequency response (a real phase crossover at the
+    lifted Nyquist frequency), 1e-6 dB.  At the pitch point the periodic loop's margin,
+    0.96 dB, is far below the 9.5 dB of loop_transfer's single-rate approximation; the
+    tick-by-tick simulation (written here) with the pitch torque scaled 0.5 dB above it
+    diverges and 0.5 dB below it does not."""
+    d = hover.replace("digital.attitude_rate", 500.0, "digital.position_rate", 125.0)
+    ax = periodic_margins("ax", d)
+    assert ax.stable and ax.period == pytest.approx(0.008) and ax.dt == 0.002
+    L = d.loop("ax")
+    nyquist = complex(L(-1.0))
+    assert abs(nyquist.imag) < 1e-12 and nyquist.real < 0
+    assert ax.gain_margin_db == pytest.approx(-20 * math.log10(abs(nyquist)), abs=1e-6)
+    assert ax.gain_margin_db == pytest.approx(0.885, abs=1e-3)
+    tau_y = periodic_margins("tau_y", d)
+    approx_up, _ = _gain_margins_db(_quiet(allmargin, d.loop("tau_y")))
+    assert tau_y.gain_margin_db == pytest.approx(0.962, abs=1e-3)
+    assert approx_up == pytest.approx(9.493, abs=1e-3)
+    x0 = np.random.default_rng(2).normal(scale=0.01, size=12)
+    for db, diverges in ((tau_y.gain_margin_db + 0.5, True), (tau_y.gain_margin_db - 0.5,
+                                                                False)):
+        x = _tick_simulation(d, 500.0, 125.0, False, x0, 801, tau_y_gain=10 ** (db / 20))
+        growth = np.abs(x[800]).max() / np.abs(x[400]).max()   # over 100 position periods
+        assert (growth > 10.0) if diverges else (growth < 1.5), (db, growth)
+    # unstable loops have no margins
+    bad = periodic_margins("tau_y", hover.replace("digital.attitude_rate", 500.0,
+                                                  "digital.position_rate", 100.0))
+    assert not bad.stable and bad.spectral_radius == pytest.approx(1.03398, abs=1e-5)
+    assert (bad.gain_margin_db, bad.delay_ticks) == (0.0, 0)

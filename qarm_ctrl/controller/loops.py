@@ -22,7 +22,9 @@ held command (the ZOH's input), where a sampled loop's signal is a sequence.  Wi
 position group slower than the attitude group the loop is periodic; it is lifted over
 one position period (exact, :math:`T_p`) for the closed loop and the position points
 ``ax, ay, az``, and the attitude points are analysed at the attitude rate with the
-position PID run at that rate too (docs/sensing.md, "The sampled loop's analysis").
+position PID run at that rate too, an approximation; :func:`periodic_margins` gives the
+exact gain and delay margins of the periodic loop at any point (docs/sensing.md, "The
+sampled loop's analysis").
 """
 
 from __future__ import annotations
@@ -58,7 +60,7 @@ from qarm_ctrl.params import ControllerGains, QuadArmParams
 
 __all__ = ["ANALYSIS_POINTS", "REFERENCE_INPUTS", "FORCE_INPUTS", "MEASURED", "closed_loop",
            "loop_transfer", "SampledWiring", "sampled_wiring", "open_at_command",
-           "sampled_loop"]
+           "sampled_loop", "PeriodicMargins", "periodic_margins"]
 
 #: The controller signals every closed loop reports besides the plant's outputs.
 CONTROLLER_OUTPUTS = ("T_cmd", "tau_x_cmd", "tau_y_cmd", "tau_z_cmd", "ax_d", "ay_d", "az_d",
@@ -503,9 +505,10 @@ def sampled_loop(ctrl: PaperController, digital: DigitalConfig, *,
       it (:meth:`SampledWiring.lifted`), exact at the position ticks.  A loop opened at
       an attitude point (``T, tau_*``) is analysed at the attitude rate with the
       position PID run at the attitude rate as well (its own hold and delay replaced
-      by the attitude group's): the position loop crosses over two decades below the
-      attitude loops, where the difference is a fraction of a degree
-      (docs/sensing.md).
+      by the attitude group's).  That is an approximation, and a poor one for the
+      paper's design (its 500/125 Hz pitch loop has 0.96 dB of gain margin, the
+      approximation 9.5 dB): :func:`periodic_margins` gives the exact gain and delay
+      margins of the periodic loop (docs/sensing.md).
 
     Parameters
     ----------
@@ -548,3 +551,151 @@ def _named(loop: SampledLoop, outputs, inputs, name: str) -> control.StateSpace:
     sub = loop.select(outputs, inputs)
     return control.ss(sub.A, sub.B, sub.C, sub.D, sub.dt, inputs=list(sub.inputs),
                       outputs=list(sub.outputs), states=list(sub.states) or None, name=name)
+
+
+# --------------------------------------------------------------------------------------
+# Exact margins of the periodic (multi-rate) loop
+# --------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PeriodicMargins:
+    """Margins of a sampled loop at one analysis point that hold for the periodic
+    (multi-rate) loop exactly: a constant gain and a whole number of base ticks of delay
+    at the held command are time-invariant perturbations, so the loop they make is
+    still periodic and its stability is the lifted loop's spectral radius.
+
+    Attributes
+    ----------
+    point : str
+    period : float
+        The lifted period [s] (the slowest group's).
+    dt : float
+        The base period [s], the unit of :attr:`delay_ticks`.
+    spectral_radius : float
+        Of the closed loop over one period (< 1: stable).
+    gain_margin_db : float
+        The smallest gain increase at the point [dB] that makes the loop unstable
+        (``inf`` if none up to 60 dB; 0 if unstable).
+    gain_reduction_margin_db : float
+        The smallest gain reduction [dB, negative] that does (``-inf`` if none down
+        to -60 dB; 0 if unstable).
+    delay_ticks : int or None
+        The fewest base ticks of added delay that make the loop unstable (0 if it is;
+        None if none up to :attr:`max_delay_ticks`).  The delay margin lies in
+        ``((delay_ticks - 1) dt, delay_ticks dt]``.
+    max_delay_ticks : int
+        How far the delay was searched.
+    """
+
+    point: str
+    period: float
+    dt: float
+    spectral_radius: float
+    gain_margin_db: float
+    gain_reduction_margin_db: float
+    delay_ticks: int | None
+    max_delay_ticks: int
+
+    @property
+    def stable(self) -> bool:
+        """The closed loop is stable (:attr:`spectral_radius` < 1)."""
+        return self.spectral_radius < 1.0
+
+
+def _break_ticks(sw: SampledWiring, point: str) -> list[tuple[np.ndarray, ...]]:
+    command, plant_side = ANALYSIS_POINTS[point]
+    out = []
+    for lp in sw.tick_loops():
+        s = lp.select([command], [plant_side])
+        out.append((s.A, s.B[:, 0], s.C[0], float(s.D[0, 0])))
+    return out
+
+
+def _radius(ticks, k: float, delay: int = 0) -> float:
+    """Spectral radius over one period with ``plant side = k * command`` delayed by
+    ``delay`` base ticks (a shift register ``d``: ``plant side = d_n``, ``d_1+ =
+    command``)."""
+    M = None
+    for A, b, c, d in ticks:
+        n = A.shape[0]
+        if delay == 0:
+            if abs(1.0 - k * d) < 1e-14:
+                return math.inf
+            Acl = A + np.outer(b, c) * (k / (1.0 - k * d))
+        else:
+            Acl = np.zeros((n + delay, n + delay))
+            Acl[:n, :n] = A
+            Acl[:n, n + delay - 1] = k * b                 # the oldest value drives it
+            Acl[n, :n] = c
+            Acl[n, n + delay - 1] += k * d
+            Acl[n + 1:, n:n + delay - 1] = np.eye(delay - 1)
+        M = Acl if M is None else Acl @ M
+    return float(np.abs(np.linalg.eigvals(M)).max())
+
+
+def _first_unstable(f, grid) -> float:
+    """The first x of ``grid`` (monotone from 0) where f(x) >= 1, refined by bisection."""
+    from scipy.optimize import brentq
+
+    prev = grid[0]
+    for x in grid[1:]:
+        if f(x) >= 1.0:
+            return float(brentq(lambda v: f(v) - 1.0, prev, x, xtol=1e-10))
+        prev = x
+    return math.inf if grid[-1] > 0 else -math.inf
+
+
+def periodic_margins(point: str, design: Design | None = None, *,
+                     ctrl: PaperController | None = None,
+                     digital: DigitalConfig | None = None, q1: float = -math.pi / 2,
+                     max_delay_ticks: int = 200) -> PeriodicMargins:
+    """Exact gain and delay margins of the sampled loop at ``point``, multi-rate included.
+
+    :func:`loop_transfer` analyses an attitude point of a multi-rate loop at the attitude
+    rate with the position PID run at that rate (an approximation); these margins are of
+    the true periodic loop, opened at the same held command: the gain ``k`` (or ``n``
+    base ticks of delay) at the point, the closed loop lifted over one period, stable
+    when its spectral radius is below 1.  Gains are scanned every 0.25 dB to +-60 dB and
+    the first crossing is refined by bisection.
+
+    Parameters
+    ----------
+    point : str
+        One of :data:`ANALYSIS_POINTS`.
+    design : Design, optional
+        Its controller blocks and ``[digital]`` table (else ``ctrl`` and ``digital``).
+    ctrl : PaperController, optional
+    digital : DigitalConfig, optional
+        Sampled; the design's by default.
+    q1 : float
+        Arm angle of the linearisation [rad].
+    max_delay_ticks : int
+        How many base ticks of delay to search.
+
+    Returns
+    -------
+    PeriodicMargins
+    """
+    if point not in ANALYSIS_POINTS:
+        raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
+    if design is not None:
+        ctrl = design.controller_blocks() if ctrl is None else ctrl
+        digital = design.digital if digital is None else digital
+    if ctrl is None or digital is None:
+        raise ValueError("periodic_margins: give a design, or ctrl= and digital=")
+    digital = _check_digital(digital)
+    wiring = open_at_command(closed_loop_wiring(ctrl, plant="linear", q1=q1), point)
+    sw = sampled_wiring(wiring, digital)
+    ticks = _break_ticks(sw, point)
+    rho = _radius(ticks, 1.0)
+    if rho >= 1.0:
+        up = down = 0.0
+        delay = 0
+    else:
+        up = _first_unstable(lambda db: _radius(ticks, 10 ** (db / 20)),
+                             np.arange(0.0, 60.0 + 1e-9, 0.25))
+        down = _first_unstable(lambda db: _radius(ticks, 10 ** (db / 20)),
+                               np.arange(0.0, -60.0 - 1e-9, -0.25))
+        delay = next((n for n in range(1, max_delay_ticks + 1)
+                      if _radius(ticks, 1.0, n) >= 1.0), None)
+    return PeriodicMargins(point, sw.dt * sw.period, sw.dt, rho, up, down, delay,
+                           max_delay_ticks)
