@@ -132,7 +132,6 @@ def _compare(r, T, Xs, U):
     return out
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("scenario, variant, delay", [
     ("position-step", "dob", False),
     ("torque-step", "dob", True),
@@ -188,8 +187,6 @@ def test_a_continuous_digital_config_is_the_continuous_run():
 
 def test_digital_options_are_validated():
     d = DigitalConfig(attitude_rate=500.0)
-    with pytest.raises(ValueError, match="engine='fast' only"):
-        simulate("torque-step", duration=0.1, digital=d, engine="python-control")
     with pytest.raises(ValueError, match="not both"):
         simulate("torque-step", duration=0.1, digital=d, sample_time=0.002)
     with pytest.raises(ValueError, match="digital.estimation"):
@@ -264,3 +261,47 @@ def test_multirate_divergence_is_the_lifted_linear_loops(rates, stable):
         assert rho > 1.01                      # clearly, not by round-off
     r = simulate("position-step", duration=8.0, digital=DigitalConfig(*rates))
     assert (r.diverged_at is None) == stable, r.message
+
+
+def test_the_design_carries_its_digital_controller():
+    """``simulate(design=...)`` flies the design's ``[digital]`` table; an explicit
+    ``digital=`` overrides it."""
+    from qarm_ctrl.design import Design
+
+    d = Design().replace("digital.attitude_rate", 500.0).replace("digital.position_rate",
+                                                                  250.0)
+    a = simulate("torque-step", design=d, duration=0.5)
+    b = simulate("torque-step", duration=0.5, digital=DigitalConfig(500.0, 250.0),
+                 controller=d.controller, params=d.params, gains=d.gains, config=d.config)
+    for s in a.signals:
+        np.testing.assert_array_equal(a.signals[s], b.signals[s], err_msg=s)
+    assert a.meta["digital"] == d.digital.to_dict()
+    c = simulate("torque-step", design=d, duration=0.5, digital=DigitalConfig())
+    assert c.meta["digital"]["attitude_rate"] == 0.0
+    p = simulate("torque-step", design=d, duration=0.05, engine="python-control")
+    assert p.meta["digital"] == d.digital.to_dict() and p.meta["ticks"] == 26
+
+
+@pytest.mark.parametrize("scenario, digital, params", [
+    ("position-step", DigitalConfig(500.0, 100.0), None),
+    ("torque-step", DigitalConfig(500.0, 250.0, True), None),
+    ("hover-arm", DigitalConfig(1000.0, 100.0), QuadArmParams().replace(tau_m=0.02)),
+])
+def test_python_control_engine_flies_the_same_sampled_controller(scenario, digital, params):
+    """The python-control engine's sampled loop (blocks by control.sample_system stepped
+    in Python, the plant side by input_output_response from tick to tick) equals the
+    fast engine's, every recorded signal, to 1e-8 of its peak excursion (+ 1e-13 in its
+    units, for signals that are round-off about zero; measured <= 4e-12 of the peak on
+    2026-12-23)."""
+    kw = dict(duration=0.3, digital=digital, rtol=1e-10, atol=1e-12, output_dt=0.01)
+    if params is not None:
+        kw["params"] = params
+    a = simulate(scenario, engine="python-control", **kw)
+    b = simulate(scenario, **kw)
+    assert a.message == b.message == "completed"
+    np.testing.assert_allclose(a.t, b.t, rtol=0, atol=1e-12)
+    for s in b.signals:
+        peak = np.abs(b.signals[s] - b.signals[s][0]).max()
+        np.testing.assert_allclose(a.signals[s], b.signals[s], rtol=0,
+                                   atol=1e-8 * peak + 1e-13 * max(1.0, np.abs(b.signals[s]).max()),
+                                   err_msg=s)

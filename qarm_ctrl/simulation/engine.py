@@ -1548,6 +1548,197 @@ def _run_python_control(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, 
     return sig, t, status, {"solver": method, "nfev": getattr(resp, "nfev", None)}
 
 
+class _SampledBlock:
+    """A controller block of the python-control engine's sampled controller: a linear
+    block stepped by ``control.sample_system`` (ZOH) at its group's period, or a static
+    nonlinear one (the command law) evaluated by its python-control system."""
+
+    def __init__(self, block, period: float):
+        self.block = block
+        self.linear = isinstance(block.system, control.StateSpace)
+        if self.linear:
+            d = control.sample_system(block.system, period, method="zoh") if block.nstates \
+                else block.system
+            self.A, self.B, self.C, self.D = (np.asarray(m, dtype=float)
+                                              for m in (d.A, d.B, d.C, d.D))
+        self.x = np.zeros(block.nstates)
+
+    def output(self, t: float, values: dict) -> None:
+        """Its outputs into ``values`` from its inputs there, and its state update."""
+        u = np.array([values[s] for s in self.block.inputs], dtype=float)
+        if self.linear:
+            y = self.C @ self.x + self.D @ u if self.block.nstates else self.D @ u
+            if self.block.nstates:
+                self.x = self.A @ self.x + self.B @ u
+        else:
+            y = np.asarray(self.block.system.output(t, np.zeros(0), u), dtype=float)
+        values.update(zip(self.block.outputs, np.ravel(y), strict=True))
+
+
+def _run_python_control_sampled(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *,
+                                digital: DigitalConfig, rtol: float, atol: float, method: str,
+                                saturate: bool, progress=None):
+    """The multi-rate digital controller on the python-control engine.
+
+    python-control cannot interconnect a discrete-time controller with a continuous-time
+    plant (:func:`control.interconnect` needs one timebase), so this runs the loop by
+    hand: the wiring's controller blocks (the controller part of its schedule) are
+    stepped in Python at their groups' ticks -- each linear block by
+    :func:`control.sample_system` (ZOH) of its continuous system, the command law by its
+    python-control system -- with the groups, holds and computation delays of the fast
+    engine; the other blocks (mixer, rotors, plant) are the wiring's interconnection,
+    integrated from one attitude tick to the next by :func:`control.input_output_response`
+    with the held commands.  One ``input_output_response`` call per tick: slow (about
+    10 ms per tick on this machine under load), a reference, not a workhorse.
+    """
+    from qarm_ctrl.controller.blocks import connect
+
+    drive = _scenario_signals(sc)
+    wiring = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate).driven(
+        _active(drive))
+    order, n_controller = wiring.schedule()
+    ctrl_blocks, rest = order[:n_controller], order[n_controller:]
+    period_a = 1.0 / digital.rate("attitude")
+    every = int(round(digital.rate("attitude") / digital.rate("position")))
+    seen_command, groups = False, {}
+    for b in ctrl_blocks:
+        seen_command = seen_command or b.kind == "command"
+        groups[b.name] = "attitude" if seen_command else "position"
+    blocks = [_SampledBlock(b, period_a * (every if groups[b.name] == "position" else 1))
+              for b in ctrl_blocks]
+    pos_blocks = [sb for sb in blocks if groups[sb.block.name] == "position"]
+    att_blocks = [sb for sb in blocks if groups[sb.block.name] == "attitude"]
+    ctrl_out = [u for b in ctrl_blocks for u in b.outputs]
+    held_in = [u for u in ctrl_out if any(u in b.inputs for b in rest)]
+    ext_in = [u for u in wiring.inputs if any(u in b.inputs for b in rest)]
+    rest_out = [u for b in rest for u in b.outputs]
+    sys = connect([b.system for b in rest], inputs=held_in + ext_in, outputs=rest_out,
+                  name="plant_side")
+    offsets, first = {}, 0
+    for b in rest:
+        offsets[b.name] = first
+        first += b.nstates
+    plant = wiring.block("plant")
+    X = np.zeros(sys.nstates)
+    x0 = sc.initial_state()
+    X[offsets[plant.name]:offsets[plant.name] + plant.nstates] = x0
+    for b in rest:
+        if b.kind == "rotors":
+            X[offsets[b.name]:offsets[b.name] + b.nstates] = _initial_rotor_speeds(ctrl.params,
+                                                                                   x0)
+    if sc.start == "bumpless":
+        start = _bumpless(ctrl, sc, drive)
+        for sb in blocks:
+            if sb.block.name in start:
+                sb.x = np.array(start[sb.block.name], dtype=float)
+
+    def scenario_at(t):
+        return {name: v0 + slope * t for name, (v0, slope) in drive.items()}
+
+    values = {u: 0.0 for u in wiring.inputs}
+    pos_names = [u for sb in pos_blocks for u in sb.block.outputs]
+    att_names = [u for sb in att_blocks for u in sb.block.outputs]
+    held = dict.fromkeys(pos_names + att_names, 0.0)
+    pending: dict[str, dict] = {}
+    delay = digital.computation_delay
+
+    def latch(group, names, new):
+        if delay and group in pending:
+            held.update(pending[group])
+        else:
+            held.update({u: new[u] for u in names})
+        pending[group] = {u: new[u] for u in names}
+
+    def tick(k, t, state_values):
+        values.update(scenario_at(t))
+        values.update(state_values)
+        if k % every == 0:
+            for sb in pos_blocks:
+                sb.output(t, values)
+            latch("position", pos_names, values)
+        values.update({u: held[u] for u in pos_names})    # the position outputs in force
+        for sb in att_blocks:
+            sb.output(t, values)
+        latch("attitude", att_names, values)
+
+    t_end = float(t_out[-1])
+    n_ticks = int(math.floor(t_end / period_a + 1e-9))
+    ticks = np.arange(n_ticks + 1) * period_a
+    i_out = 0
+    m = t_out.size
+    sig = np.full((m, _NSIG), np.nan)
+    carriers = {name: wiring.carrier(name) for name in SIGNALS}
+    limits_pos = [(plant.outputs.index(s), r) for s, r in _DIVERGENCE_POSITIONS]
+    limits_ang = [plant.outputs.index(s) for s in _DIVERGENCE_ANGLES]
+    p = ctrl.params
+    nfev = 0
+    status = 0
+
+    def record(j, t, out_rest):
+        row = {**scenario_at(t), **dict(zip(rest_out, out_rest, strict=True)), **held}
+        for name in SIGNALS:
+            c = carriers[name]
+            if c in row:
+                sig[j, _S[name]] = row[c]
+        flag = mix_kernel(*(row[c] for c in COMMAND_NAMES), p.k_T, p.k_Q, p.d, p.omega_min,
+                          p.omega_max)[8]
+        sig[j, _S[_SATURATED]] = 1.0 if (flag and saturate) else 0.0
+
+    def plant_values(out_rest):
+        """What the controller reads from the plant side: the plant's states."""
+        return {u: v for u, v in zip(rest_out, out_rest, strict=True) if u in plant.states}
+
+    U0 = np.zeros(sys.ninputs)
+    out_now = np.asarray(sys.output(0.0, X, U0))
+    for k, t in enumerate(ticks):
+        tick(k, t, plant_values(out_now))
+        t_next = min(ticks[k + 1], t_end) if k + 1 < ticks.size else t_end
+        last = k + 1 >= ticks.size
+        if t_next <= t + 1e-12 * max(1.0, t_end):      # the run ends on this tick
+            out_now = np.asarray(sys.output(t, X, _inputs_at(held, held_in, ext_in,
+                                                               scenario_at(t))))
+            while i_out < m and t_out[i_out] <= t + 1e-12:
+                record(i_out, t_out[i_out], out_now)
+                i_out += 1
+            break
+        inside = t_out[(t_out >= t - 1e-12) & (t_out < t_next - 1e-12)] if not last else \
+            t_out[t_out >= t - 1e-12]
+        T_eval = np.unique(np.concatenate([[t], inside, [t_next]]))
+        U = np.column_stack([_inputs_at(held, held_in, ext_in, scenario_at(tt))
+                             for tt in (t, t_next)])
+        resp = control.input_output_response(
+            sys, np.array([t, t_next]), U, X, t_eval=T_eval, solve_ivp_method=method,
+            solve_ivp_kwargs={"rtol": rtol, "atol": atol})
+        nfev += int(getattr(resp, "nfev", 0) or 0)
+        Y = np.asarray(resp.outputs)
+        X = np.asarray(resp.states)[:, -1]
+        for col, tt in enumerate(T_eval):
+            if i_out < m and abs(t_out[i_out] - tt) <= 1e-12 and (tt < t_next - 1e-12
+                                                                   or last):
+                record(i_out, tt, Y[:, col])
+                i_out += 1
+        out_now = Y[:, -1]
+        po = {u: v for u, v in zip(rest_out, out_now, strict=True) if u in plant.outputs}
+        bad = not np.all(np.isfinite(X)) or any(
+            abs(po[plant.outputs[i]]) > DIVERGENCE_ANGLE for i in limits_ang) or any(
+            abs(po[plant.outputs[i]] - scenario_at(t_next)[r]) > DIVERGENCE_POSITION
+            for i, r in limits_pos)
+        if bad:
+            status = 1
+            sig = sig[:max(i_out, 1)]
+            return sig, t_out[:max(i_out, 1)].copy(), status, {"solver": method,
+                                                               "nfev": nfev}
+        if progress is not None:
+            progress(t_next, t_end)
+    return sig[:i_out], t_out[:i_out].copy(), status, {"solver": method, "nfev": nfev,
+                                                       "ticks": int(ticks.size)}
+
+
+def _inputs_at(held: dict, held_in: list, ext_in: list, scen: dict) -> np.ndarray:
+    """The plant side's inputs: the held commands, then the scenario's signals."""
+    return np.array([held[u] for u in held_in] + [scen.get(u, 0.0) for u in ext_in])
+
+
 def simulate(
     scenario: str | Scenario,
     *,
@@ -1617,8 +1808,8 @@ def simulate(
     computation_delay : bool
         With ``sample_time``: apply each sample's output one sample later.
     digital : DigitalConfig or dict, optional
-        The multi-rate digital controller (fast engine only; the design's
-        ``design.digital`` by default, if it has one): the position group
+        The multi-rate digital controller (the design's ``design.digital`` by default,
+        if it has one): the position group
         (:func:`~qarm_ctrl.controller.digital.rate_group`: the position PID) at
         ``position_rate``, the attitude group (the command law, the attitude PID, the
         observer, the feed-forward) at ``attitude_rate``, each with a zero-order hold of
@@ -1626,7 +1817,11 @@ def simulate(
         ``A, B`` at its own period; with ``computation_delay`` each group applies the
         output of its tick k at its tick k + 1.  The position group's outputs in force
         are what the attitude group reads.  A continuous-time controller if
-        ``digital.attitude_rate == 0``.  Not with ``sample_time``.
+        ``digital.attitude_rate == 0``.  Not with ``sample_time``.  On
+        ``engine="python-control"`` the same groups run stepped in Python (each block
+        by :func:`control.sample_system`) around the python-control plant side,
+        integrated tick by tick (:func:`_run_python_control_sampled`; slow: a
+        reference).
     controller_hook : callable, optional
         A Python sampled controller (fast engine only): ``hook.rate`` [Hz],
         ``hook.mode`` (``"position"`` or ``"cascade"``), optional
@@ -1698,10 +1893,6 @@ def simulate(
         if sample_time is not None:
             raise ValueError("sample_time: give either sample_time (one rate) or a sampled "
                              "digital config (digital.attitude_rate > 0), not both")
-        if engine != "fast":
-            raise ValueError(f"digital.attitude_rate = {digital.attitude_rate:g}: a sampled "
-                             "controller runs on engine='fast' only (docs/simulation.md, "
-                             "'Sampled controllers')")
     if controller_hook is not None:
         if engine != "fast":
             raise ValueError("controller_hook: a Python sampled controller runs on "
@@ -1744,6 +1935,10 @@ def simulate(
                                          computation_delay=computation_delay,
                                          digital=digital, hook=controller_hook,
                                          progress=progress)
+    elif digital is not None and digital.sampled:
+        sig, t, status, meta = _run_python_control_sampled(
+            ctrl, sc, t_out, digital=digital, rtol=rtol, atol=atol, method=method,
+            saturate=saturate, progress=progress)
     else:
         sig, t, status, meta = _run_python_control(ctrl, sc, t_out, rtol=rtol, atol=atol,
                                                      method=method, saturate=saturate,
