@@ -1588,12 +1588,14 @@ def _run_python_control_sampled(ctrl: PaperController, sc: Scenario, t_out: np.n
     python-control system -- with the groups, holds and computation delays of the fast
     engine; the other blocks (mixer, rotors, plant) are the wiring's interconnection,
     integrated from one attitude tick to the next by :func:`control.input_output_response`
-    with the held commands.  One ``input_output_response`` call per tick: slow (about
-    10 ms per tick on this machine under load), a reference, not a workhorse.
+    with the held commands (the scenario's signals interpolated linearly inside a tick,
+    as that engine does between its output samples: exact for straight-line signals).
+    One ``input_output_response`` call per tick: slow (5-10 ms per tick on this machine
+    under load), a reference, not a workhorse.
     """
     from qarm_ctrl.controller.blocks import connect
 
-    drive = _scenario_signals(sc)
+    drive = sc.signals()
     wiring = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate).driven(
         _active(drive))
     order, n_controller = wiring.schedule()
@@ -1633,7 +1635,7 @@ def _run_python_control_sampled(ctrl: PaperController, sc: Scenario, t_out: np.n
                 sb.x = np.array(start[sb.block.name], dtype=float)
 
     def scenario_at(t):
-        return {name: v0 + slope * t for name, (v0, slope) in drive.items()}
+        return {name: float(sig(t)[0]) for name, sig in drive.items()}
 
     values = {u: 0.0 for u in wiring.inputs}
     pos_names = [u for sb in pos_blocks for u in sb.block.outputs]
