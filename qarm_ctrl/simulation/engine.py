@@ -12,8 +12,15 @@ same blocks compiled (numba), every signal index generated from the wiring's nam
 metrics' integrands as quadrature states and a divergence watch
 (:data:`DIVERGENCE_ANGLE`, :data:`DIVERGENCE_POSITION`).
 
-See docs/simulation.md (the engines, the integrator, divergence) and
-docs/realism.md (rotor lag, the bumpless start, metrics from the integrator).
+Sampled controllers: ``sample_time=`` (one task), ``digital=`` (the multi-rate digital
+controller of controller/digital.py, on both engines: the python-control engine steps
+the blocks in Python between ``input_output_response`` calls, because python-control
+cannot interconnect a discrete controller with a continuous plant) and
+``controller_hook=`` (a Python sampled controller, issue 16's MPC).
+
+See docs/simulation.md (the engines, the integrator, divergence, §1.6 sampled
+controllers) and docs/realism.md (rotor lag, the bumpless start, metrics from the
+integrator).
 """
 
 from __future__ import annotations
