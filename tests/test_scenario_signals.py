@@ -217,3 +217,65 @@ def test_shipped_contact_push_and_wall_errors():
             _push(1.0, **change)
     with pytest.raises(ValueError, match=r"\[contact\] needs normal"):
         _scenario(contact={"position": [1, 0, 0], "stiffness": 1.0})
+
+
+# -- wind: steady plus a 1-cosine gust, as drag ------------------------------------------
+
+def test_gust_signal_is_the_one_minus_cosine():
+    """The gust's quintic Hermite pieces against the closed form (1e-9 of A)."""
+    from qarm_ctrl.simulation.wind import Wind
+
+    w = Wind(velocity=(2.0, 0.0, -0.5), gust_start=5.0, gust_duration=2.0,
+             gust_amplitude=(3.0, -1.0, 0.0))
+    t = np.linspace(0.0, 10.0, 20001)
+    closed = np.array([2.0, 0.0, -0.5])[:, None] + np.array([3.0, -1.0, 0.0])[:, None] * (
+        np.where((t >= 5) & (t <= 7), 0.5 * (1 - np.cos(np.pi * (t - 5))), 0.0))
+    for k, s in enumerate(w.signals()):
+        np.testing.assert_allclose(s(t), closed[k], atol=3e-9)
+
+
+def test_steady_wind_is_held_by_tilting_into_it():
+    """Hovering in a steady 5 m/s wind, the vehicle is at rest, so the drag
+    k |w|^2 = rho C_D A w^2 / 2 is balanced by the thrust's tilt: T sin(-theta) = F,
+    T cos(theta) = m g (Newton on the whole vehicle; 1e-3, measured 2e-4)."""
+    from qarm_ctrl.params import QuadArmParams
+
+    p = QuadArmParams()
+    sc = _scenario(duration=60.0, reference={"position": [0.0, 0.0, 5.0]},
+                   wind={"velocity": [5.0, 0.0, 0.0], "drag_area": 0.05})
+    r = simulate(sc, controller="dob")
+    F = 0.5 * 1.225 * 0.05 * 25.0
+    T, th = r["T"][-1], r["theta"][-1]
+    assert -T * math.sin(th) == pytest.approx(F, rel=1e-3)
+    assert T * math.cos(th) == pytest.approx(p.m_total * p.g, rel=1e-4)
+    assert abs(r["x"][-1]) < 1e-3 and abs(r["phi"]).max() < 1e-9
+
+
+def test_gust_pushes_during_the_gust_only():
+    """(The observer estimates torques, not a force at the body: both controllers see
+    the gust alike -- docs/simulation.md 2.3.)"""
+    sc = _scenario(duration=12.0, reference={"position": [0.0, 0.0, 5.0]},
+                   wind={"gust_start": 2.0, "gust_duration": 3.0,
+                         "gust_amplitude": [0.0, 6.0, 0.0]})
+    base = simulate(sc, controller="baseline")
+    dob = simulate(sc, controller="dob")
+    for r in (base, dob):
+        i = np.argmax(np.abs(r["y"]))
+        assert 2.0 < r.t[i] < 8.0 and r["y"][i] > 0.0          # pushed along +y, in the gust
+        assert abs(r["y"][r.t < 2.0]).max() < 1e-9             # nothing before it
+
+
+@pytest.mark.parametrize("wind, message", [
+    ({"speed": 3.0}, "unknown key wind.speed"),
+    ({"drag_area": -0.1}, r"wind.drag_area = -0.1: must be a finite number >= 0"),
+    ({"gust_duration": 0.0}, "wind.gust_duration = 0.0"),
+    ({"velocity": [1.0, 2.0]}, "wind.velocity"),
+])
+def test_wind_bad_input_names_the_key(wind, message):
+    with pytest.raises(ValueError, match=message):
+        _scenario(wind=wind)
+
+
+def test_wind_needs_the_fast_engine():
+    with pytest.raises(ValueError, match="wind: the wind is modelled by engine='fast' only"):
+        simulate(_scenario(wind={"velocity": [1.0, 0, 0]}), engine="python-control")

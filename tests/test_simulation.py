@@ -167,8 +167,8 @@ def test_bad_input_gets_one_clear_error(tmp_path):
     bad.write_text('name = "s"\n[arm]\nq2 = 1.0\n')
     with pytest.raises(ValueError, match=r"unknown key arm.q2; allowed in \[arm\]: q1"):
         load_scenario(bad)
-    bad.write_text('name = "s"\nwind = 3\n')
-    with pytest.raises(ValueError, match=r"unknown scenario key 'wind'"):
+    bad.write_text('name = "s"\nweather = 3\n')
+    with pytest.raises(ValueError, match=r"unknown scenario key 'weather'"):
         load_scenario(bad)
     bad.write_text('name = "s"\ncontrollers = ["mpc"]\n')
     with pytest.raises(ValueError, match=r"controller 'mpc' unknown; available: baseline"):

@@ -107,6 +107,13 @@ def state_derivative_kernel(state, inputs, p, out):  # pragma: no cover - compil
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def prescribed_state_derivative_work(state, inputs, p, out, M, F):  # pragma: no cover
+    """:func:`prescribed_state_derivative_force_work` without a body force."""
+    return prescribed_state_derivative_force_work(state, inputs, p, out, M, F, 0.0, 0.0, 0.0)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def prescribed_state_derivative_force_work(state, inputs, p, out, M, F, fb0, fb1,
+                                           fb2):  # pragma: no cover
     r""":func:`prescribed_state_derivative_kernel` with caller-owned work space.
 
     ``M`` (7, 7) and ``F`` (7,) are float64 scratch arrays; nothing is allocated
@@ -115,7 +122,11 @@ def prescribed_state_derivative_work(state, inputs, p, out, M, F):  # pragma: no
 
     ``inputs[4]`` is ``ddq1``.  ``mass_forcing`` reads that slot as ``tau_j``,
     which enters ``F[6]`` alone with unit coefficient, so ``F[6] - ddq1`` is the
-    joint-row forcing at ``tau_j = 0``.  The first six rows of
+    joint-row forcing at ``tau_j = 0``.  ``fb0, fb1, fb2``: a force [N] at the body
+    origin in world axes (the wind's, :mod:`qarm_ctrl.simulation.wind`); its
+    generalised force is itself on the three translational rows and nothing on the
+    others (the partial velocities of the body origin are the identity for the
+    world-frame speeds and zero for the body rates and the joint rate).  The first six rows of
     :math:`M\dot u = F` are then solved for the body accelerations by block
     elimination: the translational block of ``M`` is the total mass times the
     identity (the generalised speeds are the world-frame velocity of the body
@@ -126,9 +137,9 @@ def prescribed_state_derivative_work(state, inputs, p, out, M, F):  # pragma: no
     ddq1 = inputs[4]
     m = M[0, 0]
     # Right-hand sides with the joint acceleration moved over: f (translation), r (rotation).
-    f0 = F[0] - M[0, 6] * ddq1
-    f1 = F[1] - M[1, 6] * ddq1
-    f2 = F[2] - M[2, 6] * ddq1
+    f0 = F[0] + fb0 - M[0, 6] * ddq1
+    f1 = F[1] + fb1 - M[1, 6] * ddq1
+    f2 = F[2] + fb2 - M[2, 6] * ddq1
     r0 = F[3] - M[3, 6] * ddq1 - (M[0, 3] * f0 + M[1, 3] * f1 + M[2, 3] * f2) / m
     r1 = F[4] - M[4, 6] * ddq1 - (M[0, 4] * f0 + M[1, 4] * f1 + M[2, 4] * f2) / m
     r2 = F[5] - M[5, 6] * ddq1 - (M[0, 5] * f0 + M[1, 5] * f1 + M[2, 5] * f2) / m

@@ -56,6 +56,7 @@ from qarm_ctrl.model.coupled import (
     PRESCRIBED_INPUT_NAMES,
     STATE_NAMES,
     end_effector_kernel,
+    prescribed_state_derivative_force_work,
     prescribed_state_derivative_work,
 )
 from qarm_ctrl.model.kinematics import end_effector_position
@@ -66,7 +67,13 @@ from qarm_ctrl.simulation.contact import PACKED as _CONTACT_PACKED
 from qarm_ctrl.simulation.contact import contact_force_kernel
 from qarm_ctrl.simulation.result import SIGNALS, SimulationResult, compute_metrics
 from qarm_ctrl.simulation.scenarios import Scenario, load_scenario
-from qarm_ctrl.simulation.signals import Signal, pack_signals, signal_rate, signal_value
+from qarm_ctrl.simulation.signals import (
+    Signal,
+    pack_signals,
+    signal_rate,
+    signal_value,
+    signal_value_at,
+)
 
 __all__ = ["simulate", "ENGINES", "DIVERGENCE_ANGLE", "DIVERGENCE_POSITION",
            "SimulationDiverged", "history_limit", "HOOK_REFERENCE", "HOOK_OUTPUTS"]
@@ -298,8 +305,18 @@ def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F,
     p = _ROW_PLANT * _WIDTH                 # the states' derivative into dX, tau_j out
     for k in range(_PLANT_IN):
         up[k] = src[prog[p + _PORTS + k]]
-    src[prog[p + _PORTS + _PLANT_IN]] = prescribed_state_derivative_work(
-        src, up, pp, dX, Mw, F)
+    o = prog[p + _ARG]                      # wind (wind.py): drag at the body origin
+    if o > 0:
+        kd = sc[o]
+        rx = signal_value_at(sc, o + 1, 0, t) - src[6]       # air relative to the body
+        ry = signal_value_at(sc, o + 1, 1, t) - src[7]
+        rz = signal_value_at(sc, o + 1, 2, t) - src[8]
+        sp = kd * math.sqrt(rx * rx + ry * ry + rz * rz)
+        src[prog[p + _PORTS + _PLANT_IN]] = prescribed_state_derivative_force_work(
+            src, up, pp, dX, Mw, F, sp * rx, sp * ry, sp * rz)
+    else:
+        src[prog[p + _PORTS + _PLANT_IN]] = prescribed_state_derivative_work(
+            src, up, pp, dX, Mw, F)
     _state_rows(prog, _ROW_DERIV, hold_pos, ci, cv, src, dX)      # the linear blocks' states
     _state_rows(prog, _ROW_DERIV_ATT, hold_att, ci, cv, src, dX)
     _stage_rows(prog, _ROW_DERIV_REST, ci, cv, src, dX)
@@ -827,15 +844,15 @@ class _Layout:
     held_names: tuple[str, ...] = ()
     n_cmd_held: int = 0
 
-    def bind(self, drive: dict[str, Signal], contact=None
+    def bind(self, drive: dict[str, Signal], contact=None, wind=None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For a scenario's signals (name -> :class:`Signal`) and its wall (a
         :class:`~qarm_ctrl.simulation.contact.Contact` or None): the program with its
         ramps (the signals that vary, recomputed at each evaluation; with a wall, the
         end-effector force too, which the wall's force is added to), the scenario vector
         (:func:`~qarm_ctrl.simulation.signals.pack_signals`, then the wall's record and
-        the indices of ``fe_x, fe_y, fe_z``) and the signal vector with the constant
-        signals written."""
+        the indices of ``fe_x, fe_y, fe_z``; then the wind's :meth:`Wind.pack`) and the
+        signal vector with the constant signals written."""
         sigs = [drive[s] for s in self.scenario]
         values = [sig.initial for sig in sigs]
         prog = self.prog.copy()
@@ -847,6 +864,9 @@ class _Layout:
         if contact is not None:
             prog[_ROW_RAMPS, _ARG] = svec.size
             svec = np.concatenate([svec, contact.pack(), np.array(fe, dtype=float)])
+        if wind is not None:
+            prog[_ROW_PLANT, _ARG] = svec.size
+            svec = np.concatenate([svec, wind.pack()])
         src = np.zeros(self.n_src)
         src[self.n_states:self.n_states + len(values)] = values
         return np.ascontiguousarray(prog.ravel()), svec, src
@@ -1256,7 +1276,7 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
         active += [f"fe_{a}" for a in "xyz" if f"fe_{a}" not in active]
     wiring = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate).driven(active)
     lay = _layout(wiring, tuple(drive))
-    prog, svec, src = lay.bind(drive, sc.contact)
+    prog, svec, src = lay.bind(drive, sc.contact, sc.wind)
     X = np.zeros(lay.n_states)
     X[:len(lay.plant_states)] = sc.initial_state()
     held = np.zeros(_H0 + lay.n_held)
@@ -1914,6 +1934,9 @@ def simulate(
         raise ValueError(f"max_steps = {max_steps!r}: must be a positive integer")
     rtol, atol = _check_positive(rtol, "rtol"), _check_positive(atol, "atol")
     params = params or QuadArmParams()
+    if sc.wind is not None and engine != "fast":
+        raise ValueError("wind: the wind is modelled by engine='fast' only "
+                         "(docs/simulation.md, section 2.3)")
     if sc.contact is not None:
         if engine != "fast":
             raise ValueError("contact: the wall is modelled by engine='fast' only "

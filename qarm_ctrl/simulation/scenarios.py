@@ -45,6 +45,7 @@ from qarm_ctrl.controller.blocks import VARIANTS
 from qarm_ctrl.params import GAIN_PRESETS
 from qarm_ctrl.simulation.contact import CONTACT_KEYS, Contact
 from qarm_ctrl.simulation.signals import Signal, _check_finite_rows
+from qarm_ctrl.simulation.wind import WIND_KEYS, Wind
 
 __all__ = ["Scenario", "SCENARIO_NAMES", "STARTS", "load_scenario", "scenario_names"]
 
@@ -55,6 +56,7 @@ _SECTIONS = {
     "force": ("start", "end", "table"),
     "disturbance": ("torque",),
     "contact": CONTACT_KEYS,
+    "wind": WIND_KEYS,
 }
 _TOP = ("name", "description", "duration", "gains", "controllers", "start")
 #: How the controllers start (docs/assumptions.md §23): ``"cold"`` (every controller
@@ -121,6 +123,9 @@ class Scenario:
     #: A wall the end effector can push (:class:`~qarm_ctrl.simulation.contact.Contact`);
     #: None: free space.
     contact: Contact | None = None
+    #: Steady wind and a 1-cosine gust (:class:`~qarm_ctrl.simulation.wind.Wind`);
+    #: None: still air.
+    wind: Wind | None = None
     source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -304,6 +309,8 @@ class Scenario:
             out["force"] = {"table": [list(r) for r in self.force_table]}
         if self.contact is not None:
             out["contact"] = self.contact.to_dict()
+        if self.wind is not None:
+            out["wind"] = self.wind.to_dict()
         return out
 
     @classmethod
@@ -398,6 +405,11 @@ class Scenario:
                                         tuple(c["normal"]) if isinstance(c["normal"], list)
                                         else c["normal"], c["stiffness"],
                                         c.get("damping", 0.0))
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{source}: {exc}") from None
+        if "wind" in data:
+            try:
+                kw["wind"] = Wind.from_dict(sec["wind"])
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"{source}: {exc}") from None
         if "waypoints" in sec["arm"] and "q1" not in sec["arm"]:

@@ -27,13 +27,15 @@ round-off.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 
-__all__ = ["Signal", "DEGREE", "pack_signals", "signal_value", "signal_rate"]
+__all__ = ["Signal", "DEGREE", "pack_signals", "signal_value", "signal_rate",
+           "signal_value_at"]
 
 #: Highest power of a segment's polynomial (a quintic: minimum jerk).
 DEGREE = 5
@@ -136,6 +138,46 @@ class Signal:
             rows.insert(0, (float(p[0]), 0.0, 0.0, 0.0, 0.0, 0.0))
         return cls(tuple(breaks), tuple(rows))
 
+    @classmethod
+    def hermite(cls, times: Sequence[float], f, df, ddf) -> Signal:
+        """Quintic Hermite interpolation of a smooth function: on each segment the
+        quintic with ``f``, ``df``, ``ddf`` (callables of t) at both ends; extrapolated
+        beyond the last time by the last segment's polynomial.
+
+        Raises
+        ------
+        ValueError
+            For times that do not increase.
+        """
+        t = _increasing(times, "hermite")
+        rows = []
+        for a, b in zip(t[:-1], t[1:], strict=True):
+            h = b - a
+            c0, c1, c2 = float(f(a)), float(df(a)), 0.5 * float(ddf(a))
+            rhs = np.array([f(b) - (c0 + c1 * h + c2 * h * h), df(b) - (c1 + 2 * c2 * h),
+                            ddf(b) - 2 * c2], dtype=float)
+            A = np.array([[h**3, h**4, h**5], [3 * h**2, 4 * h**3, 5 * h**4],
+                          [6 * h, 12 * h**2, 20 * h**3]])
+            c3, c4, c5 = np.linalg.solve(A, rhs)
+            rows.append((c0, c1, c2, float(c3), float(c4), float(c5)))
+        return cls(tuple(float(v) for v in t), tuple(rows))
+
+    @classmethod
+    def joined(cls, pieces: Sequence[Signal]) -> Signal:
+        """Signals joined in time: each piece's segments from its first break to the
+        next piece's first break (the last piece's to its end)."""
+        breaks: list[float] = []
+        rows: list[tuple[float, ...]] = []
+        for k, piece in enumerate(pieces):
+            end = pieces[k + 1].breaks[0] if k + 1 < len(pieces) else math.inf
+            for j, c in enumerate(piece.coeffs):
+                if piece.breaks[j] < end:
+                    breaks.append(piece.breaks[j])
+                    rows.append(c)
+        last = pieces[-1]
+        breaks.append(max(last.breaks[-1], breaks[-1] + 1.0))
+        return cls(tuple(breaks), tuple(rows))
+
     # -- evaluation -------------------------------------------------------------------
     def _segments(self, t: np.ndarray) -> np.ndarray:
         b = np.asarray(self.breaks)
@@ -194,8 +236,8 @@ def pack_signals(signals: Sequence[Signal]) -> np.ndarray:
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _locate(sc, e, t):  # pragma: no cover - compiled
-    off = int(sc[1 + e])
+def _locate(sc, base, e, t):  # pragma: no cover - compiled
+    off = base + int(sc[base + 1 + e])
     m = int(sc[off])
     k = m - 1
     while k > 0 and t < sc[off + 1 + k]:
@@ -204,17 +246,23 @@ def _locate(sc, e, t):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
-def signal_value(sc, e, t):  # pragma: no cover - compiled
-    """Signal ``e`` of :func:`pack_signals`'s array at time ``t`` (Horner's rule)."""
-    c, tau = _locate(sc, e, t)
+def signal_value_at(sc, base, e, t):  # pragma: no cover - compiled
+    """Signal ``e`` of a :func:`pack_signals` array stored from ``sc[base]`` on."""
+    c, tau = _locate(sc, base, e, t)
     return sc[c] + tau * (sc[c + 1] + tau * (sc[c + 2] + tau * (
         sc[c + 3] + tau * (sc[c + 4] + tau * sc[c + 5]))))
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def signal_value(sc, e, t):  # pragma: no cover - compiled
+    """Signal ``e`` of :func:`pack_signals`'s array at time ``t`` (Horner's rule)."""
+    return signal_value_at(sc, 0, e, t)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def signal_rate(sc, e, t):  # pragma: no cover - compiled
     """d/dt of signal ``e`` at time ``t``."""
-    c, tau = _locate(sc, e, t)
+    c, tau = _locate(sc, 0, e, t)
     return sc[c + 1] + tau * (2.0 * sc[c + 2] + tau * (3.0 * sc[c + 3] + tau * (
         4.0 * sc[c + 4] + tau * 5.0 * sc[c + 5])))
 
