@@ -220,6 +220,34 @@ def test_tune_the_altitude_loop_and_the_check_agrees():
     assert "damping >= 0.3" in res.header() and "seed 1" in res.header()
 
 
+def res_before(gs):
+    ev = GoalEvaluator(gs, vehicles_of(PAPER, gs), [math.radians(a) for a in gs.arm_angles_deg])
+    return ev.records(ev.values(PAPER.controller_blocks()), gs.arm_angles_deg)
+
+
+def test_tune_over_campaign_samples_is_met_on_the_check():
+    """Goals over two of the payload-and-inertia campaign's draws (payload masses
+    included): the tuned result is met on the independent path at every arm angle and
+    sample, and the samples it was checked on are the drawn vehicles."""
+    gs = GoalSet.from_dict({
+        "arm_angles_deg": [-90.0, 90.0],
+        "goal": [{"kind": "damping", "min": 0.05},
+                 {"kind": "phase_margin", "min": 45.0, "points": ["az"]}],
+        "samples": {"campaign": "campaigns/payload-and-inertia.toml", "n": 2, "seed": 1}})
+    # the paper's gains: the payload draws are unstable with the arm up (the campaign's
+    # divergences); the pitch and altitude gains make them stable, damped and the
+    # altitude loop's PM 45 deg
+    assert min(r.value for r in res_before(gs) if r.goal == "damping") < 0
+    free = [f"gains.k{k}_{a}" for a in ("z", "theta") for k in "pid"] + ["gains.g_2"]
+    res = tune(PAPER, gs, free=free, seed=0)
+    assert res.met, res.verdict
+    assert {r.vehicle for r in res.check} == {0, 1, 2}
+    assert all(r.met for r in res.check)
+    masses = [v.m_2 for v in vehicles_of(PAPER, gs)]
+    assert masses[0] == PAPER.params.m_2 and all(m > PAPER.params.m_2 for m in masses[1:])
+    assert "[samples]" in res.header() and "payload-and-inertia" in res.header()
+
+
 def test_an_infeasible_hard_goal_is_reported_missed_with_its_margin():
     gs = GoalSet((Goal("phase_margin", min=89.0, points=("tau_y",)),),
                  arm_angles_deg=(90.0,))

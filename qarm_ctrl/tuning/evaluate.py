@@ -527,7 +527,8 @@ class GoalEvaluator:
             The values, and with ``tangents`` also their derivatives: goal index ->
             array (n_configs, n_points_of_goal, n_directions) -- exact first derivatives
             of the values as computed (where a value is attained at a kink, the
-            derivative of the branch attaining it).
+            derivative of the branch attaining it).  Key -1: each closed loop's smallest
+            damping ratio (n_configs, 1); key -2: 1.0 where the loop is stable, else 0.0.
         """
         from qarm_ctrl.controller.fast import LinearLoop
 
@@ -568,6 +569,13 @@ class GoalEvaluator:
                 out[gi] = np.array([[p[0]] for p in pk])
                 if nv is not None:
                     jac[gi] = np.array([[p[1]] for p in pk])
+        # per closed loop, for the solver's stability term: the smallest damping ratio
+        # (key -1) and whether the loop is stable (key -2; 1 or 0)
+        out[-1] = np.array([r["damping"] for r in per])
+        out[-2] = np.array([[float(r["stable"][0])] for r in per])
+        if nv is not None:
+            jac[-1] = np.array([r["d_damping"] for r in per])
+            jac[-2] = np.zeros((len(per), 1, nv))
         return out if nv is None else (out, jac)
 
     def _one(self, loop, lam, V, dA, dsub, nv) -> dict[str, np.ndarray]:

@@ -45,6 +45,7 @@ _DISCRETE = {"config.q_order": (1, 2, 3), "config.derivative": ("error", "measur
 _CONTINUOUS_CONFIG = ("config.derivative_filter",)
 _FD_STEP = 1e-5          # forward differences of the whole evaluation (gradient="fd")
 _TANGENT_STEP = 1e-7     # relative step of the block-matrix tangents (gradient="exact")
+_UNSTABLE = 1.0          # an unstable loop's margin goals: violation 1 - zeta_min (>= 1)
 _HARD_MARGIN = 0.02      # phase 1 stops at t = -margin: every hard goal met with 2 % of its
                          # scale to spare, so the independent check's round-off cannot flip it
 _STALL_WINDOW, _STALL_TOL = 5, 1e-3
@@ -473,39 +474,63 @@ def violation_vectors(goals: GoalSet, values: dict[int, np.ndarray]
                       ) -> tuple[np.ndarray, np.ndarray]:
     """(hard, soft) normalised violations of every goal instance (<= 0 met); soft ones
     weighted."""
-    hard, soft = [], []
-    for gi, g in enumerate(goals.goals):
-        v = [x for val in values[gi].ravel() for x in g.violations(float(val))]
-        (hard if g.hard else soft).extend(v if g.hard else [g.weight * x for x in v])
-    return np.asarray(hard, float), np.asarray(soft, float)
+    return _violations(goals, values, None)[:2]
 
 
 def violation_jacobians(goals: GoalSet, values: dict[int, np.ndarray],
                         jac: dict[int, np.ndarray]):
     """(hard, soft) violations as :func:`violation_vectors` and their Jacobians (rows in
     the same order; zero where a violation is clipped at -1 or the value is not finite)."""
+    return _violations(goals, values, jac)
+
+
+def _violations(goals: GoalSet, values: dict[int, np.ndarray], jac):
+    """The violations, and with ``jac`` their Jacobians.
+
+    A margin, sensitivity or peak goal of an unstable closed loop has a stand-in value
+    (PM 0, Ms 1e3, ...) with no slope; its violation there is ``1 - zeta_min`` instead
+    (zeta_min < 0: the loop's least damped pole, :data:`_UNSTABLE`), so the solver is
+    pulled towards stability rather than resting on a flat violation of 1 (it is >= 1,
+    as the stand-ins' violations are)."""
+    from qarm_ctrl.tuning.goals import POINT_GOALS
+
+    stable = values.get(-2)
+    zeta = values.get(-1)
+    dzeta = None if jac is None or -1 not in jac else jac[-1]
     hard, soft, jh, js = [], [], [], []
     for gi, g in enumerate(goals.goals):
         vals = values[gi].ravel()
-        d = jac[gi].reshape(vals.size, -1)
-        for val, dv in zip(vals, d, strict=True):
+        d = None if jac is None else jac[gi].reshape(vals.size, -1)
+        per = max(1, vals.size // max(1, values[gi].shape[0]))
+        by_loop = stable is not None and (g.kind in POINT_GOALS or g.kind == "peak_gain")
+        for i, val in enumerate(vals):
             val = float(val)
+            c = i // per
+            unstable = by_loop and stable[c, 0] == 0.0
             for sign, bound in ((-1.0, g.min), (1.0, g.max)):
                 if bound is None:
                     continue
-                raw = sign * (val - bound) / g.scale
-                clipped = math.isnan(raw) or raw < -1.0 or not math.isfinite(val)
-                v = 10.0 if math.isnan(raw) else max(-1.0, raw)
-                grad = np.zeros_like(dv) if clipped else sign * dv / g.scale
+                if unstable:
+                    v = _UNSTABLE * (1.0 - min(0.0, float(zeta[c, 0])))
+                    grad = None if d is None else (
+                        -_UNSTABLE * dzeta[c, 0] if zeta[c, 0] < 0 else np.zeros_like(d[i]))
+                else:
+                    raw = sign * (val - bound) / g.scale
+                    clipped = math.isnan(raw) or raw < -1.0 or not math.isfinite(val)
+                    v = 10.0 if math.isnan(raw) else max(-1.0, raw)
+                    grad = None if d is None else (
+                        np.zeros_like(d[i]) if clipped else sign * d[i] / g.scale)
                 if g.hard:
                     hard.append(v)
                     jh.append(grad)
                 else:
                     soft.append(g.weight * v)
-                    js.append(g.weight * grad)
+                    js.append(None if grad is None else g.weight * grad)
+    h, s = np.asarray(hard, float), np.asarray(soft, float)
+    if jac is None:
+        return h, s, None, None
     nv = next(iter(jac.values())).shape[-1] if jac else 0
-    return (np.asarray(hard, float), np.asarray(soft, float),
-            np.array(jh).reshape(len(hard), nv), np.array(js).reshape(len(soft), nv))
+    return h, s, np.array(jh).reshape(len(hard), nv), np.array(js).reshape(len(soft), nv)
 
 
 def _slsqp(problem: _Problem, x0: np.ndarray, lb: np.ndarray, ub: np.ndarray, phase: int,
