@@ -330,7 +330,7 @@ def _channel_tangent(ch, dsub, w: np.ndarray, cols: np.ndarray, rows: np.ndarray
     return G, Gp, dG
 
 
-def _margin_tangents(ch, dsub, wit: dict, res: dict, nv: int) -> dict[str, np.ndarray]:
+def _margin_tangents(ch, dsub, wit: dict, nv: int) -> dict[str, np.ndarray]:
     """Derivatives (m, nv) of every point goal's value from its witness (where the value
     is attained): peaks by the envelope theorem at their frequency, crossovers moved by
     the implicit-function theorem (``Re G = -1/2`` or ``Im G = 0`` held)."""
@@ -694,7 +694,7 @@ class GoalEvaluator:
         res["delay_margin"] = dm
         res["crossover"] = wc
         if nv is not None:
-            for k, v in _margin_tangents(ch, dsub, wit, res, nv).items():
+            for k, v in _margin_tangents(ch, dsub, wit, nv).items():
                 res["d_" + k] = v
         return res
 
