@@ -24,6 +24,7 @@ The load average is printed before and after (2 cores shared by several sessions
     python benchmarks/bench_mpc.py                 # 200 s runs, 3 rounds
     python benchmarks/bench_mpc.py --quick         # 20 s runs, 2 rounds
     python benchmarks/bench_mpc.py --compare       # also docs/mpc.md's comparison table
+    python benchmarks/bench_mpc.py --realism       # and the realism scenarios (§8)
 """
 
 import math
@@ -122,11 +123,54 @@ def compare(duration):
         print(f"{sc:12s} {c:18s} {vals}  {div:8s}{extra}")
 
 
+def realism():
+    """The realism issue's scenarios, paper vehicle and rotor lag 25 ms (docs/mpc.md §8)."""
+    from qarm_ctrl.design import Design
+    from qarm_ctrl.mpc import margins
+    from qarm_ctrl.params import QuadArmParams
+
+    print("\nRealism scenarios, full durations; PID + DOB vs the MPCs")
+    keys = ("rms_x_error", "rms_y_error", "rms_z_error", "max_abs_pitch_deg",
+            "max_abs_roll_deg", "rms_torque")
+    print(f"{'tau_m':>6s} {'scenario':13s} {'controller':14s} "
+          + " ".join(f"{k:>17s}" for k in keys) + "  diverged  QP/steps soft fallback")
+    for tau in (0.0, 0.025):
+        p = QuadArmParams(tau_m=tau)
+        design = Design(params=p)
+        for sc in ("torque-step", "waypoints", "contact-push"):
+            runs = [("PID + DOB", simulate(sc, design=design, controller="dob"), None)]
+            for label, d in (("MPC", "none"), ("MPC augmented", "augmented"),
+                             ("MPC dob", "dob")):
+                m = MPC(MPCConfig(disturbance=d), p)
+                r = simulate_mpc(sc, m, design=design)
+                runs.append((label, r, r.meta["mpc"]))
+            for label, r, mi in runs:
+                vals = " ".join(f"{r.metrics.get(k, math.nan):17.4g}" for k in keys)
+                extra = (f"  {mi['qp_solves']}/{mi['steps']} {mi['soft']} {mi['fallback']}"
+                         if mi else "")
+                div = f"at {r.diverged_at:.1f} s" if r.diverged else "no"
+                print(f"{tau:6.3f} {sc:13s} {label:14s} {vals}  {div:8s}{extra}")
+        print(f"margins of the unconstrained law, tau_m = {tau:g} s (min PM [deg], "
+              "min DM [ms], disk margin):")
+        for d in ("none", "augmented", "dob"):
+            res = margins(MPC(MPCConfig(disturbance=d), p))
+            print(f"  {d:10s} " + "; ".join(
+                f"{k} {min(v.phase_margin):.1f} / {1e3 * min(v.delay_margin):.0f} / "
+                f"{v.disk_margin:.3f}" for k, v in res.items()))
+
+
 if __name__ == "__main__":
     quick = "--quick" in sys.argv
     print(_load())
+    if "--only-realism" in sys.argv:
+        realism()
+        print(_load())
+        sys.exit(0)
     bench(20.0 if quick else 200.0, 2 if quick else 3)
     print(_load())
     if "--compare" in sys.argv:
         compare(20.0 if quick else 200.0)
+        print(_load())
+    if "--realism" in sys.argv:
+        realism()
         print(_load())
