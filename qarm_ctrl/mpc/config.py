@@ -198,7 +198,13 @@ class MPCConfig:
         return np.array(self.R)
 
     def replace(self, **changes) -> MPCConfig:
-        """A copy with ``changes`` (validated)."""
+        """A copy with ``changes`` (validated).
+
+        Parameters
+        ----------
+        **changes
+            Attributes to change; an unknown one is a ``ValueError`` listing the allowed.
+        """
         d = {f.name: getattr(self, f.name) for f in fields(self)}
         unknown = set(changes) - set(d)
         if unknown:
@@ -209,7 +215,13 @@ class MPCConfig:
 
     @classmethod
     def from_dict(cls, data: dict) -> MPCConfig:
-        """From an ``[mpc]`` table (keys as the attributes; weights as lists)."""
+        """From an ``[mpc]`` table (keys as the attributes; weights as lists).
+
+        Parameters
+        ----------
+        data : dict
+            The table; absent keys keep the defaults.
+        """
         if not isinstance(data, dict):
             raise ValueError(f"[mpc]: must be a table, got {type(data).__name__}")
         return cls().replace(**data)

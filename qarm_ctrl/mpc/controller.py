@@ -27,9 +27,12 @@ velocity reference (the position moving along it over the horizon).
 The QP is sparse (states and inputs both decision variables), built once and handed to
 OSQP once; each step updates only ``q``, ``l`` and ``u`` and warm-starts from the
 previous solution.  The rotor limits are hard (on the inputs only, always feasible);
-the tilt limit is soft, so the QP is always feasible.  A step whose tilt slack is
-used is counted (``soft``); a step OSQP does not solve (iteration limit) falls back
-to the LTI law with the rotor speeds clipped, and is counted (``fallback``).
+the tilt limit is soft, so the QP is always feasible.  With ``config.shortcut`` the
+unconstrained solution is evaluated first in closed form (:meth:`MPC._build_unconstrained`)
+and OSQP is called only when a limit would bind over the horizon (docs/mpc.md §6).
+A step whose tilt slack is used is counted (``soft``); a step OSQP does not solve
+(iteration limit) falls back to the LTI law with the rotor speeds clipped, and is
+counted (``fallback``).
 """
 
 from __future__ import annotations
@@ -381,7 +384,15 @@ class MPC:
     def targets(self, r_dev: np.ndarray, d_hat: np.ndarray | None) -> tuple[np.ndarray,
                                                                            np.ndarray]:
         """``(x_s, u_s)``: the model's steady state with ``x, y, z, psi`` at ``r_dev``
-        (deviations from the trim) under the disturbance ``d_hat``."""
+        (deviations from the trim) under the disturbance ``d_hat``.
+
+        Parameters
+        ----------
+        r_dev : ndarray, shape (4,)
+            Reference of ``x, y, z, psi`` less the trim's [m, rad].
+        d_hat : ndarray or None
+            The estimator's disturbance (its ``E`` channels); None: no disturbance.
+        """
         t = self._T_r @ r_dev
         if d_hat is not None and d_hat.size:
             t = t + self._T_d @ d_hat
@@ -405,7 +416,13 @@ class MPC:
             u[i:i + self._n_rot] = np.tile(self._rs * (self._w2[1] - base), N)
 
     def disturbance_estimate(self, dx: np.ndarray) -> np.ndarray | None:
-        """The estimator's :math:`\\hat d_k` for the measured deviation ``dx``."""
+        """The estimator's :math:`\\hat d_k` for the measured deviation ``dx``.
+
+        Parameters
+        ----------
+        dx : ndarray, shape (12,)
+            Measured state less the trim.
+        """
         if self.estimator is None:
             return None
         return self.estimator.H @ self._xi + self.estimator.J_x @ dx

@@ -145,7 +145,13 @@ class PredictionModel:
         return float(wmin), float(wmax)
 
     def discrete(self, name: str = "mpc_model") -> control.StateSpace:
-        """``(A, B)`` as a discrete ``control.StateSpace`` (outputs: the states)."""
+        """``(A, B)`` as a discrete ``control.StateSpace`` (outputs: the states).
+
+        Parameters
+        ----------
+        name : str
+            System name.
+        """
         return control.ss(self.A, self.B, np.eye(self.nx), np.zeros((self.nx, self.nu)),
                           self.sample_time, states=list(STATES), inputs=list(INPUTS),
                           outputs=list(STATES), name=name)
