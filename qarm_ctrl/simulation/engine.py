@@ -1358,7 +1358,8 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     step = np.array([1e-3, 1e-4, 0.0])     # the step controller's state (h, err_old, rejected)
     counts = np.zeros(3, dtype=np.int64)
     peak_val = np.full(lay.peaks.shape[0], -np.inf)
-    hooked = _HookDriver(hook, lay, drive, held, pending) if hook is not None else None
+    hooked = (_HookDriver(hook, lay, drive, held, pending, hook_times) if hook is not None
+              else None)
     shown = 0.0
     for a, b in segments:
         if hooked is not None and a in hook_at:
@@ -1435,12 +1436,23 @@ def _check_hook(hook, digital: DigitalConfig | None) -> None:
                              f"samples are attitude ticks; got {ratio:.6g} ticks)")
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _signal_table(packed, times, n):  # pragma: no cover - compiled
+    """``out[k, e] = signal_value(packed, e, times[k])``: the packed signals at times."""
+    out = np.empty((times.size, n))
+    for k in range(times.size):
+        for e in range(n):
+            out[k, e] = signal_value(packed, e, times[k])
+    return out
+
+
 class _HookDriver:
     """Calls a Python sampled controller at its samples and writes its outputs into the
-    compiled engine's held values (see :func:`simulate`, ``controller_hook``)."""
+    compiled engine's held values (see :func:`simulate`, ``controller_hook``).  The
+    reference at every sample is evaluated once, up front, by the compiled signals."""
 
     def __init__(self, hook, lay: _Layout, drive: dict, held: np.ndarray,
-                 pending: np.ndarray):
+                 pending: np.ndarray, times: np.ndarray):
         self.hook, self.held, self.pending = hook, held, pending
         self.mode = hook.mode
         self.rate = float(hook.rate)
@@ -1458,8 +1470,9 @@ class _HookDriver:
         for k in off:
             if names[k] not in targets:
                 held[_H0 + k] = pending[_H0 + k] = np.nan
-        self.reference = pack_signals([drive.get(s) or Signal.line(0.0)
-                                       for s in HOOK_REFERENCE])
+        self.reference = _signal_table(
+            pack_signals([drive.get(s) or Signal.line(0.0) for s in HOOK_REFERENCE]),
+            _f64(times), len(HOOK_REFERENCE))
         self.n_plant = len(lay.plant_states)
         self.calls = 0
         self.wall = 0.0
@@ -1468,9 +1481,9 @@ class _HookDriver:
             hook.reset()
 
     def sample(self, t: float, X: np.ndarray) -> None:
+        """The hook's sample at t (the next of its samples), X the engine's state."""
         x = X[:self.n_plant].copy()
-        ref = np.array([signal_value(self.reference, e, t)
-                        for e in range(len(HOOK_REFERENCE))])
+        ref = self.reference[self.calls].copy()
         start = time.perf_counter()
         out = self.hook(float(t), x, ref)
         self.wall += time.perf_counter() - start
@@ -1479,7 +1492,7 @@ class _HookDriver:
             u = np.asarray(out, dtype=float).reshape(-1)
         except (TypeError, ValueError):
             u = np.full(0, np.nan)
-        if u.shape != (4,) or not np.all(np.isfinite(u)):
+        if u.shape != (4,) or not all(map(math.isfinite, u)):
             raise ValueError(f"controller_hook returned {out!r} at t = {t:.6g} s: must be 4 "
                              f"finite values {HOOK_OUTPUTS[self.mode]}")
         apply = self.last if (self.delay and self.last is not None) else u
