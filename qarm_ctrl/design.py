@@ -645,7 +645,9 @@ class Design:
     def survey(self, *, points: Iterable[str] | None = None,
                arm_angles_deg: Iterable[float] | None = None, progress=None) -> MarginSurvey:
         """Margins at every analysis point and arm angle against the requirements
-        (:func:`~qarm_ctrl.analysis.survey.margin_survey` with ``design=self``).
+        (:func:`~qarm_ctrl.analysis.survey.margin_survey` with ``design=self``); of the
+        continuous loop, even when :attr:`digital` is sampled (not yet built: the
+        sampled loop's margins are :meth:`margins`'s, docs/sensing.md).
 
         Parameters
         ----------
@@ -664,7 +666,8 @@ class Design:
                              points=tuple(ANALYSIS_POINTS) if points is None else tuple(points))
 
     def check(self, *, points: Iterable[str] | None = None, progress=None) -> DesignCheck:
-        """Each requirement at each analysis point, worst case over :attr:`arm_angles_deg`.
+        """Each requirement at each analysis point, worst case over :attr:`arm_angles_deg`
+        (of the continuous loop, as :meth:`survey`).
 
         Parameters
         ----------

@@ -329,3 +329,20 @@ def test_periodic_margins_of_the_multirate_loop(hover):
                                                   "digital.position_rate", 100.0))
     assert not bad.stable and bad.spectral_radius == pytest.approx(1.03398, abs=1e-5)
     assert (bad.gain_margin_db, bad.delay_ticks) == (0.0, 0)
+
+
+def test_the_explorer_shows_the_sampled_loop_of_the_analysis(hover):
+    """One definition, two uses: the explorer's loop of a sampled design, and its sample
+    time on the paper's design, are loop_transfer's sampled loop (same margins, 1e-9)."""
+    from qarm_ctrl.explore.compute import linear_views, sampled_closed_loop
+
+    d = hover.replace("digital.attitude_rate", 500.0, "digital.computation_delay", True)
+    v = _quiet(linear_views, d, "tau_z", nyquist=False)
+    m = _quiet(allmargin, d.loop("tau_z"))
+    assert v.sample_time == 0.002
+    assert v.margins.binding_delay_margin == pytest.approx(m.binding_delay_margin, rel=1e-9)
+    w = _quiet(linear_views, hover, "tau_x", sample_time=0.002, nyquist=False)
+    n = _quiet(allmargin, hover.replace("digital.attitude_rate", 500.0).loop("tau_x"))
+    assert w.margins.binding_phase_margin == pytest.approx(n.binding_phase_margin, rel=1e-9)
+    cl = sampled_closed_loop(d.replace("digital.position_rate", 100.0))
+    assert cl.dt == 0.01

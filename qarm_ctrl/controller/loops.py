@@ -433,25 +433,31 @@ def sampled_wiring(wiring: Wiring, digital: DigitalConfig) -> SampledWiring:
             continue
         Ad, Bd, C, D = (np.asarray(m, float) for m in (sysd.A, sysd.B, sysd.C, sysd.D))
         nx, ny, nu = Ad.shape[0], C.shape[0], Bd.shape[1]
-        na = ny if (n > 1 and delayed.any()) else 0     # applied values, between ticks
+        # states [x, h, a]: h the outputs computed at the group's last tick (every
+        # output if the group skips base ticks, else the delayed ones), a the delayed
+        # outputs' values applied since that tick (only if the group skips base ticks)
+        h_of = list(range(ny)) if n > 1 else [i for i in range(ny) if delayed[i]]
+        a_of = [i for i in range(ny) if delayed[i]] if n > 1 else []
+        nh, na = len(h_of), len(a_of)
         Z, eye = np.zeros, np.eye
-        # states [x, h, a]: h the output computed at the group's last tick, a the one
-        # applied since (the tick before's, with computation delay)
-        Au = np.block([[Ad, Z((nx, ny)), Z((nx, na))],
-                       [C, Z((ny, ny)), Z((ny, na))],
-                       [Z((na, nx)), eye(na, ny), Z((na, na))]])
-        Bu = np.vstack([Bd, D, Z((na, nu))])
-        h_row = np.hstack([Z((ny, nx)), eye(ny), Z((ny, na))])
-        Cu = np.where(delayed[:, None], h_row, np.hstack([C, Z((ny, ny)), Z((ny, na))]))
+        Sh, Sa = eye(ny)[h_of], eye(ny)[a_of]            # output -> its h / a row
+        Au = np.block([[Ad, Z((nx, nh)), Z((nx, na))],
+                       [Sh @ C, Z((nh, nh)), Z((nh, na))],
+                       [Z((na, nx)), Sa @ Sh.T, Z((na, na))]])
+        Bu = np.vstack([Bd, Sh @ D, Z((na, nu))])
+        h_out = np.hstack([Z((ny, nx)), Sh.T, Z((ny, na))])     # y_i = h_i (if kept)
+        Cu = np.where(delayed[:, None], h_out, np.hstack([C, Z((ny, nh + na))]))
         Du = np.where(delayed[:, None], 0.0, D)
-        names = [*b.states, *(f"{y}_held" for y in b.outputs)]
-        names += [f"{y}_applied" for y in b.outputs][:na]
+        names = [*b.states, *(f"{b.outputs[i]}_held" for i in h_of),
+                 *(f"{b.outputs[i]}_applied" for i in a_of)]
         sysu = control.ss(Au, Bu, Cu, Du, dt, inputs=list(b.inputs), outputs=list(b.outputs),
                           states=names, name=b.name)
         blocks.append(Block(sysu, "lti", "controller"))
-        a_row = np.hstack([Z((ny, nx + ny)), eye(ny)]) if na else h_row
-        Ch = np.where(delayed[:, None], a_row, h_row)
-        hold[b.name] = (eye(nx + ny + na), Z((nx + ny + na, nu)), Ch, Z((ny, nu)))
+        if n > 1:
+            a_out = np.hstack([Z((ny, nx + nh)), Sa.T])
+            Ch = np.where(delayed[:, None], a_out, h_out)
+            m = nx + nh + na
+            hold[b.name] = (eye(m), Z((m, nu)), Ch, Z((ny, nu)))
     return SampledWiring(Wiring(tuple(blocks), wiring.inputs, wiring.name + "_sampled"),
                          dt, ticks, hold)
 
