@@ -100,7 +100,7 @@ def test_compiled_and_python_control_right_hand_sides_agree(controller, saturate
     # recorded signal.
     sc = load_scenario("force-track").with_overrides({"disturbance.torque": [0.02, -0.01, 0.03]})
     ctrl = paper_controller(variant=controller)
-    drive = engine._scenario_signals(sc)
+    drive = sc.signals()
     active = engine._active(drive)
     w = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate).driven(active)
     lay = engine._layout(w, tuple(drive))
@@ -121,7 +121,7 @@ def test_compiled_and_python_control_right_hand_sides_agree(controller, saturate
             o = offsets[b.name]
             x_pc[o:o + b.nstates] = X[k:k + b.nstates]
             k += b.nstates
-        u = np.array([drive[s][0] + drive[s][1] * t if s in drive else 0.0
+        u = np.array([float(drive[s](t)[0]) if s in drive else 0.0
                       for s in sys.input_labels])
         dX, sig = np.zeros_like(X), np.zeros(len(SIGNALS))
         prog, svec, src = lay.bind(drive)
@@ -142,8 +142,8 @@ def test_compiled_and_python_control_right_hand_sides_agree(controller, saturate
                 np.testing.assert_allclose(sig[j], y[name], rtol=1e-12, atol=1e-12,
                                            err_msg=name)
             elif w.carrier(name) in drive:
-                v0, slope = drive[w.carrier(name)]
-                assert sig[j] == v0 + slope * t, name
+                want = float(drive[w.carrier(name)](t)[0])
+                assert sig[j] == pytest.approx(want, rel=1e-14, abs=1e-15), name
 
 
 def _renamed_inner_input(ctrl, old, new):
@@ -178,7 +178,7 @@ def test_a_signal_name_mismatch_is_a_value_error_naming_the_signal(monkeypatch):
 
 def test_the_compiled_engine_names_what_it_cannot_wire():
     ctrl = paper_controller(variant="dob")
-    drive = tuple(engine._scenario_signals(load_scenario("torque-step")))
+    drive = tuple(load_scenario("torque-step").signals())
     # No mixer: no rotor speeds to record.
     w = closed_loop_wiring(ctrl, plant="nonlinear", mixer=False)
     with pytest.raises(ValueError, match=r"the recorded signal 'omega_1' is produced by no "
