@@ -16,7 +16,10 @@ Cases, run round-robin (so a slow spell of the shared machine falls on all alike
   continuous or the 1000 Hz compiled attitude PID + DOB: the plumbing cost of issue 16's
   MPC hook, without a QP.
 
-The load average is printed before and after (2 cores shared by several sessions).
+Then the fast engine against the python-control engine on the same sampled run (2 s at
+500/250 Hz; the python-control engine steps the controller in Python and integrates the
+plant side tick by tick, so only short runs).  The load average is printed before and
+after (2 cores shared by several sessions).
 
     python benchmarks/bench_multirate.py            # 200 s runs
     python benchmarks/bench_multirate.py --quick    # 20 s runs
@@ -125,6 +128,26 @@ def main(quick: bool) -> None:
     r = last["multi 500/100 Hz"]
     print(f"multi 500/100 Hz (the brief's rates): {r.message[:60]} -- the paper's gains are "
           "unstable there (tests/test_engine_multirate.py, lifted linear loop)")
+    # Fast vs python-control engine on the same sampled run (the latter is a loop over the
+    # ticks around input_output_response: short runs only).
+    d = DigitalConfig(500.0, 250.0)
+    short = 2.0
+    fast, slow = [], []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        a = simulate(SCENARIO, controller="dob", duration=short, digital=d, rtol=1e-9,
+                     atol=1e-11)
+        fast.append(time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    b = simulate(SCENARIO, controller="dob", duration=short, digital=d, rtol=1e-9, atol=1e-11,
+                 engine="python-control")
+    slow.append(time.perf_counter() - t0)
+    dx = max(np.abs(a.signals[s] - b.signals[s]).max() for s in ("x", "y", "z"))
+    f_med = statistics.median(fast)
+    print(f"\n{SCENARIO} {short:g} s at 500/250 Hz, rtol 1e-9: fast {f_med:.4f} s "
+          f"(median of 3), python-control {slow[0]:.2f} s (one run, {b.meta['ticks']} ticks), "
+          f"ratio {slow[0] / f_med:.0f}x, max |dposition| {dx:.1e} m "
+          "(issue 12: >= 50x)")
     print(f"end: {_load()}")
 
 
