@@ -35,7 +35,7 @@ import time
 
 import numpy as np
 
-from qarm_ctrl.mpc import MPC, MPCConfig, simulate_mpc
+from qarm_ctrl.mpc import MPC, MPCConfig, PositionMPC, simulate_mpc
 from qarm_ctrl.simulation import simulate
 from qarm_ctrl.simulation.scenarios import load_scenario
 
@@ -112,6 +112,11 @@ def compare(duration):
             m = MPC(MPCConfig(disturbance=d))
             r = simulate_mpc(sc, m, duration=duration)
             rows.append((sc, label, r.metrics, r.meta["mpc"], r))
+        for label, d in (("pos-MPC", "none"), ("pos-MPC augm.", "augmented")):
+            h = PositionMPC(MPCConfig(disturbance=d))
+            inner = "dob" if sc == "hover-arm" else "dob+feedforward"
+            r = simulate(sc, controller=inner, controller_hook=h, duration=duration)
+            rows.append((sc, label, r.metrics, {**h.stats, "soft": 0}, r))
     keys = ("rms_x_error", "rms_y_error", "max_abs_pitch_deg", "max_abs_roll_deg",
             "rms_torque", "peak_rotor_speed")
     print(f"{'scenario':12s} {'controller':18s} " + " ".join(f"{k:>17s}" for k in keys)
@@ -162,6 +167,10 @@ def realism():
 if __name__ == "__main__":
     quick = "--quick" in sys.argv
     print(_load())
+    if "--only-compare" in sys.argv:
+        compare(20.0 if quick else 200.0)
+        print(_load())
+        sys.exit(0)
     if "--only-realism" in sys.argv:
         realism()
         print(_load())

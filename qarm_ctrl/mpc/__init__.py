@@ -5,14 +5,15 @@
 the sparse QP in OSQP, the offset-free estimators, the LTI law), ``analysis.py`` (the
 LTI law's loops and margins at the analysis points, the linear discrete simulation),
 ``simulate.py`` (the fast engine's sampled-controller hook, an independent sampled
-nonlinear simulation).
+nonlinear simulation), ``position.py`` (:class:`PositionMPC`: the position loop only,
+over the compiled attitude PID + DOB).
 """
 
 from qarm_ctrl.mpc.config import DISTURBANCE_MODELS, MPCConfig, load_mpc_design
 
 __all__ = ["MPCConfig", "DISTURBANCE_MODELS", "load_mpc_design", "prediction_model", "MPC",
            "loop_at", "margins", "simulate_linear", "lti_system", "discrete_plant",
-           "MPCHook", "simulate_mpc", "simulate_sampled"]
+           "MPCHook", "simulate_mpc", "simulate_sampled", "PositionMPC"]
 _SIMULATE = ("MPCHook", "simulate_mpc", "simulate_sampled")
 _ANALYSIS = ("loop_at", "margins", "simulate_linear", "lti_system", "discrete_plant")
 
@@ -21,6 +22,9 @@ def __getattr__(name):  # PEP 562: OSQP and python-control load on first use
     if name == "prediction_model":
         from qarm_ctrl.mpc.model import prediction_model
         return prediction_model
+    if name == "PositionMPC":
+        from qarm_ctrl.mpc.position import PositionMPC
+        return PositionMPC
     if name == "MPC":
         from qarm_ctrl.mpc.controller import MPC
         return MPC
