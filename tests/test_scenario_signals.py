@@ -42,6 +42,10 @@ def test_min_jerk_is_flash_and_hogan_with_its_derivatives():
     np.testing.assert_allclose(s.derivative().derivative()(t),
                                np.where(first, a_acc, b_acc), atol=1e-12)
     assert s(9.0)[0] == -0.5                      # held after the last waypoint
+    late = Signal.min_jerk([2.0, 4.0], [1.0, 3.0])     # held at rest before the first
+    np.testing.assert_allclose(late([0.0, 1.0, 2.0]), 1.0, atol=1e-15)
+    np.testing.assert_allclose(late.derivative()([0.0, 1.0]), 0.0, atol=1e-15)
+    np.testing.assert_allclose(late([3.0]), min_jerk(3.0, 2.0, 4.0, 1.0, 3.0)[0], atol=1e-12)
 
 
 def test_table_is_numpy_interp_held_at_both_ends():
@@ -188,7 +192,8 @@ def test_wall_push_reaches_the_static_balance():
     p = QuadArmParams()
     r = simulate(_push(120.0), controller="dob")
     F = -r["fe_x"][-1]
-    assert r["fe_x"][r["ee_x"] < 1.0].max() == 0.0 and abs(r["fe_y"]).max() == 0.0
+    assert np.abs(r["fe_x"][r["ee_x"] < 1.0]).max() == 0.0 and abs(r["fe_y"]).max() == 0.0
+    assert r["fe_x"].max() == 0.0                         # it pushes, never pulls
 
     def residual(f):
         th = math.atan2(f, p.m_total * p.g)
@@ -209,7 +214,9 @@ def test_shipped_contact_push_and_wall_errors():
         simulate(_push(1.0, position=[-0.5, 0.0, 0.0]))      # the vehicle is behind it
     with pytest.raises(ValueError, match="engine='fast' only"):
         simulate(_push(1.0), engine="python-control")
-    for change, message in (({"stiffness": 0.0}, "contact.stiffness = 0.0: must be"),
+    for change, message in (({"normal": "abc"}, "contact.normal"),
+                            ({"normal": ["a", 0, 0]}, "contact.normal"),
+                            ({"stiffness": 0.0}, "contact.stiffness = 0.0: must be"),
                             ({"damping": -1.0}, "contact.damping = -1.0"),
                             ({"normal": [0, 0, 0]}, "contact.normal"),
                             ({"position": [1, 2]}, "contact.position")):
@@ -249,6 +256,38 @@ def test_steady_wind_is_held_by_tilting_into_it():
     assert -T * math.sin(th) == pytest.approx(F, rel=1e-3)
     assert T * math.cos(th) == pytest.approx(p.m_total * p.g, rel=1e-4)
     assert abs(r["x"][-1]) < 1e-3 and abs(r["phi"]).max() < 1e-9
+
+
+def test_drag_of_a_moving_vehicle_in_still_air():
+    """Flying at a steady 0.2 m/s in still air (a ramp reference, tracked by the
+    integral), the drag -k |v| v is balanced by the tilt: T sin(theta) = k v^2 (2e-3,
+    the speed still settling by 3e-4); it checks the vehicle's own velocity in the
+    drag, which the steady-wind test (vehicle at rest) cannot.  (A 0.5 m/s ramp from
+    rest makes the paper's cold-started controller diverge.)"""
+    from qarm_ctrl.params import QuadArmParams
+
+    p = QuadArmParams()
+    sc = _scenario(duration=60.0, reference={"position": [0.0, 0.0, 5.0],
+                                             "velocity": [0.2, 0.0, 0.0]},
+                   wind={"drag_area": 5.0})
+    r = simulate(sc, controller="dob")
+    k = 0.5 * 1.225 * 5.0
+    # (means over the last 20 s: the paper's altitude pair, damping 0.017, still rings
+    # from the start at 1e-4 of the thrust)
+    last = r.t > 40.0
+    T, th, vx = r["T"][last], r["theta"][last], r["vx"][last]
+    assert vx.mean() == pytest.approx(0.2, rel=2e-3)
+    assert np.mean(T * np.sin(th)) == pytest.approx(k * np.mean(vx * vx), rel=2e-3)
+    assert np.mean(T * np.cos(th)) == pytest.approx(p.m_total * p.g, rel=3e-4)
+
+
+def test_a_table_and_a_line_of_the_same_signal_are_refused():
+    with pytest.raises(ValueError, match="reference.waypoints and reference_velocity"):
+        Scenario(name="x", reference_velocity=(1.0, 0.0, 0.0),
+                 reference_waypoints=((0, 0, 0, 5, 0), (1, 1, 0, 5, 0)))
+    with pytest.raises(ValueError, match="force.table and force_end"):
+        Scenario(name="x", force_end=(1.0, 0.0, 0.0),
+                 force_table=((0, 0, 0, 0), (1, 1, 0, 0)))
 
 
 def test_gust_pushes_during_the_gust_only():

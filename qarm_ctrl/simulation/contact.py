@@ -56,13 +56,19 @@ class Contact:
     damping: float = 0.0
 
     def __post_init__(self) -> None:
-        n = np.asarray(self.normal, dtype=float)
+        try:
+            n = np.asarray(self.normal, dtype=float)
+        except (TypeError, ValueError):
+            n = np.zeros(0)
         norm = float(np.linalg.norm(n)) if n.shape == (3,) else 0.0
         if not (math.isfinite(norm) and norm > 0.0):
             raise ValueError(f"contact.normal = {list(self.normal)!r}: must be three finite "
                              "numbers, not all zero")
         object.__setattr__(self, "normal", tuple(float(v) for v in n / norm))
-        p = np.asarray(self.position, dtype=float)
+        try:
+            p = np.asarray(self.position, dtype=float)
+        except (TypeError, ValueError):
+            p = np.zeros(0)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ValueError(f"contact.position = {self.position!r}: must be three finite "
                              "numbers [m]")

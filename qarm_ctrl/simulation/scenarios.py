@@ -142,6 +142,16 @@ class Scenario:
             if c not in VARIANTS:
                 raise ValueError(f"scenario {self.name!r}: controller {c!r} unknown; "
                                  f"available: {', '.join(VARIANTS)}")
+        for table, what, lines in (
+                ("reference_waypoints", "reference.waypoints",
+                 ("reference_position", "reference_velocity", "reference_psi")),
+                ("force_table", "force.table", ("force_start", "force_end"))):
+            if getattr(self, table) is not None:
+                given = [f for f in lines if any(v != 0.0 for v in np.atleast_1d(
+                    getattr(self, f)))]
+                if given:
+                    raise ValueError(f"scenario {self.name!r}: {what} and {given[0]} are "
+                                     "two definitions of the same signal; give one")
         for attr, key, width in (("reference_waypoints", "reference.waypoints", 5),
                                  ("arm_waypoints", "arm.waypoints", 2),
                                  ("force_table", "force.table", 4)):
@@ -168,6 +178,15 @@ class Scenario:
                     f"ddq1 = {self.ddq1:g}")
 
     def signals(self) -> dict[str, Signal]:
+        """Every signal the scenario drives (:meth:`_signals`, built once per scenario:
+        a Scenario is frozen)."""
+        cached = self.__dict__.get("_signals_cache")
+        if cached is None:
+            cached = self._signals()
+            object.__setattr__(self, "_signals_cache", cached)
+        return dict(cached)
+
+    def _signals(self) -> dict[str, Signal]:
         """Every signal the scenario drives, by the wiring's input names: the reference
         (``x_ref``, ``y_ref``, ``z_ref``, ``vx_ref``, ``vy_ref``, ``vz_ref``,
         ``psi_ref``), the joint acceleration ``ddq1``, the end-effector force
@@ -401,9 +420,7 @@ class Scenario:
                 raise ValueError(f"{source}: [contact] needs {', '.join(missing)} "
                                  f"(keys: {', '.join(CONTACT_KEYS)})")
             try:
-                kw["contact"] = Contact(_vec3(c["position"], "contact.position"),
-                                        tuple(c["normal"]) if isinstance(c["normal"], list)
-                                        else c["normal"], c["stiffness"],
+                kw["contact"] = Contact(c["position"], c["normal"], c["stiffness"],
                                         c.get("damping", 0.0))
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"{source}: {exc}") from None

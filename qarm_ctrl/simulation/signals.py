@@ -92,8 +92,9 @@ class Signal:
     @classmethod
     def min_jerk(cls, times: Sequence[float], values: Sequence[float], *,
                  what: str = "waypoints") -> Signal:
-        """Rest-to-rest minimum-jerk segments through ``(times[k], values[k])``, then
-        held at the last value (velocity and acceleration zero at every waypoint).
+        """Rest-to-rest minimum-jerk segments through ``(times[k], values[k])``, held
+        at the first value before the first time and at the last after the last
+        (velocity and acceleration zero at every waypoint).
 
         Raises
         ------
@@ -111,7 +112,11 @@ class Signal:
             rows.append((float(p[k]), 0.0, 0.0, 10.0 * d / T**3, -15.0 * d / T**4,
                          6.0 * d / T**5))
         rows.append((float(p[-1]), 0.0, 0.0, 0.0, 0.0, 0.0))
-        return cls(tuple(float(v) for v in t) + (float(t[-1]) + 1.0,), tuple(rows))
+        breaks = [float(v) for v in t] + [float(t[-1]) + 1.0]
+        if t[0] > 0.0:                     # at rest at the first value before it
+            breaks.insert(0, 0.0)
+            rows.insert(0, (float(p[0]), 0.0, 0.0, 0.0, 0.0, 0.0))
+        return cls(tuple(breaks), tuple(rows))
 
     @classmethod
     def table(cls, times: Sequence[float], values: Sequence[float], *,
