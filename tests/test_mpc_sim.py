@@ -17,7 +17,8 @@ from qarm_ctrl.simulation.scenarios import load_scenario
 
 
 @pytest.mark.parametrize("scenario, disturbance", [("hover-arm", "augmented"),
-                                                   ("force-track", "dob")])
+                                                   ("force-track", "dob"),
+                                                   ("waypoints", "augmented")])
 def test_engine_hook_equals_an_independent_sampled_run(scenario, disturbance):
     m = MPC(MPCConfig(disturbance=disturbance))
     r = simulate_mpc(scenario, m, duration=4.0)
@@ -59,3 +60,5 @@ def test_hook_contract():
     np.testing.assert_allclose(u, m.model.u_trim, atol=1e-9)
     with pytest.raises(ValueError, match="substeps"):
         simulate_sampled("hover-arm", m, duration=0.1, substeps=0)
+    with pytest.raises(ValueError, match=r"\[contact\] table, not modelled here"):
+        simulate_sampled("contact-push", m, duration=0.1)

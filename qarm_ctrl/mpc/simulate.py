@@ -66,16 +66,18 @@ class MPCHook:
                              velocity=v if np.any(v) else None)
 
 
-def _rk4_sample(x, t, h, substeps, U, tq, sc, p):
+def _rk4_sample(x, t, h, substeps, U, tq, sig, p):
     """``substeps`` classical RK4 steps of the plant over one sample, wrench ``U`` held,
-    the end-effector force evaluated at each stage's time."""
+    the joint acceleration and the end-effector force (the scenario's signals ``sig``)
+    evaluated at each stage's time."""
     from qarm_ctrl.model.coupled import prescribed_state_derivative
 
-    head = np.concatenate([U[:1], U[1:] + tq, [sc.ddq1]])
+    head = np.concatenate([U[:1], U[1:] + tq])
 
     def f(s, ts):
-        return prescribed_state_derivative(s, np.concatenate([head, sc.force(ts)[:, 0]]),
-                                           p)[0]
+        u = np.concatenate([head, sig["ddq1"](ts), sig["fe_x"](ts), sig["fe_y"](ts),
+                            sig["fe_z"](ts)])
+        return prescribed_state_derivative(s, u, p)[0]
 
     for i in range(substeps):
         ta = t + i * h
@@ -119,8 +121,8 @@ def simulate_sampled(scenario, mpc, *, duration: float | None = None, substeps: 
     Raises
     ------
     ValueError
-        If the vehicle has a rotor lag (``params.tau_m > 0``: not modelled here) or
-        ``substeps`` < 1.
+        If the vehicle has a rotor lag (``params.tau_m > 0``: not modelled here), the
+        scenario a wall or wind (not modelled here either), or ``substeps`` < 1.
     """
     from qarm_ctrl.controller.mixer import mix
     from qarm_ctrl.simulation.scenarios import load_scenario
@@ -134,6 +136,11 @@ def simulate_sampled(scenario, mpc, *, duration: float | None = None, substeps: 
     sc = load_scenario(scenario)
     if duration is not None:
         sc = sc.replace(duration=float(duration))
+    for key in ("contact", "wind"):
+        if getattr(sc, key) is not None:
+            raise ValueError(f"simulate_sampled: scenario {sc.name!r} has a [{key}] table, "
+                             "not modelled here; use simulate_mpc (the engine)")
+    sig = sc.signals()
     Ts = mpc.config.sample_time
     n = int(math.floor(sc.duration / Ts + 1e-9))
     h = Ts / substeps
@@ -145,15 +152,15 @@ def simulate_sampled(scenario, mpc, *, duration: float | None = None, substeps: 
     t0 = time.perf_counter()
     for k in range(n + 1):
         t = k * Ts
-        pos, vel = sc.reference(t)
-        R[k] = [*pos[:, 0], *vel[:, 0], sc.reference_psi]
+        R[k] = [float(sig[s](t)[0]) for s in ("x_ref", "y_ref", "z_ref", "vx_ref", "vy_ref",
+                                             "vz_ref", "psi_ref")]
         X[k] = x
         if k == n:
             break
         u = hook(t, x.copy(), R[k])
         Ua = mix(u, p, saturate=saturate).U if saturate else u
         U[k] = Ua
-        x = _rk4_sample(x, t, h, substeps, Ua, tq, sc, p)
+        x = _rk4_sample(x, t, h, substeps, Ua, tq, sig, p)
         if not np.all(np.isfinite(x)):
             X, U, R, n = X[:k + 2], U[:k + 1], R[:k + 2], k + 1
             X[-1] = x
