@@ -7,9 +7,9 @@ one wiring (:class:`~qarm_ctrl.controller.fast.Connection`, as
 closed loop gives the poles (damping) and every point's :math:`S = 1 + G` on a grid
 (the channels of :func:`~qarm_ctrl.controller.fast.point_loops`), from which the
 crossovers are refined by Newton steps and the peaks by zooming.  With tangents of the
-controller's blocks it also returns the exact first derivatives of every value (the
-tuner's gradients).  :func:`check_goals` recomputes the
-goals on the independent path: python-control's interconnection
+controller's blocks it also returns the first derivatives of every value (the tuner's
+gradients: analytic through the loop, the blocks' tangents by a forward difference).
+:func:`check_goals` recomputes the goals on the independent path: python-control's interconnection
 (:func:`~qarm_ctrl.controller.loops.closed_loop`) and
 :func:`~qarm_ctrl.analysis.margins.allmargin` through
 :func:`~qarm_ctrl.analysis.survey.margin_survey`.  See docs/tuning.md, section '3'.
