@@ -5,12 +5,16 @@ In-process: the same sequence of ``gains.g_2`` values is given (round-robin) to
 * the baseline, ``Design.replace`` + ``Design.margins("tau_y")``: the library's own cost
   of the margins alone (loop transfer + ``allmargin``);
 * the explorer's linear update (``Explorer.update`` up to the table, Bode, Nichols and
-  poles updated; ``timings["linear_total"]``), and its second phase (Nyquist,
-  sensitivity, disturbance and time responses; ``timings["responses"]``).
+  poles updated; ``timings["linear_total"]``, wall-clock, and ``timings["linear_cpu"]``,
+  the process's CPU time, which the load of the machine does not inflate), and its
+  second phase (Nyquist, sensitivity, disturbance and time responses;
+  ``timings["responses"]``).
 
 With ``--browser`` (needs chromium and chromedriver) also end to end: a local server,
 headless Chromium, the bandwidth typed into its input (a ``change`` event) and the time
-until the margins table in the page changes (a ``MutationObserver``).
+until the margins table in the page changes, and until every linear view has (the table
+and the data of the Bode magnitude, Bode phase and Nichols curves in the page's Bokeh
+document), polled on every animation frame.
 
 Prints medians, the ratio to the baseline and the load average::
 
@@ -44,11 +48,19 @@ const host = all(document, '.qx-g_2', [])[0];
 const input = all(host.shadowRoot || host, 'input', [])[0];
 const table = all(document, '.qx-margins', [])[0];
 const before = table.outerHTML;
+const names = ['qx-bode_mag', 'qx-bode_phase', 'qx-nich'];
+const doc = Bokeh.documents[0];
+const curves = () => names.map(n => doc.get_model_by_name(n).data.y);
+const old = curves();
 const t0 = performance.now();
+let tTable = -1;
 const poll = () => {
   const now = all(document, '.qx-margins', [])[0];
-  if (now && now.outerHTML !== before) { done(performance.now() - t0); }
-  else if (performance.now() - t0 > 30000) { done(-1); }
+  const t = performance.now() - t0;
+  if (tTable < 0 && now && now.outerHTML !== before) { tTable = t; }
+  const moved = curves().every((y, k) => y !== old[k]);
+  if (tTable >= 0 && moved) { done([tTable, t]); }
+  else if (t > 30000) { done([-1, -1]); }
   else { requestAnimationFrame(poll); }
 };
 input.value = arguments[0];
@@ -69,7 +81,8 @@ def in_process(repeat: int) -> None:
     explorer = Explorer(base)
     explorer.keys["gains.g_2"].value = 4.0  # warm every path once
     base.replace("gains.g_2", 4.0).margins("tau_y")
-    times: dict[str, list[float]] = {"baseline": [], "linear": [], "responses": []}
+    times: dict[str, list[float]] = {"baseline": [], "linear": [], "linear_cpu": [],
+                                     "responses": []}
     for _ in range(repeat):
         for g in VALUES:
             t0 = time.perf_counter()
@@ -77,12 +90,15 @@ def in_process(repeat: int) -> None:
             times["baseline"].append(time.perf_counter() - t0)
             explorer.keys["gains.g_2"].value = g
             times["linear"].append(explorer.timings["linear_total"])
+            times["linear_cpu"].append(explorer.timings["linear_cpu"])
             times["responses"].append(explorer.timings["responses"])
     n = len(times["baseline"])
     base_med = statistics.median(times["baseline"])
     print(f"in process, {n} changes of gains.g_2 (tau_y, arm hanging):")
     print(f"  baseline Design.margins        {_median_ms(times['baseline'])}   1.00")
-    for key, label in (("linear", "explorer linear views"), ("responses", "explorer phase 2")):
+    for key, label in (("linear", "explorer linear views"),
+                       ("linear_cpu", "  the same, CPU time"),
+                       ("responses", "explorer phase 2")):
         med = statistics.median(times[key])
         print(f"  {label:<30} {_median_ms(times[key])}   {med / base_med:.2f}")
 
@@ -118,7 +134,9 @@ def in_browser(repeat: int, wait: float = 6.0) -> None:
         driver.set_script_timeout(60)
         ready = _LATENCY.split("const done")[0] + (
             "return all(document, '.qx-margins', []).length > 0 && "
-            "all(document, '.qx-g_2', []).length > 0;")
+            "all(document, '.qx-g_2', []).length > 0 && window.Bokeh !== undefined && "
+            "Bokeh.documents.length > 0 && "
+            "Bokeh.documents[0].get_model_by_name('qx-nich') !== null;")
         end = time.monotonic() + 120
         while not driver.execute_script(ready):
             if time.monotonic() > end:
@@ -126,18 +144,21 @@ def in_browser(repeat: int, wait: float = 6.0) -> None:
             time.sleep(0.5)
         time.sleep(5.0)  # the first session's response views
         driver.execute_async_script(_LATENCY, "4")
-        latencies = []
+        time.sleep(wait)
+        table, views = [], []
         for _ in range(repeat):
             for g in VALUES:
-                ms = driver.execute_async_script(_LATENCY, str(g))
-                if ms < 0:
-                    raise RuntimeError(f"the table did not change for g_2 = {g}")
-                latencies.append(ms / 1e3)
+                t_table, t_all = driver.execute_async_script(_LATENCY, str(g))
+                if t_all < 0:
+                    raise RuntimeError(f"the linear views did not change for g_2 = {g}")
+                table.append(t_table / 1e3)
+                views.append(t_all / 1e3)
                 time.sleep(wait)  # let the second phase finish, as a user would wait
-        print(f"in the browser, {len(latencies)} changes typed into g_2 ({wait:g} s apart) "
-              "until the margins table changed:")
-        print(f"  end to end                     {_median_ms(latencies)}   "
-              f"(min {1e3 * min(latencies):.1f} ms, max {1e3 * max(latencies):.1f} ms)")
+        print(f"in the browser, {len(views)} changes typed into g_2 ({wait:g} s apart):")
+        for label, xs in (("margins table changed", table),
+                          ("every linear view changed", views)):
+            print(f"  {label:<30} {_median_ms(xs)}   "
+                  f"(min {1e3 * min(xs):.1f} ms, max {1e3 * max(xs):.1f} ms)")
     finally:
         driver.quit()
         server.send_signal(2)

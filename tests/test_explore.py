@@ -165,6 +165,29 @@ def test_every_gain_and_the_observer_structure_reach_the_design(explorer, hover)
     assert explorer.design == hover
 
 
+def test_changes_are_the_keys_that_differ_and_nichols_is_bode_data(explorer, hover):
+    """The explorer passes Design.replace only the keys that differ from its starting
+    design, and the design is the one every key would give; its Nichols data is
+    nichols_response's (the same grid and phase as bode_response), exactly."""
+    import numpy as np
+
+    from qarm_ctrl.analysis.responses import nichols_response
+    from qarm_ctrl.explore.compute import apply_changes
+
+    explorer.keys["gains.g_2"].value = 10.0
+    explorer.keys["gains.kd_theta"].value = 6.0
+    assert explorer.changes() == {"gains.g_2": 10.0, "gains.kd_theta": 6.0}
+    assert explorer.design == apply_changes(hover, explorer._widget_values())
+    v = explorer.views
+    ref = nichols_response(v.loop, margins=v.margins)
+    for name in ("omega", "response", "magnitude_db", "phase_deg", "gc_index", "pc_index"):
+        assert np.array_equal(getattr(v.nichols, name), getattr(ref, name)), name
+    assert explorer.timings["linear_cpu"] > 0
+    explorer.keys["gains.kd_theta"].value = 8.0
+    explorer.keys["gains.g_2"].value = 3.0
+    assert explorer.changes() == {} and explorer.design == hover
+
+
 def test_margins_html_escapes_the_design_name(hover):
     from qarm_ctrl.explore.app import margins_html
 

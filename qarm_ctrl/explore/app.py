@@ -39,6 +39,11 @@ from qarm_ctrl.requirements import db
 
 __all__ = ["Explorer", "OBSERVER_KEYS", "GAIN_KEYS"]
 
+#: Seconds between a change and the start of the response views (phase 2) in a browser
+#: session: the linear views' message leaves the server first (a thread computing the
+#: responses holds the interpreter half of the time and slowed it down), and a newer
+#: change within this time (typing, a drag) skips the stale responses.
+RESPONSE_DELAY = 0.25
 #: The observer's keys, first in the sidebar.
 OBSERVER_KEYS = ("gains.g_1", "gains.g_2", "gains.g_3")
 #: Every other gain (PID and feed-forward), in the order of ControllerGains.
@@ -185,6 +190,11 @@ class Explorer:
     views : LinearViews
     responses : ResponseViews or None
     message : panel.pane.Alert
+    timings : dict of str -> float
+        Of the last change [s]: ``linear_compute`` (the design and its linear views),
+        ``linear_total`` (and shown: table, Bode, Nichols), both wall-clock,
+        ``linear_cpu`` (this process's CPU time for the same) and ``responses`` (the
+        second phase, wall-clock).
     """
 
     def __init__(self, design: Design | None = None, *, source: str | None = None,
@@ -197,6 +207,7 @@ class Explorer:
         self.responses: ResponseViews | None = None
         self.timings: dict[str, float] = {}
         self._build_widgets()
+        self._start = self._widget_values()
         self._build_figures()
         self.message = pn.pane.Alert("", alert_type="light", sizing_mode="stretch_width",
                                      css_classes=["qx-message"], visible=False)
@@ -209,6 +220,9 @@ class Explorer:
         self._show_responses(self._compute_responses(self.generation))
         for w in self._all_widgets():
             w.param.watch(self._changed, "value")
+            # Panel holds a change from the page for 50 ms (its private ``_debounce``),
+            # to merge bursts of events; an entry here is one event: act at once.
+            w._debounce = 0
 
     # -- widgets -------------------------------------------------------------------------
     def _build_widgets(self) -> None:
@@ -262,8 +276,7 @@ class Explorer:
         return [self.point, self.controller, self.q1, self.delay, self.sample, self.inertia,
                 *self.keys.values()]
 
-    def changes(self) -> dict[str, Any]:
-        """The dotted design keys the widgets hold (and the nominal-inertia scale)."""
+    def _widget_values(self) -> dict[str, Any]:
         out: dict[str, Any] = {k: w.value for k, w in self.keys.items()}
         if out["config.q_relative_degree"] == 0:  # equal to the order
             if self.base.config.q_relative_degree is None:
@@ -274,12 +287,21 @@ class Explorer:
         out["nominal_inertia_scale"] = self.inertia.value
         return out
 
+    def changes(self) -> dict[str, Any]:
+        """The dotted design keys (and the nominal-inertia scale) whose widgets differ from
+        the starting design: the design is ``apply_changes(base, changes())``.  (Passing
+        every key would cost ``Design.replace`` a validation of each, about 10 ms a
+        change; the keys left out keep the starting design's values, as they are.)"""
+        return {k: v for k, v in self._widget_values().items()
+                if k not in self._start or self._start[k] != v}
+
     # -- figures -------------------------------------------------------------------------
     def _build_figures(self) -> None:
         self.src: dict[str, ColumnDataSource] = {}
 
         def src(name, **cols):
-            self.src[name] = ColumnDataSource({k: [] for k in cols} or {"x": [], "y": []})
+            self.src[name] = ColumnDataSource({k: [] for k in cols} or {"x": [], "y": []},
+                                              name=f"qx-{name}")
             return self.src[name]
 
         self.f_mag = _fig("Bode: |L|", x_log=True, y_label="|L| [dB]", height=230)
@@ -362,7 +384,7 @@ class Explorer:
     def update(self) -> bool:
         """Recompute from the widgets; True if the values were valid (else the message
         says why and every view keeps the last valid design)."""
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         empty = [getattr(w, "label", None) or w.name for w in self._all_widgets()
                  if w.value is None]
         if empty:
@@ -379,24 +401,34 @@ class Explorer:
         t1 = time.perf_counter()
         self.design, self.views = design, views
         self.generation += 1
-        self._say("", "light")
-        self._show_linear(views)
-        self.timings = {"linear_compute": t1 - t0, "linear_total": time.perf_counter() - t0}
+        with pn.io.hold():   # one message to the page, not one per property
+            self._say("", "light")
+            self._show_linear(views)
+        self.timings = {"linear_compute": t1 - t0, "linear_total": time.perf_counter() - t0,
+                        "linear_cpu": time.process_time() - c0}
         gen = self.generation
-        self._in_background(lambda: self._compute_responses(gen), self._show_responses)
+        self._in_background(lambda: self._compute_responses(gen), self._show_responses,
+                            delay=RESPONSE_DELAY)
         return True
 
-    def _in_background(self, compute, show) -> None:
+    def _in_background(self, compute, show, delay: float = 0.0) -> None:
         """``show(compute())``: in a browser session ``compute`` runs in a worker thread
-        and ``show`` on the server's next tick (the page stays live); else at once."""
+        (after ``delay`` seconds) and ``show`` on the server's next tick (the page stays
+        live); else at once."""
         doc = pn.state.curdoc
         if not (self.defer and doc is not None and doc.session_context is not None):
             show(compute())
             return
 
+        def shown(result):
+            with pn.io.hold(doc):
+                show(result)
+
         def work():
+            if delay:
+                time.sleep(delay)
             result = compute()
-            doc.add_next_tick_callback(lambda: show(result))
+            doc.add_next_tick_callback(lambda: shown(result))
 
         threading.Thread(target=work, daemon=True).start()
 

@@ -33,7 +33,6 @@ from qarm_ctrl.analysis.responses import (
     NicholsResponse,
     NyquistResponse,
     bode_response,
-    nichols_response,
     nyquist_response,
 )
 from qarm_ctrl.analysis.sensitivity import (
@@ -312,7 +311,10 @@ def linear_views(design: Design, point: str = "tau_y", q1: float | None = None, 
             margins = allmargin(L, delay=delay)
             ms_disk = allmargin(L, delay=delay, skew=1.0)
         bode = bode_response(L, margins=margins)
-        nichols = nichols_response(L, margins=margins)
+    # nichols_response(L, margins=margins) is the same grid and phase (one function of
+    # the loop and margins): taken from the Bode data, not computed twice.
+    nichols = NicholsResponse(**{f.name: getattr(bode, f.name)
+                                 for f in dataclasses.fields(NicholsResponse)})
     ms = 1.0 / ms_disk.disk_margin if ms_disk.stable and ms_disk.disk_margin > 0 else math.nan
     A, B, C, D = (np.asarray(M, float) for M in (L.A, L.B, L.C, L.D))
     poles = np.linalg.eigvals(A - B @ C / (1.0 + D[0, 0])) if A.size else np.zeros(0, complex)
