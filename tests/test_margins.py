@@ -833,3 +833,28 @@ def test_factored_and_realisation_evaluations_agree(monkeypatch):
         assert b.disk_margin == pytest.approx(a.disk_margin, rel=1e-7)
     assert allmargin(control.tf(3, 1)).evaluation == "polynomial"  # a static gain
     assert allmargin(control.c2d(control.ss(loops[0]), 0.01)).evaluation == "state space"
+
+
+def test_discrete_phase_crossover_at_z_minus_one_is_reported():
+    """A discrete loop's Nyquist curve ends on the real axis at z = -1; L(-1) < 0 is a
+    phase crossover at pi/dt even when the frequency grid stops short of it.
+    L = 0.5 / z: the closed loop's pole z = -0.5 k reaches the unit circle at k = 2."""
+    import control
+
+    from qarm_ctrl.analysis.margins import allmargin
+
+    dt = 0.1
+    m = allmargin(control.tf([0.5], [1.0, 0.0], dt))
+    assert m.gain_margin.size == 1
+    assert m.gain_margin[0] == pytest.approx(2.0, rel=1e-12)
+    assert m.gm_frequency[0] == pytest.approx(math.pi / dt, rel=1e-12)
+    # a second-order loop: L(z) = 0.3 (z + 0.5) / ((z - 0.2) z), L(-1) = -0.125
+    L = control.tf([0.3, 0.15], [1.0, -0.2, 0.0], dt)
+    Lm1 = complex(L(-1.0))
+    assert Lm1.real < 0
+    m = allmargin(L)
+    k = 1.0 / abs(Lm1)
+    i = int(np.argmin(np.abs(m.gm_frequency - math.pi / dt)))
+    assert m.gain_margin[i] == pytest.approx(k, rel=1e-9)
+    cl = np.roots(np.polyadd([1.0, -0.2, 0.0], np.multiply(k, [0.3, 0.15])))
+    assert np.abs(cl + 1.0).min() == pytest.approx(0.0, abs=1e-9)   # k puts a pole at z = -1

@@ -1109,10 +1109,13 @@ def allmargin(
             pc.append(0.0)
     if loop.dt == 0 and loop.delay == 0 and loop.d_inf < 0 and loop.poles.size:
         pc.append(math.inf)  # (a static gain's Nyquist "curve" is the single point L(0))
-    if loop.dt > 0 and w[-1] >= math.pi / loop.dt * (1 - 1e-12):
-        Ln = Lw[-1]
+    if loop.dt > 0 and (omega is None or w[-1] >= math.pi / loop.dt * (1 - 1e-12)):
+        # The Nyquist curve of a discrete loop ends on the real axis at z = -1: a phase
+        # crossover there whenever L(-1) < 0 (the grid need not reach pi/dt).
+        wn = math.pi / loop.dt
+        Ln = complex(loop.scalar(wn))
         if Ln.real < 0 and abs(Ln.imag) <= 1e-9 * abs(Ln):
-            pc.append(float(w[-1]))
+            pc.append(wn)
     pc_w = _dedupe(pc)
     gm = np.empty(pc_w.size)
     for i, x in enumerate(pc_w):
