@@ -265,20 +265,8 @@ def build_campaign_report(result, out: str | Path | None = None, *, n_worst: int
     pages : int
         Pages of the PDF.
     """
-    import os
 
-    from qarm_ctrl.report.document import render_document
+    from qarm_ctrl.report.document import write_document
 
     out = Path(out) if out is not None else Path(result.out) / "report"
-    out.mkdir(parents=True, exist_ok=True)
-    doc = campaign_document(result, n_worst=n_worst)
-    html, pdf = out / "campaign.html", out / "campaign.pdf"
-    tmp_html, tmp_pdf = out / ".campaign.html.tmp", out / ".campaign.pdf.tmp"
-    try:
-        pages = render_document(doc, html=tmp_html, pdf=tmp_pdf)
-        os.replace(tmp_html, html)
-        os.replace(tmp_pdf, pdf)
-    finally:
-        tmp_html.unlink(missing_ok=True)
-        tmp_pdf.unlink(missing_ok=True)
-    return html, pdf, pages
+    return write_document(campaign_document(result, n_worst=n_worst), out, "campaign")

@@ -563,3 +563,37 @@ def render_document(doc: Document, *, html: str | Path | None = None,
 
         Path(html).write_text(html_page.render_html(doc), encoding="utf-8")
     return pages
+
+
+def write_document(doc: Document, out: str | Path, stem: str) -> tuple[Path, Path, int]:
+    """Render ``doc`` as ``out/STEM.html`` and ``out/STEM.pdf`` (``out`` created), each
+    written to a temporary name and renamed, so a failed build leaves no half-written
+    file and an earlier good one in place.
+
+    Parameters
+    ----------
+    doc : Document
+    out : str or Path
+        The folder.
+    stem : str
+        The files' name without suffix.
+
+    Returns
+    -------
+    html, pdf : Path
+    pages : int
+    """
+    import os
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    html, pdf = out / f"{stem}.html", out / f"{stem}.pdf"
+    tmp_html, tmp_pdf = out / f".{stem}.html.tmp", out / f".{stem}.pdf.tmp"
+    try:
+        pages = render_document(doc, html=tmp_html, pdf=tmp_pdf)
+        os.replace(tmp_html, html)
+        os.replace(tmp_pdf, pdf)
+    finally:
+        tmp_html.unlink(missing_ok=True)
+        tmp_pdf.unlink(missing_ok=True)
+    return html, pdf, pages

@@ -13,7 +13,6 @@ docs/tuning.md, section '6. Comparing designs'.
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 __all__ = ["comparison_document", "build_comparison_report", "COMPARE_ARM_ANGLES_DEG"]
@@ -266,19 +265,8 @@ def build_comparison_report(comparison, out: str | Path, **options
     """
     import matplotlib
 
-    from qarm_ctrl.report.document import render_document
+    from qarm_ctrl.report.document import write_document
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     with matplotlib.rc_context({"figure.max_open_warning": 0}):  # closed when rendered
         doc = comparison_document(comparison, **options)
-    html, pdf = out / "compare.html", out / "compare.pdf"
-    tmp_html, tmp_pdf = out / ".compare.html.tmp", out / ".compare.pdf.tmp"
-    try:
-        pages = render_document(doc, html=tmp_html, pdf=tmp_pdf)
-        os.replace(tmp_html, html)
-        os.replace(tmp_pdf, pdf)
-    finally:
-        tmp_html.unlink(missing_ok=True)
-        tmp_pdf.unlink(missing_ok=True)
-    return html, pdf, pages
+    return write_document(doc, out, "compare")
