@@ -375,12 +375,13 @@ def test_readme_page_image(default_report):
 def test_two_builds_are_identical(tmp_path, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "1767225600")    # 2026-01-01
     d = ReportDefinition.from_toml_string(QUICK)
-    # Same inputs, same bytes.  The figures are drawn in forked workers from pickles;
-    # before load_figure repaired the unpickled transforms' parent links, a marker's clip
-    # box could be stale in some builds (a different SVG clip path, so HTML and PDF
-    # differed; see test_unpickled_figure_draws_as_the_original).
+    # Same inputs, same bytes, with the figure workers (a) and without (b).  In the workers
+    # the figures are drawn from pickles; before load_figure repaired the unpickled
+    # transforms' parent links, a marker's clip box could be stale in some builds (a
+    # different SVG clip path, so HTML and PDF differed; see
+    # test_unpickled_figure_draws_as_the_original).
     a = build_report(d, out_dir=tmp_path / "a")
-    b = build_report(d, out_dir=tmp_path / "b")
+    b = build_report(d, out_dir=tmp_path / "b", figure_workers=0)
     for x, y in ((a.json, b.json), (a.html, b.html), (a.pdf, b.pdf)):
         one, two = x.read_bytes(), y.read_bytes()
         if one != two:
