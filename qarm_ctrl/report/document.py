@@ -302,6 +302,15 @@ def load_figure(data: bytes) -> Figure:
     ``clipPath`` 0.12 pt off: a different SVG, HTML and PDF).
     Here every unpickled transform's parents are keyed again by their present ids (the
     invariant matplotlib's ``set_children`` keeps), so no later id can collide.
+
+    Parameters
+    ----------
+    data : bytes
+        ``pickle.dumps`` of a :class:`matplotlib.figure.Figure`.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
     """
     import gc
     import pickle
