@@ -30,7 +30,7 @@ example "the `ω̇2` line of the acceleration recursion").
 Written as a specification for a Simulink study, the paper has gaps and slips. Each
 item below states what the paper says or leaves out, then the decision taken and where
 it is implemented and tested. "§n" in this file, and "docs/assumptions.md §n" anywhere
-else in the project, is item n below; the numbering (§1–§23) is fixed so that citations
+else in the project, is item n below; the numbering (§1–§25) is fixed so that citations
 stay valid. Points found while implementing (gravity and `F_e`, the joint torque) sit
 unnumbered beside the items they belong to. Frames and signs are in
 `docs/conventions.md`.
@@ -436,4 +436,25 @@ until the integrator winds up), and force-track's t = 0 derivative kick (cold: 3
 requested, the rotors saturated for 12 ms) disappears. `hover-arm` (arm hanging, no trim
 torque) is the same run either way. `qarm-ctrl reproduce` reports Table 5's
 control-effort row both ways.
+
+**§24 Contact with a wall.** The paper's second scenario applies a prescribed force at the
+end effector; it models no contact. Decision (issue 12 item 7, `qarm_ctrl/simulation/
+contact.py`): a flat wall, a Kelvin–Voigt penalty contact `F = n max(0, k δ + c δ̇)` for
+penetration `δ > 0` along the wall's outward normal `n`, zero outside — it pushes and
+never pulls; no friction along the wall (a sliding end effector meets no resistance); the
+joint stays prescribed, so the wall does not move the arm (the torque the joint needs is
+reported as `tau_j`). The wall's force adds to the scenario's end-effector force, so the
+force feed-forward reads the total, as a wrist force sensor would. Only the compiled
+engine models the wall. A wall whose free side does not hold the end effector at t = 0 is
+refused.
+
+**§25 Wind.** The paper models no aerodynamics beyond thrust and rotor torque. Decision
+(issue 12 item 7, `qarm_ctrl/simulation/wind.py`): the air pushes the vehicle with the
+quadratic drag of its velocity relative to the air, `F = ½ ρ C_D A |w − v| (w − v)`,
+applied at the body origin (so it exerts no moment about it), with `drag_area` C_D A =
+0.05 m² by default — an assumption of the order of a 450 mm-class quadrotor's frontal
+area with C_D ≈ 1, not a measured value — and ISA sea-level density 1.225 kg/m³. Not
+modelled: drag on the arm, the rotors' induced drag and blade flapping in a crosswind,
+turbulence (a Dryden model needs an airspeed scale, which hover does not give). The wind
+is a steady vector plus the classic 1-cosine gust. Only the compiled engine models it.
 '''
