@@ -634,6 +634,7 @@ _SUBCOMMAND_MODULES = {
     "explore": "qarm_ctrl.explore.cli",
     "tune": "qarm_ctrl.tuning.cli",
     "compare": "qarm_ctrl.tuning.compare_cli",
+    "realism": "qarm_ctrl.realism_cli",
 }
 
 

@@ -28,6 +28,7 @@ def test_delay_costs_the_yaw_loop_three_half_periods():
     assert "not modelled yet: sensor noise" in st.table()
 
 
+@pytest.mark.slow
 def test_bandwidth_limit_is_where_the_nonlinear_run_turns_unstable():
     """The linear limit (closed-loop poles of the sampled loop) against the compiled
     engine flying the sampled controller: stable 10 % below, growing 10 % above."""
@@ -44,3 +45,19 @@ def test_bandwidth_limit_is_where_the_nonlinear_run_turns_unstable():
 def test_bad_point_is_named():
     with pytest.raises(ValueError, match="unknown analysis point 'tau_q'"):
         realism_study(points=("tau_q",), bandwidth=False)
+
+
+def test_cli_prints_the_study(capsys, tmp_path):
+    import json
+
+    from qarm_ctrl.cli import main
+
+    out = tmp_path / "r.json"
+    assert main(["realism", "--duration", "0.5", "--point", "tau_z", "--no-bandwidth",
+                 "--json", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "rotor lag 25 ms" in text and "not modelled yet" in text
+    data = json.loads(out.read_text())
+    assert len(data["rows"]) == 10 and data["limits"] == [] and data["points"] == ["tau_z"]
+    assert main(["realism", "--duration", "-1"]) == 2
+    assert "--duration -1.0: must be > 0 s" in capsys.readouterr().err
