@@ -232,25 +232,6 @@ class Scenario:
             out[f"tau_{axis}_dis"] = Signal.line(self.torque_disturbance[k])
         return out
 
-    def arm_angle(self, t):
-        """The arm's angle q1 [rad] at times ``t`` the scenario imposes (exact: the
-        integral of its ``ddq1`` from the initial q1 and dq1).
-
-        Parameters
-        ----------
-        t : float or array_like of float, shape (n,)
-
-        Returns
-        -------
-        ndarray, shape (n,)
-        """
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        if self.arm_waypoints is None:
-            return self.q1 + self.dq1 * t + 0.5 * self.ddq1 * t**2
-        w = np.array(self.arm_waypoints)
-        return Signal.min_jerk(w[:, 0], w[:, 1], what="arm.waypoints")(t)
-
-    # -- exogenous signals ------------------------------------------------------
     def reference(self, t):
         """Reference position (3, n) and velocity (3, n) at times ``t`` [s].
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from qarm_ctrl.simulation.signals import Signal
+from qarm_ctrl.simulation.signals import Signal, pack_signals
 
 __all__ = ["Wind", "WIND_KEYS", "GUST_SEGMENTS"]
 
@@ -143,8 +143,6 @@ class Wind:
 
     def pack(self) -> np.ndarray:
         """``[k, pack_signals(w_x, w_y, w_z)]`` for the compiled engine."""
-        from qarm_ctrl.simulation.signals import pack_signals
-
         return np.concatenate([[self.drag_coefficient], pack_signals(self.signals())])
 
     def force(self, t, v) -> np.ndarray:
