@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 from qarm_ctrl._toml import parse, read_text
 from qarm_ctrl.controller.config import VARIANTS, ControllerConfig
 from qarm_ctrl.controller.digital import DIGITAL_KEYS, DigitalConfig
+from qarm_ctrl.mpc.config import MPCConfig
 from qarm_ctrl.params import GAIN_PRESETS, ControllerGains, QuadArmParams, gains_preset
 from qarm_ctrl.requirements import Requirements
 
@@ -32,7 +33,8 @@ if TYPE_CHECKING:  # pragma: no cover
     from qarm_ctrl.report.build import ReportOutput
     from qarm_ctrl.simulation.result import SimulationResult
 
-__all__ = ["Design", "DesignCheck", "DEFAULT_ARM_ANGLES_DEG", "NOMINAL_Q1", "resolve_design"]
+__all__ = ["Design", "DesignCheck", "DEFAULT_ARM_ANGLES_DEG", "NOMINAL_Q1", "CONTROLLERS",
+           "resolve_design"]
 
 #: The arm angle of the analysis when none is given [rad]: hanging straight down, the
 #: pose both of the paper's scenarios start in and the observer's design point.
@@ -41,8 +43,13 @@ NOMINAL_Q1 = -math.pi / 2
 #: (``hover-arm`` turns the arm through all of them).
 DEFAULT_ARM_ANGLES_DEG = tuple(float(a) for a in range(-180, 180, 15))
 
+#: The controllers a design can have: the paper's PID variants
+#: (:data:`~qarm_ctrl.controller.config.VARIANTS`) and ``"mpc"``, the linear MPC of the
+#: whole cascade (docs/mpc.md), whose settings are the ``[mpc]`` table (:attr:`Design.mpc`).
+CONTROLLERS = VARIANTS + ("mpc",)
+
 _TOP = ("name", "description", "controller", "arm_angles_deg")
-_SECTIONS = ("params", "gains", "config", "requirements", "digital")
+_SECTIONS = ("params", "gains", "config", "requirements", "digital", "mpc")
 
 # ControllerConfig fields: (TOML type check, unit, meaning) for the file and its errors.
 _CONFIG_DOC = {
@@ -86,7 +93,7 @@ def _fields(cls) -> tuple[str, ...]:
 def _allowed(section: str) -> tuple[str, ...]:
     return {"params": _fields(QuadArmParams), "gains": ("preset",) + _fields(ControllerGains),
             "config": _fields(ControllerConfig), "requirements": _fields(Requirements),
-            "digital": DIGITAL_KEYS}[section]
+            "digital": DIGITAL_KEYS, "mpc": _fields(MPCConfig)}[section]
 
 
 def _unknown(key: str, allowed: Iterable[str], source: str) -> ValueError:
@@ -145,6 +152,31 @@ def _config_from_dict(values: Mapping[str, Any], source: str) -> ControllerConfi
         raise ValueError(f"{source}: {exc}") from None
 
 
+def _mpc_from_dict(values: Mapping[str, Any], source: str) -> MPCConfig:
+    allowed = _fields(MPCConfig)
+    for k in values:
+        if k not in allowed:
+            raise _unknown(f"mpc.{k}", [f"mpc.{a}" for a in allowed], source)
+    try:
+        return MPCConfig(**dict(values))
+    except (ValueError, TypeError) as exc:
+        raise ValueError(f"{source}: " + str(exc).replace("MPCConfig.", "mpc.")) from None
+
+
+def _check_mpc_hover(params: QuadArmParams, mpc: MPCConfig, source: str) -> None:
+    """The ``[mpc]`` table's rotor limits must admit the hover trim at its ``q1``
+    (a ValueError naming ``mpc.omega_min`` or ``mpc.omega_max``)."""
+    if not mpc.rotor_constraints:
+        return
+    from qarm_ctrl.mpc.model import prediction_model
+
+    model = prediction_model(params, q1=mpc.q1, sample_time=mpc.sample_time)
+    try:
+        model.rotor_limits(mpc.omega_min, mpc.omega_max, q1_key="mpc.q1")
+    except ValueError as exc:
+        raise ValueError(f"{source}: " + str(exc).replace("MPCConfig.", "mpc.")) from None
+
+
 def _toml_value(value: Any) -> str:
     if isinstance(value, str):
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
@@ -188,8 +220,11 @@ class Design:
     config : ControllerConfig
         Structural choices of the controller (derivative placement, Q order, nominal
         model, ...).
-    controller : {"baseline", "dob", "feedforward", "dob+feedforward"}
-        Which of the observer and the feed-forward are active.
+    controller : {"baseline", "dob", "feedforward", "dob+feedforward", "mpc"}
+        Which of the observer and the feed-forward are active, or ``"mpc"``: the linear
+        MPC of the whole cascade (docs/mpc.md) with the settings :attr:`mpc`, in place of
+        the PID; :meth:`simulate` runs it, :meth:`margins` and :meth:`survey` give its
+        unconstrained LTI law's margins (the law the QP reduces to when no limit binds).
     requirements : Requirements
         Stability-margin requirements at every analysis point.
     arm_angles_deg : tuple of float
@@ -199,6 +234,10 @@ class Design:
         The digital controller: rate groups, computation delay, what it reads (the
         ``[digital]`` table); the default is the paper's continuous-time controller
         reading the true state, and a design file without the table has it.
+    mpc : MPCConfig
+        The MPC's settings (the ``[mpc]`` table: horizon, weights, limits, disturbance
+        model, solver); used when :attr:`controller` is ``"mpc"``, kept otherwise (so a
+        campaign can switch a design's controller to the MPC).
     sources : mapping of str to str
         Where values that differ from the paper came from, by dotted key (a file name,
         ``"--set"``, ``"Design.replace()"``); not part of the design's value (equality
@@ -226,12 +265,13 @@ class Design:
     requirements: Requirements = field(default_factory=Requirements)
     arm_angles_deg: tuple[float, ...] = DEFAULT_ARM_ANGLES_DEG
     digital: DigitalConfig = field(default_factory=DigitalConfig)
+    mpc: MPCConfig = field(default_factory=MPCConfig)
     sources: Mapping[str, str] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for attr, cls in (("params", QuadArmParams), ("gains", ControllerGains),
                           ("config", ControllerConfig), ("requirements", Requirements),
-                          ("digital", DigitalConfig)):
+                          ("digital", DigitalConfig), ("mpc", MPCConfig)):
             if not isinstance(getattr(self, attr), cls):
                 raise ValueError(f"Design.{attr} = {getattr(self, attr)!r}: must be a "
                                  f"{cls.__name__}")
@@ -239,9 +279,11 @@ class Design:
             raise ValueError(f"Design.name = {self.name!r}: must be a non-empty string")
         if not isinstance(self.description, str):
             raise ValueError(f"Design.description = {self.description!r}: must be a string")
-        if self.controller not in VARIANTS:
+        if self.controller not in CONTROLLERS:
             raise ValueError(f"Design.controller = {self.controller!r}: must be one of "
-                             f"{', '.join(VARIANTS)}")
+                             f"{', '.join(CONTROLLERS)}")
+        if self.controller == "mpc":
+            _check_mpc_hover(self.params, self.mpc, "Design")
         angles = self.arm_angles_deg
         if isinstance(angles, str) or not isinstance(angles, Iterable):
             raise ValueError(f"Design.arm_angles_deg = {angles!r}: must be a list of angles "
@@ -334,6 +376,7 @@ class Design:
         config = _config_from_dict(data.get("config", {}), source)
         requirements = Requirements.from_dict(data.get("requirements", {}), source=source)
         digital = DigitalConfig.from_dict(data.get("digital", {}), source=source)
+        mpc = _mpc_from_dict(data.get("mpc", {}), source)
         top = {k: data[k] for k in _TOP if k in data}
         sources = {f"{s}.{k.removeprefix(s + '.')}": source for s in _SECTIONS
                    for k in data.get(s, {}) if k != "preset"}
@@ -345,9 +388,10 @@ class Design:
                     sources[f"gains.{k}"] = f"preset {preset!r}"
         try:
             return cls(params=params, gains=gains, config=config,
-                       requirements=requirements, digital=digital, sources=sources, **top)
+                       requirements=requirements, digital=digital, mpc=mpc, sources=sources,
+                       **top)
         except ValueError as exc:
-            raise ValueError(f"{source}: {exc}") from None
+            raise ValueError(f"{source}: {str(exc).removeprefix('Design: ')}") from None
 
     @classmethod
     def from_toml(cls, path: str | Path) -> Design:
@@ -392,7 +436,11 @@ class Design:
                 "params": self.params.to_dict(), "gains": self.gains.to_dict(),
                 "config": config, "requirements": requirements,
                 **({"digital": self.digital.to_dict()} if self.digital != DigitalConfig()
-                   else {})}
+                   else {}),
+                **({"mpc": self.mpc.to_dict()} if self._has_mpc_table() else {})}
+
+    def _has_mpc_table(self) -> bool:
+        return self.controller == "mpc" or self.mpc != MPCConfig()
 
     def to_toml(self) -> str:
         """The design file: every value, each commented with its unit and meaning.
@@ -405,7 +453,7 @@ class Design:
             _line("name", self.name, "", "short name: file names, report titles"),
             _line("description", self.description, "", "one paragraph for the report"),
             _line("controller", self.controller, "",
-                  "baseline | dob | feedforward | dob+feedforward"),
+                  "baseline | dob | feedforward | dob+feedforward | mpc"),
             _line("arm_angles_deg", list(self.arm_angles_deg), "deg",
                   "arm angles the design is judged at"),
             "",
@@ -435,6 +483,11 @@ class Design:
                         "time, the paper's)"]
             for k, v in self.digital.to_dict().items():
                 unit, doc = DigitalConfig.describe(k)
+                out.append(_line(k, v, unit, doc))
+        if self._has_mpc_table():
+            out += ["", "[mpc]  # MPCConfig: the linear MPC (controller = \"mpc\"; docs/mpc.md)"]
+            for k, v in self.mpc.to_dict().items():
+                unit, doc = MPCConfig.describe(k)
                 out.append(_line(k, v, unit, doc))
         return "\n".join(out) + "\n"
 
@@ -571,26 +624,52 @@ class Design:
 
     def is_paper(self) -> bool:
         """The vehicle, gains and structure are exactly one of the paper's designs
-        (:meth:`paper`); the name, description, requirements and angles may differ."""
-        return any((self.params, self.gains, self.config, self.digital) ==
-                   (p.params, p.gains, p.config, p.digital) for p in (Design.paper("hover"),
-                                                                      Design.paper("force")))
+        (:meth:`paper`); the name, description, requirements and angles may differ (an
+        MPC design is not)."""
+        mine = (self.params, self.gains, self.config, self.digital)
+        return self.controller != "mpc" and any(
+            mine == (p.params, p.gains, p.config, p.digital)
+            for p in (Design.paper("hover"), Design.paper("force")))
 
     # -- analysis ---------------------------------------------------------------------------
     def _q1(self, q1: float | None) -> float:
         return NOMINAL_Q1 if q1 is None else float(q1)
 
+    def _no_mpc(self, what: str) -> None:
+        if self.controller == "mpc":
+            raise ValueError(f"Design.controller = 'mpc': {what} is of the PID controllers "
+                             "only (the MPC's: mpc_controller(), loop(), margins(), survey(), "
+                             "check(), simulate(); docs/mpc.md)")
+
+    def mpc_controller(self):
+        """A fresh :class:`~qarm_ctrl.mpc.MPC` of this design: its :attr:`mpc` settings on
+        its vehicle, with its gains and config for the ``"dob"`` disturbance model (the
+        observer's bandwidths and structure).  One object per run (it holds the
+        observer state and the warm start)."""
+        from qarm_ctrl.mpc.controller import MPC
+
+        return MPC(self.mpc, self.params, gains=self.gains, controller_config=self.config)
+
     def controller_blocks(self):
-        """The controller's blocks (:func:`~qarm_ctrl.controller.blocks.paper_controller`)."""
+        """The controller's blocks (:func:`~qarm_ctrl.controller.blocks.paper_controller`).
+
+        Raises
+        ------
+        ValueError
+            For an MPC design (it has no PID blocks: :meth:`mpc_controller`).
+        """
         from qarm_ctrl.controller.blocks import paper_controller
 
+        self._no_mpc("controller_blocks()")
         return paper_controller(self.params, self.gains, variant=self.controller,
                                 config=self.config)
 
     def closed_loop(self, q1: float | None = None, *, open_at: str | None = None
                     ) -> control.LinearICSystem:
         """The linear closed loop at hover (:func:`~qarm_ctrl.controller.loops.closed_loop`);
-        discrete-time when :attr:`digital` is sampled.
+        discrete-time when :attr:`digital` is sampled.  For an MPC design, the discrete
+        closed loop of its unconstrained law and the ZOH plant
+        (:func:`qarm_ctrl.mpc.analysis.closed_loop`; ``open_at`` not supported).
 
         Parameters
         ----------
@@ -601,41 +680,61 @@ class Design:
         """
         from qarm_ctrl.controller.loops import closed_loop
 
+        if self.controller == "mpc":
+            from qarm_ctrl.mpc.analysis import closed_loop as mpc_closed_loop
+
+            if open_at is not None:
+                raise ValueError("Design.closed_loop(open_at=...): not for an MPC design; "
+                                 "use Design.loop(point)")
+            return mpc_closed_loop(self.mpc_controller(), q1=self._q1(q1))
         return closed_loop(ctrl=self.controller_blocks(), q1=self._q1(q1), open_at=open_at,
                            digital=self.digital)
 
     def loop(self, point: str, q1: float | None = None) -> control.StateSpace:
         """The loop transfer at an analysis point, every other loop closed
         (:func:`~qarm_ctrl.controller.loops.loop_transfer`); discrete-time when
-        :attr:`digital` is sampled.
+        :attr:`digital` is sampled.  For an MPC design, the discrete loop of its
+        unconstrained law broken at one wrench input (:func:`qarm_ctrl.mpc.loop_at`).
 
         Parameters
         ----------
         point : str
-            One of :data:`~qarm_ctrl.controller.loops.ANALYSIS_POINTS`.
+            One of :data:`~qarm_ctrl.controller.loops.ANALYSIS_POINTS` (an MPC design:
+            ``T``, ``tau_x``, ``tau_y``, ``tau_z``).
         q1 : float, optional
-            Arm angle [rad]; hanging by default.
+            Arm angle [rad] of the plant; hanging by default.
         """
         from qarm_ctrl.controller.loops import loop_transfer
 
+        if self.controller == "mpc":
+            from qarm_ctrl.mpc.analysis import loop_at
+
+            return loop_at(self.mpc_controller(), point, q1=self._q1(q1))
         return loop_transfer(point, ctrl=self.controller_blocks(), q1=self._q1(q1),
                              digital=self.digital)
 
     def margins(self, point: str | None = None, q1: float | None = None
                 ) -> LoopMargins | dict[str, LoopMargins]:
         """:func:`~qarm_ctrl.analysis.margins.allmargin` at one analysis point (of the
-        sampled loop when :attr:`digital` is sampled).
+        sampled loop when :attr:`digital` is sampled; of the unconstrained law's discrete
+        loop for an MPC design, :func:`qarm_ctrl.mpc.margins`).
 
         Parameters
         ----------
         point : str, optional
             An analysis point; None gives a dict of every point's margins.
         q1 : float, optional
-            Arm angle [rad]; hanging by default.
+            Arm angle [rad] of the plant; hanging by default.
         """
         from qarm_ctrl.analysis.margins import allmargin
         from qarm_ctrl.controller.loops import ANALYSIS_POINTS, loop_transfer
 
+        if self.controller == "mpc":
+            from qarm_ctrl.mpc.analysis import POINTS, margins
+
+            out = margins(self.mpc_controller(), POINTS if point is None else (point,),
+                          q1=self._q1(q1))
+            return out if point is None else out[point]
         ctrl = self.controller_blocks()
         points = list(ANALYSIS_POINTS) if point is None else [point]
         out = {p: allmargin(loop_transfer(p, ctrl=ctrl, q1=self._q1(q1), digital=self.digital))
@@ -647,7 +746,9 @@ class Design:
         """Margins at every analysis point and arm angle against the requirements
         (:func:`~qarm_ctrl.analysis.survey.margin_survey` with ``design=self``); of the
         continuous loop, even when :attr:`digital` is sampled (not yet built: the
-        sampled loop's margins are :meth:`margins`'s, docs/sensing.md).
+        sampled loop's margins are :meth:`margins`'s, docs/sensing.md).  For an MPC
+        design, the discrete loops of its unconstrained law at its four wrench points
+        on the plant linearised at each arm angle (:func:`qarm_ctrl.mpc.survey`).
 
         Parameters
         ----------
@@ -661,6 +762,11 @@ class Design:
         from qarm_ctrl.analysis.survey import margin_survey
         from qarm_ctrl.controller.loops import ANALYSIS_POINTS
 
+        if self.controller == "mpc":
+            from qarm_ctrl.mpc.analysis import survey
+
+            return survey(self, points=points, arm_angles_deg=arm_angles_deg,
+                          progress=progress)
         q1s = None if arm_angles_deg is None else [math.radians(a) for a in arm_angles_deg]
         return margin_survey(design=self, q1s=q1s, progress=progress,
                              points=tuple(ANALYSIS_POINTS) if points is None else tuple(points))
@@ -693,6 +799,7 @@ class Design:
         """
         from qarm_ctrl.analysis.sensitivity import loop_sensitivities
 
+        self._no_mpc("sensitivity()")
         return loop_sensitivities(point, design=self, q1=self._q1(q1), **options)
 
     def robustness_map(self, axis: str = "pitch", **options) -> RobustnessMap:
@@ -707,6 +814,7 @@ class Design:
         """
         from qarm_ctrl.analysis.robustness import robustness_map
 
+        self._no_mpc("robustness_map()")
         return robustness_map(axis, design=self, **options)
 
     # -- simulation and report ------------------------------------------------------------------
@@ -719,7 +827,11 @@ class Design:
             A shipped scenario name, a scenario file or a :class:`Scenario`.
         **options
             As for :func:`~qarm_ctrl.simulation.simulate`, e.g. ``duration=20.0``,
-            ``controller="baseline"`` (the design's controller by default).
+            ``controller="baseline"`` (the design's controller by default).  For an MPC
+            design (:func:`qarm_ctrl.mpc.simulate_mpc`: the fast engine calls the MPC
+            through its sampled-controller hook), ``sample_time`` sets the MPC's sample
+            time and ``computation_delay`` the hook's one-sample delay; the result's
+            ``meta["mpc"]`` holds the QP's counters and solve times.
         """
         from qarm_ctrl.simulation.engine import simulate
 
@@ -727,6 +839,11 @@ class Design:
             if k in options:
                 raise TypeError(f"Design.simulate() got {k!r}: change the design instead "
                                 f"(design.replace({k}=...))")
+        if self.controller == "mpc" and options.get("controller") in (None, "mpc"):
+            from qarm_ctrl.mpc.simulate import simulate_mpc
+
+            options.pop("controller", None)
+            return simulate_mpc(scenario, design=self, **options)
         return simulate(scenario, design=self, **options)
 
     def report(self, out: str | Path | None = None, **options) -> ReportOutput:

@@ -97,7 +97,7 @@ def test_an_unknown_key_is_named_with_the_allowed_ones(text, key):
     ("[config]\nq_order = 1\nq_relative_degree = 2\n", "must be <= config.q_order"),
     ("[config]\nnominal_inertia = [1, 2]\n", "config.nominal_inertia"),
     ("[config]\nderivative = 'both'\n", "derivative = 'both'"),
-    ("controller = 'mpc'\n", "Design.controller = 'mpc'"),
+    ("controller = 'lqr'\n", "Design.controller = 'lqr'"),
     ("arm_angles_deg = []\n", "arm_angles_deg"),
     ("[requirements]\nmax_sensitivity = 0.5\n", "max_sensitivity = 0.5"),
     ("[gains]\npreset = 'table-9'\n", "gains.preset = 'table-9'"),

@@ -15,7 +15,8 @@ from scipy.integrate import quad_vec
 from scipy.linalg import expm
 
 from qarm_ctrl.controller.mixer import mix
-from qarm_ctrl.mpc import MPCConfig, load_mpc_design
+from qarm_ctrl.design import Design
+from qarm_ctrl.mpc import MPCConfig
 from qarm_ctrl.mpc.model import STATES, prediction_model
 from qarm_ctrl.params import QuadArmParams
 
@@ -54,12 +55,14 @@ def test_rotor_limits_that_exclude_hover_are_refused(changes, key):
 def test_config_round_trip_and_design_file(tmp_path):
     cfg = MPCConfig(horizon=7, disturbance="augmented", Q=[2.0] * 12)
     assert MPCConfig.from_dict(cfg.to_dict()) == cfg
-    design, mcfg = load_mpc_design(ROOT / "designs" / "mpc-hover.toml")
-    assert design.name == "mpc-hover" and mcfg.horizon == 20 and mcfg.sample_time == 0.01
+    design = Design.from_toml(ROOT / "designs" / "mpc-hover.toml")
+    mcfg = design.mpc
+    assert design.name == "mpc-hover" and design.controller == "mpc"
+    assert mcfg.horizon == 20 and mcfg.sample_time == 0.01
     bad = tmp_path / "bad.toml"
     bad.write_text('name = "x"\n[mpc]\nhorizon = 0\n')
     with pytest.raises(ValueError, match=r"bad\.toml: mpc\.horizon = 0"):
-        load_mpc_design(bad)
+        Design.from_toml(bad)
 
 
 @pytest.mark.parametrize("q1, Ts", [(-math.pi / 2, 0.01), (0.0, 0.004)])

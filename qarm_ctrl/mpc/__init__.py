@@ -1,21 +1,22 @@
 """Model predictive control of the whole cascade (issue 16; docs/mpc.md).
 
 ``model.py`` (the prediction model: hover linearisation, exact ZOH), ``config.py``
-(:class:`MPCConfig`, light; :func:`load_mpc_design`), ``controller.py`` (:class:`MPC`:
-the sparse QP in OSQP, the offset-free estimators, the LTI law), ``analysis.py`` (the
-LTI law's loops and margins at the analysis points, the linear discrete simulation),
+(:class:`MPCConfig`, light: a design's ``[mpc]`` table, ``Design(controller="mpc")``),
+``controller.py`` (:class:`MPC`: the sparse QP in OSQP, the offset-free estimators, the
+LTI law), ``analysis.py`` (the LTI law's loops, margins and survey over the arm's range,
+the linear discrete simulation),
 ``simulate.py`` (the fast engine's sampled-controller hook, an independent sampled
 nonlinear simulation), ``position.py`` (:class:`PositionMPC`: the position loop only,
 over the compiled attitude PID + DOB).
 """
 
-from qarm_ctrl.mpc.config import DISTURBANCE_MODELS, MPCConfig, load_mpc_design
+from qarm_ctrl.mpc.config import DISTURBANCE_MODELS, MPCConfig
 
-__all__ = ["MPCConfig", "DISTURBANCE_MODELS", "load_mpc_design", "prediction_model", "MPC",
-           "loop_at", "margins", "simulate_linear", "lti_system", "discrete_plant",
+__all__ = ["MPCConfig", "DISTURBANCE_MODELS", "prediction_model", "MPC",
+           "loop_at", "margins", "survey", "simulate_linear", "lti_system", "discrete_plant",
            "MPCHook", "simulate_mpc", "simulate_sampled", "PositionMPC"]
 _SIMULATE = ("MPCHook", "simulate_mpc", "simulate_sampled")
-_ANALYSIS = ("loop_at", "margins", "simulate_linear", "lti_system", "discrete_plant")
+_ANALYSIS = ("loop_at", "margins", "survey", "simulate_linear", "lti_system", "discrete_plant")
 
 
 def __getattr__(name):  # PEP 562: OSQP and python-control load on first use

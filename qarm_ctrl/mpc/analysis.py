@@ -22,21 +22,24 @@ import numpy as np
 
 from qarm_ctrl.mpc.model import INPUTS, STATES, zoh
 
-__all__ = ["POINTS", "discrete_plant", "lti_system", "closed_loop_matrix", "loop_at",
-           "margins", "simulate_linear"]
+__all__ = ["POINTS", "discrete_plant", "lti_system", "closed_loop_matrix", "closed_loop",
+           "loop_at", "margins", "survey", "simulate_linear"]
 
 #: The analysis points of the MPC's loop: its four wrench outputs.
 POINTS = INPUTS
 _DIST = ("fe_x", "fe_y", "fe_z", "tau_dx", "tau_dy", "tau_dz")
 
 
-def discrete_plant(mpc) -> control.StateSpace:
+def discrete_plant(mpc, q1: float | None = None) -> control.StateSpace:
     """The plant the MPC controls, linear, ZOH at its sample time.
 
     Parameters
     ----------
     mpc : MPC
         Its ``params``, ``config.q1`` and ``config.sample_time`` are used.
+    q1 : float, optional
+        Arm angle [rad] of the plant's linearisation (the MPC's model stays at
+        ``config.q1``); ``config.q1`` by default.
 
     Returns
     -------
@@ -51,8 +54,9 @@ def discrete_plant(mpc) -> control.StateSpace:
     from qarm_ctrl.linear.linearize import linearize_hover
 
     p, cfg = mpc.params, mpc.config
-    lin_r = linearize_hover(p, q1=cfg.q1, joint="locked", rotors=True)
-    lin = linearize_hover(p, q1=cfg.q1, joint="locked")
+    q1 = cfg.q1 if q1 is None else float(q1)
+    lin_r = linearize_hover(p, q1=q1, joint="locked", rotors=True)
+    lin = linearize_hover(p, q1=q1, joint="locked")
     A = np.asarray(lin_r.A)
     n = A.shape[0]
     Bw = np.asarray(lin_r.B)[:, [lin_r.input_labels.index(k) for k in INPUTS]]
@@ -94,10 +98,10 @@ def lti_system(mpc) -> control.StateSpace:
                       states=[f"xi_{i}" for i in range(nxi)], name="mpc_lti")
 
 
-def _open_loop(mpc):
+def _open_loop(mpc, q1=None):
     """(A, B, C) of the series controller * plant, wrench in -> controller's wrench out
     (positive feedback closes it), reference off."""
-    G, K = discrete_plant(mpc), lti_system(mpc)
+    G, K = discrete_plant(mpc, q1), lti_system(mpc)
     Ag, Bg, Cg = np.asarray(G.A), np.asarray(G.B)[:, :4], np.asarray(G.C)
     Ak, Bk, Ck, Dk = (np.asarray(K.A), np.asarray(K.B)[:, :12], np.asarray(K.C),
                       np.asarray(K.D)[:, :12])
@@ -108,24 +112,54 @@ def _open_loop(mpc):
     return A, B, C
 
 
-def closed_loop_matrix(mpc) -> np.ndarray:
+def closed_loop_matrix(mpc, q1: float | None = None) -> np.ndarray:
     """The state matrix of the linear closed loop (plant states then the estimator's).
 
     Parameters
     ----------
     mpc : MPC
+    q1 : float, optional
+        The plant's arm angle [rad] (:func:`discrete_plant`).
     """
-    A, B, C = _open_loop(mpc)
+    A, B, C = _open_loop(mpc, q1)
     return A + B @ C
 
 
-def loop_at(mpc, point: str) -> control.StateSpace:
+def closed_loop(mpc, q1: float | None = None) -> control.StateSpace:
+    """The discrete linear closed loop of the unconstrained law and the plant.
+
+    Parameters
+    ----------
+    mpc : MPC
+    q1 : float, optional
+        The plant's arm angle [rad] (:func:`discrete_plant`).
+
+    Returns
+    -------
+    control.StateSpace
+        Inputs ``T_dis .. tau_z_dis`` (wrench perturbations added at the plant's input);
+        outputs the 12 state deviations then the law's wrench ``T .. tau_z``; states the
+        plant's then the estimator's.
+    """
+    A, B, C = _open_loop(mpc, q1)
+    n = A.shape[0]
+    Cx = np.zeros((12, n))
+    Cx[:, :12] = np.eye(12)
+    return control.ss(A + B @ C, B, np.vstack([Cx, C]), np.zeros((16, 4)),
+                      mpc.config.sample_time, inputs=[f"{p}_dis" for p in POINTS],
+                      outputs=list(STATES) + list(POINTS), name="mpc_closed_loop")
+
+
+def loop_at(mpc, point: str, q1: float | None = None) -> control.StateSpace:
     """The loop broken at one wrench input, the other three closed.
 
     Parameters
     ----------
     mpc : MPC
     point : {"T", "tau_x", "tau_y", "tau_z"}
+    q1 : float, optional
+        The plant's arm angle [rad] (:func:`discrete_plant`); the law is the MPC's,
+        designed at ``config.q1``.
 
     Returns
     -------
@@ -133,8 +167,9 @@ def loop_at(mpc, point: str) -> control.StateSpace:
         Discrete SISO :math:`L(z)` for negative feedback (closed loop :math:`1/(1+L)`).
     """
     if point not in POINTS:
-        raise ValueError(f"point = {point!r}: must be one of {', '.join(POINTS)}")
-    A, B, C = _open_loop(mpc)
+        raise ValueError(f"point = {point!r}: must be one of {', '.join(POINTS)} (the MPC's "
+                         "loop points: its wrench outputs)")
+    A, B, C = _open_loop(mpc, q1)
     i = POINTS.index(point)
     o = [j for j in range(4) if j != i]
     Acl = A + B[:, o] @ C[o]
@@ -142,7 +177,7 @@ def loop_at(mpc, point: str) -> control.StateSpace:
                       inputs=[point], outputs=[f"{point}_loop"], name=f"L_{point}")
 
 
-def margins(mpc, points=POINTS) -> dict:
+def margins(mpc, points=POINTS, q1: float | None = None) -> dict:
     """:func:`~qarm_ctrl.analysis.margins.allmargin` of :func:`loop_at` at each point.
 
     Parameters
@@ -150,6 +185,8 @@ def margins(mpc, points=POINTS) -> dict:
     mpc : MPC
     points : sequence of str
         Of :data:`POINTS`.
+    q1 : float, optional
+        The plant's arm angle [rad].
 
     Returns
     -------
@@ -158,7 +195,104 @@ def margins(mpc, points=POINTS) -> dict:
     """
     from qarm_ctrl.analysis.margins import allmargin
 
-    return {pt: allmargin(loop_at(mpc, pt)) for pt in points}
+    return {pt: allmargin(loop_at(mpc, pt, q1)) for pt in points}
+
+
+def _sensitivity_peaks(L: control.StateSpace, n: int = 1500):
+    """``(max |S|, w at it, max |S - 1/2|, w at it)`` of ``S = 1/(1 + L)`` over
+    ``n`` log-spaced frequencies up to the Nyquist frequency (and at it)."""
+    w = np.geomspace(1e-3, np.pi / float(L.dt), n)
+    S = 1.0 / (1.0 + np.ravel(L.frequency_response(w).complex))
+    k1, k2 = int(np.argmax(np.abs(S))), int(np.argmax(np.abs(S - 0.5)))
+    return float(np.abs(S[k1])), float(w[k1]), float(np.abs(S[k2] - 0.5)), float(w[k2])
+
+
+def survey(design, *, points=None, arm_angles_deg=None, progress=None):
+    r"""An MPC design's margins at its wrench points over arm angles, against its
+    requirements: :meth:`Design.survey` for ``controller = "mpc"``.
+
+    The law is the design's unconstrained MPC (designed at ``design.mpc.q1``); the
+    plant is linearised at each arm angle (:func:`discrete_plant`), so the rows show
+    how the one law copes with the arm's range.  Each row as
+    :func:`~qarm_ctrl.analysis.survey.margin_survey`'s: ``allmargin`` of
+    :func:`loop_at`; stability from the closed loop's eigenvalues (``max_pole_real`` is
+    :math:`\ln(\max|z|)/T_s` [1/s], the equivalent continuous pole's real part);
+    :math:`M_s` and the balanced disk margin also from :math:`1/(1+L)` on 1500
+    frequencies up to the Nyquist frequency (the smaller of that and ``allmargin``'s).
+
+    Parameters
+    ----------
+    design : Design
+        With ``controller = "mpc"``.
+    points : iterable of str, optional
+        Of :data:`POINTS` (all by default).
+    arm_angles_deg : iterable of float, optional
+        [deg]; the design's :attr:`~qarm_ctrl.design.Design.arm_angles_deg` by default.
+    progress : callable(done, total), optional
+        Called after each arm angle.
+
+    Returns
+    -------
+    MarginSurvey
+        Rows labelled ``gains = design.name``, ``controller = "mpc"``,
+        ``derivative = "-"``.
+    """
+    import math
+    import time
+
+    from qarm_ctrl.analysis.margins import _disk_intercepts, allmargin
+    from qarm_ctrl.analysis.survey import MarginSurvey, SurveyRow
+    from qarm_ctrl.requirements import _one_sided, db
+
+    t0 = time.perf_counter()
+    points = tuple(POINTS) if points is None else tuple(points)
+    for p in points:
+        if p not in POINTS:
+            raise ValueError(f"points: {p!r} is not a point of the MPC's loop; allowed: "
+                             f"{', '.join(POINTS)}")
+    angles = design.arm_angles_deg if arm_angles_deg is None else tuple(arm_angles_deg)
+    q1s = [math.radians(float(a)) for a in angles]
+    if not q1s or not all(math.isfinite(q) for q in q1s):
+        raise ValueError(f"arm_angles_deg = {arm_angles_deg!r}: need finite angles [deg]")
+    mpc = design.mpc_controller()
+    Ts = mpc.config.sample_time
+    req = design.requirements
+    rows = []
+    for done, q1 in enumerate(q1s, 1):
+        z = np.linalg.eigvals(closed_loop_matrix(mpc, q1))
+        rmax = float(np.abs(z).max())
+        stable = rmax < 1.0 - 1e-9
+        n_bad = int(np.sum(np.abs(z) >= 1.0 - 1e-9))
+        max_re = math.log(rmax) / Ts if rmax > 0 else -math.inf
+        for p in points:
+            L = loop_at(mpc, p, q1)
+            lm = allmargin(L)
+            if stable:
+                ms, w_ms, half, w_half = _sensitivity_peaks(L)
+                alpha, w_disk = 1.0 / half, w_half
+                if lm.disk_margin < alpha:
+                    alpha, w_disk = lm.disk_margin, lm.disk_frequency
+                (g_lo, g_hi), dpm = _disk_intercepts(alpha, 0.0)
+            else:
+                ms = w_ms = w_disk = math.nan
+                alpha, (g_lo, g_hi), dpm = 0.0, (1.0, 1.0), 0.0
+            up, w_up, lo, w_lo = _one_sided(lm)
+            checks = req.check(lm, ms, stable=stable, max_pole_real=max_re)
+            rows.append(SurveyRow(
+                gains=design.name, controller="mpc", derivative="-", q1=float(q1), point=p,
+                stable=stable, unstable_poles=n_bad, max_pole_real=max_re,
+                gm_db=lm.binding_gain_margin_db, gm_frequency=lm.binding_gm_frequency,
+                gm_increase_db=db(up), gm_increase_frequency=w_up,
+                gm_reduction_db=db(lo), gm_reduction_frequency=w_lo,
+                pm_deg=lm.binding_phase_margin, pm_frequency=lm.binding_pm_frequency,
+                dm_s=lm.binding_delay_margin, dm_frequency=lm.binding_dm_frequency,
+                disk_alpha=float(alpha), disk_gain_db=(db(g_lo), db(g_hi)),
+                disk_phase_deg=float(dpm), disk_frequency=float(w_disk), ms=ms,
+                ms_frequency=w_ms, n_gain_crossovers=int(lm.phase_margin.size),
+                n_phase_crossovers=int(lm.gain_margin.size), checks=checks, margins=lm))
+        if progress is not None:
+            progress(done, len(q1s))
+    return MarginSurvey(tuple(rows), req, time.perf_counter() - t0)
 
 
 def simulate_linear(mpc, steps: int, *, position=(0.0, 0.0, 0.0), psi: float = 0.0,

@@ -1,7 +1,8 @@
 r"""The MPC's settings: horizon, weights, constraints, disturbance model, solver.
 
-A light module (NumPy only) so that a design can carry an ``[mpc]`` table
-(:meth:`MPCConfig.from_dict`, :meth:`MPCConfig.to_dict`) without loading OSQP.
+A light module (NumPy only) so that a :class:`~qarm_ctrl.design.Design` can carry an
+``[mpc]`` table (:attr:`Design.mpc`; :meth:`MPCConfig.from_dict`,
+:meth:`MPCConfig.to_dict`, :meth:`MPCConfig.describe`) without loading OSQP.
 See docs/mpc.md §3.
 """
 
@@ -12,7 +13,7 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
-__all__ = ["MPCConfig", "DISTURBANCE_MODELS", "DEFAULT_Q", "DEFAULT_R", "load_mpc_design"]
+__all__ = ["MPCConfig", "DISTURBANCE_MODELS", "DEFAULT_Q", "DEFAULT_R"]
 
 #: The disturbance models (docs/mpc.md §5): ``"none"`` (plain MPC), ``"augmented"``
 #: (constant accelerations estimated by a Kalman filter on the augmented model, the
@@ -61,6 +62,31 @@ def _positive(value, key: str, *, allow_inf: bool = False) -> float:
         raise ValueError(f"MPCConfig.{key} = {value!r}: must be " +
                          ("> 0 (inf: no limit)" if allow_inf else "finite and > 0"))
     return v
+
+
+#: Unit and meaning of each key of the ``[mpc]`` table (the design file's comments).
+_DOC = {
+    "horizon": ("samples", "prediction horizon N, integer >= 1"),
+    "sample_time": ("s", "controller sample time (100 Hz: 0.01)"),
+    "Q": ("-", "state weight: 12 diagonal entries (x y z, phi theta psi, v, rates) or 12x12"),
+    "R": ("-", "input weight: 4 diagonal entries (T, tau_x, tau_y, tau_z) or 4x4, PD"),
+    "tilt_max": ("rad", "limit on |phi|, |theta| over the horizon (soft), in (0, pi/2)"),
+    "omega_min": ("rad/s", "rotor-speed lower limit of the constraint (absent: params')"),
+    "omega_max": ("rad/s", "rotor-speed upper limit of the constraint (absent: params')"),
+    "rotor_constraints": ("-", "constrain the rotor speeds (hard, on the inputs)"),
+    "slack_weight": ("-", "rho of the tilt slack: cost rho (s^2 + s) per step"),
+    "disturbance": ("-", "none | augmented (offset-free, Kalman) | dob (the DOB's estimate)"),
+    "kalman_process": ("-", "augmented filter: state process variance per sample"),
+    "kalman_disturbance": ("-", "augmented filter: disturbance random-walk variance"),
+    "kalman_measurement": ("-", "augmented filter: measurement variance"),
+    "dob_translation_bandwidth": ("rad/s", "'dob' variant: translational Q-filter corner"),
+    "q1": ("rad", "arm angle of the prediction model's linearisation"),
+    "eps_abs": ("-", "OSQP absolute tolerance"),
+    "eps_rel": ("-", "OSQP relative tolerance"),
+    "max_iter": ("-", "OSQP iteration limit per step (reaching it: the counted fallback)"),
+    "polish": ("-", "OSQP solution polishing"),
+    "shortcut": ("-", "closed-form step when no limit binds (exact; OSQP otherwise)"),
+}
 
 
 @dataclass(frozen=True)
@@ -236,40 +262,13 @@ class MPCConfig:
                       else W.tolist())
         return {k: v for k, v in d.items() if v is not None}
 
+    @staticmethod
+    def describe(key: str) -> tuple[str, str]:
+        """``(unit, meaning)`` of a key of the ``[mpc]`` table.
 
-def load_mpc_design(path) -> tuple:
-    """A design file with an ``[mpc]`` table: ``(Design, MPCConfig)``.
-
-    The ``[mpc]`` table (keys as :class:`MPCConfig`'s attributes) is taken out and the
-    rest read by :meth:`qarm_ctrl.design.Design.from_dict`, so a design file for the
-    MPC is an ordinary design file plus one table (``designs/mpc-hover.toml``).
-
-    Parameters
-    ----------
-    path : str or pathlib.Path
-        The TOML file.
-
-    Returns
-    -------
-    (Design, MPCConfig)
-
-    Raises
-    ------
-    ValueError
-        Naming the key (``mpc.<key>`` for the MPC's table) for a bad or unknown value.
-    """
-    import tomllib
-    from pathlib import Path
-
-    from qarm_ctrl.design import Design
-
-    path = Path(path)
-    with path.open("rb") as fh:
-        data = tomllib.load(fh)
-    table = data.pop("mpc", {})
-    try:
-        cfg = MPCConfig.from_dict(table)
-    except ValueError as exc:
-        raise ValueError(f"{path.name}: " + str(exc).replace("MPCConfig.", "mpc.")
-                         .replace("[mpc]", "mpc")) from None
-    return Design.from_dict(data, source=path.name), cfg
+        Parameters
+        ----------
+        key : str
+            An attribute of :class:`MPCConfig`.
+        """
+        return _DOC[key]

@@ -14,6 +14,7 @@ r"""The MPC in the nonlinear simulation (issue 16 item 3; docs/mpc.md §7).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 
@@ -207,42 +208,63 @@ def sampled_metrics(t, x, u, ref) -> dict:
             "rms_torque": float(math.sqrt(np.sum(tau**2) / tau.size))}
 
 
-def simulate_mpc(scenario, mpc, *, design=None, **kwargs):
+def simulate_mpc(scenario, mpc=None, *, design=None, sample_time: float | None = None,
+                 computation_delay: bool = False, **kwargs):
     """The MPC flying a scenario in the fast engine, through its sampled-controller hook.
+
+    ``Design(controller="mpc").simulate(scenario)`` calls this with ``mpc=None``.
 
     Parameters
     ----------
     scenario : str or Scenario
-    mpc : MPC
+    mpc : MPC, optional
+        The controller; by default a fresh one from the design
+        (:meth:`~qarm_ctrl.design.Design.mpc_controller`).
     design : Design, optional
-        For the vehicle; a design with the MPC's ``params`` by default.
+        For the vehicle (and, with ``mpc=None``, the MPC's settings); a design with the
+        MPC's ``params`` by default.  One of ``mpc`` and ``design`` is needed.
+    sample_time : float, optional
+        The MPC's sample time [s] (replaces ``design.mpc.sample_time``; with ``mpc=None``
+        only): a campaign's ``simulate.sample_time``.
+    computation_delay : bool
+        Apply each sample's wrench one sample later (:class:`MPCHook`).
     **kwargs
-        Passed to :func:`qarm_ctrl.simulation.engine.simulate`.
+        Passed to :func:`qarm_ctrl.simulation.engine.simulate` (``duration``,
+        ``output_dt``, ...; not ``controller_hook``).
 
     Returns
     -------
     SimulationResult
-        With ``meta["mpc"]``: the MPC's counters and solve times (median, 99th
-        percentile, worst [s]).
+        ``controller = "mpc"``, with ``meta["mpc"]``: the MPC's settings
+        (``config``), counters and solve times (median, 99th percentile, worst [s],
+        wall time inside :meth:`MPC.step`).
 
     Raises
     ------
-    RuntimeError
-        If this installation's engine has no ``controller_hook`` yet.
+    ValueError
+        If neither ``mpc`` nor ``design`` is given, or ``sample_time`` with ``mpc``.
     """
-    import inspect
-
     from qarm_ctrl.simulation.engine import simulate
 
-    if "controller_hook" not in inspect.signature(simulate).parameters:
-        raise RuntimeError("the fast engine has no controller_hook (issue 16 item 3) in "
-                           "this version; use simulate_sampled")
+    if mpc is None:
+        if design is None:
+            raise ValueError("simulate_mpc: give mpc= or design= (an MPC design)")
+        if sample_time is not None:
+            design = design.replace(**{"mpc.sample_time": float(sample_time)},
+                                    source="simulate(sample_time=)")
+        mpc = design.mpc_controller()
+    elif sample_time is not None:
+        raise ValueError("simulate_mpc: sample_time is the MPC's config.sample_time; give "
+                         "it with design= (mpc=None), not with mpc=")
     if design is None:
         from qarm_ctrl.design import Design
         design = Design(params=mpc.params)
-    r = simulate(scenario, design=design, controller_hook=MPCHook(mpc), **kwargs)
+    kwargs.pop("controller", None)
+    r = simulate(scenario, design=design, controller="dob",
+                 controller_hook=MPCHook(mpc, computation_delay=computation_delay), **kwargs)
     st = np.array(mpc.solve_times)
-    r.meta["mpc"] = {**mpc.stats.to_dict(),
+    r = dataclasses.replace(r, controller="mpc")
+    r.meta["mpc"] = {"config": mpc.config.to_dict(), **mpc.stats.to_dict(),
                      "solve_time_median_s": float(np.median(st)) if st.size else math.nan,
                      "solve_time_p99_s": float(np.percentile(st, 99)) if st.size else math.nan,
                      "solve_time_max_s": float(st.max()) if st.size else math.nan}

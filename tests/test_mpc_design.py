@@ -1,0 +1,114 @@
+"""The MPC as a controller variant of a Design (issue 16, part 2, item 1).
+
+``Design(controller="mpc")``: the ``[mpc]`` table in the design file, dotted keys,
+bad input naming the key; ``margins`` / ``survey`` of the unconstrained law over the arm
+range checked against an independent assembly of the loop; ``simulate`` checked against
+the independent sampled simulation.
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from qarm_ctrl.design import Design
+from qarm_ctrl.mpc import MPCConfig
+from qarm_ctrl.mpc.analysis import discrete_plant, lti_system
+from qarm_ctrl.mpc.simulate import simulate_sampled
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_mpc_design_file_round_trip_and_keys():
+    d = Design.from_toml(ROOT / "designs" / "mpc-hover.toml")
+    assert d.controller == "mpc" and d.mpc.horizon == 20 and not d.is_paper()
+    assert Design.from_toml_string(d.to_toml()) == d
+    e = d.replace("mpc.disturbance", "augmented", "mpc.Q", [1.0] * 12)
+    assert e.get("mpc.disturbance") == "augmented" and e.mpc.Q[0][0] == 1.0
+    assert e.source_of("mpc.disturbance") == "Design.replace()"
+    assert Design.from_toml_string(e.to_toml()) == e
+    # The table is kept, not used, by a PID design (a campaign switches the variant).
+    pid = e.replace(controller="dob")
+    assert pid.mpc == e.mpc and "[mpc]" in pid.to_toml()
+    assert "[mpc]" not in Design.paper("hover").to_toml()
+    with pytest.raises(ValueError, match="controller_blocks.* PID controllers only"):
+        d.controller_blocks()
+
+
+@pytest.mark.parametrize("text, match", [
+    ("[mpc]\nhorizon = 0\n", r"bad\.toml: mpc\.horizon = 0: must be an integer >= 1"),
+    ("[mpc]\nR = [1.0, 1.0, 1.0, 0.0]\n", r"bad\.toml: mpc\.R: must be positive definite"),
+    ("[mpc]\nomega_max = 300.0\n", r"bad\.toml: mpc\.omega_max: .*exclude the hover trim"),
+    ("[mpc]\nhorizn = 3\n", r"bad\.toml: unknown key 'mpc\.horizn' \(did you mean "
+                            r"'mpc\.horizon'"),
+    ("[mpc]\ntilt_max = 0.0\n", r"bad\.toml: mpc\.tilt_max = 0\.0: must be in \(0, pi/2\)"),
+])
+def test_bad_mpc_table_names_the_key(tmp_path, text, match):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('controller = "mpc"\n' + text)
+    with pytest.raises(ValueError, match=match):
+        Design.from_toml(bad)
+
+
+def test_bad_controller_lists_mpc():
+    with pytest.raises(ValueError, match="Design.controller = 'lqr'.*dob\\+feedforward, mpc"):
+        Design(controller="lqr")
+
+
+@pytest.mark.parametrize("point", ["tau_x", "T"])
+def test_survey_margins_away_from_the_design_angle_are_the_loops_boundary(point):
+    # The law is designed with the arm hanging; the plant at q1 = 0 (arm level) is a
+    # different linearisation.  Independent of loop_at: the closed loop assembled here
+    # from the plant and the law with the channel's gain scaled by the reported gain
+    # margins (increase and reduction) has an eigenvalue on the unit circle (1e-6).
+    d = Design(controller="mpc", arm_angles_deg=(0.0,))
+    row = next(r for r in d.survey(points=[point]) if r.point == point)
+    assert row.stable
+    mpc = d.mpc_controller()
+    G, K = discrete_plant(mpc, q1=0.0), lti_system(mpc)
+    Ag, Bg, Cg = np.asarray(G.A), np.asarray(G.B)[:, :4], np.asarray(G.C)
+    Ak, Bk, Ck, Dk = (np.asarray(K.A), np.asarray(K.B)[:, :12], np.asarray(K.C),
+                      np.asarray(K.D)[:, :12])
+    i = ["T", "tau_x", "tau_y", "tau_z"].index(point)
+
+    def radius(k):
+        S = np.eye(4)
+        S[i, i] = k
+        A = np.block([[Ag + Bg @ S @ Dk @ Cg, Bg @ S @ Ck], [Bk @ Cg, Ak]])
+        return np.abs(np.linalg.eigvals(A)).max()
+
+    assert radius(1.0) < 1.0
+    lm = row.margins
+    gms = [g for g in np.atleast_1d(lm.gain_margin) if np.isfinite(g) and g > 0]
+    assert gms, "no finite gain margin"
+    for g in gms:
+        assert radius(g) == pytest.approx(1.0, abs=1e-6)
+    # The design's margins at that angle are the survey's (the same one law).
+    assert d.margins(point, q1=0.0).phase_margin == pytest.approx(lm.phase_margin)
+    # and differ from the hanging arm's (the plant really moved).
+    assert d.margins(point).phase_margin[0] != pytest.approx(lm.phase_margin[0], rel=1e-3)
+
+
+def test_design_simulate_runs_the_mpc_equal_to_the_independent_run():
+    d = Design(controller="mpc", mpc=MPCConfig(disturbance="augmented"))
+    r = d.simulate("hover-arm", duration=2.0)
+    assert r.controller == "mpc" and r.meta["mpc"]["steps"] == 201
+    assert r.meta["mpc"]["config"]["disturbance"] == "augmented"
+    a = simulate_sampled("hover-arm", d.mpc_controller(), duration=2.0)
+    idx = np.rint(r.t / 0.01).astype(int)
+    x = np.column_stack([r.signals[n] for n in ("x", "theta", "vx")])
+    ref = a["x"][idx][:, [0, 4, 6]]
+    peak = np.abs(ref - a["x"][0, [0, 4, 6]]).max(axis=0)
+    assert np.all(np.abs(x - ref).max(axis=0) <= 1e-6 * peak)
+    # The PID on the same design is the paper's controller, not the MPC.
+    assert "mpc" not in d.simulate("hover-arm", duration=0.5, controller="dob").meta
+
+
+def test_design_simulate_sample_time_sets_the_mpc_rate():
+    d = Design(controller="mpc")
+    r = d.simulate("hover-arm", duration=0.5, sample_time=0.005, computation_delay=True)
+    assert r.meta["mpc"]["config"]["sample_time"] == 0.005
+    assert r.meta["mpc"]["steps"] == 101
+    assert r.meta["controller_hook"]["calls"] == 101
+    assert math.isfinite(r.metrics["rms_x_error"])
