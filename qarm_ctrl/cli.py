@@ -264,7 +264,7 @@ def _metric_lines(metrics: dict) -> list[str]:
 
 
 def _simulate(args: argparse.Namespace) -> tuple[str, int]:
-    from qarm_ctrl.controller.config import VARIANTS
+    from qarm_ctrl.design import CONTROLLERS as VARIANTS  # the PID variants and "mpc"
     from qarm_ctrl.simulation import load_scenario
 
     _output_dir(args.out)
@@ -386,15 +386,17 @@ def _margins(args: argparse.Namespace) -> str:
     from qarm_ctrl.controller.loops import ANALYSIS_POINTS
 
     design, _, _ = _design(args)
+    if args.gains:
+        design = design.replace(gains=_gains_argument(args.gains))
+    if args.controller:
+        design = design.replace(controller=args.controller)
+    if design.controller == "mpc":  # the MPC's loop points: its wrench outputs
+        from qarm_ctrl.mpc.analysis import POINTS as ANALYSIS_POINTS
     points = args.point or list(ANALYSIS_POINTS)
     unknown = [p for p in points if p not in ANALYSIS_POINTS]
     if unknown:
         raise UserError(f"unknown analysis point {unknown[0]!r}; available: "
                         f"{', '.join(ANALYSIS_POINTS)}")
-    if args.gains:
-        design = design.replace(gains=_gains_argument(args.gains))
-    if args.controller:
-        design = design.replace(controller=args.controller)
     if args.derivative:
         design = design.replace(config=dataclasses.replace(design.config,
                                                            derivative=args.derivative))
