@@ -719,6 +719,15 @@ class Design:
         sampled loop when :attr:`digital` is sampled; of the unconstrained law's discrete
         loop for an MPC design, :func:`qarm_ctrl.mpc.margins`).
 
+        With a multi-rate :attr:`digital` (a position group slower than the attitude
+        group) the loop is periodic: each point's margins are a
+        :class:`~qarm_ctrl.analysis.sampled.SampledLoopMargins`
+        (:func:`~qarm_ctrl.analysis.sampled.multirate_margins`): stability from the
+        lifted closed loop, gain margins and whole-tick delay margins exact
+        (:func:`~qarm_ctrl.controller.loops.periodic_margins`), phase and disk margins
+        of the lifted loop at ``ax, ay, az`` and of the single-rate approximation at the
+        attitude points, labelled (docs/analysis.md §18).
+
         Parameters
         ----------
         point : str, optional
@@ -737,8 +746,24 @@ class Design:
             return out if point is None else out[point]
         ctrl = self.controller_blocks()
         points = list(ANALYSIS_POINTS) if point is None else [point]
-        out = {p: allmargin(loop_transfer(p, ctrl=ctrl, q1=self._q1(q1), digital=self.digital))
-               for p in points}
+        q = self._q1(q1)
+        if self.digital.multirate:
+            from qarm_ctrl.analysis.sampled import (
+                closed_loop_poles,
+                delay_search_ticks,
+                multirate_margins,
+            )
+
+            if point is not None and point not in ANALYSIS_POINTS:
+                raise ValueError(f"point = {point!r}: must be one of "
+                                 f"{', '.join(ANALYSIS_POINTS)}")
+            poles = closed_loop_poles(ctrl, self.digital, q)
+            n = delay_search_ticks(self.digital, self.requirements.delay_margin_s)
+            out = {p: multirate_margins(p, ctrl, self.digital, q, poles=poles,
+                                        max_delay_ticks=n) for p in points}
+        else:
+            out = {p: allmargin(loop_transfer(p, ctrl=ctrl, q1=q, digital=self.digital))
+                   for p in points}
         return out if point is None else out[point]
 
     def survey(self, *, points: Iterable[str] | None = None,
