@@ -22,6 +22,8 @@ from qarm_ctrl.controller.digital import DIGITAL_KEYS, DigitalConfig
 from qarm_ctrl.mpc.config import MPCConfig
 from qarm_ctrl.params import GAIN_PRESETS, ControllerGains, QuadArmParams, gains_preset
 from qarm_ctrl.requirements import Requirements
+from qarm_ctrl.sensing.config import ESTIMATOR_KEYS, EstimatorConfig
+from qarm_ctrl.sensing.sensors import SENSOR_KEYS, SensorSuite
 
 if TYPE_CHECKING:  # pragma: no cover
     import control
@@ -49,7 +51,10 @@ DEFAULT_ARM_ANGLES_DEG = tuple(float(a) for a in range(-180, 180, 15))
 CONTROLLERS = VARIANTS + ("mpc",)
 
 _TOP = ("name", "description", "controller", "arm_angles_deg")
-_SECTIONS = ("params", "gains", "config", "requirements", "digital", "mpc")
+_SECTIONS = ("params", "gains", "config", "requirements", "digital", "mpc", "sensors",
+             "estimators")
+#: Keys of a file that start from a preset; not values of the design (not in keys()).
+_PRESET_KEYS = ("preset", "position.preset")
 
 # ControllerConfig fields: (TOML type check, unit, meaning) for the file and its errors.
 _CONFIG_DOC = {
@@ -93,7 +98,18 @@ def _fields(cls) -> tuple[str, ...]:
 def _allowed(section: str) -> tuple[str, ...]:
     return {"params": _fields(QuadArmParams), "gains": ("preset",) + _fields(ControllerGains),
             "config": _fields(ControllerConfig), "requirements": _fields(Requirements),
-            "digital": DIGITAL_KEYS, "mpc": _fields(MPCConfig)}[section]
+            "digital": DIGITAL_KEYS, "mpc": _fields(MPCConfig), "sensors": _sensor_keys(),
+            "estimators": ESTIMATOR_KEYS}[section]
+
+
+def _sensor_keys() -> tuple[str, ...]:
+    """The ``[sensors]`` table's keys: ``seed``, ``<sensor>.<field>``, ``position.preset``."""
+    keys = ["seed"]
+    for name, cls in SENSOR_KEYS.items():
+        if name == "position":
+            keys.append("position.preset")
+        keys += [f"{name}.{f.name}" for f in dataclasses.fields(cls)]
+    return tuple(keys)
 
 
 def _unknown(key: str, allowed: Iterable[str], source: str) -> ValueError:
@@ -114,7 +130,46 @@ def _unknown(key: str, allowed: Iterable[str], source: str) -> ValueError:
 
 
 def _all_keys() -> tuple[str, ...]:
-    return _TOP + tuple(f"{s}.{k}" for s in _SECTIONS for k in _allowed(s) if k != "preset")
+    return _TOP + tuple(f"{s}.{k}" for s in _SECTIONS for k in _allowed(s)
+                        if k not in _PRESET_KEYS)
+
+
+def _leaves(table: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A nested table (sub-tables or dotted keys) as ``{"a.b": value}``."""
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        if isinstance(v, Mapping):
+            out.update(_leaves(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _nest(leaves: Mapping[str, Any]) -> dict[str, Any]:
+    """``{"a.b": value}`` as nested dicts (the inverse of :func:`_leaves`)."""
+    out: dict[str, Any] = {}
+    for key, v in leaves.items():
+        *heads, last = key.split(".")
+        node = out
+        for h in heads:
+            node = node.setdefault(h, {})
+        node[last] = v
+    return out
+
+
+def _sensor_field(name: str):
+    """The dataclass field behind a ``[sensors]`` key ``<sensor>.<field>``."""
+    sensor, _, fname = name.partition(".")
+    return next(f for f in dataclasses.fields(SENSOR_KEYS[sensor]) if f.name == fname)
+
+
+_ESTIMATOR_DOC = {
+    "attitude.tilt_bandwidth": ("rad/s", "complementary filter's roll/pitch crossover"),
+    "attitude.yaw_bandwidth": ("rad/s", "complementary filter's yaw crossover"),
+    "attitude.damping": ("-", "complementary filter's damping ratio"),
+    "position.estimate_bias": ("-", "the position Kalman filter estimates the "
+                                    "accelerometer bias"),
+}
 
 
 # -- ControllerConfig and Requirements as TOML tables ----------------------------------------
@@ -238,6 +293,13 @@ class Design:
         The MPC's settings (the ``[mpc]`` table: horizon, weights, limits, disturbance
         model, solver); used when :attr:`controller` is ``"mpc"``, kept otherwise (so a
         campaign can switch a design's controller to the MPC).
+    sensors : SensorSuite
+        The sensors (the ``[sensors]`` table, dotted keys ``sensors.gyro.noise_density``;
+        docs/sensing.md); today's default suite when the table is absent.  They enter
+        the controller's loop only with ``digital.estimation = "estimators"``.
+    estimators : EstimatorConfig
+        The complementary filter's and the position Kalman filter's settings (the
+        ``[estimators]`` table, ``estimators.attitude.tilt_bandwidth``, ...).
     sources : mapping of str to str
         Where values that differ from the paper came from, by dotted key (a file name,
         ``"--set"``, ``"Design.replace()"``); not part of the design's value (equality
@@ -266,12 +328,15 @@ class Design:
     arm_angles_deg: tuple[float, ...] = DEFAULT_ARM_ANGLES_DEG
     digital: DigitalConfig = field(default_factory=DigitalConfig)
     mpc: MPCConfig = field(default_factory=MPCConfig)
+    sensors: SensorSuite = field(default_factory=SensorSuite)
+    estimators: EstimatorConfig = field(default_factory=EstimatorConfig)
     sources: Mapping[str, str] = field(default_factory=dict, compare=False, repr=False)
 
     def __post_init__(self) -> None:
         for attr, cls in (("params", QuadArmParams), ("gains", ControllerGains),
                           ("config", ControllerConfig), ("requirements", Requirements),
-                          ("digital", DigitalConfig), ("mpc", MPCConfig)):
+                          ("digital", DigitalConfig), ("mpc", MPCConfig),
+                          ("sensors", SensorSuite), ("estimators", EstimatorConfig)):
             if not isinstance(getattr(self, attr), cls):
                 raise ValueError(f"Design.{attr} = {getattr(self, attr)!r}: must be a "
                                  f"{cls.__name__}")
@@ -298,6 +363,10 @@ class Design:
                              "least one finite angle [deg]")
         object.__setattr__(self, "arm_angles_deg", angles)
         object.__setattr__(self, "sources", dict(self.sources))
+        if self.digital.uses_estimators:
+            # every sampled part steps on the IMU's clock: the rates and the fix's
+            # latency must be whole base ticks (names the key that is not)
+            self.digital.base_rate(self.sensors)
 
     # -- construction ----------------------------------------------------------------------
     @classmethod
@@ -335,6 +404,7 @@ class Design:
         ----------
         data : mapping
             Top-level keys and the tables ``params``, ``gains``, ``config``, ``digital``,
+            ``sensors``, ``estimators``,
             ``requirements`` (see ``docs/design.md``).
         source : str
             Where the data came from, for error messages (a file name).
@@ -377,9 +447,19 @@ class Design:
         requirements = Requirements.from_dict(data.get("requirements", {}), source=source)
         digital = DigitalConfig.from_dict(data.get("digital", {}), source=source)
         mpc = _mpc_from_dict(data.get("mpc", {}), source)
+        sensors = SensorSuite.from_dict(data.get("sensors", {}), source=source)
+        estimators = EstimatorConfig.from_dict(data.get("estimators", {}), source=source)
         top = {k: data[k] for k in _TOP if k in data}
         sources = {f"{s}.{k.removeprefix(s + '.')}": source for s in _SECTIONS
-                   for k in data.get(s, {}) if k != "preset"}
+                   for k in (_leaves(data.get(s, {})) if s in ("sensors", "estimators")
+                             else data.get(s, {})) if k not in _PRESET_KEYS}
+        position = _leaves(data.get("sensors", {})).get("position.preset")
+        if isinstance(position, str):
+            for k in (f.name for f in dataclasses.fields(type(sensors.position))):
+                key = f"sensors.position.{k}"
+                if key not in sources and getattr(sensors.position, k) != getattr(
+                        SensorSuite().position, k):
+                    sources[key] = f"preset {position!r}"
         sources.update({k: source for k in top})
         if preset != "paper-hover":
             table3, chosen = gains_preset("paper-hover"), gains_preset(preset)
@@ -388,8 +468,8 @@ class Design:
                     sources[f"gains.{k}"] = f"preset {preset!r}"
         try:
             return cls(params=params, gains=gains, config=config,
-                       requirements=requirements, digital=digital, mpc=mpc, sources=sources,
-                       **top)
+                       requirements=requirements, digital=digital, mpc=mpc, sensors=sensors,
+                       estimators=estimators, sources=sources, **top)
         except ValueError as exc:
             raise ValueError(f"{source}: {str(exc).removeprefix('Design: ')}") from None
 
@@ -422,9 +502,9 @@ class Design:
         return cls.from_dict(parse(text, source), source=source)
 
     def to_dict(self) -> dict[str, Any]:
-        """The nested mapping of the design file (every value explicit; the ``digital``
-        table only when it is not the default continuous-time controller, so that the
-        paper's designs map, and write, exactly as before it existed)."""
+        """The nested mapping of the design file (every value explicit; the ``digital``,
+        ``sensors`` and ``estimators`` tables only when they are not the defaults, so
+        that the paper's designs map, and write, exactly as before they existed)."""
         config = {}
         for f in dataclasses.fields(self.config):
             v = getattr(self.config, f.name)
@@ -437,7 +517,11 @@ class Design:
                 "config": config, "requirements": requirements,
                 **({"digital": self.digital.to_dict()} if self.digital != DigitalConfig()
                    else {}),
-                **({"mpc": self.mpc.to_dict()} if self._has_mpc_table() else {})}
+                **({"mpc": self.mpc.to_dict()} if self._has_mpc_table() else {}),
+                **({"sensors": self.sensors.to_dict()} if self.sensors != SensorSuite()
+                   else {}),
+                **({"estimators": self.estimators.to_dict()}
+                   if self.estimators != EstimatorConfig() else {})}
 
     def _has_mpc_table(self) -> bool:
         return self.controller == "mpc" or self.mpc != MPCConfig()
@@ -489,6 +573,23 @@ class Design:
             for k, v in self.mpc.to_dict().items():
                 unit, doc = MPCConfig.describe(k)
                 out.append(_line(k, v, unit, doc))
+        if self.sensors != SensorSuite():
+            out += ["", "[sensors]  # SensorSuite: the sensors (absent: the default suite, "
+                        "docs/sensing.md)"]
+            out.append(_line("seed", self.sensors.seed, "", "seed of every sensor's errors"))
+            for key in _allowed("sensors"):
+                if key in _PRESET_KEYS or key == "seed":
+                    continue
+                f = _sensor_field(key)
+                sensor = getattr(self.sensors, key.partition(".")[0])
+                out.append(_line(key, getattr(sensor, f.name), f.metadata["unit"],
+                                 f"{f.metadata['doc']} ({self.source_of('sensors.' + key)})"))
+        if self.estimators != EstimatorConfig():
+            out += ["", "[estimators]  # EstimatorConfig: the state estimators (absent: the "
+                        "defaults, docs/sensing.md)"]
+            for key in ESTIMATOR_KEYS:
+                unit, doc = _ESTIMATOR_DOC[key]
+                out.append(_line(key, self.get("estimators." + key), unit, doc))
         return "\n".join(out) + "\n"
 
     def write_toml(self, path: str | Path) -> Path:
@@ -537,7 +638,12 @@ class Design:
         section, _, name = key.partition(".")
         if not name and section in _TOP:
             return getattr(self, section)
-        if section in _SECTIONS and name in _allowed(section) and name != "preset":
+        if section in _SECTIONS and name in _allowed(section) and name not in _PRESET_KEYS:
+            if section == "sensors" and name != "seed":
+                sensor, _, fname = name.partition(".")
+                return getattr(getattr(self.sensors, sensor), fname)
+            if section == "estimators":
+                return getattr(self.estimators, name.partition(".")[2])
             return getattr(getattr(self, section), name)
         raise _unknown(key, _all_keys(), "Design.get()")
 
@@ -577,7 +683,8 @@ class Design:
             section, _, name = key.partition(".")
             if not name and section in _TOP + _SECTIONS:
                 whole[section] = value
-            elif section in _SECTIONS and name in _allowed(section) and name != "preset":
+            elif section in _SECTIONS and name in _allowed(section) and (
+                    name not in _PRESET_KEYS or (section, name) == ("sensors", "position.preset")):
                 nested[section][name] = value
             else:
                 raise _unknown(key, _all_keys(), "Design.replace()")
@@ -586,7 +693,14 @@ class Design:
             for s in _SECTIONS:
                 if s in whole:
                     data[s] = (_section_dict(self.replace(**{s: whole.pop(s)}), s))
-                data.setdefault(s, {}).update(nested[s])
+                if s in ("sensors", "estimators"):
+                    table = _leaves(data.get(s, {}))
+                    if "position.preset" in nested[s]:  # start the fix again from the preset
+                        table = {k: v for k, v in table.items()
+                                 if not k.startswith("position.")}
+                    data[s] = _nest({**table, **nested[s]})
+                else:
+                    data.setdefault(s, {}).update(nested[s])
             for k in list(whole):
                 data[k] = whole.pop(k)
             new = Design.from_dict(data, source="Design.replace()")
@@ -620,15 +734,18 @@ class Design:
             cls = QuadArmParams if section == "params" else ControllerGains
             return next(f.metadata["source"] for f in dataclasses.fields(cls)
                         if f.name == name)
+        if section == "sensors" and name != "seed":
+            return "docs/assumptions.md " + _sensor_field(name).metadata["source"]
         return "default"
 
     def is_paper(self) -> bool:
         """The vehicle, gains and structure are exactly one of the paper's designs
         (:meth:`paper`); the name, description, requirements and angles may differ (an
         MPC design is not)."""
-        mine = (self.params, self.gains, self.config, self.digital)
+        mine = (self.params, self.gains, self.config, self.digital, self.sensors,
+                self.estimators)
         return self.controller != "mpc" and any(
-            mine == (p.params, p.gains, p.config, p.digital)
+            mine == (p.params, p.gains, p.config, p.digital, p.sensors, p.estimators)
             for p in (Design.paper("hover"), Design.paper("force")))
 
     # -- analysis ---------------------------------------------------------------------------
