@@ -127,6 +127,10 @@ class RealismStudy:
     limits : tuple of BandwidthLimit
     not_modelled : tuple of str
     scenario : str
+    points : tuple of str
+        The analysis points of the margin columns.
+    duration : float or None
+        The scenario's length [s] (None: its own).
     """
 
     design: str
@@ -135,6 +139,12 @@ class RealismStudy:
     not_modelled: tuple = NOT_MODELLED
     scenario: str = "hover-arm"
     points: tuple = field(default=())
+    duration: float | None = None
+
+    @property
+    def effects(self) -> tuple[str, ...]:
+        """The effects studied, in order."""
+        return tuple(dict.fromkeys(r["effect"] for r in self.rows))
 
     def table(self) -> str:
         """The study as text."""
@@ -176,10 +186,49 @@ class RealismStudy:
 
         return json_safe({
             "design": self.design, "scenario": self.scenario, "points": list(self.points),
+            "duration": self.duration,
             "rows": list(self.rows), "not_modelled": list(self.not_modelled),
             "limits": [{"effect": b.effect, "factor": b.factor, "g_2": b.g_2,
                         "arm_angle_deg": b.arm_angle_deg, "below": b.below,
                         "above": b.above, "confirmed": b.confirmed} for b in self.limits]})
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "realism study"
+                  ) -> RealismStudy:
+        """The study :meth:`to_dict` wrote (a ``--json`` file read back).
+
+        Parameters
+        ----------
+        data : mapping
+        source : str
+            Named in the error.
+
+        Raises
+        ------
+        ValueError
+            Naming the missing or malformed entry.
+        """
+        try:
+            rows = tuple({**r, "margins": {p: {k: _number(v) for k, v in m.items()}
+                                           for p, m in r["margins"].items()},
+                          "metrics": {k: v if isinstance(v, bool) else _number(v)
+                                      for k, v in r["metrics"].items()}}
+                         for r in data["rows"])
+            limits = tuple(BandwidthLimit(b["effect"], b["factor"], b["g_2"],
+                                          b["arm_angle_deg"], b["below"], b["above"])
+                           for b in data["limits"])
+            duration = data.get("duration")
+            return cls(str(data["design"]), rows, limits, tuple(data["not_modelled"]),
+                       str(data["scenario"]), tuple(data["points"]),
+                       None if duration is None else float(duration))
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"{source}: not a realism study written by qarm-ctrl realism "
+                             f"--json (missing or malformed {exc})") from None
+
+
+def _number(v) -> float:
+    """A JSON number back to float (``json_safe`` writes inf as a string, nan as null)."""
+    return math.nan if v is None else float(v)
 
 
 def _scaled(design, s: float):
@@ -246,7 +295,9 @@ def realism_study(design=None, *, effects: Mapping[str, Mapping[str, Any]] | Non
                   points: Sequence[str] = ("tau_x", "tau_y", "tau_z"),
                   scenario: str = "hover-arm", duration: float | None = None,
                   bandwidth: bool = True, confirm_duration: float = 20.0,
-                  progress: Callable[[str], None] | None = None) -> RealismStudy:
+                  progress: Callable[[str], None] | None = None,
+                  resume: RealismStudy | None = None,
+                  on_effect: Callable[[RealismStudy], None] | None = None) -> RealismStudy:
     """Each effect added to the design alone: margins, stability, nonlinear metrics,
     and the observer bandwidth limit (see the module notes).
 
@@ -269,6 +320,12 @@ def realism_study(design=None, *, effects: Mapping[str, Mapping[str, Any]] | Non
         Length [s] of the two ``torque-step`` runs confirming each limit (0: none).
     progress : callable(str), optional
         Called with a line before each step.
+    resume : RealismStudy, optional
+        A study of the same design, points, scenario and duration cut short (by
+        Ctrl-C, say): its effects are kept and only the others computed.
+    on_effect : callable(RealismStudy), optional
+        Called with the study so far after each effect (the command line saves it, so
+        an interrupted study resumes).
 
     Returns
     -------
@@ -278,7 +335,7 @@ def realism_study(design=None, *, effects: Mapping[str, Mapping[str, Any]] | Non
     ------
     ValueError
         For an unknown analysis point or a change key the design does not have (naming
-        it).
+        it), or a ``resume`` study of another design, points, scenario or duration.
     """
     from qarm_ctrl.controller.loops import ANALYSIS_POINTS
     from qarm_ctrl.design import Design
@@ -290,10 +347,32 @@ def realism_study(design=None, *, effects: Mapping[str, Mapping[str, Any]] | Non
         raise ValueError(f"points: unknown analysis point {bad[0]!r}; allowed: "
                          f"{', '.join(ANALYSIS_POINTS)}")
     say = progress or (lambda _m: None)
+    done_rows: dict[str, list] = {}
+    done_limits: dict[str, BandwidthLimit] = {}
+    if resume is not None:
+        mine = (design.name, tuple(points), scenario, duration)
+        theirs = (resume.design, tuple(resume.points), resume.scenario, resume.duration)
+        if mine != theirs:
+            raise ValueError(f"resume: the saved study is of (design, points, scenario, "
+                             f"duration) = {theirs!r}, this one {mine!r}")
+        for r in resume.rows:
+            done_rows.setdefault(r["effect"], []).append(r)
+        done_limits = {b.effect: b for b in resume.limits}
     hanging = -math.pi / 2
     angles = [math.radians(a) for a in design.arm_angles_deg]
     rows, limits = [], []
+
+    def study() -> RealismStudy:
+        return RealismStudy(design.name, tuple(rows), tuple(limits), NOT_MODELLED,
+                            scenario, tuple(points), duration)
+
     for name, changes in effects.items():
+        if name in done_rows and (not bandwidth or name in done_limits):
+            say(f"{name}: kept from the saved study")
+            rows += done_rows[name]
+            if bandwidth:
+                limits.append(done_limits[name])
+            continue
         base = design.replace(**dict(changes)) if changes else design
         for ctrl in ("baseline", "dob"):
             d = base.replace(controller=ctrl)
@@ -330,5 +409,6 @@ def realism_study(design=None, *, effects: Mapping[str, Mapping[str, Any]] | Non
                 above = _nonlinear_check(d, 1.1 * s, confirm_duration, where)
             limits.append(BandwidthLimit(name, s, None if s is None else d.gains.g_2 * s,
                                          where, below, above))
-    return RealismStudy(design.name, tuple(rows), tuple(limits), NOT_MODELLED, scenario,
-                        tuple(points))
+        if on_effect is not None:
+            on_effect(study())
+    return study()

@@ -61,3 +61,109 @@ def test_cli_prints_the_study(capsys, tmp_path):
     assert len(data["rows"]) == 10 and data["limits"] == [] and data["points"] == ["tau_z"]
     assert main(["realism", "--duration", "-1"]) == 2
     assert "--duration -1.0: must be > 0 s" in capsys.readouterr().err
+
+
+def test_saved_study_reads_back_and_resumes_where_it_stopped():
+    """A study cut short after its first effect (the command line saves it after each)
+    resumes with only the other effects computed, and ends equal to the study run in
+    one go; the JSON round trip keeps every number (inf and nan included)."""
+    from qarm_ctrl.realism import RealismStudy
+
+    kw = dict(effects={"ideal": {}, "delay": DELAY}, points=("tau_z",),
+              scenario="torque-step", duration=1.0, bandwidth=False)
+    whole = realism_study(**kw)
+    assert RealismStudy.from_dict(whole.to_dict()).to_dict() == whole.to_dict()
+    saved = []
+
+    def stop_after_first(st):
+        saved.append(RealismStudy.from_dict(st.to_dict()))
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        realism_study(**kw, on_effect=stop_after_first)
+    (partial,) = saved
+    assert partial.effects == ("ideal",)
+    said = []
+    resumed = realism_study(**kw, resume=partial, progress=said.append)
+    assert said[0] == "ideal: kept from the saved study"
+    assert not any(m.startswith("ideal,") for m in said)
+    assert resumed.to_dict() == whole.to_dict()
+    with pytest.raises(ValueError, match="resume: the saved study is of"):
+        realism_study(**{**kw, "duration": 2.0}, resume=partial)
+    with pytest.raises(ValueError, match="not a realism study"):
+        RealismStudy.from_dict({"rows": []}, source="x.json")
+
+
+def test_rendered_study_shows_the_margins_design_margins_gives(tmp_path, capsys):
+    """``--from`` renders a saved study; the HTML table's phase margin at the yaw point
+    equals allmargin's, recomputed here with Design.margins; a bad file is one line."""
+    import math
+    import re
+
+    from qarm_ctrl.cli import main
+
+    js = tmp_path / "r.json"
+    assert main(["realism", "--duration", "0.5", "--point", "tau_z", "--effect", "ideal",
+                 "--effect", "500 Hz + 1-tick delay", "--no-bandwidth",
+                 "--json", str(js)]) == 0
+    capsys.readouterr()
+    assert main(["realism", "--from", str(js), "--out", str(tmp_path / "out")]) == 0
+    assert "realism.pdf" in capsys.readouterr().out
+    html = (tmp_path / "out" / "realism.html").read_text()
+    assert (tmp_path / "out" / "realism.pdf").read_bytes()[:5] == b"%PDF-"
+    for effect, changes in (("ideal", {}), ("500 Hz + 1-tick delay", DELAY)):
+        d = Design.paper("hover").replace(controller="dob", **changes)
+        pm = float(min(d.margins("tau_z", -math.pi / 2).phase_margin))
+        row = re.search(rf"<tr[^>]*>\s*<td[^>]*>{re.escape(effect)}</td>\s*<td[^>]*>dob</td>"
+                        r"(.*?)</tr>", html, re.S)
+        assert row is not None, effect
+        assert f">{pm:.1f}<" in row.group(1)
+    assert main(["realism", "--effect", "wind"]) == 2
+    assert "--effect 'wind': unknown; allowed: 'ideal'" in capsys.readouterr().err
+    (tmp_path / "bad.json").write_text("[1]")
+    assert main(["realism", "--from", str(tmp_path / "bad.json")]) == 2
+    assert "not a JSON realism study" in capsys.readouterr().err
+
+
+def test_design_report_realism_section_from_a_saved_study(tmp_path):
+    """The optional ``realism`` section: from ``[realism] study`` (a saved study: its
+    numbers in the report's JSON unchanged). Left out of a definition that does not list
+    it; a bad study file is one error naming the key."""
+    from qarm_ctrl.report import ReportDefinition, build_report
+
+    kw = dict(effects={"ideal": {}}, points=("tau_z",), duration=0.5, bandwidth=False)
+    saved = realism_study(**kw)
+    js = tmp_path / "r.json"
+    js.write_text(__import__("json").dumps(saved.to_dict()))
+    d = ReportDefinition.from_toml_string(
+        f'sections = ["realism"]\n[realism]\nstudy = {str(js)!r}\n', source="r.toml")
+    out = build_report(d, out_dir=tmp_path / "a")
+    assert [s.key for s in out.document.sections] == ["realism"]
+    assert out.numbers["realism"] == saved.to_dict()
+    assert "What realism does to the design" in out.html.read_text(encoding="utf-8")
+    assert "realism" not in ReportDefinition.from_toml_string("").sections
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    d_bad = ReportDefinition.from_toml_string(
+        f'sections = ["realism"]\n[realism]\nstudy = {str(bad)!r}\n')
+    with pytest.raises(ValueError, match="realism.study"):
+        build_report(d_bad, out_dir=tmp_path / "b")
+    with pytest.raises(ValueError, match="realism.points"):
+        ReportDefinition.from_toml_string('[realism]\npoints = ["tau_q"]\n')
+
+
+@pytest.mark.slow
+def test_design_report_realism_section_computed(tmp_path):
+    """Computed on the report's design with the keys of ``[realism]``: equal to
+    realism_study called directly (the default effects, shortened to the yaw point and
+    0.5 s)."""
+    from qarm_ctrl.realism import EFFECTS
+    from qarm_ctrl.report import ReportDefinition, build_report
+
+    d2 = ReportDefinition.from_toml_string(
+        'sections = ["realism"]\n[realism]\nduration = 0.5\nbandwidth = false\n'
+        'points = ["tau_z"]\n')
+    out2 = build_report(d2, out_dir=tmp_path / "c")
+    direct = realism_study(points=("tau_z",), duration=0.5, bandwidth=False)
+    assert out2.numbers["realism"] == direct.to_dict()
+    assert [r["effect"] for r in out2.numbers["realism"]["rows"][::2]] == list(EFFECTS)

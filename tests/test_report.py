@@ -25,6 +25,7 @@ from qarm_ctrl.controller import loop_transfer
 from qarm_ctrl.report import PAPER_REPRODUCTION_TOML, SECTIONS, ReportDefinition, build_report
 from qarm_ctrl.report import build as report_build
 from qarm_ctrl.report.assumptions import ASSUMPTIONS_MARKDOWN
+from qarm_ctrl.report.definition import OPTIONAL_SECTIONS
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -169,8 +170,9 @@ def test_default_report_files_and_progress(default_report):
     assert out.html.name == "paper-reproduction.html"
     assert [s[0] for s in steps] == list(range(1, len(steps) + 1))
     assert steps[-1][2] == "render" and all(s[1] == len(steps) for s in steps)
-    assert [s[2] for s in steps[:-1]] == [k for k, _ in SECTIONS if k != "summary"] + [
-        "summary"]                   # the summary reads the others: computed last
+    # The summary reads the others: computed last.
+    assert [s[2] for s in steps[:-1]] == [k for k, _ in SECTIONS if k != "summary"
+                                          and k not in OPTIONAL_SECTIONS] + ["summary"]
     print(f"default report: {out.elapsed:.1f} s; per section "
           + ", ".join(f"{k} {v:.1f}" for k, v in out.section_times.items()))
 
@@ -198,7 +200,7 @@ def test_html_is_offline_and_complete(default_report):
     # Every section is in the sticky contents, the appendix after the body.
     toc = text[text.index('<nav class="toc"'):text.index("</nav>")]
     hrefs = re.findall(r'href="#sec-([a-z_0-9]+)"', toc)
-    assert hrefs == [k for k, _ in SECTIONS]
+    assert hrefs == [k for k, _ in SECTIONS if k not in OPTIONAL_SECTIONS]
 
 
 def _observer_row_pm(html_text: str) -> str:

@@ -10,8 +10,9 @@ pass ``ax`` to draw into existing axes.  Colours follow the default property cyc
 position (``C0``, ``C1``, ...), so a figure is the same on every run.
 
 One module per concept: ``loop`` (Bode, Nichols), ``nyquist``, ``sensitivity``,
-``robustness``, ``time``, ``arm_range`` (margins against the arm angle) and ``compare``
-(several designs' loops and poles overlaid).  The
+``robustness``, ``time``, ``arm_range`` (margins against the arm angle), ``compare``
+(several designs' loops and poles overlaid) and ``realism`` (a realism study's margins
+and bandwidth limits per effect).  The
 numerics behind them are in :mod:`qarm_ctrl.analysis` (docs/analysis.md, section 17).
 """
 
@@ -20,6 +21,7 @@ from qarm_ctrl.plots.arm_range import arm_range_plot
 from qarm_ctrl.plots.compare import bode_overlay_plot, nyquist_overlay_plot, pole_map_plot
 from qarm_ctrl.plots.loop import bode_margins_plot, nichols_plot
 from qarm_ctrl.plots.nyquist import nyquist_plot
+from qarm_ctrl.plots.realism import realism_plot
 from qarm_ctrl.plots.robustness import robustness_map_plot
 from qarm_ctrl.plots.sensitivity import disturbance_plot, noise_plot, sensitivity_plot
 from qarm_ctrl.plots.time import time_history_plot
@@ -38,4 +40,5 @@ __all__ = [
     "bode_overlay_plot",
     "nyquist_overlay_plot",
     "pole_map_plot",
+    "realism_plot",
 ]

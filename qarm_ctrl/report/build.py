@@ -83,6 +83,7 @@ SECTIONS = (
     ("robustness", "Sensitivity and robustness"),
     ("scenarios", "Nonlinear scenarios"),
     ("table5", "Table 5 of the paper, side by side"),
+    ("realism", "What realism does to the design"),
     ("assumptions", "Conventions and assumptions"),
     ("margin_table", "The full margin table"),
 )
@@ -893,6 +894,28 @@ def section_table5(ctx: _Context) -> Section:
     for text in rep.explanations:
         s.blocks.append(Paragraph(text))
     return s
+
+
+def section_realism(ctx: _Context) -> Section:
+    """The realism study (optional: minutes of computing; docs/realism.md, section 5):
+    computed on the report's design, or read from ``[realism] study``."""
+    from qarm_ctrl.realism import RealismStudy, realism_study
+    from qarm_ctrl.report.realism_section import realism_blocks
+
+    spec = ctx.definition.realism
+    if spec.study:
+        try:
+            data = json.loads(Path(spec.study).read_text(encoding="utf-8"))
+            study = RealismStudy.from_dict(data, source=f"realism.study = {spec.study!r}")
+        except (OSError, json.JSONDecodeError, AttributeError, TypeError) as exc:
+            raise ValueError(f"realism.study = {spec.study!r}: not a study written by "
+                             f"qarm-ctrl realism --json ({exc})") from None
+    else:
+        design = ctx.design if ctx.design is not None else Design.paper("hover")
+        study = realism_study(design, points=spec.points, duration=spec.duration,
+                              bandwidth=spec.bandwidth)
+    ctx.numbers["realism"] = study.to_dict()
+    return Section("realism", "What realism does to the design", realism_blocks(study))
 
 
 def section_summary(ctx: _Context) -> Section:

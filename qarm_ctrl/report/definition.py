@@ -30,8 +30,8 @@ from qarm_ctrl.simulation.scenarios import load_scenario, scenario_names
 
 __all__ = [
     "ReportDefinition", "MarginSpec", "ObserverLoopSpec",
-    "SensitivitySpec", "RobustnessSpec", "ScenarioSpec", "Table5Spec", "OutputSpec",
-    "PAPER_REPRODUCTION_TOML", "SECTION_KEYS",
+    "SensitivitySpec", "RobustnessSpec", "ScenarioSpec", "Table5Spec", "RealismSpec",
+    "OutputSpec", "PAPER_REPRODUCTION_TOML", "SECTION_KEYS", "OPTIONAL_SECTIONS",
 ]
 
 #: Gain labels a definition may name: the presets, and ``"design"``, the gains of the
@@ -42,7 +42,12 @@ GAIN_LABELS = (*GAIN_PRESETS, "design")
 #: ``qarm_ctrl.report.SECTIONS`` pairs them with their titles.
 SECTION_KEYS = ("summary", "model", "parameters", "trim", "transfer", "margins",
                 "arm_range", "observer_loop", "robustness", "scenarios", "table5",
-                "assumptions", "margin_table")
+                "realism", "assumptions", "margin_table")
+#: Sections a definition must ask for by name: the realism study takes minutes
+#: (docs/realism.md, section 5), so a definition without a ``sections`` list leaves it out.
+OPTIONAL_SECTIONS = ("realism",)
+#: The sections of a definition that does not list them.
+DEFAULT_SECTIONS = tuple(k for k in SECTION_KEYS if k not in OPTIONAL_SECTIONS)
 
 #: The paper-reproduction report: the default definition, verbatim the content of the
 #: repository's ``reports/paper-reproduction.toml`` (a test checks they agree).
@@ -55,7 +60,8 @@ Exact coupled model, Table 2 parameters and the Tables 3/4 gains, used as they a
 nothing is tuned to match the paper. Linear analysis at hover, loop-at-a-time margins \
 against the requirements below, the observer loop, sensitivity and robustness, and the \
 two nonlinear scenarios of the paper with its Table 5 side by side."""
-# The sections rendered, in this order (docs/report.md lists them); all by default.
+# The sections rendered, in this order (docs/report.md lists them); all but the optional
+# "realism" (minutes of computing; its [realism] table says what it runs) by default.
 sections = ["summary", "model", "parameters", "trim", "transfer", "margins", "arm_range",
             "observer_loop", "robustness", "scenarios", "table5", "assumptions",
             "margin_table"]
@@ -296,6 +302,34 @@ class Table5Spec:
 
 
 @dataclass(frozen=True)
+class RealismSpec:
+    """The realism study of the optional ``realism`` section (docs/realism.md, section 5).
+
+    ``study`` names a study saved by ``qarm-ctrl realism --json`` to render instead of
+    computing one (relative paths from the working directory); otherwise the study runs
+    on the report's design with this ``duration`` of ``hover-arm`` (the scenario's 200 s
+    when absent), the observer bandwidth search if ``bandwidth``, and the margins at
+    ``points``.
+    """
+
+    duration: float | None = None
+    bandwidth: bool = True
+    points: tuple = ("tau_x", "tau_y", "tau_z")
+    study: str = ""
+
+    def __post_init__(self) -> None:
+        if self.duration is not None:
+            object.__setattr__(self, "duration", _positive(self.duration,
+                                                           "realism.duration"))
+        _flag(self.bandwidth, "realism.bandwidth")
+        object.__setattr__(self, "points", _choices(self.points, tuple(ANALYSIS_POINTS),
+                                                    "realism.points"))
+        if not isinstance(self.study, str):
+            raise ValueError(f"realism.study = {self.study!r}: must be a file name (or "
+                             "\"\" to compute the study)")
+
+
+@dataclass(frozen=True)
 class OutputSpec:
     """File names of the outputs (written into ``build_report``'s ``out_dir``)."""
 
@@ -314,7 +348,7 @@ class OutputSpec:
 _TABLES = {
     "requirements": Requirements, "margins": MarginSpec, "observer_loop": ObserverLoopSpec,
     "sensitivity": SensitivitySpec, "robustness": RobustnessSpec, "table5": Table5Spec,
-    "output": OutputSpec,
+    "realism": RealismSpec, "output": OutputSpec,
 }
 _TOP = ("title", "description", "sections", *_TABLES, "scenarios")
 
@@ -360,7 +394,7 @@ controllers, derivatives, q1_deg, points
 
     title: str = "qarm_ctrl design report"
     description: str = ""
-    sections: tuple = SECTION_KEYS
+    sections: tuple = DEFAULT_SECTIONS
     requirements: Requirements = field(default_factory=Requirements)
     margins: MarginSpec = field(default_factory=MarginSpec)
     observer_loop: ObserverLoopSpec = field(default_factory=ObserverLoopSpec)
@@ -368,6 +402,7 @@ controllers, derivatives, q1_deg, points
     robustness: RobustnessSpec = field(default_factory=RobustnessSpec)
     scenarios: tuple = ()
     table5: Table5Spec = field(default_factory=Table5Spec)
+    realism: RealismSpec = field(default_factory=RealismSpec)
     output: OutputSpec = field(default_factory=OutputSpec)
     source: str = field(default="<default>", compare=False)
 
