@@ -25,6 +25,8 @@ The load average is printed before and after (2 cores shared by several sessions
     python benchmarks/bench_mpc.py --quick         # 20 s runs, 2 rounds
     python benchmarks/bench_mpc.py --compare       # also docs/mpc.md's comparison table
     python benchmarks/bench_mpc.py --realism       # and the realism scenarios (§8)
+    python benchmarks/bench_mpc.py --campaigns [--samples 16] [--duration 40] [--workers 2]
+                                                   # yields on the shipped campaigns (§11)
 """
 
 import math
@@ -164,7 +166,81 @@ def realism():
                 f"{v.disk_margin:.3f}" for k, v in res.items()))
 
 
+def _arg(name, default, cast=float):
+    if name in sys.argv:
+        return cast(sys.argv[sys.argv.index(name) + 1])
+    return default
+
+
+def campaigns(samples, duration, workers=2):
+    """The shipped campaigns with the MPC next to the PID and PID + DOB (docs/mpc.md §11).
+
+    Each campaign file as shipped (its design: the paper's hover design, its samples,
+    seed, requirements, nominal model), with ``samples`` samples and, when given, runs
+    of ``duration`` seconds; controllers ``baseline, dob, mpc`` with the design's
+    ``[mpc]`` table the offset-free (augmented) MPC, then ``mpc`` alone with the plain
+    MPC (disturbance "none") on the same samples (same seed and table).
+    """
+    import dataclasses
+    import tempfile
+    from pathlib import Path
+
+    from qarm_ctrl.campaign import load_campaign, run_campaign
+
+    root = Path(__file__).resolve().parents[1] / "campaigns"
+    for name in ("ci", "payload-and-inertia", "implementation"):
+        base = load_campaign(root / f"{name}.toml")
+        n = min(samples, base.samples)
+        sim = dict(base.simulate)
+        if duration is not None and name != "ci":
+            sim["duration"] = duration
+        runs = (("offset-free", ("baseline", "dob", "mpc"), "augmented"),
+                ("plain", ("mpc",), "none"))
+        print(f"\ncampaign {name!r}: {n} of {base.samples} samples, scenario "
+              f"{base.scenario.name} {sim.get('duration', base.scenario.duration):g} s, "
+              f"{workers} workers; {_load()}")
+        for label, controllers, dist in runs:
+            design = base.design.replace("mpc.disturbance", dist)
+            c = load_campaign(root / f"{name}.toml", design=design)
+            c = dataclasses.replace(c, controllers=controllers, samples=n, simulate=sim)
+            t0 = time.perf_counter()
+            r = run_campaign(c, out=tempfile.mkdtemp(prefix=f"mpc-{name}-"), workers=workers)
+            wall = time.perf_counter() - t0
+            df = r.to_pandas()
+            print(f"  [{label} MPC run] {wall:.1f} s wall; {_load()}")
+            for y in r.yields():
+                if label == "plain" or y.controller != "mpc":
+                    who = y.controller
+                else:
+                    who = "mpc (offset-free)"
+                if label == "plain":
+                    who = "mpc (plain)"
+                print(f"    {who:20s} {y.requirement:28s} {y.passed:3d}/{y.n:<3d} "
+                      f"[{y.low:.3f}, {y.high:.3f}]")
+            for ctl in controllers:
+                d = df[df.controller == ctl]
+                extra = ""
+                if ctl == "mpc":
+                    extra = (f"; QP solves {int(d.mpc_qp_solves.sum())} of "
+                             f"{int(d.mpc_steps.sum())} steps, soft {int(d.mpc_soft.sum())}, "
+                             f"fallback {int(d.mpc_fallback.sum())}; solve median of "
+                             f"medians {1e3 * d.mpc_solve_median_s.median():.3f} ms, worst "
+                             f"{1e3 * d.mpc_solve_max_s.max():.2f} ms")
+                lin = ""
+                if "lin_stable" in d and d.lin_stable.notna().any():
+                    lin = (f"; linear stable {int(d.lin_stable.sum())}/{len(d)}")
+                print(f"    {ctl:8s} status ok {int((d.status == 'ok').sum())}/{len(d)}, "
+                      f"diverged {int(d.diverged.sum())}, median run "
+                      f"{d.wall_sim_s.median():.2f} s{lin}{extra}")
+
+
 if __name__ == "__main__":
+    if "--campaigns" in sys.argv:
+        print(_load())
+        campaigns(_arg("--samples", 16, int), _arg("--duration", None),
+                  _arg("--workers", 2, int))
+        print(_load())
+        sys.exit(0)
     quick = "--quick" in sys.argv
     print(_load())
     if "--only-compare" in sys.argv:

@@ -356,8 +356,8 @@ def load_campaign(path: str | Path | None = None, *, text: str | None = None,
     ...
     ValueError: <string>: samples = 0: must be an integer >= 1
     """
-    from qarm_ctrl.controller.config import VARIANTS
     from qarm_ctrl.controller.loops import ANALYSIS_POINTS
+    from qarm_ctrl.design import CONTROLLERS as VARIANTS  # the PID variants and "mpc"
     from qarm_ctrl.simulation.scenarios import load_scenario
 
     if text is None:

@@ -35,11 +35,19 @@ from qarm_ctrl.campaign.linear import (
     linear_prediction,
 )
 
-__all__ = ["run_campaign", "evaluate_sample", "schema", "TIMING_COLUMNS", "CampaignStopped",
-           "warm_worker"]
+__all__ = ["run_campaign", "evaluate_sample", "schema", "TIMING_COLUMNS", "MPC_COLUMNS",
+           "MPC_TIMING_COLUMNS", "CampaignStopped", "warm_worker"]
 
 #: Columns that measure wall time (they differ between runs; every other column does not).
 TIMING_COLUMNS = ("wall_linear_s", "wall_sim_s")
+#: The MPC's counters of a run (a campaign with ``"mpc"`` among its controllers; None on
+#: the PID's rows): steps, QP solves, soft (tilt slack used), fallback, tilt and rotor
+#: limits active (docs/mpc.md §4).
+MPC_COLUMNS = ("mpc_steps", "mpc_qp_solves", "mpc_soft", "mpc_fallback", "mpc_tilt_active",
+               "mpc_rotor_active")
+#: The MPC's solve times per step [s] (median, 99th percentile, worst): wall time, so they
+#: differ between runs as :data:`TIMING_COLUMNS` do.
+MPC_TIMING_COLUMNS = ("mpc_solve_median_s", "mpc_solve_p99_s", "mpc_solve_max_s")
 _PART_PREFIX = "part-"
 _MANIFEST = "campaign.json"
 
@@ -92,6 +100,9 @@ def columns(campaign: Campaign) -> list[tuple[str, str]]:
     cols += [(f"ok_{r.metric}", "bool") for r in campaign.requirements]
     cols += [("passed", "bool")]
     cols += [(c, "float64") for c in TIMING_COLUMNS]
+    if "mpc" in campaign.controllers:
+        cols += [(c, "int64") for c in MPC_COLUMNS]
+        cols += [(c, "float64") for c in MPC_TIMING_COLUMNS]
     return cols
 
 
@@ -107,6 +118,7 @@ class _Prepared:
         self.seeds = campaign.sample_seeds()
         self._campaign = campaign
         self._contexts: dict[str, Any] = {}
+        self._mpcs: dict[Any, Any] = {}
         self.maps = MapVerdicts()
         self.loops = LinearLoops()
         for c in campaign.controllers:  # the nominal structure's map is read from a grid
@@ -119,6 +131,31 @@ class _Prepared:
         if controller not in self._contexts:
             self._contexts[controller] = self._campaign.nominal_context(controller)
         return self._contexts[controller]
+
+    def mpc_for(self, design, options: Mapping[str, Any]):
+        """The MPC of a sample (``controller = "mpc"``), reset: its settings are the
+        sample's ``[mpc]`` table (and ``simulate.sample_time`` when given), its
+        prediction model the nominal design's vehicle when the campaign pins the nominal
+        model (``nominal_model = "pinned"``: the sampled vehicle is a wrong model for
+        it, as for the observer), else the sample's.  One per process and settings
+        (building one solves a DARE and sets up OSQP)."""
+        camp = self._campaign
+        if camp.nominal_model == "pinned":
+            model = design.replace(params=self.nominal_context("mpc").design.params,
+                                   source="campaign")
+        else:
+            model = design
+        if options.get("sample_time") is not None:
+            model = model.replace(**{"mpc.sample_time": float(options["sample_time"])},
+                                  source="campaign")
+        key = (model.mpc, model.params, model.gains, model.config)
+        mpc = self._mpcs.get(key)
+        if mpc is None:
+            if len(self._mpcs) >= 8:
+                self._mpcs.pop(next(iter(self._mpcs)))
+            mpc = self._mpcs[key] = model.mpc_controller()
+        mpc.reset()
+        return mpc
 
     def empty_row(self, index: int, controller: str) -> dict[str, Any]:
         row: dict[str, Any] = dict.fromkeys(self.kinds)
@@ -193,17 +230,40 @@ def evaluate_sample(campaign: Campaign, index: int, controller: str,
         return row
     stage = "linear analysis"
     try:
+        if controller == "mpc":
+            stage = "MPC set-up"
+            mpc = prep.mpc_for(ctx.design, ctx.options)
+            stage = "linear analysis"
         if campaign.linear_enabled:
             t0 = time.perf_counter()
-            row.update(linear_prediction(
-                ctx.design, campaign.linear_q1, campaign.linear_points,
-                sample_time=ctx.options.get("sample_time"),
-                computation_delay=bool(ctx.options.get("computation_delay")),
-                maps=prep.maps, loops=prep.loops))
+            if controller == "mpc":
+                from qarm_ctrl.mpc.analysis import campaign_prediction
+
+                row.update(campaign_prediction(
+                    mpc, ctx.design.params, campaign.linear_q1, campaign.linear_points,
+                    ctx.design.requirements,
+                    delay=bool(ctx.options.get("computation_delay"))))
+            else:
+                row.update(linear_prediction(
+                    ctx.design, campaign.linear_q1, campaign.linear_points,
+                    sample_time=ctx.options.get("sample_time"),
+                    computation_delay=bool(ctx.options.get("computation_delay")),
+                    maps=prep.maps, loops=prep.loops))
             row["wall_linear_s"] = time.perf_counter() - t0
         stage = "simulation"
         t0 = time.perf_counter()
-        r = ctx.design.simulate(ctx.scenario, **dict(ctx.options))
+        if controller == "mpc":
+            from qarm_ctrl.mpc.simulate import simulate_mpc
+
+            opts = {k: v for k, v in ctx.options.items() if k != "sample_time"}
+            r = simulate_mpc(ctx.scenario, mpc, design=ctx.design, **opts)
+            st = r.meta["mpc"]
+            row.update({c: int(st[c.removeprefix("mpc_")]) for c in MPC_COLUMNS})
+            row.update(mpc_solve_median_s=st["solve_time_median_s"],
+                       mpc_solve_p99_s=st["solve_time_p99_s"],
+                       mpc_solve_max_s=st["solve_time_max_s"])
+        else:
+            r = ctx.design.simulate(ctx.scenario, **dict(ctx.options))
         row["wall_sim_s"] = time.perf_counter() - t0
     except Exception as exc:  # noqa: BLE001 - recorded in the row, the campaign goes on
         row.update(status="failed", error=f"{stage}: {type(exc).__name__}: {exc}")

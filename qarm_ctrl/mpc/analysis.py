@@ -23,14 +23,14 @@ import numpy as np
 from qarm_ctrl.mpc.model import INPUTS, STATES, zoh
 
 __all__ = ["POINTS", "discrete_plant", "lti_system", "closed_loop_matrix", "closed_loop",
-           "loop_at", "margins", "survey", "simulate_linear"]
+           "loop_at", "margins", "survey", "campaign_prediction", "simulate_linear"]
 
 #: The analysis points of the MPC's loop: its four wrench outputs.
 POINTS = INPUTS
 _DIST = ("fe_x", "fe_y", "fe_z", "tau_dx", "tau_dy", "tau_dz")
 
 
-def discrete_plant(mpc, q1: float | None = None) -> control.StateSpace:
+def discrete_plant(mpc, q1: float | None = None, params=None) -> control.StateSpace:
     """The plant the MPC controls, linear, ZOH at its sample time.
 
     Parameters
@@ -40,6 +40,9 @@ def discrete_plant(mpc, q1: float | None = None) -> control.StateSpace:
     q1 : float, optional
         Arm angle [rad] of the plant's linearisation (the MPC's model stays at
         ``config.q1``); ``config.q1`` by default.
+    params : QuadArmParams, optional
+        The plant's vehicle (a campaign's sample; the MPC's model keeps its own
+        ``mpc.params``); ``mpc.params`` by default.
 
     Returns
     -------
@@ -53,7 +56,7 @@ def discrete_plant(mpc, q1: float | None = None) -> control.StateSpace:
     """
     from qarm_ctrl.linear.linearize import linearize_hover
 
-    p, cfg = mpc.params, mpc.config
+    p, cfg = (mpc.params if params is None else params), mpc.config
     q1 = cfg.q1 if q1 is None else float(q1)
     lin_r = linearize_hover(p, q1=q1, joint="locked", rotors=True)
     lin = linearize_hover(p, q1=q1, joint="locked")
@@ -98,11 +101,17 @@ def lti_system(mpc) -> control.StateSpace:
                       states=[f"xi_{i}" for i in range(nxi)], name="mpc_lti")
 
 
-def _open_loop(mpc, q1=None):
+def _open_loop(mpc, q1=None, params=None, delay=False):
     """(A, B, C) of the series controller * plant, wrench in -> controller's wrench out
-    (positive feedback closes it), reference off."""
-    G, K = discrete_plant(mpc, q1), lti_system(mpc)
+    (positive feedback closes it), reference off; with ``delay`` the wrench reaches the
+    plant one sample late (four delay states after the plant's)."""
+    G, K = discrete_plant(mpc, q1, params), lti_system(mpc)
     Ag, Bg, Cg = np.asarray(G.A), np.asarray(G.B)[:, :4], np.asarray(G.C)
+    if delay:
+        n = Ag.shape[0]
+        Ag = np.block([[Ag, Bg], [np.zeros((4, n + 4))]])
+        Bg = np.vstack([np.zeros((n, 4)), np.eye(4)])
+        Cg = np.hstack([Cg, np.zeros((Cg.shape[0], 4))])
     Ak, Bk, Ck, Dk = (np.asarray(K.A), np.asarray(K.B)[:, :12], np.asarray(K.C),
                       np.asarray(K.D)[:, :12])
     ng, nk = Ag.shape[0], Ak.shape[0]
@@ -112,7 +121,8 @@ def _open_loop(mpc, q1=None):
     return A, B, C
 
 
-def closed_loop_matrix(mpc, q1: float | None = None) -> np.ndarray:
+def closed_loop_matrix(mpc, q1: float | None = None, *, params=None,
+                       delay: bool = False) -> np.ndarray:
     """The state matrix of the linear closed loop (plant states then the estimator's).
 
     Parameters
@@ -120,8 +130,12 @@ def closed_loop_matrix(mpc, q1: float | None = None) -> np.ndarray:
     mpc : MPC
     q1 : float, optional
         The plant's arm angle [rad] (:func:`discrete_plant`).
+    params : QuadArmParams, optional
+        The plant's vehicle (:func:`discrete_plant`).
+    delay : bool
+        One sample of computation delay between the law and the plant.
     """
-    A, B, C = _open_loop(mpc, q1)
+    A, B, C = _open_loop(mpc, q1, params, delay)
     return A + B @ C
 
 
@@ -150,7 +164,8 @@ def closed_loop(mpc, q1: float | None = None) -> control.StateSpace:
                       outputs=list(STATES) + list(POINTS), name="mpc_closed_loop")
 
 
-def loop_at(mpc, point: str, q1: float | None = None) -> control.StateSpace:
+def loop_at(mpc, point: str, q1: float | None = None, *, params=None,
+            delay: bool = False) -> control.StateSpace:
     """The loop broken at one wrench input, the other three closed.
 
     Parameters
@@ -160,6 +175,10 @@ def loop_at(mpc, point: str, q1: float | None = None) -> control.StateSpace:
     q1 : float, optional
         The plant's arm angle [rad] (:func:`discrete_plant`); the law is the MPC's,
         designed at ``config.q1``.
+    params : QuadArmParams, optional
+        The plant's vehicle (:func:`discrete_plant`).
+    delay : bool
+        One sample of computation delay between the law and the plant.
 
     Returns
     -------
@@ -169,7 +188,7 @@ def loop_at(mpc, point: str, q1: float | None = None) -> control.StateSpace:
     if point not in POINTS:
         raise ValueError(f"point = {point!r}: must be one of {', '.join(POINTS)} (the MPC's "
                          "loop points: its wrench outputs)")
-    A, B, C = _open_loop(mpc, q1)
+    A, B, C = _open_loop(mpc, q1, params, delay)
     i = POINTS.index(point)
     o = [j for j in range(4) if j != i]
     Acl = A + B[:, o] @ C[o]
@@ -365,3 +384,73 @@ def simulate_linear(mpc, steps: int, *, position=(0.0, 0.0, 0.0), psi: float = 0
     if law == "qp":
         out["stats"] = mpc.stats.to_dict()
     return out
+
+
+def campaign_prediction(mpc, params, q1s, points, requirements, *,
+                        delay: bool = False) -> dict:
+    """A campaign sample's linear columns for the MPC (those of
+    :func:`qarm_ctrl.campaign.linear.linear_prediction`): the unconstrained law of
+    ``mpc`` (its model: the nominal vehicle when the campaign pins it) on the sample's
+    plant ``params`` at each arm angle.
+
+    ``lin_max_real_pole`` is :math:`\\ln(\\max|z|)/T_s` over the angles [1/s] (the
+    equivalent continuous pole's real part: negative iff the discrete loop is stable);
+    margins at the MPC's points ``T .. tau_z`` as :func:`survey`'s rows, the worst over
+    the angles, judged by ``requirements``; the other points (``ax, ay, az``: not in the
+    MPC's loop) NaN with ``_passed`` None; the robustness-map columns (the DOB's) None.
+
+    Parameters
+    ----------
+    mpc : MPC
+    params : QuadArmParams
+        The sample's vehicle.
+    q1s : sequence of float
+        Arm angles [rad].
+    points : sequence of str
+        The campaign's analysis points.
+    requirements : Requirements
+    delay : bool
+        One sample of computation delay (the campaign's ``simulate.computation_delay``).
+
+    Returns
+    -------
+    dict
+    """
+    import math
+
+    from qarm_ctrl.analysis.margins import allmargin
+    from qarm_ctrl.campaign.definition import LINEAR_COLUMNS
+
+    better = {"gain_margin": min, "gain_reduction_margin": max, "phase_margin": min,
+              "delay_margin": min, "max_sensitivity": max}
+    Ts = mpc.config.sample_time
+    row: dict = {}
+    worst, worst_q1 = -math.inf, math.nan
+    for q1 in q1s:
+        rmax = float(np.abs(np.linalg.eigvals(closed_loop_matrix(
+            mpc, q1, params=params, delay=delay))).max())
+        re = math.log(rmax) / Ts if rmax > 0 else -math.inf
+        if re > worst or math.isnan(re):
+            worst, worst_q1 = re, q1
+    row["lin_max_real_pole"] = worst
+    row["lin_stable"] = bool(worst < 0)
+    row["lin_worst_q1_deg"] = math.degrees(worst_q1)
+    for p in points:
+        if p not in POINTS:
+            row.update({f"lin_{p}_{c}": math.nan for c in LINEAR_COLUMNS})
+            row[f"lin_{p}_passed"] = None
+            continue
+        vals: dict = {}
+        ok = True
+        for q1 in q1s:
+            L = loop_at(mpc, p, q1, params=params, delay=delay)
+            lm = allmargin(L)
+            ms = _sensitivity_peaks(L)[0] if lm.stable else math.nan
+            for c in requirements.check(lm, ms):
+                if c.name in better:
+                    v = float(c.value)
+                    vals[c.name] = v if c.name not in vals else better[c.name](vals[c.name], v)
+                ok = ok and c.passed
+        row.update({f"lin_{p}_{c}": vals.get(c, math.nan) for c in LINEAR_COLUMNS})
+        row[f"lin_{p}_passed"] = ok
+    return row
