@@ -600,21 +600,9 @@ class Design:
         path : str or Path
             The file; its folder must exist.  Created with the user's umask.
         """
-        import os
-        import tempfile
+        from qarm_ctrl._io import write_text_atomic
 
-        path = Path(path)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
-                                   dir=path.parent if str(path.parent) else ".")
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(self.to_toml())
-            os.chmod(tmp, 0o666 & ~_umask())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return write_text_atomic(path, self.to_toml())
 
     # -- dotted keys -----------------------------------------------------------------------
     @staticmethod
@@ -1008,13 +996,6 @@ class Design:
 def _section_dict(design: Design, section: str) -> dict[str, Any]:
     return design.to_dict().get(section, {})
 
-
-def _umask() -> int:
-    import os
-
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 @dataclass(frozen=True)

@@ -83,12 +83,9 @@ def _read_study(path: str):
 
 def _write_json(path: str, study) -> None:
     """``path`` written to a temporary name and renamed: never half a file."""
-    import os
+    from qarm_ctrl._io import write_text_atomic
 
-    out = Path(path)
-    tmp = out.with_name(f".{out.name}.tmp")
-    tmp.write_text(json.dumps(study.to_dict(), indent=1) + "\n", encoding="utf-8")
-    os.replace(tmp, out)
+    write_text_atomic(path, json.dumps(study.to_dict(), indent=1) + "\n")
 
 
 def run(args: argparse.Namespace) -> tuple[str, int]:

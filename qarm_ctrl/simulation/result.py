@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from qarm_ctrl._io import umask
+
 __all__ = ["SimulationResult", "SIGNALS", "SIGNAL_UNITS", "compute_metrics"]
 
 #: Every recorded signal, in order.  States, references, controller commands,
@@ -42,12 +44,6 @@ SIGNAL_UNITS = {
     **dict.fromkeys(("omega_1", "omega_2", "omega_3", "omega_4"), "rad/s"),
     "saturated": "-", "ddq1": "rad/s^2",
 }
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def _rms(v: np.ndarray) -> float:
@@ -222,7 +218,7 @@ class SimulationResult:
         stem = stem or f"{self.scenario}_{self.controller}".replace("+", "-")
         for stale in directory.glob(f".{stem}.*.part"):
             stale.unlink(missing_ok=True)
-        mode = 0o666 & ~_umask()
+        mode = 0o666 & ~umask()
         written = []
         for fmt in formats:
             path = directory / f"{stem}.{fmt}"

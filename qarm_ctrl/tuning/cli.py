@@ -131,8 +131,9 @@ def run(args: argparse.Namespace) -> tuple[str, int]:
     if out is not None:
         result.write(out)
     if args.json:
-        Path(args.json).write_text(json.dumps(result.to_dict(), indent=1) + "\n",
-                                   encoding="utf-8")
+        from qarm_ctrl._io import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(result.to_dict(), indent=1) + "\n")
     text = result.table() + (f"\nwrote {out}" if out is not None else "") + \
         f"\nsolve {result.elapsed['solve']:.1f} s, check {result.elapsed['check']:.1f} s, " \
         f"{result.solver['evaluations']} evaluations"

@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
 
 __all__ = ["add_parser", "run"]
 
@@ -81,8 +80,9 @@ def run(args: argparse.Namespace) -> tuple[str, int]:
     result = compare(designs, goals=goals, scenarios=scenarios, campaigns=args.campaign,
                      progress=lambda m: print(m, file=sys.stderr, flush=True))
     if args.json:
-        Path(args.json).write_text(json.dumps(result.to_dict(), indent=1) + "\n",
-                                   encoding="utf-8")
+        from qarm_ctrl._io import write_text_atomic
+
+        write_text_atomic(args.json, json.dumps(result.to_dict(), indent=1) + "\n")
     text = result.table()
     if args.out:
         from qarm_ctrl.tuning.compare_report import build_comparison_report

@@ -267,22 +267,9 @@ class TuningResult:
         ----------
         path : str or Path
         """
-        import os
-        import tempfile
+        from qarm_ctrl._io import write_text_atomic
 
-        path = Path(path)
-        text = self.header() + "\n" + self.design.to_toml()
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
-                                   dir=path.parent if str(path.parent) else ".")
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8") as fh:
-                fh.write(text)
-            os.chmod(tmp, 0o644)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-        return path
+        return write_text_atomic(path, self.header() + "\n" + self.design.to_toml())
 
     def to_dict(self) -> dict:
         """JSON-ready summary."""
