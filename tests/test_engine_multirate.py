@@ -189,8 +189,8 @@ def test_digital_options_are_validated():
     d = DigitalConfig(attitude_rate=500.0)
     with pytest.raises(ValueError, match="not both"):
         simulate("torque-step", duration=0.1, digital=d, sample_time=0.002)
-    with pytest.raises(ValueError, match="digital.estimation"):
-        simulate("torque-step", duration=0.1,
+    with pytest.raises(ValueError, match="digital.estimation"):   # (fast engine: runs)
+        simulate("torque-step", duration=0.1, engine="python-control",
                  digital=DigitalConfig(attitude_rate=500.0, estimation="estimators"))
     with pytest.raises(ValueError, match="digital.position_rate"):
         simulate("torque-step", duration=0.1,

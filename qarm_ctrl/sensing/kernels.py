@@ -21,6 +21,7 @@ from qarm_ctrl.sensing.estimators import ComplementaryFilter, PositionKalmanFilt
 __all__ = [
     "complementary_arrays", "kalman_arrays", "complementary_step_kernel",
     "kalman_step_kernel", "complementary_run_kernel", "kalman_run_kernel",
+    "world_acceleration_kernel", "sensor_tick_kernel", "TICK_INT", "TICK_FLOAT",
 ]
 
 
@@ -152,3 +153,108 @@ def kalman_run_kernel(x0, accel_world, fixes, N, delay, F, G, K, Fpow,
         has = k >= delay and rem == 0 and j < fixes.shape[0]
         kalman_step_kernel(ring, k, accel_world[k], fixes[j] if has else dummy, has, delay,
                            F, G, K, Fpow, out[k])
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def world_acceleration_kernel(f0, f1, f2, phi, theta, psi, g, out):  # pragma: no cover
+    """:func:`~qarm_ctrl.sensing.estimators.world_acceleration`, compiled:
+    ``out = R(phi, theta, psi) f - g e_3`` (``R`` body to world, Z-Y-X)."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    out[0] = cp * ct * f0 + (cp * st * sf - sp * cf) * f1 + (cp * st * cf + sp * sf) * f2
+    out[1] = sp * ct * f0 + (sp * st * sf + cp * cf) * f1 + (sp * st * cf - cp * sf) * f2
+    out[2] = -st * f0 + ct * sf * f1 + ct * cf * f2 - g
+
+
+#: The integer configuration of :func:`sensor_tick_kernel` (``si``): base ticks per
+#: heading sample, per position fix, per encoder sample; the Kalman filter's latency
+#: [base ticks]; the in-flight fix buffer's length; then the slots of the state (the
+#: integrated state's indices of phi, theta, psi, wx, wy, wz, x, y, z, vx, vy, vz, q1),
+#: of the estimates (:data:`~qarm_ctrl.sensing.estimators.ATTITUDE_OUTPUTS`, then
+#: ``POSITION_OUTPUTS``) and of the measurements (gyro 3, accelerometer 3, heading,
+#: fix 3, encoder) in the engine's signal vector.
+TICK_INT = ("n_heading", "n_fix", "n_encoder", "delay", "n_buffer")
+#: The float constants (``sf``): g, gyro range, accelerometer range, encoder count
+#: [rad], then the complementary filter's gains (6).
+TICK_FLOAT = ("g", "gyro_range", "accel_range", "encoder_lsb")
+_TI_STATE = len(TICK_INT)
+_TI_HAT = _TI_STATE + 13
+_TI_MEAS = _TI_HAT + 12
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def sensor_tick_kernel(k, X, dX, src, si, sf, cf_M, cf_x, cf_next, kf_F, kf_G, kf_K,
+                       kf_Fpow, kf_ring, kf_out, err_g, err_a, err_h, err_f, fixbuf, u,
+                       a):  # pragma: no cover - compiled
+    """Base (IMU) tick ``k`` of the sensors and the two estimators inside the engine.
+
+    Samples the sensors from the true state ``X`` at ``t_k`` (the integrated state;
+    ``dX`` its derivative at ``t_k`` from the left, the physical limit: the inputs held
+    over the step that ends there, unused at ``k = 0``, where the vehicle is taken at
+    rest before the run, ``dv/dt = 0``): gyro ``sat(w + e_g[k])``, accelerometer
+    ``sat(R^T (dv/dt + g e_3) + e_a[k])``, heading (every ``n_heading`` ticks, held),
+    encoder (quantised, every ``n_encoder`` ticks) and the position fix (taken every
+    ``n_fix`` ticks into a buffer, used ``delay`` ticks later).  Then the estimates at
+    ``k``: the complementary filter's output from its state before the step (as
+    :meth:`~qarm_ctrl.sensing.estimators.ComplementaryFilter.run`) and its step; the
+    Kalman filter (:func:`kalman_step_kernel`) with the world acceleration from the
+    measured specific force and the attitude estimate at ``k``.  Writes the estimates
+    and the measurements in force into their slots of ``src``.  Allocates nothing:
+    ``cf_next`` (6), ``kf_out`` (3, nx), ``u`` (7: the filter's input, the heading held
+    in ``u[6]``) and ``a`` (3) are scratch owned by the caller.
+    """
+    ns, nh, nm = _TI_STATE, _TI_HAT, _TI_MEAS
+    g = sf[0]
+    phi, theta, psi = X[si[ns]], X[si[ns + 1]], X[si[ns + 2]]
+    # gyro
+    rg = sf[1]
+    for i in range(3):
+        u[i] = min(rg, max(-rg, X[si[ns + 3 + i]] + err_g[k, i]))
+    # accelerometer: the specific force R^T (dv/dt + g e3)
+    if k > 0:
+        a0, a1, a2 = dX[si[ns + 9]], dX[si[ns + 10]], dX[si[ns + 11]] + g
+    else:
+        a0, a1, a2 = 0.0, 0.0, g
+    cf_, sf_ = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    f0 = cp * ct * a0 + sp * ct * a1 - st * a2
+    f1 = (cp * st * sf_ - sp * cf_) * a0 + (sp * st * sf_ + cp * cf_) * a1 + ct * sf_ * a2
+    f2 = (cp * st * cf_ + sp * sf_) * a0 + (sp * st * cf_ - cp * sf_) * a1 + ct * cf_ * a2
+    ra = sf[2]
+    u[3] = min(ra, max(-ra, f0 + err_a[k, 0]))
+    u[4] = min(ra, max(-ra, f1 + err_a[k, 1]))
+    u[5] = min(ra, max(-ra, f2 + err_a[k, 2]))
+    # heading (held between its samples)
+    if k % si[0] == 0:
+        u[6] = _wrap(psi + err_h[k // si[0]])
+    # encoder (quantised, held)
+    if k % si[2] == 0:
+        lsb = sf[3]
+        src[si[nm + 10]] = lsb * math.floor(X[si[ns + 12]] / lsb + 0.5)
+    for i in range(7):
+        src[si[nm + i]] = u[i]
+    # attitude: the output from the state before the step, then the step
+    for i in range(3):
+        src[si[nh + i]] = cf_x[i]
+        src[si[nh + 3 + i]] = u[i] - cf_x[3 + i]
+    world_acceleration_kernel(u[3], u[4], u[5], cf_x[0], cf_x[1], cf_x[2], g, a)
+    complementary_step_kernel(cf_x, u, sf[4:10], cf_M, cf_next)
+    for i in range(6):
+        cf_x[i] = cf_next[i]
+    # position fix: taken now into the buffer; the one taken `delay` ticks ago arrives
+    n_f, delay, nbuf = si[1], si[3], si[4]
+    if k % n_f == 0:
+        j = (k // n_f) % nbuf
+        for i in range(3):
+            fixbuf[j, i] = X[si[ns + 6 + i]] + err_f[k // n_f, i]
+    has = k >= delay and (k - delay) % n_f == 0
+    jf = ((k - delay) // n_f) % nbuf if has else 0
+    kalman_step_kernel(kf_ring, k, a, fixbuf[jf], has, delay, kf_F, kf_G, kf_K, kf_Fpow,
+                       kf_out)
+    for i in range(3):
+        src[si[nh + 6 + i]] = kf_out[i, 0]
+        src[si[nh + 9 + i]] = kf_out[i, 1]
+        if has:
+            src[si[nm + 7 + i]] = fixbuf[jf, i]

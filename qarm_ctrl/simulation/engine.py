@@ -63,10 +63,12 @@ from qarm_ctrl.model.kinematics import end_effector_position
 from qarm_ctrl.model.plant import PLANT_OUTPUT_NAMES
 from qarm_ctrl.model.rotors import ROTOR_COMMAND_NAMES, ROTOR_STATE_NAMES, wrench_kernel
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
+from qarm_ctrl.sensing.kernels import sensor_tick_kernel
 from qarm_ctrl.simulation.contact import PACKED as _CONTACT_PACKED
 from qarm_ctrl.simulation.contact import contact_force_kernel
 from qarm_ctrl.simulation.result import SIGNALS, SimulationResult, compute_metrics
 from qarm_ctrl.simulation.scenarios import Scenario, load_scenario
+from qarm_ctrl.simulation.sensing_loop import SENSING_SIGNALS, SensingSetup, estimator_wiring
 from qarm_ctrl.simulation.signals import (
     Signal,
     pack_signals,
@@ -84,6 +86,7 @@ DIVERGENCE_ANGLE = math.radians(80.0)
 #: A position farther than this [m] from its reference stops a run as diverged.
 DIVERGENCE_POSITION = 100.0
 _NSIG = len(SIGNALS)
+_N_SENSING = len(SENSING_SIGNALS)
 _S = {name: k for k, name in enumerate(SIGNALS)}
 
 
@@ -137,8 +140,16 @@ _PIPELINE = (_RAMPS, _ROTORS, _LTI, _COMMAND, _LTI, _HOLD, _LTI, _MIXER, _LTI, _
 #: (the values computed at the last sample, applied at the next one with a computation
 #: delay).
 _H0 = 3
-#: Sample kinds of a grid point (bits): an attitude-task sample, a position-task sample.
-_ATT_SAMPLE, _POS_SAMPLE = 1, 2
+#: Sample kinds of a grid point (bits): an attitude-task sample, a position-task sample,
+#: a base (IMU) tick of the sensors and estimators (docs/simulation.md §1.7).
+_ATT_SAMPLE, _POS_SAMPLE, _IMU_SAMPLE = 1, 2, 4
+_CTRL_SAMPLE = _ATT_SAMPLE | _POS_SAMPLE
+#: The sensing stage's arguments of a run without estimators (never called).
+_NO_SENSING = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 0)), np.zeros(0),
+               np.zeros(0), np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0)),
+               np.zeros((0, 0, 0)), np.zeros((0, 0, 0)), np.zeros((0, 0)), np.zeros((0, 0)),
+               np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)), np.zeros(0),
+               np.zeros(0))
 #: The sampled controller's configuration ``cfg`` (int64): one task (the whole
 #: controller, the ``sample_time=`` meaning), the attitude task's delay, the position
 #: task's delay, what comes from Python (:data:`_EXT_POSITION`: the position task and the
@@ -582,7 +593,9 @@ def _stop_sample(j, t, X, t_out, sig_out, X_end, pp, prog, ci, cv, kv, sc, rec, 
 def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limits,
                rtol, atol, step, hmin, max_steps, sig_out, X_end, counts,
                kinds, zpi, zpv, zai, zav, held, pending, cfg, src0, peaks,
-               peak_val):  # pragma: no cover
+               peak_val, sn_si, sn_sf, cf_M, cf_x, cf_next, kf_F, kf_G, kf_K, kf_Fpow,
+               kf_ring, kf_out, err_g, err_a, err_h, err_f, fixbuf, sn_u,
+               sn_a):  # pragma: no cover
     """Adaptive DP5(4) from t_out[0] through t_out[-1]; signals at each t_out.
 
     Steps land exactly on the controller samples (``kinds != 0``: the sample kinds of
@@ -609,6 +622,12 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
     after_rejection]`` is the step controller's state, read at the start and written at
     a completed end, so a run integrated in several calls (chunks) takes the steps of
     one call.
+
+    With estimators (``kinds`` bit :data:`_IMU_SAMPLE` at every base tick; ``sn_si``,
+    ``sn_sf`` and the arrays after them: :func:`~qarm_ctrl.sensing.kernels.
+    sensor_tick_kernel`'s), the sensors are sampled and the estimators stepped at each
+    base tick, before the controller samples there; the estimates sit in their slots of
+    the signal vector (written back into ``src0`` at the end, for the next chunk).
     """
     n = X0.size
     m = t_out.size
@@ -625,7 +644,11 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
     Mw = np.empty((7, 7))
     F = np.empty(7)
     t = t_out[0]
-    if kinds[0] != 0:
+    if kinds[0] & _IMU_SAMPLE:
+        sensor_tick_kernel(int(round(t * sn_sf[sn_sf.size - 1])), X, K[0], src, sn_si, sn_sf,
+                           cf_M, cf_x, cf_next, kf_F, kf_G, kf_K, kf_Fpow, kf_ring, kf_out,
+                           err_g, err_a, err_h, err_f, fixbuf, sn_u, sn_a)
+    if kinds[0] & _CTRL_SAMPLE:
         _sample_controller(t, X, pp, prog, ci, cv, kv, sc, dXd, src, held, pending, up, Mw,
                            F, kinds[0], cfg, zpi, zpv, zai, zav)
     _load(X, src)
@@ -713,7 +736,12 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
             return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, prog, ci, cv, kv, sc,
                                  rec, dXd, sig, held, src, up, Mw, F), accepted, rejected, 1, t, h)
         if lands:
-            if kinds[stop] != 0:
+            if kinds[stop] & _IMU_SAMPLE:   # K[0]: the derivative at t from the left
+                sensor_tick_kernel(int(round(t * sn_sf[sn_sf.size - 1])), X, K[0], src, sn_si,
+                                   sn_sf, cf_M, cf_x, cf_next, kf_F, kf_G, kf_K, kf_Fpow,
+                                   kf_ring, kf_out, err_g, err_a, err_h, err_f, fixbuf, sn_u,
+                                   sn_a)
+            if kinds[stop] & _CTRL_SAMPLE:
                 _sample_controller(t, X, pp, prog, ci, cv, kv, sc, dXd, src, held, pending,
                                    up, Mw, F, kinds[stop], cfg, zpi, zpv, zai, zav)
             # Also refreshes K[0]: a sample changes the held commands and the
@@ -726,6 +754,9 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
             j = stop + 1
             stop = _next_stop(j, kinds)
     X_end[:] = X
+    if sn_si.size > 0:                # the estimates in force, for the next chunk
+        for i in range(sn_si.size - _N_SENSING, sn_si.size):
+            src0[sn_si[i]] = src[sn_si[i]]
     step[0] = h
     step[1] = err_old
     step[2] = 1.0 if after_rejection else 0.0
@@ -843,6 +874,7 @@ class _Layout:
     n_pos_held: int = 0
     held_names: tuple[str, ...] = ()
     n_cmd_held: int = 0
+    external: dict | None = None
 
     def bind(self, drive: dict[str, Signal], contact=None, wind=None
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -895,15 +927,18 @@ def _known_group(name: str) -> str | None:
         return None
 
 
-def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = SIGNALS
-            ) -> _Layout:
+def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = SIGNALS,
+            external: tuple[str, ...] = ()) -> _Layout:
     """Generate the compiled engine's arrays from the wiring's signal names.
 
     ``scenario``: the names of the signals the scenario gives (each gets a slot; a
     loop input not among them is held at zero); ``signals``: the names to record.
     Each block input becomes the slot of the signal of that name; each block output
     a new slot, or, for a linear row equal to one signal, that signal's slot.  The
-    blocks go into the pipeline's stages in the wiring's schedule.
+    blocks go into the pipeline's stages in the wiring's schedule.  ``external``: signals
+    no block computes, each given a slot of its own that a stage outside the pipeline
+    writes (the estimates and measurements of the sensing stage); ``_Layout.external``
+    maps them to their slots.
 
     Raises
     ------
@@ -957,9 +992,12 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
     for e, s in enumerate(scenario):
         slot[s] = n_states + e
     zero = n_states + len(scenario)
+    n_src = zero + 1
+    for s in external:                                     # written by the sensing stage
+        slot[s] = n_src
+        n_src += 1
     for s in wiring.inputs:
         slot.setdefault(s, zero)                           # not driven: held at zero
-    n_src = zero + 1
 
     def new() -> int:
         nonlocal n_src
@@ -1177,7 +1215,8 @@ def _layout(wiring: Wiring, scenario: Iterable[str], signals: tuple[str, ...] = 
         n_held=len(held), lti=tuple(lti), zero=zero, rotor_states=tuple(rotor_states),
         n_pos_held=n_pos_held, held_names=tuple(names), n_cmd_held=len(held_cmd),
         tau_m=rotor_blocks[0].constants[0] if rotor_blocks else 0.0, quad_first=quad_first,
-        peaks=peaks, offsets={plant.name: 0, **offset})
+        peaks=peaks, offsets={plant.name: 0, **offset},
+        external={s: slot[s] for s in external})
 
 
 def _time_grid(duration: float, output_dt: float) -> np.ndarray:
@@ -1269,14 +1308,24 @@ def _sample_grid(t_out: np.ndarray, period: float, every: int = 1
 def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: float,
               atol: float, saturate: bool, hmin: float, max_steps: int,
               sample_time: float | None = None, computation_delay: bool = False,
-              digital: DigitalConfig | None = None, hook=None, progress=None):
+              digital: DigitalConfig | None = None, hook=None, progress=None,
+              sensing: SensingSetup | None = None):
     drive = sc.signals()
     active = _active(drive)
     if sc.contact is not None:              # the wall's force rides on fe_*: keep them
         active += [f"fe_{a}" for a in "xyz" if f"fe_{a}" not in active]
-    wiring = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate).driven(active)
-    lay = _layout(wiring, tuple(drive))
+    if sensing is None:
+        wiring = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate).driven(active)
+        lay = _layout(wiring, tuple(drive))
+    else:                                   # the controller reads <state>_hat
+        wiring = estimator_wiring(ctrl, saturate=saturate).driven(active)
+        lay = _layout(wiring, tuple(drive), SIGNALS + SENSING_SIGNALS, SENSING_SIGNALS)
+        sensing.bind(lay.external)
     prog, svec, src = lay.bind(drive, sc.contact, sc.wind)
+    if sensing is not None:
+        for name, v in sensing.initial_values().items():
+            src[lay.external[name]] = v
+    nsig = lay.rec.size
     X = np.zeros(lay.n_states)
     X[:len(lay.plant_states)] = sc.initial_state()
     held = np.zeros(_H0 + lay.n_held)
@@ -1291,7 +1340,22 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     sampled = digital is not None and digital.sampled
     # The controller's sample instants and kinds (bits _ATT_SAMPLE, _POS_SAMPLE), and the
     # ZOH rows of each task at its own period.
-    if sample_time is not None:
+    if sensing is not None:             # every base tick; the controller's on theirs
+        samples, _ = _sample_grid(t_out, 1.0 / sensing.base_rate)
+        k = np.arange(samples.size)
+        kinds_s = np.full(samples.size, _IMU_SAMPLE, dtype=np.int64)
+        if sampled:
+            rate_a, rate_p = digital.rate("attitude"), digital.rate("position")
+            n_a = int(round(sensing.base_rate / rate_a))
+            n_p = int(round(sensing.base_rate / rate_p))
+            kinds_s |= np.where(k % n_a == 0, _ATT_SAMPLE, 0)
+            kinds_s |= np.where(k % n_p == 0, _POS_SAMPLE, 0)
+            cfg[_CFG_DELAY_ATT] = cfg[_CFG_DELAY_POS] = int(digital.computation_delay)
+            (zpi, zpv), (zai, zav) = lay.zoh(1.0 / rate_p, "position"), lay.zoh(
+                1.0 / rate_a, "attitude")
+        else:
+            (zpi, zpv), (zai, zav) = lay.zoh(None), lay.zoh(None)
+    elif sample_time is not None:
         samples, _ = _sample_grid(t_out, sample_time)
         kinds_s = np.full(samples.size, _ATT_SAMPLE | _POS_SAMPLE, dtype=np.int64)
         cfg[_CFG_JOINT] = 1
@@ -1336,8 +1400,9 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
         grid_hooks = np.zeros(0, dtype=np.int64)
     t_out = t_grid
     m = t_out.size
-    sig_out = np.full((m, _NSIG), np.nan)
+    sig_out = np.full((m, nsig), np.nan)
     X_end = np.empty_like(X)
+    sn = (sensing.si, sensing.sf, *sensing.arrays) if sensing is not None else _NO_SENSING
     # Integrate in segments: between the hook's samples (the hook is called at each
     # segment's start; a hook sample at the run's end is a segment of one point), else in
     # chunks so a progress callback can report between them.
@@ -1369,12 +1434,12 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
             flags[0] = 0                 # a chunk's first point was sampled by the last chunk
         if b != a and b in hook_at:
             flags[-1] = 0                # sampled at the next segment's start, after the hook
-        chunk = np.empty((b - a + 1, _NSIG))
+        chunk = np.empty((b - a + 1, nsig))
         k, acc, rej, status, t_stop, _ = _integrate(
             X, t_out[a:b + 1], lay.pp, prog, lay.ci, lay.cv, lay.kv, svec, lay.rec,
             lay.angles, lay.positions, limits, rtol, atol, step, hmin, max_steps, chunk, X_end,
             counts, flags, zpi, zpv, zai, zav, held, pending, cfg, src, lay.peaks,
-            peak_val)
+            peak_val, *sn)
         sig_out[a:a + k] = chunk[:k]
         written = a + k
         accepted += acc
@@ -1401,6 +1466,9 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
             "nonfinite_derivative": bool(counts[2]), "exact_metrics": exact}
     if hooked is not None:
         meta["controller_hook"] = hooked.summary()
+    if sensing is not None:
+        meta["sensing"] = sensing.summary()
+        meta["recorded"] = SIGNALS + SENSING_SIGNALS
     return sig_out[:written][keep], t[keep], status, meta
 
 
@@ -1776,6 +1844,38 @@ def _run_python_control_sampled(ctrl: PaperController, sc: Scenario, t_out: np.n
                                                        "ticks": int(ticks.size)}
 
 
+def _sensing_config(design, sensors, estimators):
+    """The sensors and estimators of a run with estimators: the arguments, else the
+    design's (``design.sensors``, ``design.estimators``), else the defaults; a table
+    (dict) is read as a design file's ``[sensors]`` / ``[estimators]``."""
+    from qarm_ctrl.sensing.config import EstimatorConfig
+    from qarm_ctrl.sensing.sensors import SensorSuite
+
+    if sensors is None:
+        sensors = getattr(design, "sensors", None) or SensorSuite()
+    elif isinstance(sensors, dict):
+        sensors = SensorSuite.from_dict(sensors)
+    if estimators is None:
+        estimators = getattr(design, "estimators", None) or EstimatorConfig()
+    elif isinstance(estimators, dict):
+        estimators = EstimatorConfig.from_dict(estimators)
+    if not isinstance(sensors, SensorSuite):
+        raise ValueError(f"sensors = {sensors!r}: must be a SensorSuite or a [sensors] table")
+    if not isinstance(estimators, EstimatorConfig):
+        raise ValueError(f"estimators = {estimators!r}: must be an EstimatorConfig or an "
+                         "[estimators] table")
+    return sensors, estimators
+
+
+def _sensing_setup(sensors, estimators, digital, params, sc, errors: bool) -> SensingSetup:
+    setup = SensingSetup.build(sensors, estimators, digital, g=params.g, duration=sc.duration,
+                               initial_state=sc.initial_state())
+    if not errors:
+        for arr in setup.arrays[9:13]:
+            arr[...] = 0.0
+    return setup
+
+
 def _inputs_at(held: dict, held_in: list, ext_in: list, scen: dict) -> np.ndarray:
     """The plant side's inputs: the held commands, then the scenario's signals."""
     return np.array([held[u] for u in held_in] + [scen.get(u, 0.0) for u in ext_in])
@@ -1802,6 +1902,9 @@ def simulate(
     computation_delay: bool = False,
     digital: DigitalConfig | None = None,
     controller_hook=None,
+    sensors=None,
+    estimators=None,
+    sensor_errors: bool = True,
     overrides: dict | None = None,
     progress=None,
 ) -> SimulationResult:
@@ -1877,6 +1980,16 @@ def simulate(
         ``"cascade"``: ``(T_cmd, tau_x_cmd, tau_y_cmd, tau_z_cmd)`` to the mixer.
         The signals the hook replaces without giving are recorded as NaN;
         ``meta["controller_hook"]`` counts the calls and the time spent in them.
+    sensors : SensorSuite or dict, optional
+        The sensors (a :class:`~qarm_ctrl.sensing.sensors.SensorSuite` or a
+        ``[sensors]`` table), used when ``digital.estimation = "estimators"``: the
+        design's ``design.sensors`` if it has them, else the default suite.
+    estimators : EstimatorConfig or dict, optional
+        The estimators' settings (an ``[estimators]`` table), likewise.
+    sensor_errors : bool
+        ``False``: the sensors without their errors (no noise, no bias; quantisation
+        and range stay), the filters still designed for the suite -- the noise-off
+        check.  With estimators only.
     overrides : dict, optional
         Dotted-key scenario overrides (``{"arm.q1": 0.0}``).
     progress : callable(t, t_end), optional
@@ -1928,9 +2041,21 @@ def simulate(
     if digital is not None and not isinstance(digital, DigitalConfig):
         raise ValueError(f"digital = {digital!r}: must be a DigitalConfig or a [digital] "
                          "table (dict)")
-    if digital is not None and digital.uses_estimators:
-        raise ValueError(f"digital.estimation = {digital.estimation!r}: the simulation engines "
-                         "do not run the estimators yet; use 'true-state'")
+    estimating = digital is not None and digital.uses_estimators
+    if estimating:
+        sensors, estimators = _sensing_config(design, sensors, estimators)
+        why = None
+        if engine != "fast":
+            why = ("engine='python-control' does not run the sensors and estimators "
+                   "(docs/simulation.md §1.7); use engine='fast'")
+        elif sample_time is not None:
+            why = "not with sample_time (give the rates as digital.attitude_rate)"
+        elif controller_hook is not None:
+            why = "not with a controller_hook (the hook reads the true state)"
+        if why:
+            raise ValueError(f"digital.estimation = 'estimators': {why}")
+    elif not sensor_errors:
+        raise ValueError("sensor_errors = False: needs digital.estimation = 'estimators'")
     if digital is not None and digital.sampled:
         if sample_time is not None:
             raise ValueError("sample_time: give either sample_time (one rate) or a sampled "
@@ -1969,6 +2094,10 @@ def simulate(
         periods.append(1.0 / digital.attitude_rate)
     if controller_hook is not None:
         periods.append(1.0 / float(controller_hook.rate))
+    sensing = None
+    if estimating:
+        sensing = _sensing_setup(sensors, estimators, digital, params, sc, sensor_errors)
+        periods.append(1.0 / sensing.base_rate)
     _check_history_size(sc.duration, output_dt, min(periods) if periods else None)
     ctrl = paper_controller(params, gains, variant=controller, config=config)
     t_out = _time_grid(sc.duration, min(output_dt, sc.duration))
@@ -1979,7 +2108,7 @@ def simulate(
                                          sample_time=sample_time,
                                          computation_delay=computation_delay,
                                          digital=digital, hook=controller_hook,
-                                         progress=progress)
+                                         progress=progress, sensing=sensing)
     elif digital is not None and digital.sampled:
         sig, t, status, meta = _run_python_control_sampled(
             ctrl, sc, t_out, digital=digital, rtol=rtol, atol=atol, method=method,
@@ -1997,7 +2126,8 @@ def simulate(
                  "scenario_definition": sc.to_dict(), "params": params.to_dict()})
     if design is not None:
         meta["design"] = design.to_dict()
-    signals = {name: sig[:, k].copy() for k, name in enumerate(SIGNALS)}
+    recorded = meta.pop("recorded", SIGNALS)
+    signals = {name: sig[:, k].copy() for k, name in enumerate(recorded)}
     diverged_at = float(t[-1]) if status == 1 else None
     if status == 3:
         message = (f"stopped at t = {t[-1]:.2f} s: step budget of {max_steps} steps spent "

@@ -43,6 +43,12 @@ SIGNAL_UNITS = {
                      "tau_x_dis", "tau_y_dis", "tau_z_dis", "tau_j"), "N m"),
     **dict.fromkeys(("omega_1", "omega_2", "omega_3", "omega_4"), "rad/s"),
     "saturated": "-", "ddq1": "rad/s^2",
+    # recorded by a run with estimators (simulation/sensing_loop.py)
+    **dict.fromkeys(("phi_hat", "theta_hat", "psi_hat", "psi_heading", "q1_enc"), "rad"),
+    **dict.fromkeys(("wx_hat", "wy_hat", "wz_hat", "wx_gyro", "wy_gyro", "wz_gyro"), "rad/s"),
+    **dict.fromkeys(("x_hat", "y_hat", "z_hat", "x_fix", "y_fix", "z_fix"), "m"),
+    **dict.fromkeys(("vx_hat", "vy_hat", "vz_hat"), "m/s"),
+    **dict.fromkeys(("fx_acc", "fy_acc", "fz_acc"), "m/s^2"),
 }
 
 

@@ -1,0 +1,176 @@
+"""The sensors and estimators in the simulation (issue 12 items 2-3, docs/simulation.md
+§1.7): the compiled engine's sensing stage checked against independent computations --
+the measurements against the true state plus each sensor's own stream (drawn here, by
+SensorSuite.stream) and the model's own state derivative; the estimates against the
+Python filters (ComplementaryFilter.run, PositionKalmanFilter.run) stepping on those
+measurements; the noise's standard deviation against its density; and the samples'
+independence of the integrator's steps and output grid.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from qarm_ctrl.controller.digital import DigitalConfig
+from qarm_ctrl.model.coupled import STATE_NAMES, prescribed_state_derivative
+from qarm_ctrl.model.kinematics import rotation_zyx
+from qarm_ctrl.params import QuadArmParams
+from qarm_ctrl.sensing.config import EstimatorConfig
+from qarm_ctrl.sensing.estimators import world_acceleration
+from qarm_ctrl.sensing.sensors import SensorSuite, white_noise_std
+from qarm_ctrl.simulation.engine import simulate
+from qarm_ctrl.simulation.sensing_loop import SENSING_SIGNALS
+
+DIGITAL = DigitalConfig(attitude_rate=500.0, position_rate=250.0, estimation="estimators")
+#: The realistic rotor lag: the wrench is then a function of the rotor states, so it is
+#: continuous and the recorded wrench at a tick is the one the accelerometer saw.
+LAGGED = QuadArmParams(tau_m=0.025)
+DURATION = 1.0
+
+
+@pytest.fixture(scope="module")
+def run():
+    """position-step with rotor lag, 500/250 Hz, estimators, every base tick recorded."""
+    suite = SensorSuite(seed=3)
+    r = simulate("position-step", params=LAGGED, digital=DIGITAL, sensors=suite,
+                 duration=DURATION, output_dt=1e-3)
+    assert r.message == "completed"
+    return r, suite
+
+
+def _ticks(r, base=1000.0):
+    k = np.rint(r.t * base).astype(int)
+    assert np.allclose(k / base, r.t, atol=1e-12) and np.all(np.diff(k) == 1)
+    return k
+
+
+def test_recorded_signals_and_meta(run):
+    r, suite = run
+    for s in SENSING_SIGNALS:
+        assert r[s].shape == r.t.shape
+    assert r.meta["sensing"]["base_rate"] == 1000.0
+    assert r.meta["sensing"]["fix_delay_ticks"] == 10
+    # no fix has arrived before the first one's latency (10 ms)
+    assert np.all(np.isnan(r["x_fix"][r.t < 0.01 - 1e-9]))
+    assert np.all(np.isfinite(r["x_fix"][r.t >= 0.01 - 1e-9]))
+    d = r.to_dict()
+    assert d["units"]["phi_hat"] == "rad" and d["units"]["fx_acc"] == "m/s^2"
+
+
+def test_measurements_are_the_true_state_plus_the_streams_errors(run):
+    """Gyro, heading, fix and encoder from the recorded true state and the sensor's own
+    stream (drawn again here); the accelerometer from the model's own derivative."""
+    r, suite = run
+    k = _ticks(r)
+    X = np.column_stack([r[s] for s in STATE_NAMES])
+    gyro = suite.stream("gyro", DURATION)
+    w_true = X[:, 9:12]
+    meas = np.column_stack([r[f"w{a}_gyro"] for a in "xyz"])
+    assert np.max(np.abs(meas - (w_true + gyro.errors[k]))) < 1e-12
+    # heading: every 20 ticks, held
+    head = suite.stream("heading", DURATION)
+    j = k // 20
+    psi_at = X[j * 20, 5]
+    expect = np.pi - np.mod(np.pi - (psi_at + head.errors[j]), 2 * np.pi)
+    assert np.max(np.abs(r["psi_heading"] - expect)) < 1e-12
+    # encoder: the quantised angle
+    lsb = suite.encoder.lsb
+    assert np.max(np.abs(r["q1_enc"] - lsb * np.floor(X[:, 12] / lsb + 0.5))) < 1e-12
+    # the fix: taken every 10 ticks, arriving 10 ticks later
+    fix = suite.stream("position", DURATION)
+    arrived = k >= 10
+    jf = (k[arrived] - 10) // 10
+    taken = X[jf * 10, 0:3] + fix.errors[jf]
+    got = np.column_stack([r[f"{a}_fix"] for a in "xyz"])[arrived]
+    assert np.max(np.abs(got - taken)) < 1e-12
+    # accelerometer: R^T (dv/dt + g e3), dv/dt from the model at the tick (k >= 1;
+    # k = 0: the vehicle at rest before the run, f = R^T g e3)
+    p = LAGGED
+    acc = suite.stream("accel", DURATION)
+    U = np.column_stack([r[s] for s in ("T", "tau_x", "tau_y", "tau_z", "ddq1",
+                                         "fe_x", "fe_y", "fe_z")])
+    f_meas = np.column_stack([r[f"f{a}_acc"] for a in "xyz"])
+    worst = 0.0
+    for i in range(0, len(k), 7):
+        R = rotation_zyx(*X[i, 3:6])
+        if k[i] == 0:
+            vdot = np.zeros(3)
+        else:
+            xdot, _ = prescribed_state_derivative(X[i], U[i], p)
+            vdot = xdot[6:9]
+        f = R.T @ (vdot + [0.0, 0.0, p.g]) + acc.errors[k[i]]
+        worst = max(worst, float(np.max(np.abs(f - f_meas[i]))))
+    assert worst < 1e-9, worst
+
+
+def test_estimates_equal_the_python_filters_on_the_same_samples(run):
+    """The compiled filters in the loop = ComplementaryFilter.run and
+    PositionKalmanFilter.run on the recorded samples (1e-9)."""
+    r, suite = run
+    k = _ticks(r)
+    cf, kf = EstimatorConfig().build(suite, g=LAGGED.g)
+    u = np.column_stack([r[s] for s in ("wx_gyro", "wy_gyro", "wz_gyro", "fx_acc", "fy_acc",
+                                         "fz_acc", "psi_heading")])
+    X0 = np.array([r[s][0] for s in STATE_NAMES])
+    xs, ys = cf.run(np.concatenate([X0[3:6], np.zeros(3)]), u)
+    hats = np.column_stack([r[s] for s in ("phi_hat", "theta_hat", "psi_hat", "wx_hat",
+                                            "wy_hat", "wz_hat")])
+    assert np.max(np.abs(ys - hats)) < 1e-9
+    a = np.array([world_acceleration(u[i, 3:6], xs[i, 0:3], LAGGED.g) for i in range(len(k))])
+    fix = suite.stream("position", DURATION)
+    X = np.column_stack([r[s] for s in ("x", "y", "z")])
+    n_fix = len(range(0, len(k), 10))
+    fixes = X[0:len(k):10] + fix.errors[:n_fix]
+    out = kf.run(kf.initial_state(X0[0:3]), a, fixes)
+    pos = np.column_stack([r[s] for s in ("x_hat", "y_hat", "z_hat")])
+    vel = np.column_stack([r[s] for s in ("vx_hat", "vy_hat", "vz_hat")])
+    assert np.max(np.abs(out[:, :, 0] - pos)) < 1e-9
+    assert np.max(np.abs(out[:, :, 1] - vel)) < 1e-9
+    # and the estimates track the truth (the run is a 1 cm step)
+    assert np.max(np.abs(pos - X)) < 5e-3
+
+
+def test_gyro_noise_sigma_and_independence_of_the_integrator():
+    """The recorded gyro's white error has sigma = n sqrt(f_s/2) (within 4 standard
+    errors of the estimate), and the samples' errors do not move with rtol or
+    output_dt (to round-off)."""
+    suite = SensorSuite(seed=11)
+    runs = [simulate("torque-step", digital=DIGITAL, sensors=suite, duration=2.0,
+                     output_dt=dt, rtol=rtol, atol=atol)
+            for dt, rtol, atol in ((1e-3, 1e-8, 1e-10), (5e-4, 1e-13, 1e-15))]
+    errs = []
+    for r in runs:
+        keep = np.isclose(np.rint(r.t * 1000) / 1000, r.t, atol=1e-12)
+        k = np.rint(r.t[keep] * 1000).astype(int)
+        e = np.column_stack([r[f"w{a}_gyro"][keep] - r[f"w{a}"][keep] for a in "xyz"])
+        errs.append((k, e))
+    (k0, e0), (k1, e1) = errs
+    assert np.array_equal(k0, k1) and k0.size == 2001
+    assert np.max(np.abs(e0 - e1)) < 1e-12
+    # (each run lands on every 1 ms tick; its states move with rtol at round-off
+    # level only, the errors not at all: they are drawn per sample, up front)
+    stream = suite.stream("gyro", 2.0)
+    white = e0 - stream.bias[k0]
+    sigma = white_noise_std(suite.gyro.noise_density, suite.gyro.rate)
+    n = white.size
+    assert abs(white.std() / sigma - 1.0) < 4.0 / math.sqrt(2 * n)
+
+
+def test_bad_input_names_the_key():
+    with pytest.raises(ValueError, match="python-control"):
+        simulate("torque-step", digital=DIGITAL, duration=0.01, engine="python-control")
+    with pytest.raises(ValueError, match=r"sensors\.heading\.rate"):
+        simulate("torque-step", digital=DIGITAL, duration=0.01,
+                 sensors={"heading.rate": 300.0})
+    with pytest.raises(ValueError, match=r"digital\.attitude_rate"):
+        simulate("torque-step", duration=0.01, digital=DigitalConfig(
+            attitude_rate=300.0, estimation="estimators"))
+    with pytest.raises(ValueError, match=r"sensors\.accel\.rate"):
+        simulate("torque-step", digital=DIGITAL, duration=0.01,
+                 sensors={"accel.rate": 500.0})
+    with pytest.raises(ValueError, match=r"sensors\.position\.latency"):
+        simulate("torque-step", digital=DIGITAL, duration=0.01,
+                 sensors={"position.latency": 0.0105})
+    with pytest.raises(ValueError, match="sensor_errors"):
+        simulate("torque-step", duration=0.01, sensor_errors=False)
