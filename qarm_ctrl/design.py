@@ -793,7 +793,8 @@ class Design:
                                  "use Design.loop(point)")
             return mpc_closed_loop(self.mpc_controller(), q1=self._q1(q1))
         return closed_loop(ctrl=self.controller_blocks(), q1=self._q1(q1), open_at=open_at,
-                           digital=self.digital)
+                           digital=self.digital, sensors=self.sensors,
+                           estimators=self.estimators)
 
     def loop(self, point: str, q1: float | None = None) -> control.StateSpace:
         """The loop transfer at an analysis point, every other loop closed
@@ -816,7 +817,8 @@ class Design:
 
             return loop_at(self.mpc_controller(), point, q1=self._q1(q1))
         return loop_transfer(point, ctrl=self.controller_blocks(), q1=self._q1(q1),
-                             digital=self.digital)
+                             digital=self.digital, sensors=self.sensors,
+                             estimators=self.estimators)
 
     def margins(self, point: str | None = None, q1: float | None = None
                 ) -> LoopMargins | dict[str, LoopMargins]:
@@ -867,7 +869,9 @@ class Design:
             out = {p: multirate_margins(p, ctrl, self.digital, q, poles=poles,
                                         max_delay_ticks=n) for p in points}
         else:
-            out = {p: allmargin(loop_transfer(p, ctrl=ctrl, q1=q, digital=self.digital))
+            out = {p: allmargin(loop_transfer(p, ctrl=ctrl, q1=q, digital=self.digital,
+                                              sensors=self.sensors,
+                                              estimators=self.estimators))
                    for p in points}
         return out if point is None else out[point]
 

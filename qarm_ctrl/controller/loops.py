@@ -77,6 +77,8 @@ def closed_loop(
     open_at: str | None = None,
     ctrl: PaperController | None = None,
     digital: DigitalConfig | None = None,
+    sensors=None,
+    estimators=None,
 ) -> control.LinearICSystem | control.StateSpace:
     """The linear closed loop of the vehicle (arm locked at ``q1``) and the controller.
 
@@ -102,6 +104,12 @@ def closed_loop(
         continuous-time one.  Sampled: the result is discrete-time, with ``dt`` the
         base period, or with a slower position group the position period (the loop
         lifted over it: inputs held over the period, outputs at its start).
+        With ``estimation = "estimators"`` the controller reads the estimators
+        (:func:`~qarm_ctrl.controller.wiring.estimator_blocks`).
+    sensors : SensorSuite, optional
+        The sensors the estimators read; the design's, else the default suite.
+    estimators : EstimatorConfig, optional
+        The estimators' settings; the design's, else the defaults.
 
     Returns
     -------
@@ -116,13 +124,17 @@ def closed_loop(
         rotors (``params.tau_m > 0``), their wrench ``T_rot, tau_*_rot`` (the
         controller side of the wrench points:
         :func:`~qarm_ctrl.controller.wiring.controller_side`).  All in deviation
-        variables about the hover trim.
+        variables about the hover trim.  With the estimators also their estimates
+        ``<state>_hat``, and the noise inputs are the sensors' ``<sensor output>_noise``
+        (``wx_gyro_noise``, ..., ``z_fix_noise``).
     """
     if isinstance(params, Design):
         design = params
         params, gains, config = resolve_design(design, None, gains, config)
         controller = controller or design.controller
         digital = design.digital if digital is None else digital
+        sensors = design.sensors if sensors is None else sensors
+        estimators = design.estimators if estimators is None else estimators
     controller = controller or "dob"
     if ctrl is None:
         if controller not in VARIANTS:
@@ -132,8 +144,10 @@ def closed_loop(
         loop = sampled_loop(ctrl, digital, q1=q1, open_at=open_at)
         return _named(loop, _closed_outputs(loop, open_at), None,
                       f"closed_loop_{ctrl.variant}_sampled")
-    wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1, open_at=open_at)
+    wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1, open_at=open_at,
+                                **_estimation(digital, sensors, estimators))
     outputs = list(wiring.block("plant").outputs) + list(CONTROLLER_OUTPUTS)
+    outputs += [f"{s}_hat" for s in MEASURED if wiring.produces(f"{s}_hat")]
     # Lagging rotors: their wrench, the controller side of the wrench points.
     outputs += [s for s in MIXED.values() if wiring.produces(s)]
     if open_at is not None:
@@ -143,12 +157,27 @@ def closed_loop(
     return wiring.interconnect(outputs)
 
 
+def _estimation(digital: DigitalConfig | None, sensors, estimators) -> dict:
+    """``closed_loop_wiring``'s estimator arguments for ``digital``: none unless it reads
+    the estimators (then the given or default sensors and settings)."""
+    if digital is None or not digital.uses_estimators:
+        return {}
+    from qarm_ctrl.sensing.config import EstimatorConfig
+    from qarm_ctrl.sensing.sensors import SensorSuite
+
+    suite = SensorSuite() if sensors is None else sensors
+    digital.base_rate(suite)           # the rates must divide the IMU's (names the key)
+    return {"estimators": EstimatorConfig() if estimators is None else estimators,
+            "suite": suite}
+
+
 
 def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
                   gains: ControllerGains | None = None, *, controller: str | None = None,
                   config: ControllerConfig | None = None, q1: float = -math.pi / 2,
                   ctrl: PaperController | None = None,
-                  digital: DigitalConfig | None = None) -> control.StateSpace:
+                  digital: DigitalConfig | None = None, sensors=None,
+                  estimators=None) -> control.StateSpace:
     """Loop transfer at an analysis point with every other loop closed.
 
     In discrete time for a sampled controller (``digital``, or the design's
@@ -173,6 +202,10 @@ def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
         ``config`` are taken from it).
     digital : DigitalConfig, optional
         As for :func:`closed_loop`.
+    sensors : SensorSuite, optional
+        As for :func:`closed_loop`.
+    estimators : EstimatorConfig, optional
+        As for :func:`closed_loop`.
 
     Returns
     -------
@@ -188,6 +221,8 @@ def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
     """
     if isinstance(params, Design):
         digital = params.digital if digital is None else digital
+        sensors = params.sensors if sensors is None else sensors
+        estimators = params.estimators if estimators is None else estimators
     if digital is not None and _check_digital(digital).sampled:
         if point not in ANALYSIS_POINTS:
             raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
@@ -203,8 +238,11 @@ def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
                                                                         [plant_side])
         return control.ss(loop.A, loop.B, -loop.C, -loop.D, loop_dt(loop),
                           inputs=[plant_side], outputs=[ctrl_side], name=f"L_{point}")
+    continuous = (DigitalConfig(estimation="estimators")
+                  if digital is not None and digital.uses_estimators else DigitalConfig())
     sys = closed_loop(params, gains, controller=controller, config=config, q1=q1,
-                      open_at=point, ctrl=ctrl, digital=DigitalConfig())
+                      open_at=point, ctrl=ctrl, digital=continuous, sensors=sensors,
+                      estimators=estimators)
     ctrl_side, plant_side = ANALYSIS_POINTS[point]
     # With lagging rotors the loop's controller side is the rotors' wrench (T_rot, ...);
     # L keeps the command's name.

@@ -60,6 +60,7 @@ from qarm_ctrl.model.rotors import ROTOR_COMMAND_NAMES, has_rotor_lag, rotor_ios
 __all__ = [
     "ANALYSIS_POINTS", "REFERENCE_INPUTS", "FORCE_INPUTS", "JOINT_INPUTS", "MEASURED",
     "MIXED", "BLOCK_KINDS", "ROLES", "Block", "Wiring", "closed_loop_wiring", "controller_side",
+    "estimator_blocks",
 ]
 
 #: Analysis point -> (controller-side signal, plant-side signal).
@@ -89,8 +90,10 @@ MIXED = {"T_cmd": "T_rot", "tau_x_cmd": "tau_x_rot", "tau_y_cmd": "tau_y_rot",
 #: (:func:`~qarm_ctrl.controller.mixer.mixer_iosys`) and the lagging rotors
 #: (:func:`~qarm_ctrl.model.rotors.rotor_iosys`, with ``params.tau_m > 0``).
 BLOCK_KINDS = ("lti", "plant", "command", "mixer", "rotors")
-#: What a block is in the loop; ``"controller"`` blocks form the sampled part.
-ROLES = ("plant", "sensors", "controller", "actuator", "point")
+#: What a block is in the loop; ``"controller"`` blocks form the sampled part;
+#: ``"estimator"`` blocks (the complementary filter, the position Kalman filter) run
+#: on the sensors' clock, the base rate.
+ROLES = ("plant", "sensors", "controller", "actuator", "point", "estimator")
 
 
 @dataclass(frozen=True, eq=False)
@@ -470,6 +473,53 @@ def _point_block(point: str, controller_side: str) -> control.StateSpace:
                       name=f"ap_{point}")
 
 
+def estimator_blocks(plant: control.StateSpace, g: float, suite=None, config=None
+                     ) -> tuple[Block, Block, Block]:
+    """The sensors and the two estimators as linear blocks of the continuous loop.
+
+    * ``sensors``: :func:`~qarm_ctrl.sensing.measurement.measurement_block` of the
+      linearised ``plant`` (gyro, specific force, heading, position fix, each with an
+      additive ``<output>_noise`` input), role ``"sensors"``;
+    * ``attitude_estimator``:
+      :meth:`~qarm_ctrl.sensing.estimators.ComplementaryFilter.linear_block` (outputs
+      ``phi_hat .. wz_hat``), role ``"estimator"``;
+    * ``position_estimator``:
+      :meth:`~qarm_ctrl.sensing.estimators.PositionKalmanFilter.continuous_block`
+      (outputs ``x_hat .. vz_hat``; the fix's latency is not in it), role
+      ``"estimator"``.
+
+    The filters are :meth:`~qarm_ctrl.sensing.config.EstimatorConfig.build` of
+    ``config`` for ``suite``: the ones the simulation runs (their compiled steps'
+    Jacobians are :func:`~qarm_ctrl.sensing.discrete.discretize` of these blocks).
+
+    Parameters
+    ----------
+    plant : control.StateSpace
+        The linearised plant (states ``x .. wz``, inputs ``T, tau_*, fe_*``).
+    g : float
+        Gravitational acceleration [m/s²], the plant's.
+    suite : SensorSuite, optional
+        The sensors (the default suite if not given).
+    config : EstimatorConfig, optional
+        The estimators' settings (the defaults if not given).
+
+    Returns
+    -------
+    tuple of Block
+        ``(sensors, attitude_estimator, position_estimator)``.
+    """
+    from qarm_ctrl.sensing.config import EstimatorConfig
+    from qarm_ctrl.sensing.measurement import measurement_block
+    from qarm_ctrl.sensing.sensors import SensorSuite
+
+    suite = SensorSuite() if suite is None else suite
+    config = EstimatorConfig() if config is None else config
+    cf, kf = config.build(suite, g)
+    return (Block(measurement_block(plant, g, name="sensors"), "lti", "sensors"),
+            Block(cf.linear_block(), "lti", "estimator"),
+            Block(kf.continuous_block(), "lti", "estimator"))
+
+
 def closed_loop_wiring(
     ctrl: PaperController,
     *,
@@ -480,6 +530,8 @@ def closed_loop_wiring(
     sensors: bool = True,
     open_at: str | None = None,
     q1: float = -math.pi / 2,
+    estimators=None,
+    suite=None,
 ) -> Wiring:
     """The closed loop of the vehicle and the controller ``ctrl`` as one wiring.
 
@@ -513,13 +565,22 @@ def closed_loop_wiring(
         loop and its controller side an output.
     q1 : float
         Arm angle of the linear plant [rad].
+    estimators : EstimatorConfig, optional
+        The controller reads the estimators' ``<state>_hat`` instead of
+        ``<state>_meas``: the ``sensors`` block is replaced by the three blocks of
+        :func:`estimator_blocks` (linear plant only; with ``sensors``).
+    suite : SensorSuite, optional
+        The sensors the estimators are designed for (with ``estimators``; the default
+        suite if not given).
 
     Returns
     -------
     Wiring
         Inputs, in this order: :data:`REFERENCE_INPUTS`, :data:`FORCE_INPUTS`, the
         plant's joint input if any (``ddq1``), ``<point>_dis`` of every closed
-        point, ``<state>_noise`` (with sensors), and the open point's plant side.
+        point, ``<state>_noise`` (with sensors; with ``estimators`` the sensors'
+        ``<sensor output>_noise``: ``wx_gyro_noise .. z_fix_noise``), and the open
+        point's plant side.
     """
     if plant not in ("linear", "nonlinear"):
         raise ValueError(f"plant = {plant!r}: must be 'linear' or 'nonlinear'")
@@ -529,6 +590,9 @@ def closed_loop_wiring(
     mixer = (plant == "nonlinear") if mixer is None else bool(mixer)
     if open_at is not None and open_at not in ANALYSIS_POINTS:
         raise ValueError(f"open_at = {open_at!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
+    if estimators is not None and (plant != "linear" or not sensors):
+        raise ValueError("estimators: the estimators' linear blocks need plant='linear' and "
+                         "sensors=True (the simulation runs their nonlinear steps)")
     p = ctrl.params
     rotors = has_rotor_lag(p)
     if rotors and plant == "nonlinear" and not mixer:
@@ -544,8 +608,14 @@ def closed_loop_wiring(
         state_outputs = [s for s in sys.output_labels if s != "tau_j"]
         blocks = [Block(sys, "plant", "plant", tuple(p.as_array()), tuple(state_outputs))]
     plant_inputs = blocks[0].inputs
-    if sensors:
+    noise_inputs: list[str] = []
+    if estimators is not None:
+        est = estimator_blocks(blocks[0].system, p.g, suite, estimators)
+        blocks += est
+        noise_inputs = [u for u in est[0].inputs if u.endswith("_noise")]
+    elif sensors:
         blocks.append(Block(_sensors(), "lti", "sensors"))
+        noise_inputs = [f"{s}_noise" for s in MEASURED]
     controllers = [Block(ctrl.outer, "lti", "controller")]
     if command == "linear":
         controllers.append(Block(ctrl.command_linear, "lti", "controller"))
@@ -553,8 +623,10 @@ def closed_loop_wiring(
         controllers.append(Block(ctrl.command, "command", "controller",
                                  (ctrl.command_mass, p.g)))
     controllers.append(Block(ctrl.inner, "lti", "controller"))
-    # With the sensors the controller blocks read the measurements <state>_meas.
-    measured = {s: f"{s}_meas" for s in MEASURED} if sensors else {}
+    # With the sensors the controller blocks read the measurements <state>_meas, with
+    # the estimators their estimates <state>_hat.
+    measured = ({s: f"{s}_hat" for s in MEASURED} if estimators is not None
+                else {s: f"{s}_meas" for s in MEASURED} if sensors else {})
     blocks += [b.renamed(measured) for b in controllers]
     achieved = tuple(MIXED[c] for c in COMMAND_NAMES)
     if mixer:
@@ -578,9 +650,9 @@ def closed_loop_wiring(
     inputs = [*REFERENCE_INPUTS, *FORCE_INPUTS]
     inputs += [s for s in JOINT_INPUTS if s in plant_inputs]
     inputs += [f"{pt}_dis" for pt in closed]
-    if sensors:
-        inputs += [f"{s}_noise" for s in MEASURED]
+    inputs += noise_inputs
     if open_at is not None:
         inputs.append(ANALYSIS_POINTS[open_at][1])
-    name = f"closed_loop_{ctrl.variant}" + (f"_open_{open_at}" if open_at else "")
+    name = (f"closed_loop_{ctrl.variant}" + ("_estimators" if estimators is not None else "")
+            + (f"_open_{open_at}" if open_at else ""))
     return Wiring(tuple(blocks), tuple(inputs), name)
