@@ -27,6 +27,8 @@ The load average is printed before and after (2 cores shared by several sessions
     python benchmarks/bench_mpc.py --realism       # and the realism scenarios (§8)
     python benchmarks/bench_mpc.py --campaigns [--samples 16] [--duration 40] [--workers 2]
                                                    # yields on the shipped campaigns (§11)
+    python benchmarks/bench_mpc.py --constrained [--rounds 2]
+                                                   # solve time with the limits binding (§6)
 """
 
 import math
@@ -166,6 +168,77 @@ def realism():
                 f"{v.disk_margin:.3f}" for k, v in res.items()))
 
 
+def constrained(rounds):
+    """Solve time where the limits bind (issue 16 part 2, item 4; docs/mpc.md §6).
+
+    Two scenarios in which the QP's limits bind: ``tilt``, a 20 m step (position-step
+    to x = 20 m, 8 s; the 30 deg tilt limit binds for seconds) and ``rotor``, a 15 m
+    climb (position-step to z = 20 m, 6 s; the rotor-speed limit binds).  The
+    offset-free (augmented) MPC, horizon 20 at 100 Hz, under OSQP settings varied one
+    at a time from the design's (polish on, eps 1e-5, warm start from the previous
+    solution, max_iter 4000).  Per setting: over every step of ``rounds`` runs, the
+    time inside ``MPC.step`` (CPU time of the thread, and wall) median / p99 / worst;
+    over the QP steps, OSQP's iterations and the share of its time spent polishing;
+    the counters; the peak pitch [deg] and rotor speed [rad/s] of the run and how far
+    the pitch history departs from the default setting's [deg].
+    """
+    from qarm_ctrl.mpc import MPC, MPCConfig
+
+    tilt = load_scenario("position-step").replace(reference_position=(20.0, 0.0, 5.0),
+                                                  duration=8.0)
+    rotor = load_scenario("position-step").replace(reference_position=(0.0, 0.0, 20.0),
+                                                   duration=6.0)
+    base = MPCConfig(disturbance="augmented")
+    variants = [
+        ("default (polish, eps 1e-5, warm)", {}, True),
+        ("polish off", {"polish": False}, True),
+        ("eps 1e-4", {"eps_abs": 1e-4, "eps_rel": 1e-4}, True),
+        ("eps 1e-3", {"eps_abs": 1e-3, "eps_rel": 1e-3}, True),
+        ("eps 1e-3, polish off", {"eps_abs": 1e-3, "eps_rel": 1e-3, "polish": False}, True),
+        ("warm start off", {}, False),
+        ("max_iter 100", {"max_iter": 100}, True),
+        ("max_iter 25", {"max_iter": 25}, True),
+    ]
+    simulate_mpc("hover-arm", MPC(base), duration=0.1)                # load caches
+    print(f"\nSolve time with the limits active (augmented MPC, N = 20, 100 Hz, "
+          f"{rounds} rounds); {_load()}")
+    head = (f"{'scenario':6s} {'setting':34s} {'cpu med':>7s} {'p99':>6s} {'worst':>6s} "
+            f"{'wall med':>8s} {'p99':>6s} {'worst':>6s} [ms] {'QP/steps':>9s} "
+            f"{'iter med':>8s} {'p99':>5s} {'max':>5s} {'polish%':>7s} {'soft':>4s} "
+            f"{'fallbk':>6s} {'pitch':>6s} {'rotor':>6s} {'dpitch':>7s}")
+    for sc_name, sc in (("tilt", tilt), ("rotor", rotor)):
+        print(head)
+        ref_pitch = None
+        for label, changes, warm in variants:
+            cpu, wall, its, sol, pol = [], [], [], [], []
+            for _ in range(rounds):
+                m = MPC(base.replace(**changes))
+                if not warm:
+                    m._solver.update_settings(warm_starting=False)
+                r = simulate_mpc(sc, m)
+                cpu += m.solve_cpu_times
+                wall += m.solve_times
+                its += [q[1] for q in m.qp_log]
+                sol += [q[2] for q in m.qp_log]
+                pol += [q[3] for q in m.qp_log]
+            i = r.meta["mpc"]
+            pitch = np.degrees(np.asarray(r.signals["theta"]))
+            if ref_pitch is None:
+                ref_pitch = pitch
+            c, w = np.array(cpu) * 1e3, np.array(wall) * 1e3
+            it = np.array(its) if its else np.zeros(1)
+            rotor_peak = r.metrics.get("peak_rotor_speed", math.nan)
+            share = 100 * sum(pol) / max(sum(sol) + sum(pol), 1e-12)
+            print(f"{sc_name:6s} {label:34s} {np.median(c):7.3f} {np.percentile(c, 99):6.2f} "
+                  f"{c.max():6.2f} {np.median(w):8.3f} {np.percentile(w, 99):6.2f} "
+                  f"{w.max():6.2f}      {i['qp_solves']:4d}/{i['steps']:<4d} "
+                  f"{np.median(it):8.0f} {np.percentile(it, 99):5.0f} {it.max():5.0f} "
+                  f"{share:7.1f} {i['soft']:4d} {i['fallback']:6d} "
+                  f"{np.abs(pitch).max():6.2f} {rotor_peak:6.1f} "
+                  f"{np.abs(pitch - ref_pitch).max():7.3f}")
+    print(_load())
+
+
 def _arg(name, default, cast=float):
     if name in sys.argv:
         return cast(sys.argv[sys.argv.index(name) + 1])
@@ -235,6 +308,9 @@ def campaigns(samples, duration, workers=2):
 
 
 if __name__ == "__main__":
+    if "--constrained" in sys.argv:
+        constrained(_arg("--rounds", 2, int))
+        sys.exit(0)
     if "--campaigns" in sys.argv:
         print(_load())
         campaigns(_arg("--samples", 16, int), _arg("--duration", None),

@@ -374,6 +374,9 @@ class MPC:
         self.stats = MPCStats()
         self.solve_times: list[float] = []
         self.solve_cpu_times: list[float] = []
+        #: Per OSQP call: (step index, iterations, OSQP's solve time, polish time,
+        #: update time [s], status); what the solve-time benchmark splits (docs/mpc.md §6).
+        self.qp_log: list[tuple] = []
         self._xi = None if self.estimator is None else np.zeros(self.estimator.nstates)
         self._first = True
         self.last_info: dict = {}
@@ -501,6 +504,9 @@ class MPC:
         res = self._solver.solve(raise_error=False)
         st = self.stats
         status = res.info.status_val
+        self.qp_log.append((st.steps - 1, int(res.info.iter), float(res.info.solve_time),
+                            float(res.info.polish_time), float(res.info.update_time),
+                            int(status)))
         if status in self._ok:
             du = res.x[self._iu0:self._iu0 + nu]
             slack = float(np.max(res.x[self._is0:], initial=0.0))

@@ -84,6 +84,7 @@ SECTIONS = (
     ("scenarios", "Nonlinear scenarios"),
     ("table5", "Table 5 of the paper, side by side"),
     ("realism", "What realism does to the design"),
+    ("mpc", "MPC against the paper's controllers"),
     ("assumptions", "Conventions and assumptions"),
     ("margin_table", "The full margin table"),
 )
@@ -918,6 +919,19 @@ def section_realism(ctx: _Context) -> Section:
     return Section("realism", "What realism does to the design", realism_blocks(study))
 
 
+def section_mpc(ctx: _Context) -> Section:
+    """PID, PID + DOB, MPC and offset-free MPC on the report's design (optional: minutes
+    of computing; docs/mpc.md, section 11; :mod:`qarm_ctrl.report.mpc_section`)."""
+    from qarm_ctrl.report.mpc_section import mpc_blocks, mpc_comparison
+
+    spec = ctx.definition.mpc
+    design = ctx.design if ctx.design is not None else Design.paper("hover")
+    comp = mpc_comparison(design, scenarios=spec.scenarios, duration=spec.duration,
+                          arm_angles_deg=spec.arm_angles_deg, campaigns=spec.campaigns)
+    ctx.numbers["mpc"] = comp.to_dict()
+    return Section("mpc", "MPC against the paper's controllers", mpc_blocks(comp))
+
+
 def section_summary(ctx: _Context) -> Section:
     """The executive summary: run last (it reads the other sections' numbers), shown
     first."""
@@ -1009,6 +1023,10 @@ def _for_design(d: ReportDefinition, design: Design, *, explicit: bool) -> Repor
     """
     if explicit:
         return d
+    paper = design.is_paper()
+    if design.controller == "mpc":  # the PID's sections do not apply: the MPC section
+        d = dataclasses.replace(d, sections=("parameters", "trim", "mpc", "assumptions"))
+        design = design.replace(controller="dob")  # the comparison's PID structure
     controllers = tuple(dict.fromkeys(("baseline", design.controller)))
     changes: dict[str, Any] = {
         "requirements": design.requirements,
@@ -1019,7 +1037,7 @@ def _for_design(d: ReportDefinition, design: Design, *, explicit: bool) -> Repor
                                              controller=design.controller),
         "sensitivity": dataclasses.replace(d.sensitivity, controllers=controllers),
     }
-    if not design.is_paper():
+    if not paper:
         import re
 
         from qarm_ctrl.report.definition import OutputSpec

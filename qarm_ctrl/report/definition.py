@@ -30,7 +30,7 @@ from qarm_ctrl.simulation.scenarios import load_scenario, scenario_names
 
 __all__ = [
     "ReportDefinition", "MarginSpec", "ObserverLoopSpec",
-    "SensitivitySpec", "RobustnessSpec", "ScenarioSpec", "Table5Spec", "RealismSpec",
+    "SensitivitySpec", "RobustnessSpec", "ScenarioSpec", "Table5Spec", "RealismSpec", "MPCSpec",
     "OutputSpec", "PAPER_REPRODUCTION_TOML", "SECTION_KEYS", "OPTIONAL_SECTIONS",
 ]
 
@@ -42,10 +42,10 @@ GAIN_LABELS = (*GAIN_PRESETS, "design")
 #: ``qarm_ctrl.report.SECTIONS`` pairs them with their titles.
 SECTION_KEYS = ("summary", "model", "parameters", "trim", "transfer", "margins",
                 "arm_range", "observer_loop", "robustness", "scenarios", "table5",
-                "realism", "assumptions", "margin_table")
+                "realism", "mpc", "assumptions", "margin_table")
 #: Sections a definition must ask for by name: the realism study takes minutes
 #: (docs/realism.md, section 5), so a definition without a ``sections`` list leaves it out.
-OPTIONAL_SECTIONS = ("realism",)
+OPTIONAL_SECTIONS = ("realism", "mpc")
 #: The sections of a definition that does not list them.
 DEFAULT_SECTIONS = tuple(k for k in SECTION_KEYS if k not in OPTIONAL_SECTIONS)
 
@@ -330,6 +330,42 @@ class RealismSpec:
 
 
 @dataclass(frozen=True)
+class MPCSpec:
+    """The optional ``mpc`` section (docs/mpc.md, section 11): PID, PID + DOB, MPC and
+    offset-free MPC on the report's design's vehicle, with its ``[mpc]`` settings.
+
+    ``scenarios`` are flown for ``duration`` seconds each (the scenario's own when
+    absent); the margins are the worst over ``arm_angles_deg``; ``campaigns`` names
+    campaign result folders (``qarm-ctrl campaign``, relative to the working directory)
+    whose yields are shown.
+    """
+
+    scenarios: tuple = ("hover-arm", "force-track")
+    duration: float | None = None
+    arm_angles_deg: tuple = (-90.0, 0.0, 90.0)
+    campaigns: tuple = ()
+
+    def __post_init__(self) -> None:
+        for key in ("scenarios", "campaigns"):
+            v = getattr(self, key)
+            if isinstance(v, str) or not all(isinstance(x, str) and x for x in v):
+                raise ValueError(f"mpc.{key} = {v!r}: must be a list of names")
+            object.__setattr__(self, key, tuple(v))
+        if not self.scenarios:
+            raise ValueError("mpc.scenarios = []: need at least one scenario")
+        if self.duration is not None:
+            object.__setattr__(self, "duration", _positive(self.duration, "mpc.duration"))
+        a = self.arm_angles_deg
+        ok = (not isinstance(a, str) and len(a) > 0
+              and all(isinstance(x, int | float) and not isinstance(x, bool)
+                      and math.isfinite(x) for x in a))
+        if not ok:
+            raise ValueError(f"mpc.arm_angles_deg = {a!r}: must be a list of finite angles "
+                             "[deg]")
+        object.__setattr__(self, "arm_angles_deg", tuple(float(x) for x in a))
+
+
+@dataclass(frozen=True)
 class OutputSpec:
     """File names of the outputs (written into ``build_report``'s ``out_dir``)."""
 
@@ -348,7 +384,7 @@ class OutputSpec:
 _TABLES = {
     "requirements": Requirements, "margins": MarginSpec, "observer_loop": ObserverLoopSpec,
     "sensitivity": SensitivitySpec, "robustness": RobustnessSpec, "table5": Table5Spec,
-    "realism": RealismSpec, "output": OutputSpec,
+    "realism": RealismSpec, "mpc": MPCSpec, "output": OutputSpec,
 }
 _TOP = ("title", "description", "sections", *_TABLES, "scenarios")
 
@@ -403,6 +439,7 @@ controllers, derivatives, q1_deg, points
     scenarios: tuple = ()
     table5: Table5Spec = field(default_factory=Table5Spec)
     realism: RealismSpec = field(default_factory=RealismSpec)
+    mpc: MPCSpec = field(default_factory=MPCSpec)
     output: OutputSpec = field(default_factory=OutputSpec)
     source: str = field(default="<default>", compare=False)
 
