@@ -191,7 +191,7 @@ def test_digital_options_are_validated():
         simulate("torque-step", duration=0.1, digital=d, sample_time=0.002)
     with pytest.raises(ValueError, match="digital.estimation"):   # (fast engine: runs)
         simulate("torque-step", duration=0.1, engine="python-control",
-                 digital=DigitalConfig(attitude_rate=500.0, estimation="estimators"))
+                 digital=DigitalConfig(estimation="estimators"))
     with pytest.raises(ValueError, match="digital.position_rate"):
         simulate("torque-step", duration=0.1,
                  digital={"attitude_rate": 500.0, "position_rate": 300.0})

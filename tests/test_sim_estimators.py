@@ -158,8 +158,9 @@ def test_gyro_noise_sigma_and_independence_of_the_integrator():
 
 
 def test_bad_input_names_the_key():
-    with pytest.raises(ValueError, match="python-control"):
-        simulate("torque-step", digital=DIGITAL, duration=0.01, engine="python-control")
+    with pytest.raises(ValueError, match=r"digital\.estimation.*python-control"):
+        simulate("torque-step", digital=DigitalConfig(estimation="estimators"), duration=0.01,
+                 engine="python-control")
     with pytest.raises(ValueError, match=r"sensors\.heading\.rate"):
         simulate("torque-step", digital=DIGITAL, duration=0.01,
                  sensors={"heading.rate": 300.0})
@@ -174,3 +175,31 @@ def test_bad_input_names_the_key():
                  sensors={"position.latency": 0.0105})
     with pytest.raises(ValueError, match="sensor_errors"):
         simulate("torque-step", duration=0.01, sensor_errors=False)
+
+
+def test_python_control_engine_runs_the_same_sampled_loop():
+    """The python-control engine's loop (Python sensors and filters, the controller
+    blocks by control.sample_system, the plant side by input_output_response tick by
+    tick) against the compiled one: every recorded signal to 1e-8 of its peak
+    excursion, rotor lag, 500/250 Hz with a computation delay, default sensor errors."""
+    digital = DigitalConfig(attitude_rate=500.0, position_rate=250.0, computation_delay=True,
+                            estimation="estimators")
+    suite = SensorSuite(seed=5)
+    kw = dict(params=LAGGED, digital=digital, sensors=suite, duration=0.3, output_dt=2e-3,
+              rtol=1e-10, atol=1e-12)
+    fast = simulate("position-step", **kw)
+    ref = simulate("position-step", engine="python-control", **kw)
+    assert fast.message == ref.message == "completed"
+    assert np.allclose(fast.t, ref.t, atol=1e-12)
+    worst = {}
+    for name in fast.signals:
+        a, b = fast[name], ref[name]
+        ok = np.isfinite(a) & np.isfinite(b)
+        assert np.array_equal(ok, np.isfinite(a)), name
+        if not ok.any():
+            continue
+        scale = max(np.ptp(a[ok]), 1e-12 * max(1.0, np.max(np.abs(a[ok]))), 1e-300)
+        worst[name] = float(np.max(np.abs(a[ok] - b[ok])) / scale)
+    bad = {k: v for k, v in worst.items() if v > 1e-8}
+    assert not bad, bad
+    assert ref.meta["ticks"] == 301

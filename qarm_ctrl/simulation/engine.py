@@ -141,9 +141,14 @@ _PIPELINE = (_RAMPS, _ROTORS, _LTI, _COMMAND, _LTI, _HOLD, _LTI, _MIXER, _LTI, _
 #: delay).
 _H0 = 3
 #: Sample kinds of a grid point (bits): an attitude-task sample, a position-task sample,
-#: a base (IMU) tick of the sensors and estimators (docs/simulation.md §1.7).
-_ATT_SAMPLE, _POS_SAMPLE, _IMU_SAMPLE = 1, 2, 4
+#: a base (IMU) tick of the sensors and estimators (docs/simulation.md §1.7), and a base
+#: tick between the ticks of a sampled controller: nothing the plant sees changes there,
+#: so the steps do not land on it and the sensors are sampled on the continuous
+#: extension (the dense output), as an output sample is.
+_ATT_SAMPLE, _POS_SAMPLE, _IMU_SAMPLE, _IMU_DENSE = 1, 2, 4, 8
 _CTRL_SAMPLE = _ATT_SAMPLE | _POS_SAMPLE
+_LANDS = _ATT_SAMPLE | _POS_SAMPLE | _IMU_SAMPLE      # the kinds a step lands on
+_SENSE = _IMU_SAMPLE | _IMU_DENSE
 #: The sensing stage's arguments of a run without estimators (never called).
 _NO_SENSING = (np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros((0, 0)), np.zeros(0),
                np.zeros(0), np.zeros((0, 0)), np.zeros(0), np.zeros((0, 0)),
@@ -493,7 +498,7 @@ def _diverged(X, sc, t, angles, positions, limits):  # pragma: no cover - compil
 def _next_stop(j, kinds):  # pragma: no cover - compiled
     """The first index >= j the step must land on: a controller sample or the end."""
     m = kinds.size
-    while j < m - 1 and kinds[j] == 0:
+    while j < m - 1 and (kinds[j] & _LANDS) == 0:
         j += 1
     return j
 
@@ -626,8 +631,11 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
     With estimators (``kinds`` bit :data:`_IMU_SAMPLE` at every base tick; ``sn_si``,
     ``sn_sf`` and the arrays after them: :func:`~qarm_ctrl.sensing.kernels.
     sensor_tick_kernel`'s), the sensors are sampled and the estimators stepped at each
-    base tick, before the controller samples there; the estimates sit in their slots of
-    the signal vector (written back into ``src0`` at the end, for the next chunk).
+    base tick, before the controller samples there (a tick between a sampled
+    controller's ticks, :data:`_IMU_DENSE`, is not landed on: its state and derivative
+    come from the continuous extension, as an output sample's); the estimates sit in
+    their slots of the signal vector (written back into ``src0`` at the end, for the next
+    chunk).
     """
     n = X0.size
     m = t_out.size
@@ -644,7 +652,7 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
     Mw = np.empty((7, 7))
     F = np.empty(7)
     t = t_out[0]
-    if kinds[0] & _IMU_SAMPLE:
+    if kinds[0] & _SENSE:
         sensor_tick_kernel(int(round(t * sn_sf[sn_sf.size - 1])), X, K[0], src, sn_si, sn_sf,
                            cf_M, cf_x, cf_next, kf_F, kf_G, kf_K, kf_Fpow, kf_ring, kf_out,
                            err_g, err_a, err_h, err_f, fixbuf, sn_u, sn_a)
@@ -718,6 +726,13 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
             _dense_output(X, Xs, K, hh, (t_out[j] - t) / hh, src)
             _evaluate(t_out[j], src, pp, prog, ci, cv, kv, sc, rec, dXd, sig, True, held,
                       up, Mw, F)
+            if kinds[j] & _IMU_DENSE:   # a base tick inside the step (src: its state)
+                sensor_tick_kernel(int(round(t_out[j] * sn_sf[sn_sf.size - 1])), src, dXd,
+                                   src, sn_si, sn_sf, cf_M, cf_x, cf_next, kf_F, kf_G, kf_K,
+                                   kf_Fpow, kf_ring, kf_out, err_g, err_a, err_h, err_f,
+                                   fixbuf, sn_u, sn_a)
+                for i in range(rec.size):
+                    sig[i] = src[rec[i]]
             sig_out[j] = sig
             j += 1
         t = t_new
@@ -736,7 +751,7 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
             return (_stop_sample(j, t, X, t_out, sig_out, X_end, pp, prog, ci, cv, kv, sc,
                                  rec, dXd, sig, held, src, up, Mw, F), accepted, rejected, 1, t, h)
         if lands:
-            if kinds[stop] & _IMU_SAMPLE:   # K[0]: the derivative at t from the left
+            if kinds[stop] & _SENSE:        # K[0]: the derivative at t from the left
                 sensor_tick_kernel(int(round(t * sn_sf[sn_sf.size - 1])), X, K[0], src, sn_si,
                                    sn_sf, cf_M, cf_x, cf_next, kf_F, kf_G, kf_K, kf_Fpow,
                                    kf_ring, kf_out, err_g, err_a, err_h, err_f, fixbuf, sn_u,
@@ -1348,6 +1363,7 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
             rate_a, rate_p = digital.rate("attitude"), digital.rate("position")
             n_a = int(round(sensing.base_rate / rate_a))
             n_p = int(round(sensing.base_rate / rate_p))
+            kinds_s[k % n_a != 0] = _IMU_DENSE      # between the controller's ticks
             kinds_s |= np.where(k % n_a == 0, _ATT_SAMPLE, 0)
             kinds_s |= np.where(k % n_p == 0, _POS_SAMPLE, 0)
             cfg[_CFG_DELAY_ATT] = cfg[_CFG_DELAY_POS] = int(digital.computation_delay)
@@ -1685,7 +1701,9 @@ class _SampledBlock:
 
 def _run_python_control_sampled(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *,
                                 digital: DigitalConfig, rtol: float, atol: float, method: str,
-                                saturate: bool, progress=None):
+                                saturate: bool, progress=None,
+                                sensing: SensingSetup | None = None,
+                                sensor_errors: bool = True):
     """The multi-rate digital controller on the python-control engine.
 
     python-control cannot interconnect a discrete-time controller with a continuous-time
@@ -1700,16 +1718,35 @@ def _run_python_control_sampled(ctrl: PaperController, sc: Scenario, t_out: np.n
     as that engine does between its output samples: exact for straight-line signals).
     One ``input_output_response`` call per tick: slow (5-10 ms per tick on this machine
     under load), a reference, not a workhorse.
+
+    With estimators (``sensing``) the ticks are the base (IMU) ticks: at each, the
+    sensors are sampled and the estimators stepped in Python
+    (:class:`~qarm_ctrl.simulation.sensing_loop.PythonSensing`, from the plant side's
+    state and, for the accelerometer, the plant's derivative at the tick from the left:
+    :func:`~qarm_ctrl.model.coupled.prescribed_state_derivative` of the wrench at the end
+    of the last interval), and the controller blocks read the estimates; each group runs
+    at its ticks.
     """
     from qarm_ctrl.controller.blocks import connect
+    from qarm_ctrl.model.coupled import prescribed_state_derivative
+    from qarm_ctrl.simulation.sensing_loop import PythonSensing
 
     drive = sc.signals()
-    wiring = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate).driven(
-        _active(drive))
+    if sensing is None:
+        wiring = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate).driven(
+            _active(drive))
+    else:
+        wiring = estimator_wiring(ctrl, saturate=saturate).driven(_active(drive))
     order, n_controller = wiring.schedule()
     ctrl_blocks, rest = order[:n_controller], order[n_controller:]
     period_a = 1.0 / digital.rate("attitude")
     every = int(round(digital.rate("attitude") / digital.rate("position")))
+    if sensing is None:             # ticks: the attitude group's
+        period, n_att, n_pos = period_a, 1, every
+    else:                           # ticks: the base (IMU) ticks
+        period = 1.0 / sensing.base_rate
+        n_att = int(round(sensing.base_rate / digital.rate("attitude")))
+        n_pos = n_att * every
     seen_command, groups = False, {}
     for b in ctrl_blocks:
         seen_command = seen_command or b.kind == "command"
@@ -1759,37 +1796,57 @@ def _run_python_control_sampled(ctrl: PaperController, sc: Scenario, t_out: np.n
             held.update({u: new[u] for u in names})
         pending[group] = {u: new[u] for u in names}
 
+    py_sensing = (PythonSensing(sensing, x0, sensor_errors) if sensing is not None
+                  else None)
+    p = ctrl.params
+    i_plant = [rest_out.index(u) for u in plant.states]
+    vdot_left = np.zeros(3)
+
     def tick(k, t, state_values):
         values.update(scenario_at(t))
         values.update(state_values)
-        if k % every == 0:
+        if py_sensing is not None:
+            x_true = np.array([state_values[u] for u in plant.states])
+            values.update(py_sensing.tick(k, x_true, vdot_left if k > 0 else np.zeros(3)))
+        if k % n_pos == 0:
             for sb in pos_blocks:
                 sb.output(t, values)
             latch("position", pos_names, values)
-        values.update({u: held[u] for u in pos_names})    # the position outputs in force
-        for sb in att_blocks:
-            sb.output(t, values)
-        latch("attitude", att_names, values)
+        if k % n_att == 0:
+            values.update({u: held[u] for u in pos_names})    # the position outputs in force
+            for sb in att_blocks:
+                sb.output(t, values)
+            latch("attitude", att_names, values)
+
+    def left_derivative(t, out_rest):
+        """dv/dt of the plant at t from the outputs there (the held commands)."""
+        row = {**scenario_at(t), **dict(zip(rest_out, out_rest, strict=True))}
+        u = np.array([row.get(s, 0.0) for s in plant.inputs])
+        xdot, _ = prescribed_state_derivative(np.asarray(out_rest)[i_plant], u, p)
+        return xdot[6:9]
 
     t_end = float(t_out[-1])
-    n_ticks = int(math.floor(t_end / period_a + 1e-9))
-    ticks = np.arange(n_ticks + 1) * period_a
+    n_ticks = int(math.floor(t_end / period + 1e-9))
+    ticks = np.arange(n_ticks + 1) * period
     i_out = 0
     m = t_out.size
-    sig = np.full((m, _NSIG), np.nan)
-    carriers = {name: wiring.carrier(name) for name in SIGNALS}
+    names = SIGNALS + (SENSING_SIGNALS if sensing is not None else ())
+    column = {name: k for k, name in enumerate(names)}
+    sig = np.full((m, len(names)), np.nan)
+    carriers = {name: wiring.carrier(name) for name in names}
     limits_pos = [(plant.outputs.index(s), r) for s, r in _DIVERGENCE_POSITIONS]
     limits_ang = [plant.outputs.index(s) for s in _DIVERGENCE_ANGLES]
-    p = ctrl.params
     nfev = 0
     status = 0
 
     def record(j, t, out_rest):
         row = {**scenario_at(t), **dict(zip(rest_out, out_rest, strict=True)), **held}
-        for name in SIGNALS:
+        if py_sensing is not None:
+            row.update(py_sensing.values)
+        for name in names:
             c = carriers[name]
             if c in row:
-                sig[j, _S[name]] = row[c]
+                sig[j, column[name]] = row[c]
         flag = mix_kernel(*(row[c] for c in COMMAND_NAMES), p.k_T, p.k_Q, p.d, p.omega_min,
                           p.omega_max)[8]
         sig[j, _S[_SATURATED]] = 1.0 if (flag and saturate) else 0.0
@@ -1828,6 +1885,8 @@ def _run_python_control_sampled(ctrl: PaperController, sc: Scenario, t_out: np.n
                 record(i_out, tt, Y[:, col])
                 i_out += 1
         out_now = Y[:, -1]
+        if py_sensing is not None:
+            vdot_left = left_derivative(t_next, out_now)
         po = {u: v for u, v in zip(rest_out, out_now, strict=True) if u in plant.outputs}
         bad = not np.all(np.isfinite(X)) or any(
             abs(po[plant.outputs[i]]) > DIVERGENCE_ANGLE for i in limits_ang) or any(
@@ -1837,11 +1896,13 @@ def _run_python_control_sampled(ctrl: PaperController, sc: Scenario, t_out: np.n
             status = 1
             sig = sig[:max(i_out, 1)]
             return sig, t_out[:max(i_out, 1)].copy(), status, {"solver": method,
-                                                               "nfev": nfev}
+                                                               "nfev": nfev, "recorded": names}
         if progress is not None:
             progress(t_next, t_end)
-    return sig[:i_out], t_out[:i_out].copy(), status, {"solver": method, "nfev": nfev,
-                                                       "ticks": int(ticks.size)}
+    meta = {"solver": method, "nfev": nfev, "ticks": int(ticks.size), "recorded": names}
+    if sensing is not None:
+        meta["sensing"] = sensing.summary()
+    return sig[:i_out], t_out[:i_out].copy(), status, meta
 
 
 def _sensing_config(design, sensors, estimators):
@@ -2045,9 +2106,10 @@ def simulate(
     if estimating:
         sensors, estimators = _sensing_config(design, sensors, estimators)
         why = None
-        if engine != "fast":
-            why = ("engine='python-control' does not run the sensors and estimators "
-                   "(docs/simulation.md §1.7); use engine='fast'")
+        if engine != "fast" and not digital.sampled:
+            why = ("engine='python-control' runs the estimators with a sampled controller "
+                   "only (digital.attitude_rate > 0: it steps the loop tick by tick); a "
+                   "continuous-time controller with estimators runs on engine='fast'")
         elif sample_time is not None:
             why = "not with sample_time (give the rates as digital.attitude_rate)"
         elif controller_hook is not None:
@@ -2112,7 +2174,8 @@ def simulate(
     elif digital is not None and digital.sampled:
         sig, t, status, meta = _run_python_control_sampled(
             ctrl, sc, t_out, digital=digital, rtol=rtol, atol=atol, method=method,
-            saturate=saturate, progress=progress)
+            saturate=saturate, progress=progress, sensing=sensing,
+            sensor_errors=sensor_errors)
     else:
         sig, t, status, meta = _run_python_control(ctrl, sc, t_out, rtol=rtol, atol=atol,
                                                      method=method, saturate=saturate,

@@ -45,7 +45,7 @@ from qarm_ctrl.sensing.estimators import (
 from qarm_ctrl.sensing.sensors import SensorSuite
 
 __all__ = ["SENSING_SIGNALS", "ESTIMATES", "MEASUREMENTS", "estimator_wiring",
-           "SensingSetup", "check_sensing"]
+           "SensingSetup", "PythonSensing", "check_sensing"]
 
 #: The estimates the controller reads, in the compiled tick's order.
 ESTIMATES = ATTITUDE_OUTPUTS + POSITION_OUTPUTS
@@ -222,3 +222,93 @@ class SensingSetup:
         return {"base_rate": self.base_rate, "sensors": self.sensors.to_dict(),
                 "estimators": self.estimators.to_dict(), "fix_delay_ticks": int(self.kf.delay),
                 "fix_ticks": int(self.si[1])}
+
+
+class PythonSensing:
+    """The sensors and the two estimators tick by tick in Python: the python-control
+    engine's sensing stage, written independently of the compiled one
+    (:func:`~qarm_ctrl.sensing.kernels.sensor_tick_kernel`) from the Python filters --
+    :meth:`~qarm_ctrl.sensing.estimators.ComplementaryFilter.step`,
+    :func:`~qarm_ctrl.sensing.estimators.world_acceleration` and the Kalman filter's
+    correction of late fixes as :meth:`~qarm_ctrl.sensing.estimators.
+    PositionKalmanFilter.run` makes it -- and the same pre-drawn errors.
+
+    Parameters
+    ----------
+    setup : SensingSetup
+        The filters, the streams (errors zeroed if the run has none) and the rates.
+    initial_state : ndarray, shape (14,)
+        The plant's state at t = 0 (the estimators start there).
+    errors : bool
+        The sensors' errors, or none.
+    """
+
+    def __init__(self, setup: SensingSetup, initial_state: np.ndarray, errors: bool = True):
+        self.cf, self.kf, self.suite = setup.cf, setup.kf, setup.sensors
+        self.M = self.cf._step_matrix
+        scale = 1.0 if errors else 0.0
+        self.err = {k: scale * np.asarray(s.errors, float) for k, s in setup.streams.items()}
+        self.n_h, self.n_f, self.n_e = (int(v) for v in setup.si[[0, 1, 2]])
+        x0 = np.asarray(initial_state, float)
+        self.x_cf = np.concatenate([x0[3:6], np.zeros(3)])
+        self.hist = {0: self.kf.initial_state(x0[0:3])}
+        self.fixes: dict[int, np.ndarray] = {}
+        self.values = {**dict.fromkeys(SENSING_SIGNALS, 0.0), **dict.fromkeys(FIX, math.nan)}
+        self.heading = 0.0
+
+    def tick(self, k: int, state: np.ndarray, vdot: np.ndarray) -> dict[str, float]:
+        """Base tick ``k``: sample, estimate; the estimates and measurements in force.
+
+        Parameters
+        ----------
+        k : int
+        state : ndarray, shape (14,)
+            The true state at ``t_k``.
+        vdot : ndarray, shape (3,)
+            The world-frame acceleration of the body origin at ``t_k`` from the left.
+        """
+        s, g = self.suite, self.cf.g
+        phi, theta, psi = state[3:6]
+        R = _rotation(phi, theta, psi)
+        gyro = np.clip(state[9:12] + self.err["gyro"][k], -s.gyro.range, s.gyro.range)
+        f = R.T @ (np.asarray(vdot, float) + [0.0, 0.0, g])
+        acc = np.clip(f + self.err["accel"][k], -s.accel.range, s.accel.range)
+        if k % self.n_h == 0:
+            a = psi + self.err["heading"][k // self.n_h]
+            self.heading = math.pi - (math.pi - a) % (2 * math.pi)
+        v = self.values
+        if k % self.n_e == 0:
+            v["q1_enc"] = float(s.encoder.measure(state[12]))
+        u = np.concatenate([gyro, acc, [self.heading]])
+        v.update(zip((*GYRO, *ACCEL, HEADING), u.tolist(), strict=True))
+        y = self.cf.output(self.x_cf, u)
+        v.update(zip(ATTITUDE_OUTPUTS, y.tolist(), strict=True))
+        a_world = _world_acceleration(acc, self.x_cf[0:3], g)
+        self.x_cf = self.cf.step(self.x_cf, u, self.M)
+        kf, d, N = self.kf, self.kf.delay, self.n_f
+        if k % N == 0:
+            self.fixes[k // N] = state[0:3] + self.err["position"][k // N]
+        if k >= d and (k - d) % N == 0:
+            m = k - d                         # the fix's own sample: correct from there on
+            fix = self.fixes.pop(m // N)
+            corr = kf.gain * (fix - self.hist[m][:, 0])[:, None]
+            for i in range(d + 1):
+                self.hist[m + i] = self.hist[m + i] + corr @ kf._Fpow[i].T
+            v.update(zip(FIX, fix.tolist(), strict=True))
+        est = self.hist[k]
+        v.update(zip(POSITION_OUTPUTS, [*est[:, 0], *est[:, 1]], strict=True))
+        self.hist[k + 1] = est @ kf.F.T + a_world[:, None] * kf.G
+        self.hist.pop(k - d, None)            # no fix will correct it any more
+        return v
+
+
+def _rotation(phi, theta, psi):
+    from qarm_ctrl.model.kinematics import rotation_zyx
+
+    return np.asarray(rotation_zyx(phi, theta, psi), dtype=float)
+
+
+def _world_acceleration(f, euler, g):
+    from qarm_ctrl.sensing.estimators import world_acceleration
+
+    return world_acceleration(f, euler, g)
