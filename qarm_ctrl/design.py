@@ -879,8 +879,9 @@ class Design:
                arm_angles_deg: Iterable[float] | None = None, progress=None) -> MarginSurvey:
         """Margins at every analysis point and arm angle against the requirements
         (:func:`~qarm_ctrl.analysis.survey.margin_survey` with ``design=self``); of the
-        continuous loop, even when :attr:`digital` is sampled (not yet built: the
-        sampled loop's margins are :meth:`margins`'s, docs/sensing.md).  For an MPC
+        sampled loop when :attr:`digital` is sampled, as :meth:`margins` (multi-rate:
+        exact stability, gain and whole-tick delay margins, the rest labelled;
+        docs/analysis.md §18).  For an MPC
         design, the discrete loops of its unconstrained law at its four wrench points
         on the plant linearised at each arm angle (:func:`qarm_ctrl.mpc.survey`).
 
@@ -907,7 +908,7 @@ class Design:
 
     def check(self, *, points: Iterable[str] | None = None, progress=None) -> DesignCheck:
         """Each requirement at each analysis point, worst case over :attr:`arm_angles_deg`
-        (of the continuous loop, as :meth:`survey`).
+        (of the sampled loop when :attr:`digital` is sampled, as :meth:`survey`).
 
         Parameters
         ----------

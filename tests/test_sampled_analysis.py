@@ -146,3 +146,110 @@ def test_bad_input(hover, m125):
     with pytest.raises(ValueError, match="multi-rate"):
         multirate_margins("tau_y", hover.controller_blocks(),
                           hover.replace("digital.attitude_rate", 500.0).digital, Q1)
+
+
+# --------------------------------------------------------------------------------------
+# The survey and the check of a sampled design
+# --------------------------------------------------------------------------------------
+def _tick_maps(design: Design, q1: float, fa: float, fp: float, gain: tuple = ()):
+    """Each base tick of the sampled closed loop as a matrix, written here from
+    python-control's sample_system (ZOH) of the vehicle and of the controller blocks
+    (the position PID at 1/fp, updated every N ticks and held; the rest every tick) and
+    the command law's static linearisation; state [vehicle, position PID, attitude
+    blocks, held ax_d, ay_d, az_d].  ``gain = (signal, k)`` scales one held command."""
+    import control
+
+    from qarm_ctrl.linear.linearize import linearize_hover
+
+    ctrl = design.controller_blocks()
+    dt, n = 1.0 / fa, round(fa / fp)
+    P = control.sample_system(linearize_hover(design.params, q1=q1, joint="locked"), dt,
+                              "zoh")
+    O = control.sample_system(ctrl.outer, n * dt, "zoh")
+    inner = control.sample_system(ctrl.inner, dt, "zoh")
+    cmd = ctrl.command_linear
+    sizes = [P.nstates, O.nstates, inner.nstates, 3]
+    cuts = np.cumsum([0, *sizes])
+    name, k_gain = gain if gain else ("", 1.0)
+
+    def vec(names, env):
+        return np.array([env.get(s, 0.0) for s in names])
+
+    def step(s, tick):
+        xp, xo, xi, a = (s[cuts[i]:cuts[i + 1]] for i in range(4))
+        env = dict(zip(P.output_labels, P.C @ xp, strict=True))
+        if tick % n == 0:
+            u = vec(O.input_labels, env)
+            a = O.C @ xo + O.D @ u
+            xo = O.A @ xo + O.B @ u
+        applied = a * np.array([k_gain if s == name else 1.0 for s in ("ax_d", "ay_d",
+                                                                        "az_d")])
+        env.update(zip(("ax", "ay", "az"), applied, strict=True))
+        env.update(zip(cmd.output_labels, cmd.D @ vec(cmd.input_labels, env), strict=True))
+        u = vec(inner.input_labels, env)
+        tau = inner.C @ xi + inner.D @ u
+        xi = inner.A @ xi + inner.B @ u
+        wrench = np.r_[env["T_cmd"], tau]
+        for i, cmd_name in enumerate(("T_cmd", "tau_x_cmd", "tau_y_cmd", "tau_z_cmd")):
+            if cmd_name == name:
+                wrench[i] *= k_gain
+        env.update(zip(("T", "tau_x", "tau_y", "tau_z"), wrench, strict=True))
+        xp = P.A @ xp + P.B @ vec(P.input_labels, env)
+        return np.concatenate([xp, xo, xi, a])
+
+    eye = np.eye(cuts[-1])
+    return [np.column_stack([step(e, t) for e in eye]) for t in range(n)]
+
+
+def _radius(maps) -> float:
+    M = maps[0]
+    for A in maps[1:]:
+        M = A @ M
+    return float(np.abs(np.linalg.eigvals(M)).max())
+
+
+@pytest.mark.parametrize("fp", [500.0, 125.0])
+def test_survey_of_a_sampled_design_is_the_sampled_loop(hover, fp):
+    """Single rate (500 Hz) and 500/125 Hz, arm hanging and horizontal: every row's
+    verdict and growth rate ln(rho)/T_p are those of the closed loop assembled here from
+    sample_system of the pieces (1e-8 relative on rho), and scaling the pitch torque
+    command (or the held ax_d) by the row's gain margin puts that loop's spectral radius
+    on 1 (1e-6)."""
+    d = hover.replace("digital.attitude_rate", 500.0, "digital.position_rate", fp)
+    s = d.survey(points=["tau_y", "ax"], arm_angles_deg=[-90.0, 0.0])
+    period = 1.0 / fp
+    assert len(s) == 4
+    for q1 in (Q1, 0.0):
+        rho = _radius(_tick_maps(d, q1, 500.0, fp))
+        for point, signal in (("tau_y", "tau_y_cmd"), ("ax", "ax_d")):
+            r = s.get(gains=d.name, controller=d.controller, derivative="error", q1=q1,
+                      point=point)
+            assert r.stable == (rho < 1.0)
+            assert math.exp(r.max_pole_real * period) == pytest.approx(rho, rel=1e-8)
+            k = 10 ** (r.gm_increase_db / 20)
+            assert _radius(_tick_maps(d, q1, 500.0, fp, (signal, k))) == pytest.approx(
+                1.0, abs=1e-6), (q1, point)
+            assert r.margins.dt == (period if point == "ax" else 0.002)
+            assert isinstance(r.margins, SampledLoopMargins) == (fp != 500.0)
+    # the single-rate rows are allmargin of the design's own discrete loop
+    r = s.get(gains=d.name, controller=d.controller, derivative="error", q1=0.0,
+              point="tau_y")
+    if fp == 500.0:
+        assert r.margins.to_dict() == allmargin(d.loop("tau_y", 0.0)).to_dict()
+        assert 1.0 < r.ms < 2.0
+
+
+def test_check_of_the_unstable_multirate_design_fails_stability(m100):
+    """Design.check of the 500/100 Hz design: the closed loop is unstable with the arm
+    hanging (what the continuous check could not see), each point's 'stable' fails."""
+    d, _ = m100
+    c = d.replace(arm_angles_deg=(-90.0,)).check(points=["T", "tau_y"])
+    assert not c.passed
+    stable = [w for w in c.worst if w.requirement == "stable"]
+    assert len(stable) == 2 and not any(w.passed for w in stable)
+    # growth ln(1.03398) / 10 ms = 3.34 1/s
+    assert all(w.value == pytest.approx(3.3426, abs=1e-3) for w in stable)
+    assert "FAIL" in c.table()
+    # the continuous design's check at the same pose: stable
+    continuous = Design.paper("hover").replace(arm_angles_deg=(-90.0,))
+    assert continuous.check(points=["tau_y"]).worst[0].passed

@@ -330,6 +330,13 @@ def multirate_margins(point: str, ctrl, digital: DigitalConfig, q1: float, *,
         If the lifted closed loop and the loop reclosed at the point disagree about
         stability (they are the same loop).
     """
+    return _multirate(point, ctrl, digital, q1, poles=poles,
+                      max_delay_ticks=max_delay_ticks)[0]
+
+
+def _multirate(point: str, ctrl, digital: DigitalConfig, q1: float, *, poles=None,
+               max_delay_ticks: int | None = None):
+    """:func:`multirate_margins` and the loop its phase margins are allmargin's of."""
     from qarm_ctrl.controller.loops import ANALYSIS_POINTS, loop_transfer, periodic_margins
 
     if point not in ANALYSIS_POINTS:
@@ -349,7 +356,8 @@ def multirate_margins(point: str, ctrl, digital: DigitalConfig, q1: float, *,
         raise RuntimeError(f"{point}: the lifted closed loop (spectral radius {rho:.9g}) and "
                            f"the loop reclosed at the point ({per.spectral_radius:.9g}) "
                            "disagree")
-    lm = _quiet(allmargin, loop_transfer(point, ctrl=ctrl, q1=q1, digital=digital))
+    loop = loop_transfer(point, ctrl=ctrl, q1=q1, digital=digital)
+    lm = _quiet(allmargin, loop)
     command = ANALYSIS_POINTS[point][0]
     lifted = _command_group(ctrl, point, q1, command) == "position"
     approximate = () if lifted else ("phase_margin", "disk_margin", "max_sensitivity")
@@ -396,7 +404,7 @@ def multirate_margins(point: str, ctrl, digital: DigitalConfig, q1: float, *,
     return SampledLoopMargins(
         **fields, point=point, period=per.period, base_dt=per.dt, spectral_radius=rho,
         delay_ticks=per.delay_ticks, max_delay_ticks=per.max_delay_ticks, exact=exact,
-        approximate=approximate, definition=definition)
+        approximate=approximate, definition=definition), loop
 
 
 def _frozen(values) -> np.ndarray:

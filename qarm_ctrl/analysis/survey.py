@@ -31,10 +31,12 @@ from qarm_ctrl.analysis._frequency import (
     frozen,
     is_stable,
     peaks,
+    state_space_response,
     unstable_count,
 )
 from qarm_ctrl.analysis.margins import LoopMargins, _disk_intercepts, allmargin
 from qarm_ctrl.controller.blocks import VARIANTS, ControllerConfig, paper_controller
+from qarm_ctrl.controller.digital import DigitalConfig
 from qarm_ctrl.controller.fast import closed_loop_matrices
 from qarm_ctrl.controller.loops import ANALYSIS_POINTS, closed_loop
 from qarm_ctrl.controller.wiring import controller_side
@@ -608,6 +610,98 @@ def _survey_closed_loop(label, ctrl, q1, points, requirements) -> list[SurveyRow
     return rows
 
 
+def _sensitivity_peaks_discrete(L) -> tuple[float, float, float, float]:
+    r"""``(M_s, its frequency, sup|S - 1/2|, its frequency)`` of a stable discrete loop.
+
+    :math:`S = 1/(1 + L(e^{j\omega T}))` on the dynamics grid of the loop's poles (as
+    continuous-time equivalents :math:`\ln z / T`) cut at the Nyquist frequency
+    :math:`\pi/T`, which is on the grid, with the three largest maxima zoomed in on
+    (:func:`~qarm_ctrl.analysis._frequency.peaks`).
+    """
+    A, B, C, D = (np.asarray(m, float) for m in (L.A, L.B, L.C, L.D))
+    dt = float(L.dt)
+    top = math.pi / dt
+    z = np.linalg.eigvals(A) if A.shape[0] else np.zeros(0, complex)
+    z = z[np.abs(z) > 1e-300]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_eq = np.log(z.astype(complex)) / dt
+    w = dynamics_grid(s_eq[np.isfinite(s_eq)])
+    w = np.unique(np.concatenate([w[w < top], [top]]))
+
+    def both(x):
+        S = 1.0 / (1.0 + state_space_response(A, B, C, D, s=np.exp(1j * x * dt))[:, 0, 0])
+        return np.stack([np.abs(S), np.abs(S - 0.5)], axis=1)
+
+    peak, w_peak = peaks(both, w, both(w), maxima=_REFINED_MAXIMA)
+    w_peak = np.minimum(w_peak, top)
+    return float(peak[0]), float(w_peak[0]), float(peak[1]), float(w_peak[1])
+
+
+def _survey_sampled_closed_loop(label, ctrl, q1, points, requirements, digital
+                                ) -> list[SurveyRow]:
+    r"""The rows of one closed loop of a sampled design, judged on its sampled loop.
+
+    One rate: allmargin of the discrete :func:`~qarm_ctrl.controller.loops.loop_transfer`
+    (exact).  Multi-rate: :func:`~qarm_ctrl.analysis.sampled.multirate_margins` (exact
+    stability, gain and whole-tick delay margins; the rest labelled).  The verdict is
+    the closed loop's (lifted) eigenvalues; ``max_pole_real`` is
+    :math:`\ln\max|z| / T` [1/s], the continuous-time equivalent.
+    """
+    from qarm_ctrl.analysis.sampled import (
+        _multirate,
+        closed_loop_poles,
+        delay_search_ticks,
+        sampled_stability,
+    )
+    from qarm_ctrl.controller.loops import loop_transfer
+
+    # Each point's loop is loop_transfer's, opened at the held command (not -G/(1 + G)
+    # of the closed loop as in the continuous survey: the ZOH's integrators are not
+    # structural zeros, so that subtraction leaves round-off poles near z = 1 and
+    # spurious phase crossovers at 1e-5 rad/s).
+    single = not digital.multirate
+    poles, period = closed_loop_poles(ctrl, digital, q1)
+    stable, n_bad, _, max_re = sampled_stability(poles, period)
+    n_delay = delay_search_ticks(digital, requirements.delay_margin_s)
+    rows = []
+    for p in points:
+        if not single:
+            lm, L = _multirate(p, ctrl, digital, q1, poles=(poles, period),
+                               max_delay_ticks=n_delay)
+        else:
+            L = loop_transfer(p, ctrl=ctrl, q1=q1, digital=digital)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                lm = allmargin(L)
+            if lm.stable != stable:
+                raise RuntimeError(f"L_{p}: allmargin's verdict ({lm.stable}) is not the "
+                                   f"sampled closed loop's ({stable}) (numerical "
+                                   "inconsistency)")
+        if stable:
+            ms, w_ms, half, w_half = _sensitivity_peaks_discrete(L)
+            alpha, w_disk = 1.0 / half, w_half
+            if lm.disk_margin < alpha:
+                alpha, w_disk = lm.disk_margin, lm.disk_frequency
+            (g_lo, g_hi), dpm = _disk_intercepts(alpha, 0.0)
+        else:
+            ms = w_ms = w_disk = math.nan
+            alpha, (g_lo, g_hi), dpm = 0.0, (1.0, 1.0), 0.0
+        up, w_up, lo, w_lo = _one_sided(lm)
+        checks = requirements.check(lm, ms, stable=stable, max_pole_real=max_re)
+        rows.append(SurveyRow(
+            gains=label, controller=ctrl.variant, derivative=ctrl.config.derivative,
+            q1=float(q1), point=p, stable=stable, unstable_poles=n_bad, max_pole_real=max_re,
+            gm_db=lm.binding_gain_margin_db, gm_frequency=lm.binding_gm_frequency,
+            gm_increase_db=db(up), gm_increase_frequency=w_up,
+            gm_reduction_db=db(lo), gm_reduction_frequency=w_lo,
+            pm_deg=lm.binding_phase_margin, pm_frequency=lm.binding_pm_frequency,
+            dm_s=lm.binding_delay_margin, dm_frequency=lm.binding_dm_frequency,
+            disk_alpha=float(alpha), disk_gain_db=(db(g_lo), db(g_hi)),
+            disk_phase_deg=float(dpm), disk_frequency=float(w_disk), ms=ms,
+            ms_frequency=w_ms, n_gain_crossovers=int(lm.phase_margin.size),
+            n_phase_crossovers=int(lm.gain_margin.size), checks=checks, margins=lm))
+    return rows
+
+
 def margin_survey(
     *,
     design: Design | None = None,
@@ -621,6 +715,7 @@ def margin_survey(
     config: ControllerConfig | None = None,
     labels: Sequence[str] | None = None,
     progress: Callable[[int, int], None] | None = None,
+    digital: DigitalConfig | None = None,
 ) -> MarginSurvey:
     r"""Loop-at-a-time margins at every analysis point, for every design combination.
 
@@ -661,6 +756,14 @@ def margin_survey(
         preset's name, else ``gains[i]``.
     progress : callable(done, total), optional
         Called after each closed loop (one per gain set, derivative, controller, angle).
+    digital : DigitalConfig, optional
+        The digital controller; the design's by default, else the continuous-time one.
+        Sampled: every loop is judged on the sampled loop (docs/analysis.md §18): one
+        rate, allmargin of the discrete loop and :math:`M_s` on the unit circle; a
+        slower position group, :func:`~qarm_ctrl.analysis.sampled.multirate_margins`
+        (exact stability, gain and whole-tick delay margins; phase, disk margins and
+        :math:`M_s` labelled in :attr:`SurveyRow.margins`).  ``max_pole_real`` is then
+        :math:`\ln\max|z| / T` [1/s].
 
     Returns
     -------
@@ -692,6 +795,11 @@ def margin_survey(
         derivatives = derivatives or (design.config.derivative,)
         q1s = q1s if q1s is not None else tuple(math.radians(a) for a in design.arm_angles_deg)
         requirements = requirements or design.requirements
+        digital = design.digital if digital is None else digital
+    if digital is not None and not isinstance(digital, DigitalConfig):
+        raise ValueError(f"digital = {digital!r}: must be a DigitalConfig (a design's "
+                         "[digital] table)")
+    sampled = digital is not None and digital.sampled
     gains = ("paper-hover", "paper-force") if gains is None else gains
     controllers = ("baseline", "dob", "dob+feedforward") if controllers is None else controllers
     derivatives = _DERIVATIVES if derivatives is None else derivatives
@@ -722,7 +830,11 @@ def margin_survey(
             for c in controllers:
                 ctrl = paper_controller(params, g, variant=c, config=cfg)
                 for q1 in angles:
-                    rows += _survey_closed_loop(label, ctrl, q1, points, requirements)
+                    if sampled:
+                        rows += _survey_sampled_closed_loop(label, ctrl, q1, points,
+                                                            requirements, digital)
+                    else:
+                        rows += _survey_closed_loop(label, ctrl, q1, points, requirements)
                     done += 1
                     if progress is not None:
                         progress(done, total)
