@@ -455,6 +455,25 @@ applied at the body origin (so it exerts no moment about it), with `drag_area` C
 0.05 m² by default — an assumption of the order of a 450 mm-class quadrotor's frontal
 area with C_D ≈ 1, not a measured value — and ISA sea-level density 1.225 kg/m³. Not
 modelled: drag on the arm, the rotors' induced drag and blade flapping in a crosswind,
-turbulence (a Dryden model needs an airspeed scale, which hover does not give). The wind
-is a steady vector plus the classic 1-cosine gust. Only the compiled engine models it.
+turbulence unless asked for (§26: a Dryden model needs an airspeed scale, which hover
+does not give). The wind is a steady vector plus the classic 1-cosine gust. Only the
+compiled engine models it.
+
+**§26 Turbulence.** The paper models none. Decision (issue 12 item 7, `qarm_ctrl/
+simulation/wind.py`, `turbulence = "dryden"` in `[wind]`): the Dryden spectra of
+MIL-F-8785C (§3.7.2.1; the continuous forms MIL-HDBK-1797 repeats), with its
+low-altitude scales (10–1000 ft: L_w = h, L_u = L_v = h/(0.177 + 0.000823 h)^1.2,
+σ_w = 0.1 W20, σ_u = σ_v = σ_w/(0.177 + 0.000823 h)^0.4, W20 = 15/30/45 kt for
+light/moderate/severe) or σ and L given directly. Taylor's frozen-turbulence hypothesis
+turns the spatial spectra into temporal ones at an airspeed V; a hovering vehicle has
+none of its own, so V is the steady wind's horizontal speed (the air mass carries the
+field past it) unless `turbulence_airspeed` is given, and turbulence in still air
+without it is refused. u is along the steady wind's horizontal direction, v across it,
+w vertical (the standard's axes are the aircraft's; a hovering rotorcraft has no
+forward axis, and the mean-wind axes keep u the longitudinal component). The
+vehicle's own motion through the field (small next to V at hover), the turbulence's
+rotational components (p_g, q_g, r_g) and its variation over the vehicle's size are not
+modelled: the turbulence enters only as the air velocity in §25's drag. Each component
+is sampled exactly from its forming filter on a fixed grid and joined linearly, seeded
+per component, so the field does not depend on the integrator.
 '''

@@ -123,8 +123,8 @@ class Scenario:
     #: A wall the end effector can push (:class:`~qarm_ctrl.simulation.contact.Contact`);
     #: None: free space.
     contact: Contact | None = None
-    #: Steady wind and a 1-cosine gust (:class:`~qarm_ctrl.simulation.wind.Wind`);
-    #: None: still air.
+    #: Steady wind, a 1-cosine gust and Dryden turbulence
+    #: (:class:`~qarm_ctrl.simulation.wind.Wind`); None: still air.
     wind: Wind | None = None
     source: str = field(default="", compare=False)
 
@@ -168,6 +168,9 @@ class Scenario:
                 raise ValueError(f"scenario {self.name!r}: {key}: the first time is "
                                  f"{a[0, 0]:g} s; must be >= 0")
             object.__setattr__(self, attr, tuple(tuple(float(v) for v in r) for r in a))
+        if self.wind is not None:       # the turbulence record spans the run (wind.py)
+            object.__setattr__(self, "wind", self.wind.bound(self.duration,
+                                                             self.initial_position[2]))
         if self.arm_waypoints is not None:
             t0, q0 = self.arm_waypoints[0]
             if t0 != 0.0 or q0 != self.q1 or self.dq1 != 0.0 or self.ddq1 != 0.0:

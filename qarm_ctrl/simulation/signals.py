@@ -183,6 +183,31 @@ class Signal:
         breaks.append(max(last.breaks[-1], breaks[-1] + 1.0))
         return cls(tuple(breaks), tuple(rows))
 
+    @classmethod
+    def sum(cls, terms: Sequence[Signal]) -> Signal:
+        """The pointwise sum of signals, exactly: each term's polynomial re-expanded
+        about every breakpoint of the others (the breakpoints' union), so the sum is
+        again one piecewise quintic, equal to the terms' sum everywhere (extrapolation
+        included) to round-off."""
+        if not terms:
+            raise ValueError("Signal.sum: need at least one signal")
+        starts = np.unique(np.concatenate([np.asarray(s.breaks[:-1]) for s in terms]))
+        end = max(max(s.breaks[-1] for s in terms), float(starts[-1]) + 1.0)
+        total = np.zeros((starts.size, _NC))
+        binom = np.array([[math.comb(r, j) for r in range(_NC)] for j in range(_NC)],
+                         dtype=float)                      # binom[j, r] = C(r, j)
+        for s in terms:
+            k = s._segments(starts)
+            c = np.asarray(s.coeffs)[k]                    # (n, 6), about breaks[k]
+            d = starts - np.asarray(s.breaks)[k]           # the shift of the origin
+            # c'_j = sum_{r >= j} C(r, j) c_r d^(r - j)
+            expo = np.arange(_NC)[None, :] - np.arange(_NC)[:, None]     # [j, r] = r - j
+            powers = np.where(expo[None] >= 0, d[:, None, None] ** np.maximum(expo, 0)[None],
+                              0.0)
+            total += np.einsum("jr,njr,nr->nj", binom, powers, c)
+        return cls(tuple(float(v) for v in starts) + (float(end),),
+                   tuple(tuple(float(v) for v in row) for row in total))
+
     # -- evaluation -------------------------------------------------------------------
     def _segments(self, t: np.ndarray) -> np.ndarray:
         b = np.asarray(self.breaks)
@@ -244,10 +269,17 @@ def pack_signals(signals: Sequence[Signal]) -> np.ndarray:
 def _locate(sc, base, e, t):  # pragma: no cover - compiled
     off = base + int(sc[base + 1 + e])
     m = int(sc[off])
-    k = m - 1
-    while k > 0 and t < sc[off + 1 + k]:
-        k -= 1
-    return off + 1 + (m + 1) + k * 6, t - sc[off + 1 + k]
+    # The last segment k with t >= t_k (k = 0 before t_1), by bisection: a turbulence
+    # record has thousands of segments (wind.py).  Same segment as a search from the end.
+    lo = 0
+    hi = m - 1
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if t < sc[off + 1 + mid]:
+            hi = mid - 1
+        else:
+            lo = mid
+    return off + 1 + (m + 1) + lo * 6, t - sc[off + 1 + lo]
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
