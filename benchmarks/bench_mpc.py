@@ -180,7 +180,10 @@ def constrained(rounds):
     time inside ``MPC.step`` (CPU time of the thread, and wall) median / p99 / worst;
     over the QP steps, OSQP's iterations and the share of its time spent polishing;
     the counters; the peak pitch [deg] and rotor speed [rad/s] of the run and how far
-    the pitch history departs from the default setting's [deg].
+    the pitch history departs from the default setting's [deg] (over the samples both
+    have, when a run diverged).  "warm start off" is OSQP's ``update_settings(
+    warm_starting=False)`` after the MPC's reset (OSQP's ``warm_start()``, which the
+    reset calls, turns warm starting back on).
     """
     from qarm_ctrl.mpc import MPC, MPCConfig
 
@@ -193,6 +196,7 @@ def constrained(rounds):
         ("default (polish, eps 1e-5, warm)", {}, True),
         ("polish off", {"polish": False}, True),
         ("eps 1e-4", {"eps_abs": 1e-4, "eps_rel": 1e-4}, True),
+        ("eps 1e-4, polish off", {"eps_abs": 1e-4, "eps_rel": 1e-4, "polish": False}, True),
         ("eps 1e-3", {"eps_abs": 1e-3, "eps_rel": 1e-3}, True),
         ("eps 1e-3, polish off", {"eps_abs": 1e-3, "eps_rel": 1e-3, "polish": False}, True),
         ("warm start off", {}, False),
@@ -213,8 +217,13 @@ def constrained(rounds):
             cpu, wall, its, sol, pol = [], [], [], [], []
             for _ in range(rounds):
                 m = MPC(base.replace(**changes))
-                if not warm:
-                    m._solver.update_settings(warm_starting=False)
+                if not warm:   # after each reset: OSQP's warm_start() turns it back on
+                    reset = m.reset
+
+                    def cold(m=m, reset=reset):
+                        reset()
+                        m._solver.update_settings(warm_starting=False)
+                    m.reset = cold
                 r = simulate_mpc(sc, m)
                 cpu += m.solve_cpu_times
                 wall += m.solve_times
@@ -235,7 +244,8 @@ def constrained(rounds):
                   f"{np.median(it):8.0f} {np.percentile(it, 99):5.0f} {it.max():5.0f} "
                   f"{share:7.1f} {i['soft']:4d} {i['fallback']:6d} "
                   f"{np.abs(pitch).max():6.2f} {rotor_peak:6.1f} "
-                  f"{np.abs(pitch - ref_pitch).max():7.3f}")
+                  f"{np.abs(pitch - ref_pitch[:pitch.size]).max():7.3f}"
+                  + (f"  diverged at {r.diverged_at:.2f} s" if r.diverged else ""))
     print(_load())
 
 

@@ -188,11 +188,16 @@ def loop_at(mpc, point: str, q1: float | None = None, *, params=None,
     if point not in POINTS:
         raise ValueError(f"point = {point!r}: must be one of {', '.join(POINTS)} (the MPC's "
                          "loop points: its wrench outputs)")
-    A, B, C = _open_loop(mpc, q1, params, delay)
+    return _loop(_open_loop(mpc, q1, params, delay), point, mpc.config.sample_time)
+
+
+def _loop(open_loop, point: str, dt: float) -> control.StateSpace:
+    """The loop at ``point`` from :func:`_open_loop`'s ``(A, B, C)``."""
+    A, B, C = open_loop
     i = POINTS.index(point)
     o = [j for j in range(4) if j != i]
     Acl = A + B[:, o] @ C[o]
-    return control.ss(Acl, B[:, [i]], -C[[i]], [[0.0]], mpc.config.sample_time,
+    return control.ss(Acl, B[:, [i]], -C[[i]], [[0.0]], dt,
                       inputs=[point], outputs=[f"{point}_loop"], name=f"L_{point}")
 
 
@@ -278,13 +283,14 @@ def survey(design, *, points=None, arm_angles_deg=None, progress=None):
     req = design.requirements
     rows = []
     for done, q1 in enumerate(q1s, 1):
-        z = np.linalg.eigvals(closed_loop_matrix(mpc, q1))
+        ol = _open_loop(mpc, q1)            # once per angle: the plant's linearisation
+        z = np.linalg.eigvals(ol[0] + ol[1] @ ol[2])
         rmax = float(np.abs(z).max())
         stable = rmax < 1.0 - 1e-9
         n_bad = int(np.sum(np.abs(z) >= 1.0 - 1e-9))
         max_re = math.log(rmax) / Ts if rmax > 0 else -math.inf
         for p in points:
-            L = loop_at(mpc, p, q1)
+            L = _loop(ol, p, Ts)
             lm = allmargin(L)
             if stable:
                 ms, w_ms, half, w_half = _sensitivity_peaks(L)
@@ -426,9 +432,10 @@ def campaign_prediction(mpc, params, q1s, points, requirements, *,
     Ts = mpc.config.sample_time
     row: dict = {}
     worst, worst_q1 = -math.inf, math.nan
+    ols = {q1: _open_loop(mpc, q1, params, delay) for q1 in q1s}
     for q1 in q1s:
-        rmax = float(np.abs(np.linalg.eigvals(closed_loop_matrix(
-            mpc, q1, params=params, delay=delay))).max())
+        A, B, C = ols[q1]
+        rmax = float(np.abs(np.linalg.eigvals(A + B @ C)).max())
         re = math.log(rmax) / Ts if rmax > 0 else -math.inf
         if re > worst or math.isnan(re):
             worst, worst_q1 = re, q1
@@ -443,7 +450,7 @@ def campaign_prediction(mpc, params, q1s, points, requirements, *,
         vals: dict = {}
         ok = True
         for q1 in q1s:
-            L = loop_at(mpc, p, q1, params=params, delay=delay)
+            L = _loop(ols[q1], p, Ts)
             lm = allmargin(L)
             ms = _sensitivity_peaks(L)[0] if lm.stable else math.nan
             for c in requirements.check(lm, ms):
