@@ -63,10 +63,10 @@ def built(tmp_path_factory):
     return design, out, tables, bullets, camp
 
 
-def _cell(table, label, column, scenario=None):
+def _cell(table, label, column, scenario="hover-arm (2 s)"):
     j = table.header.index(column)
     for r in table.rows:
-        if r[0] == label or (scenario and r[0] == scenario and r[1] == label):
+        if r[0] == scenario and r[1] == label:
             return str(r[j])
     raise KeyError(label)
 
@@ -82,7 +82,7 @@ def test_an_mpc_designs_report_is_the_mpc_section(built):
 
 def test_metrics_equal_independent_runs(built):
     design, _, tables, _, _ = built
-    t = tables["tab-mpc-metrics-hover-arm"]
+    t = tables["tab-mpc-metrics"]
     aug = design.replace("mpc.disturbance", "augmented")
     a = simulate_sampled("hover-arm", aug.mpc_controller(), duration=2.0)
     for m, col in (("rms_x_error", "RMS x [m]"), ("max_abs_pitch_deg", "max pitch [deg]")):
@@ -121,7 +121,7 @@ def test_yields_are_the_parquet_rows_counted(built):
 
 def test_verdict_follows_the_table(built):
     _, _, tables, bullets, _ = built
-    t = tables["tab-mpc-metrics-hover-arm"]
+    t = tables["tab-mpc-metrics"]
 
     def err(label):
         return math.sqrt(sum(float(_cell(t, label, c)) ** 2

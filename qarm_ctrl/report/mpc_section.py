@@ -283,16 +283,14 @@ def mpc_blocks(comp: MPCComparison) -> list:
         "engine; the MPCs through its sampled-controller hook. Verdicts on the paper's "
         "claim (\"MPC ... potentially yielding better accuracy\", Conclusion), from the "
         "numbers below:"), BulletList(tuple(_verdicts(comp)))]
-    for sc, per in comp.runs.items():
-        rows = tuple((lab, per[lab]["controller"],
-                      *(_f(per[lab]["metrics"].get(m)) for m in METRICS),
-                      _f(per[lab]["diverged"])) for lab in LABELS)
-        blocks.append(Table(
-            f"`{sc}`, {comp.durations[sc]:g} s: Table 5's metrics",
-            ("controller", "variant", "RMS x [m]", "RMS y [m]", "RMS z [m]",
-             "max pitch [deg]", "max roll [deg]", "RMS torque [N m]", "peak rotor [rad/s]",
-             "saturated [s]", "diverged"), rows, size="wide",
-            table_id=f"tab-mpc-metrics-{sc}"))
+    rows = tuple((f"{sc} ({comp.durations[sc]:g} s)", lab, per[lab]["controller"],
+                  *(_f(per[lab]["metrics"].get(m)) for m in METRICS),
+                  _f(per[lab]["diverged"])) for sc, per in comp.runs.items() for lab in LABELS)
+    blocks.append(Table(
+        "Table 5's metrics of each scenario",
+        ("scenario", "controller", "variant", "RMS x [m]", "RMS y [m]", "RMS z [m]",
+         "max pitch [deg]", "max roll [deg]", "RMS torque [N m]", "peak rotor [rad/s]",
+         "saturated [s]", "diverged"), rows, size="wide", table_id="tab-mpc-metrics"))
     arows = []
     for sc, per in comp.runs.items():
         for lab in LABELS[2:]:
@@ -326,7 +324,7 @@ def mpc_blocks(comp: MPCComparison) -> list:
         yrows = tuple((y["controller"], y["requirement"], f"{y['passed']}/{y['n']}",
                        f"{100 * y['low']:.0f} to {100 * y['high']:.0f}" if y["n"] else "-")
                       for y in c["yields"])
-        blocks.append(Table(f"Campaign `{c['name']}` ({c['samples']} samples): yields",
+        blocks.append(Table(f"Campaign {c['name']} ({c['samples']} samples): yields",
                             ("controller", "requirement", "passed / valid",
                              "95 % interval [%]"), yrows, table_id=f"tab-mpc-campaign-{i}"))
     crows = []
