@@ -108,3 +108,30 @@ def test_an_mpc_design_campaign_and_its_controllers():
     row = evaluate_sample(c, 0, "mpc", c.sample_table()[0])
     assert row["status"] == "ok" and row["mpc_steps"] == 101
     assert c.nominal_context("mpc").design.mpc.disturbance == "augmented"
+
+
+def test_computation_delay_loop_is_python_controls_interconnection():
+    # The campaign's linear prediction with simulate.computation_delay: the law's wrench
+    # reaches the plant one sample late.  Independent assembly with python-control:
+    # plant (wrench inputs) after a one-sample delay block, the law's state feedback
+    # closed around them with positive sign (its output is the wrench itself).
+    import control
+    import numpy as np
+
+    from qarm_ctrl.mpc.analysis import closed_loop_matrix, discrete_plant, lti_system
+
+    mpc = Design(controller="mpc", mpc=Design().mpc.replace(disturbance="augmented")
+                 ).mpc_controller()
+    Ts = mpc.config.sample_time
+    G = discrete_plant(mpc, 0.0)
+    G = control.ss(G.A, np.asarray(G.B)[:, :4], G.C, np.asarray(G.D)[:, :4], Ts)
+    K = lti_system(mpc)
+    K = control.ss(K.A, np.asarray(K.B)[:, :12], K.C, np.asarray(K.D)[:, :12], Ts)
+    delay = control.ss(np.zeros((4, 4)), np.eye(4), np.eye(4), np.zeros((4, 4)), Ts)
+    ref = np.sort_complex(control.feedback(control.series(delay, G), K, sign=1).poles())
+    ours = np.sort_complex(np.linalg.eigvals(closed_loop_matrix(mpc, 0.0, delay=True)))
+    assert ours.size == ref.size
+    assert np.abs(ours).max() == pytest.approx(np.abs(ref).max(), abs=1e-9)
+    assert np.allclose(np.sort(np.abs(ours)), np.sort(np.abs(ref)), atol=1e-8)
+    # and the delay costs margin: the undelayed loop's spectral radius is smaller
+    assert np.abs(np.linalg.eigvals(closed_loop_matrix(mpc, 0.0))).max() < np.abs(ours).max()
