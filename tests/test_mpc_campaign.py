@@ -135,3 +135,15 @@ def test_computation_delay_loop_is_python_controls_interconnection():
     assert np.allclose(np.sort(np.abs(ours)), np.sort(np.abs(ref)), atol=1e-8)
     # and the delay costs margin: the undelayed loop's spectral radius is smaller
     assert np.abs(np.linalg.eigvals(closed_loop_matrix(mpc, 0.0))).max() < np.abs(ours).max()
+
+
+def test_rerun_flies_the_sample_as_the_campaign_did():
+    from qarm_ctrl.campaign.run import simulate_sample
+
+    c = campaign()
+    values = c.sample_table()[2]
+    row = evaluate_sample(c, 2, "mpc", values)
+    r = simulate_sample(c, values, "mpc")
+    assert r.metrics["rms_x_error"] == row["rms_x_error"]
+    assert simulate_sample(c, values, "dob").metrics["rms_x_error"] == \
+        evaluate_sample(c, 2, "dob", values)["rms_x_error"]

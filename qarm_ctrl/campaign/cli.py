@@ -231,8 +231,9 @@ def _rerun(args) -> tuple[str, int]:
         values[k] = v
     if not values:
         raise ValueError("campaign rerun: give --sample N or the values (--set KEY=VALUE)")
-    ctx = campaign.context(values, controller)
-    r = ctx.design.simulate(ctx.scenario, **dict(ctx.options))
+    from qarm_ctrl.campaign.run import simulate_sample
+
+    r = simulate_sample(campaign, values, controller)  # as the campaign flew it (MPC too)
     out = Path(args.out) if args.out else Path("reports/out/campaigns") / campaign.name / \
         "reruns"
     stem = f"sample-{args.sample}-{controller}" if args.sample is not None else \

@@ -36,7 +36,7 @@ from qarm_ctrl.campaign.linear import (
 )
 
 __all__ = ["run_campaign", "evaluate_sample", "schema", "TIMING_COLUMNS", "MPC_COLUMNS",
-           "MPC_TIMING_COLUMNS", "CampaignStopped", "warm_worker"]
+           "MPC_TIMING_COLUMNS", "CampaignStopped", "warm_worker", "simulate_sample"]
 
 #: Columns that measure wall time (they differ between runs; every other column does not).
 TIMING_COLUMNS = ("wall_linear_s", "wall_sim_s")
@@ -253,10 +253,7 @@ def evaluate_sample(campaign: Campaign, index: int, controller: str,
         stage = "simulation"
         t0 = time.perf_counter()
         if controller == "mpc":
-            from qarm_ctrl.mpc.simulate import simulate_mpc
-
-            opts = {k: v for k, v in ctx.options.items() if k != "sample_time"}
-            r = simulate_mpc(ctx.scenario, mpc, design=ctx.design, **opts)
+            r = _simulate_mpc(ctx, mpc)
             st = r.meta["mpc"]
             row.update({c: int(st[c.removeprefix("mpc_")]) for c in MPC_COLUMNS})
             row.update(mpc_solve_median_s=st["solve_time_median_s"],
@@ -282,6 +279,34 @@ def evaluate_sample(campaign: Campaign, index: int, controller: str,
         if campaign.requirements else completed
     row["status"] = "ok"
     return row
+
+
+def _simulate_mpc(ctx, mpc):
+    from qarm_ctrl.mpc.simulate import simulate_mpc
+
+    opts = {k: v for k, v in ctx.options.items() if k != "sample_time"}  # the MPC's own
+    return simulate_mpc(ctx.scenario, mpc, design=ctx.design, **opts)
+
+
+def simulate_sample(campaign: Campaign, values: Mapping[str, Any], controller: str):
+    """The nonlinear run of one sample as :func:`evaluate_sample` flies it (the MPC with
+    the campaign's prediction model), for ``qarm-ctrl campaign rerun``.
+
+    Parameters
+    ----------
+    campaign : Campaign
+    values : mapping
+        Key -> value of the sample.
+    controller : str
+
+    Returns
+    -------
+    SimulationResult
+    """
+    ctx = campaign.context(values, controller)
+    if controller == "mpc":
+        return _simulate_mpc(ctx, _prepared(campaign).mpc_for(ctx.design, ctx.options))
+    return ctx.design.simulate(ctx.scenario, **dict(ctx.options))
 
 
 def _check_row(row: dict[str, Any], campaign: Campaign) -> dict[str, Any]:
