@@ -203,3 +203,36 @@ def test_python_control_engine_runs_the_same_sampled_loop():
     bad = {k: v for k, v in worst.items() if v > 1e-8}
     assert not bad, bad
     assert ref.meta["ticks"] == 301
+
+
+def test_realistic_hover_design_and_scenario():
+    """The shipped design and scenario: they load and fly (2 s); the linear analysis the
+    design file's header cites -- with the design's gains the lifted 500/100 Hz loop
+    (true state) and the continuous loop with the continuous estimators are stable at
+    every 15 degrees of arm angle, while the paper's Table 3 gains with the same rotor lag
+    are not at q1 = +90 degrees."""
+    from pathlib import Path
+
+    from qarm_ctrl.design import Design
+    from qarm_ctrl.simulation.scenarios import load_scenario
+
+    root = Path(__file__).resolve().parents[1]
+    d = Design.from_toml(root / "designs" / "realistic-hover.toml")
+    assert (d.params.tau_m, d.digital.attitude_rate, d.digital.position_rate) == (
+        0.025, 500.0, 100.0)
+    assert d.digital.uses_estimators and Design.from_toml_string(d.to_toml()) == d
+    sc = load_scenario("realistic-hover")
+    assert sc.duration == 200.0 and sc.name == "realistic-hover"
+    r = d.simulate("realistic-hover", duration=2.0)
+    assert r.message == "completed" and "theta_hat" in r.signals
+    angles = np.radians(np.arange(-180.0, 180.0, 15.0))
+    truth = d.replace("digital.estimation", "true-state")
+    rho = [np.max(np.abs(np.linalg.eigvals(np.asarray(truth.closed_loop(float(q)).A))))
+           for q in angles]
+    assert max(rho) < 1.0
+    cont = d.replace("digital.attitude_rate", 0.0, "digital.position_rate", 0.0)
+    re = [np.max(np.linalg.eigvals(np.asarray(cont.closed_loop(float(q)).A)).real)
+          for q in angles]
+    assert max(re) < 0.0
+    paper = Design.paper("hover").replace("params.tau_m", 0.025)
+    assert np.max(np.linalg.eigvals(np.asarray(paper.closed_loop(math.pi / 2).A)).real) > 0.0

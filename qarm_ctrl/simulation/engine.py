@@ -146,6 +146,9 @@ _H0 = 3
 #: so the steps do not land on it and the sensors are sampled on the continuous
 #: extension (the dense output), as an output sample is.
 _ATT_SAMPLE, _POS_SAMPLE, _IMU_SAMPLE, _IMU_DENSE = 1, 2, 4, 8
+#: A grid point that is not an output time (set by runs with estimators only, whose grid
+#: holds every base tick): its signals are not recorded.
+_NOT_OUT = 16
 _CTRL_SAMPLE = _ATT_SAMPLE | _POS_SAMPLE
 _LANDS = _ATT_SAMPLE | _POS_SAMPLE | _IMU_SAMPLE      # the kinds a step lands on
 _SENSE = _IMU_SAMPLE | _IMU_DENSE
@@ -724,16 +727,19 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
         # Outputs strictly inside the step, from the continuous extension.
         while j < stop and t_out[j] <= t_new:
             _dense_output(X, Xs, K, hh, (t_out[j] - t) / hh, src)
-            _evaluate(t_out[j], src, pp, prog, ci, cv, kv, sc, rec, dXd, sig, True, held,
+            out_here = (kinds[j] & _NOT_OUT) == 0
+            _evaluate(t_out[j], src, pp, prog, ci, cv, kv, sc, rec, dXd, sig, out_here, held,
                       up, Mw, F)
             if kinds[j] & _IMU_DENSE:   # a base tick inside the step (src: its state)
                 sensor_tick_kernel(int(round(t_out[j] * sn_sf[sn_sf.size - 1])), src, dXd,
                                    src, sn_si, sn_sf, cf_M, cf_x, cf_next, kf_F, kf_G, kf_K,
                                    kf_Fpow, kf_ring, kf_out, err_g, err_a, err_h, err_f,
                                    fixbuf, sn_u, sn_a)
-                for i in range(rec.size):
-                    sig[i] = src[rec[i]]
-            sig_out[j] = sig
+                if out_here:
+                    for i in range(rec.size):
+                        sig[i] = src[rec[i]]
+            if out_here:
+                sig_out[j] = sig
             j += 1
         t = t_new
         for i in range(n):
@@ -762,9 +768,11 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
             # Also refreshes K[0]: a sample changes the held commands and the
             # controller states.
             _load(X, src)
-            _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, K[0], sig, True, held, up, Mw,
-                      F)
-            sig_out[stop] = sig
+            out_here = (kinds[stop] & _NOT_OUT) == 0
+            _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, K[0], sig, out_here, held, up,
+                      Mw, F)
+            if out_here:
+                sig_out[stop] = sig
             _update_peaks(src, peaks, peak_val)
             j = stop + 1
             stop = _next_stop(j, kinds)
@@ -1408,6 +1416,8 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
         is_output = np.isin(grid, r_out)
         kinds = np.zeros(grid.size, dtype=np.int64)
         kinds[np.searchsorted(grid, r_s)] = kinds_s
+        if sensing is not None:              # not recorded: the ticks between outputs
+            kinds[~is_output] |= _NOT_OUT
         grid_hooks = np.searchsorted(grid, r_h)
         t_grid = grid                    # (the rounded times, as sample_time= always used)
     else:
