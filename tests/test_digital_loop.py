@@ -267,7 +267,9 @@ def test_functions_take_the_digital_config_and_refuse_the_estimators(hover):
     # the continuous design is unchanged: closed_loop is python-control's interconnect
     assert closed_loop(hover).dt == 0
     assert sampled_loop(ctrl, DigitalConfig(500.0), open_at="tau_y").dt == 0.002
-    with pytest.raises(ValueError, match=r"digital\.estimation = 'estimators'"):
+    # with the estimators the default sensors' cycles make the loop periodic over 20 ms:
+    # opened at a point it has no loop transfer (tests/test_estimators_loop.py)
+    with pytest.raises(ValueError, match=r"repeats every 20 base ticks"):
         hover.replace("digital.attitude_rate", 500.0, "digital.estimation", "estimators"
                       ).loop("tau_y")
     with pytest.raises(ValueError, match="must be a DigitalConfig"):

@@ -218,6 +218,36 @@ def test_kalman_linear_block_matches_the_filter(rate, latency):
     assert np.max(np.abs(y - y_lin)) <= 1e-6 * np.max(np.abs(y_lin))
 
 
+@pytest.mark.parametrize("rate, latency", [(100.0, 0.0), (100.0, 0.010), (100.0, 0.013),
+                                           (10.0, 0.050), (1000.0, 0.002)])
+def test_kalman_tick_blocks_are_the_filter_at_every_imu_sample(rate, latency):
+    """The per-tick blocks of the sampled loop against ``run`` (and so the compiled step the
+    engine runs): the filter is linear, so exactly, on random accelerations, attitude
+    estimates and fixes at every IMU sample (fixes read only at their own samples)."""
+    fix = PositionFix(rate=rate, noise_horizontal=0.02, noise_vertical=0.04, latency=latency)
+    kf = PositionKalmanFilter(position=fix)
+    blocks = kf.tick_blocks()
+    assert len(blocks) == kf.N and blocks[0].dt == pytest.approx(kf.T)
+    rng = np.random.default_rng(5)
+    n = 40 * kf.N + kf.delay
+    u = rng.standard_normal((n, 8))                  # f (3), phi_hat, theta_hat, fix (3)
+    a = u[:, 0:3] + G * np.column_stack([u[:, 4], -u[:, 3], np.zeros(n)])
+    x0 = rng.standard_normal((3, kf.nx))
+    out = kf.run(x0, a, u[:: kf.N, 5:8])
+    ref = out[:, :, 0:2].transpose(0, 2, 1).reshape(n, 6)
+    # the blocks' state: the estimates at k - delay .. k, then the fixes of k-1 .. k-delay;
+    # started with every stored estimate x0 and the fixes in flight equal to its
+    # positions, so that before the first fix arrives (k < delay) no correction acts,
+    # as in run
+    X = np.concatenate([np.tile(x0.ravel(), kf.delay + 1), np.tile(x0[:, 0], kf.delay)])
+    y = np.empty((n, 6))
+    for k in range(n):
+        b = blocks[k % kf.N]
+        y[k] = b.C @ X + b.D @ u[k]
+        X = b.A @ X + b.B @ u[k]
+    assert np.max(np.abs(y - ref)) <= 1e-12 * np.max(np.abs(ref))
+
+
 def test_kalman_filter_refuses_rates_and_latencies_it_cannot_run():
     with pytest.raises(ValueError, match=r"sensors\.position\.rate"):
         PositionKalmanFilter(Accelerometer(rate=1000.0), PositionFix(rate=30.0))

@@ -141,7 +141,8 @@ def closed_loop(
             raise ValueError(f"controller = {controller!r}: must be one of {', '.join(VARIANTS)}")
         ctrl = paper_controller(params, gains, variant=controller, config=config)
     if digital is not None and _check_digital(digital).sampled:
-        loop = sampled_loop(ctrl, digital, q1=q1, open_at=open_at)
+        loop = sampled_loop(ctrl, digital, q1=q1, open_at=open_at, sensors=sensors,
+                            estimators=estimators)
         return _named(loop, _closed_outputs(loop, open_at), None,
                       f"closed_loop_{ctrl.variant}_sampled")
     wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1, open_at=open_at,
@@ -155,6 +156,52 @@ def closed_loop(
         if ctrl_side not in outputs:
             outputs.append(ctrl_side)
     return wiring.interconnect(outputs)
+
+
+def estimator_loop_is_lti(point: str, ctrl: PaperController, digital: DigitalConfig,
+                          sensors=None, q1: float = -math.pi / 2) -> tuple[bool, int, int]:
+    """Whether the sampled loop with the estimators, opened at ``point``, lifted over its
+    period is the loop itself: its command is held over the whole period.
+
+    Parameters
+    ----------
+    point : str
+    ctrl : PaperController
+    digital : DigitalConfig
+        Sampled, ``estimation = "estimators"``.
+    sensors : SensorSuite, optional
+    q1 : float
+        Arm angle [rad].
+
+    Returns
+    -------
+    (bool, int, int)
+        The verdict, the period and the command's hold [base ticks].
+    """
+    from qarm_ctrl.sensing.sensors import SensorSuite
+
+    sensors = SensorSuite() if sensors is None else sensors
+    command = ANALYSIS_POINTS[point][0]
+    wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1)
+    group = rate_group(wiring.producer(command)[0].name)
+    ticks = digital.ticks(sensors)
+    if group == "attitude" and digital.multirate:
+        ticks["position"] = ticks["attitude"]      # as sampled_loop analyses it
+    cycles = sensors.ticks(digital.base_rate(sensors))
+    period = math.lcm(*ticks.values(), cycles["position"],
+                      cycles["heading"] if cycles["heading"] > 1 else 1)
+    return period == ticks[group], period, ticks[group]
+
+
+def _check_lifted(loop, point, ctrl, digital, sensors, q1) -> None:
+    ok, period, hold = estimator_loop_is_lti(point, ctrl, digital, sensors, q1)
+    if not ok:
+        raise ValueError(
+            f"point = {point!r}: the sampled loop with the estimators repeats every {period} "
+            f"base ticks (the fix and heading cycles) while {ANALYSIS_POINTS[point][0]} is "
+            f"held for {hold}: opened there it is periodic, not LTI, and has no loop "
+            "transfer; periodic_margins (Design.margins) gives its exact gain and "
+            "whole-tick delay margins, and closed_loop its lifted stability")
 
 
 def _estimation(digital: DigitalConfig | None, sensors, estimators) -> dict:
@@ -234,8 +281,11 @@ def loop_transfer(point: str, params: QuadArmParams | Design | None = None,
                 ctrl = paper_controller(params, gains, variant=controller or "dob",
                                         config=config)
         ctrl_side, plant_side = ANALYSIS_POINTS[point]
-        loop = sampled_loop(ctrl, digital, q1=q1, open_at=point).select([ctrl_side],
+        loop = sampled_loop(ctrl, digital, q1=q1, open_at=point, sensors=sensors,
+                            estimators=estimators).select([ctrl_side],
                                                                         [plant_side])
+        if digital.uses_estimators:
+            _check_lifted(loop, point, ctrl, digital, sensors, q1)
         return control.ss(loop.A, loop.B, -loop.C, -loop.D, loop_dt(loop),
                           inputs=[plant_side], outputs=[ctrl_side], name=f"L_{point}")
     continuous = (DigitalConfig(estimation="estimators")
@@ -260,9 +310,6 @@ def _check_digital(digital) -> DigitalConfig:
     if not isinstance(digital, DigitalConfig):
         raise ValueError(f"digital = {digital!r}: must be a DigitalConfig (a design's "
                          "[digital] table)")
-    if digital.sampled and digital.uses_estimators:
-        raise ValueError("digital.estimation = 'estimators': the estimators are not yet "
-                         "blocks of the analysed loop; analyse with 'true-state'")
     return digital
 
 
@@ -315,24 +362,31 @@ class SampledWiring:
     hold : dict of str to tuple of ndarray
         Controller block -> its *hold* form ``(A, B, C, D)`` (state frozen, output
         the held value), for the base ticks on which its group does not tick.
+    phases : dict of str to list of tuple of ndarray
+        Block -> its ``(A, B, C, D)`` on base tick ``k`` at ``phases[name][k % n]``: the
+        blocks that change from tick to tick on the sensors' own cycle (the position
+        Kalman filter, correcting when a fix arrives; the held heading).
     """
 
     wiring: Wiring
     dt: float
     ticks: dict
     hold: dict
+    phases: dict = dataclasses.field(default_factory=dict)
 
     @property
     def period(self) -> int:
-        """Base ticks after which the tick pattern repeats (the slowest group's)."""
-        return max(self.ticks.values(), default=1)
+        """Base ticks after which the tick pattern repeats (the least common multiple of
+        the groups' ticks and the sensors' cycles)."""
+        return math.lcm(*self.ticks.values(), *(len(v) for v in self.phases.values()), 1)
 
     def tick_loops(self) -> list[LinearLoop]:
         """The closed loop of each base tick of one :attr:`period` (tick 0: every
-        group ticks)."""
+        group ticks and every sensor samples)."""
         out = []
         for k in range(self.period):
             held = {n: m for n, m in self.hold.items() if k % self.ticks[n]}
+            held.update({n: m[k % len(m)] for n, m in self.phases.items()})
             out.append(assemble(self.wiring, held))
         return out
 
@@ -372,7 +426,7 @@ def _continuous_part(wiring: Wiring) -> list[Block]:
     and the static ones between them (a summing point between the lagging rotors and
     the plant).  The rest of the static blocks (sensors, the points at held commands)
     act on sampled signals only."""
-    other = [b for b in wiring.blocks if b.role != "controller"]
+    other = [b for b in wiring.blocks if b.role not in ("controller", "estimator")]
     part = {b.name for b in other if b.nstates}
     grown = True
     while grown:
@@ -386,7 +440,8 @@ def _continuous_part(wiring: Wiring) -> list[Block]:
     return [b for b in wiring.blocks if b.name in part]
 
 
-def sampled_wiring(wiring: Wiring, digital: DigitalConfig) -> SampledWiring:
+def sampled_wiring(wiring: Wiring, digital: DigitalConfig, *, sensors=None, estimators=None,
+                   g: float | None = None) -> SampledWiring:
     """The wiring with the digital controller ``digital``: every part sampled exactly.
 
     The continuous part (the plant, lagging rotors, and the static blocks between
@@ -405,6 +460,19 @@ def sampled_wiring(wiring: Wiring, digital: DigitalConfig) -> SampledWiring:
     * other base ticks: ``x+ = x``, ``h+ = h``, ``a+ = a``, output ``h`` (``a``,
       the value applied since the group's last tick, for a delayed output).
 
+    **With the estimators** (``digital.estimation = "estimators"``, a wiring built with
+    ``closed_loop_wiring(estimators=...)``) the base rate is the IMU's and each sensor
+    and estimator runs as the simulation's sensing stage does
+    (:func:`~qarm_ctrl.sensing.kernels.sensor_tick_kernel`), on every base tick ``k``:
+    the sensors read the plant at ``t_k`` (the specific force from the left: its
+    feedthrough from the commands is the previous tick's, the input held over the step
+    that ends at ``t_k``); the heading is sampled every ``sensors.heading`` period and
+    held (block ``heading_hold``); the complementary filter is
+    :func:`~qarm_ctrl.sensing.discrete.discretize` of its linear block at the base
+    period (the Jacobian of its step); the position Kalman filter is
+    :meth:`~qarm_ctrl.sensing.estimators.PositionKalmanFilter.tick_blocks` (a fix every
+    ``N`` ticks, used ``delay`` ticks after it is taken), in :attr:`SampledWiring.phases`.
+
     Parameters
     ----------
     wiring : Wiring
@@ -412,6 +480,13 @@ def sampled_wiring(wiring: Wiring, digital: DigitalConfig) -> SampledWiring:
         ``plant="linear"``), continuous time.
     digital : DigitalConfig
         Sampled (``attitude_rate > 0``).
+    sensors : SensorSuite, optional
+        With estimator blocks in the wiring: the suite they were built for (the default
+        suite if not given).
+    estimators : EstimatorConfig, optional
+        With estimator blocks: their settings (the defaults if not given).
+    g : float, optional
+        With estimator blocks: the plant's gravitational acceleration [m/s²].
 
     Returns
     -------
@@ -420,15 +495,32 @@ def sampled_wiring(wiring: Wiring, digital: DigitalConfig) -> SampledWiring:
     Raises
     ------
     ValueError
-        For a continuous-time ``digital``, or one that reads the estimators.
+        For a continuous-time ``digital``; a wiring with estimator blocks and a
+        ``digital`` that does not read them, or the other way round; a sensor rate
+        that is not whole base ticks (naming the key).
     """
     digital = _check_digital(digital)
     if not digital.sampled:
         raise ValueError("digital.attitude_rate = 0: a continuous-time controller has no "
                          "sampled wiring")
-    base = digital.base_rate()
+    has_estimators = any(b.role == "estimator" for b in wiring.blocks)
+    if has_estimators != digital.uses_estimators:
+        raise ValueError(f"digital.estimation = {digital.estimation!r} but the wiring "
+                         f"{wiring.name!r} " + ("has" if has_estimators else "has no")
+                         + " estimator blocks: build it with closed_loop_wiring(estimators=...)"
+                         " for 'estimators', without for 'true-state'")
+    if has_estimators:
+        from qarm_ctrl.sensing.config import EstimatorConfig
+        from qarm_ctrl.sensing.sensors import SensorSuite
+
+        sensors = SensorSuite() if sensors is None else sensors
+        estimators = EstimatorConfig() if estimators is None else estimators
+        if g is None:
+            raise ValueError("sampled_wiring: give g= (the plant's) with estimator blocks")
+        wiring, phases = _sampled_sensing(wiring, digital, sensors, estimators, float(g))
+    base = digital.base_rate(sensors)
     dt = 1.0 / base
-    group_ticks = digital.ticks()
+    group_ticks = digital.ticks(sensors)
     cont = _continuous_part(wiring)
     produced = {s for b in cont for s in b.outputs}
     inputs = tuple(dict.fromkeys(u for b in cont for u in b.inputs if u not in produced))
@@ -440,6 +532,9 @@ def sampled_wiring(wiring: Wiring, digital: DigitalConfig) -> SampledWiring:
     blocks = [Block(plant, "lti", "plant")]
     names = {b.name for b in cont}
     for b in wiring.blocks:          # static blocks between sampled signals: as they are
+        if b.role == "estimator":       # the sensing stage: discrete at the base period
+            blocks.append(b)
+            continue
         if b.role != "controller" and b.name not in names:
             blocks.append(Block(control.ss(np.zeros((0, 0)), np.zeros((0, len(b.inputs))),
                                            np.zeros((len(b.outputs), 0)),
@@ -497,7 +592,65 @@ def sampled_wiring(wiring: Wiring, digital: DigitalConfig) -> SampledWiring:
             m = nx + nh + na
             hold[b.name] = (eye(m), Z((m, nu)), Ch, Z((ny, nu)))
     return SampledWiring(Wiring(tuple(blocks), wiring.inputs, wiring.name + "_sampled"),
-                         dt, ticks, hold)
+                         dt, ticks, hold, phases if has_estimators else {})
+
+
+def _sampled_sensing(wiring: Wiring, digital: DigitalConfig, sensors, estimators,
+                     g: float) -> tuple[Wiring, dict]:
+    """The wiring's sensors and estimators as they run at the base rate
+    (:func:`sampled_wiring`): the wiring with the estimators discrete, the sensors'
+    held and previous-tick blocks added, and the blocks that change with the tick."""
+    from qarm_ctrl.sensing.discrete import discretize
+
+    base = digital.base_rate(sensors)
+    if abs(sensors.accel.rate - sensors.gyro.rate) > 1e-9 * sensors.gyro.rate:
+        raise ValueError(f"sensors.accel.rate = {sensors.accel.rate!r}: must equal "
+                         f"sensors.gyro.rate = {sensors.gyro.rate:g} Hz (the complementary "
+                         "filter steps on both at every IMU tick)")
+    dt = 1.0 / base
+    ticks = sensors.ticks(base)
+    cf, kf = estimators.build(sensors, g)
+    cont = {s for b in _continuous_part(wiring) for s in b.outputs}
+    plant_inputs = set(wiring.block("plant").inputs)
+    meas = wiring.block("sensors")
+    # the specific force at t_k from the left: the inputs held over the step that ends
+    # there, for those the sampled part writes (a held command; not the lagging rotors'
+    # wrench, which is continuous)
+    late = [u for u in meas.inputs if u in plant_inputs and u not in cont]
+    blocks, phases = [], {}
+    for b in wiring.blocks:
+        if b is meas:
+            blocks.append(b.renamed({u: f"{u}_prev" for u in late}))
+        elif b.name == "attitude_estimator":
+            sysd = discretize(cf.linear_block(), dt)
+            if ticks["heading"] > 1:
+                b2 = Block(sysd, "lti", "estimator").renamed(
+                    {"psi_heading": "psi_heading_held"})
+                blocks.append(b2)
+            else:
+                blocks.append(Block(sysd, "lti", "estimator"))
+        elif b.name == "position_estimator":
+            tb = kf.tick_blocks()
+            blocks.append(Block(tb[0], "lti", "estimator"))
+            phases[b.name] = [tuple(np.asarray(m, float) for m in (t.A, t.B, t.C, t.D))
+                              for t in tb]
+        else:
+            blocks.append(b)
+    if late:
+        n = len(late)
+        prev = control.ss(np.zeros((n, n)), np.eye(n), np.eye(n), np.zeros((n, n)), dt,
+                          inputs=late, outputs=[f"{u}_prev" for u in late],
+                          states=[f"{u}_prev" for u in late], name="sensor_prev")
+        blocks.append(Block(prev, "lti", "estimator"))
+    nh = ticks["heading"]
+    if nh > 1:
+        sample = tuple(np.array(m, float) for m in ([[0.0]], [[1.0]], [[0.0]], [[1.0]]))
+        keep = tuple(np.array(m, float) for m in ([[1.0]], [[0.0]], [[1.0]], [[0.0]]))
+        hold = control.ss(*sample, dt, inputs=["psi_heading"], outputs=["psi_heading_held"],
+                          states=["psi_heading_held"], name="heading_hold")
+        blocks.append(Block(hold, "lti", "estimator"))
+        phases["heading_hold"] = [sample] + [keep] * (nh - 1)
+    return Wiring(tuple(blocks), wiring.inputs, wiring.name), phases
 
 
 def open_at_command(wiring: Wiring, point: str) -> Wiring:
@@ -538,7 +691,8 @@ def open_at_command(wiring: Wiring, point: str) -> Wiring:
 
 
 def sampled_loop(ctrl: PaperController, digital: DigitalConfig, *,
-                 q1: float = -math.pi / 2, open_at: str | None = None) -> SampledLoop:
+                 q1: float = -math.pi / 2, open_at: str | None = None, sensors=None,
+                 estimators=None) -> SampledLoop:
     """The linear loop with the digital controller ``digital``, in discrete time.
 
     * Every group at one rate (``position_rate`` 0 or equal to ``attitude_rate``):
@@ -564,6 +718,12 @@ def sampled_loop(ctrl: PaperController, digital: DigitalConfig, *,
         Arm angle of the linearisation [rad].
     open_at : str, optional
         An analysis point to open, at its held command (:func:`open_at_command`).
+    sensors : SensorSuite, optional
+        With ``digital.estimation = "estimators"``: the sensors (default suite).
+    estimators : EstimatorConfig, optional
+        With ``digital.estimation = "estimators"``: their settings (defaults).  The
+        loop then repeats over the least common period of the groups and the
+        sensors' cycles (:attr:`SampledWiring.period`) and is lifted over it.
 
     Returns
     -------
@@ -571,7 +731,8 @@ def sampled_loop(ctrl: PaperController, digital: DigitalConfig, *,
         Every signal as an output; ``dt`` the period it steps at.
     """
     digital = _check_digital(digital)
-    wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1)
+    est = _estimation(digital, sensors, estimators)
+    wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1, **est)
     plant_outputs = wiring.block("plant").outputs
     if open_at is not None:
         wiring = open_at_command(wiring, open_at)
@@ -579,8 +740,15 @@ def sampled_loop(ctrl: PaperController, digital: DigitalConfig, *,
         group = rate_group(wiring.producer(command)[0].name)
         if group == "attitude" and digital.multirate:
             digital = dataclasses.replace(digital, position_rate=0.0)
-    return dataclasses.replace(sampled_wiring(wiring, digital).lifted(),
-                               plant_outputs=plant_outputs)
+    sw = sampled_wiring(wiring, digital, **_sampling(est, ctrl))
+    return dataclasses.replace(sw.lifted(), plant_outputs=plant_outputs)
+
+
+def _sampling(est: dict, ctrl: PaperController) -> dict:
+    """:func:`sampled_wiring`'s estimator arguments from :func:`_estimation`'s."""
+    if not est:
+        return {}
+    return {"sensors": est["suite"], "estimators": est["estimators"], "g": ctrl.params.g}
 
 
 def _closed_outputs(loop: SampledLoop, open_at: str | None) -> list[str]:
@@ -691,7 +859,8 @@ def _first_unstable(f, grid) -> float:
 def periodic_margins(point: str, design: Design | None = None, *,
                      ctrl: PaperController | None = None,
                      digital: DigitalConfig | None = None, q1: float = -math.pi / 2,
-                     max_delay_ticks: int = 200) -> PeriodicMargins:
+                     max_delay_ticks: int = 200, sensors=None,
+                     estimators=None) -> PeriodicMargins:
     """Exact gain and delay margins of the sampled loop at ``point``, multi-rate included.
 
     :func:`loop_transfer` analyses an attitude point of a multi-rate loop at the attitude
@@ -714,6 +883,12 @@ def periodic_margins(point: str, design: Design | None = None, *,
         Arm angle of the linearisation [rad].
     max_delay_ticks : int
         How many base ticks of delay to search.
+    sensors : SensorSuite, optional
+        With ``digital.estimation = "estimators"``: the sensors (the design's, else the
+        default suite).
+    estimators : EstimatorConfig, optional
+        With ``digital.estimation = "estimators"``: their settings (the design's, else
+        the defaults).
 
     Returns
     -------
@@ -724,11 +899,14 @@ def periodic_margins(point: str, design: Design | None = None, *,
     if design is not None:
         ctrl = design.controller_blocks() if ctrl is None else ctrl
         digital = design.digital if digital is None else digital
+        sensors = design.sensors if sensors is None else sensors
+        estimators = design.estimators if estimators is None else estimators
     if ctrl is None or digital is None:
         raise ValueError("periodic_margins: give a design, or ctrl= and digital=")
     digital = _check_digital(digital)
-    wiring = open_at_command(closed_loop_wiring(ctrl, plant="linear", q1=q1), point)
-    sw = sampled_wiring(wiring, digital)
+    est = _estimation(digital, sensors, estimators)
+    wiring = open_at_command(closed_loop_wiring(ctrl, plant="linear", q1=q1, **est), point)
+    sw = sampled_wiring(wiring, digital, **_sampling(est, ctrl))
     ticks = _break_ticks(sw, point)
     rho = _radius(ticks, 1.0)
     if rho >= 1.0:

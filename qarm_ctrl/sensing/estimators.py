@@ -595,6 +595,71 @@ class PositionKalmanFilter:
                           inputs=[*ACCEL, "phi_hat", "theta_hat", *FIX],
                           outputs=list(POSITION_OUTPUTS), states=states, name=name)
 
+    def tick_blocks(self, name: str = "position_estimator") -> list[control.StateSpace]:
+        r"""The filter at the IMU rate as one discrete-time block per phase of the fix
+        cycle: ``blocks[k % N]`` is IMU sample ``k`` (``N`` IMU periods per fix), in the
+        steady state (``k >= delay``).
+
+        Sample ``k`` does what :meth:`run` (and the compiled
+        :func:`~qarm_ctrl.sensing.kernels.kalman_step_kernel`) do: if the fix taken at
+        ``k - delay`` arrives (``(k - delay) % N == 0``) it corrects the stored estimate
+        of that sample and, through ``F``, each one since; the estimate at ``k`` is the
+        output; it is predicted with the world acceleration, which enters through its
+        hover linearisation as in :meth:`linear_block`.  The state: per axis the
+        estimates at samples ``k - delay .. k`` (before this sample's correction), then
+        the fixes measured at ``k - 1 .. k - delay`` (a delay line of the fix inputs, so
+        the block reads the plant's position at every sample, as the sensors' block
+        gives it; only the samples a fix is taken at are ever used).
+
+        Parameters
+        ----------
+        name : str
+
+        Returns
+        -------
+        list of control.StateSpace
+            ``N`` blocks, ``dt`` the IMU period, the same states, inputs and outputs as
+            :meth:`linear_block`'s signals (states ``kf<i>_...``, ``kf_fix<j>_x``).
+        """
+        d, N, nx = self.delay, self.N, self.nx
+        ns = (d + 1) * 3 * nx
+        nmem = ns + 3 * d
+        Fpow = [np.linalg.matrix_power(self.F, i) for i in range(d + 1)]
+
+        def tick(mem: np.ndarray, u: np.ndarray, has: bool) -> tuple[np.ndarray, np.ndarray]:
+            S = mem[:ns].reshape(d + 1, 3, nx).copy()
+            line = mem[ns:].reshape(d, 3)
+            a, y_now = u[0:3], u[3:6]
+            if has:
+                y = line[d - 1] if d else y_now            # measured at k - delay
+                corr = self.gain * (y - S[0, :, 0])[:, None]
+                for i in range(d + 1):
+                    S[i] += corr @ Fpow[i].T
+            out = S[d][:, 0:2].T.ravel()                  # (x, y, z, vx, vy, vz)
+            nxt = S[d] @ self.F.T + a[:, None] * self.G
+            S = np.concatenate([S[1:], nxt[None]])
+            line = np.concatenate([y_now[None], line[:-1]]) if d else line
+            return np.concatenate([S.ravel(), line.ravel()]), out
+
+        L = self._input_map()
+        states = [f"kf{lvl}_{st}" for lvl in range(d + 1) for st in self.STATES]
+        states += [f"kf_fix{j + 1}_{ax}" for j in range(d) for ax in "xyz"]
+        E, Eu = np.eye(nmem), np.eye(6)
+        blocks = []
+        for phase in range(N):
+            has = (phase - d) % N == 0
+            cols_x = [tick(E[j], np.zeros(6), has) for j in range(nmem)]
+            cols_u = [tick(np.zeros(nmem), Eu[j], has) for j in range(6)]
+            A = np.column_stack([c[0] for c in cols_x]).reshape(nmem, nmem)
+            C = np.column_stack([c[1] for c in cols_x]).reshape(6, nmem)
+            Bw = np.column_stack([c[0] for c in cols_u])
+            Dw = np.column_stack([c[1] for c in cols_u])
+            blocks.append(control.ss(A, Bw @ L, C, Dw @ L, self.T,
+                                     inputs=[*ACCEL, "phi_hat", "theta_hat", *FIX],
+                                     outputs=list(POSITION_OUTPUTS), states=states,
+                                     name=name))
+        return blocks
+
     def continuous_block(self, name: str = "position_estimator") -> control.StateSpace:
         r"""The continuous-time counterpart for the continuous-time analysis: the
         steady-state Kalman-Bucy filter of the same model and noise.
