@@ -236,3 +236,112 @@ def test_realistic_hover_design_and_scenario():
     assert max(re) < 0.0
     paper = Design.paper("hover").replace("params.tau_m", 0.025)
     assert np.max(np.linalg.eigvals(np.asarray(paper.closed_loop(math.pi / 2).A)).real) > 0.0
+
+
+def _linear_tick_loop(p, digital, n_ticks, step, suite):
+    """The loop with estimators linearised at hover (arm hanging) and stepped tick by
+    tick, written from independent pieces: the plant with its rotors
+    (``linearize_hover(rotors=True)``) ZOH-sampled at the IMU period by
+    ``control.sample_system``; the sensors' hover linearisation (gyro = w, specific force
+    = dv/dt + g(-theta, phi, 0), heading = psi, fix = position, late by the latency);
+    the complementary filter's linear block sampled by ``control.sample_system``; the
+    Kalman filter (linear already) with the world acceleration's hover linearisation
+    f + g(theta_hat, -phi_hat, 0); the controller blocks (position PID, the command law's
+    linearisation, attitude PID + observer) by ``control.sample_system`` at their groups'
+    periods, reading the estimates.  Returns the plant states at every tick."""
+    import control
+
+    from qarm_ctrl.controller.blocks import ControllerConfig, paper_controller
+    from qarm_ctrl.linear.linearize import linearize_hover
+    from qarm_ctrl.params import gains_preset
+
+    q1 = -math.pi / 2
+    T = 1.0 / suite.gyro.rate
+    n_a = round(suite.gyro.rate / digital.attitude_rate)
+    n_p = round(suite.gyro.rate / digital.position_rate)
+    ctrl = paper_controller(p, gains_preset("paper-hover"), variant="dob",
+                            config=ControllerConfig(design_q1=q1))
+    P = linearize_hover(p, q1=q1, rotors=True)
+    states = list(P.state_labels)
+    Pd = control.sample_system(P, T, method="zoh")
+    cols = [list(P.input_labels).index(s) for s in ("T", "tau_x", "tau_y", "tau_z")]
+    Ap, Bp = np.asarray(Pd.A), np.asarray(Pd.B)[:, cols]
+    Ac = np.asarray(P.A)
+    iv = [states.index(s) for s in ("vx", "vy", "vz")]
+    cf, kf = EstimatorConfig().build(suite, g=p.g)
+    CF = control.sample_system(cf.linear_block(), T, method="zoh")
+    O = control.sample_system(ctrl.outer, n_p * T, method="zoh")
+    In = control.sample_system(ctrl.inner, n_a * T, method="zoh")
+    Cl = np.asarray(ctrl.command_linear.D)
+    g = p.g
+    x = np.zeros(len(states))
+    xc, xo, xi = np.zeros(6), np.zeros(O.nstates), np.zeros(In.nstates)
+    refs = {"x_ref": step, "y_ref": 0.0, "z_ref": 0.0, "vx_ref": 0.0, "vy_ref": 0.0,
+            "vz_ref": 0.0, "psi_ref": 0.0, "fe_x": 0.0, "fe_y": 0.0}
+    hist = {0: np.zeros((3, kf.nx))}
+    fixes = {}
+    heading, a_held, cmd, tau = 0.0, np.zeros(3), np.zeros(4), np.zeros(3)
+    out = np.empty((n_ticks, len(states)))
+    d_lat, n_f = kf.delay, kf.N
+    for k in range(n_ticks):
+        out[k] = x
+        s = dict(zip(states, x, strict=True))
+        vdot = Ac[iv] @ x                        # (no input feedthrough: the rotors)
+        f = vdot + g * np.array([-s["theta"], s["phi"], 0.0])
+        if k % 20 == 0:
+            heading = s["psi"]
+        u = np.concatenate([[s["wx"], s["wy"], s["wz"]], f, [heading]])
+        y_cf = np.asarray(CF.C) @ xc + np.asarray(CF.D) @ u
+        xc = np.asarray(CF.A) @ xc + np.asarray(CF.B) @ u
+        a_world = f + g * np.array([y_cf[1], -y_cf[0], 0.0])
+        if k % n_f == 0:
+            fixes[k // n_f] = x[[states.index(a) for a in ("x", "y", "z")]].copy()
+        if k >= d_lat and (k - d_lat) % n_f == 0:
+            m = k - d_lat
+            corr = kf.gain * (fixes.pop(m // n_f) - hist[m][:, 0])[:, None]
+            for i in range(d_lat + 1):
+                hist[m + i] = hist[m + i] + corr @ np.linalg.matrix_power(kf.F, i).T
+        est = hist[k]
+        hist[k + 1] = est @ kf.F.T + a_world[:, None] * kf.G
+        hat = dict(zip(("phi", "theta", "psi", "wx", "wy", "wz"), y_cf, strict=True))
+        hat.update(zip(("x", "y", "z"), est[:, 0], strict=True))
+        hat.update(zip(("vx", "vy", "vz"), est[:, 1], strict=True))
+        d = {**refs, **hat}
+        if k % n_p == 0:
+            uo = np.array([d[v] for v in ctrl.outer.input_labels])
+            a_held = np.asarray(O.C) @ xo + np.asarray(O.D) @ uo
+            xo = np.asarray(O.A) @ xo + np.asarray(O.B) @ uo
+        if k % n_a == 0:
+            d.update(zip(("ax", "ay", "az"), a_held, strict=True))
+            c = Cl @ np.array([d[v] for v in ctrl.command_linear.input_labels])
+            d.update(zip(ctrl.command_linear.output_labels, c, strict=True))
+            ui = np.array([d[v] for v in ctrl.inner.input_labels])
+            tau = np.asarray(In.C) @ xi + np.asarray(In.D) @ ui
+            xi = np.asarray(In.A) @ xi + np.asarray(In.B) @ ui
+            cmd = np.concatenate([[d["T_cmd"]], tau])
+        x = Ap @ x + Bp @ cmd
+    return states, out
+
+
+def test_small_step_with_estimators_and_rotor_lag_matches_the_linear_loop():
+    """Issue 12's linear-vs-nonlinear check with the rotor lag and the estimators in the
+    loop: a noise-free 0.05 mm position step of the nonlinear run (500/250 Hz, IMU 1 kHz,
+    motion-capture fix 10 ms late, 25 ms rotor lag) equals the linear tick-by-tick loop
+    of :func:`_linear_tick_loop` to 1e-6 of the peak (x, theta and the pitch rate).  The
+    rotors' wrench is quadratic in the speeds: a 1 mm step leaves 5e-6 (x) to 1.6e-4
+    (pitch rate), falling as the amplitude squared (measured)."""
+    suite = SensorSuite()
+    step, dur = 5e-5, 3.0
+    r = simulate("position-step", params=LAGGED, digital=DIGITAL, sensors=suite,
+                 sensor_errors=False, duration=dur, output_dt=1e-3, rtol=1e-11, atol=1e-13,
+                 overrides={"reference.position": [step, 0.0, 5.0]})
+    assert r.message == "completed"
+    states, lin = _linear_tick_loop(LAGGED, DIGITAL, r.t.size, step, suite)
+    for name in ("x", "theta", "wy", "z"):
+        nl = r[name] - (5.0 if name == "z" else 0.0)
+        li = lin[:, states.index(name)]
+        peak = np.max(np.abs(li))
+        if name == "z":             # second order in the step: no linear response
+            assert np.max(np.abs(nl)) < 1e-3 * step
+            continue
+        assert np.max(np.abs(nl - li)) < 1e-6 * peak, (name, np.max(np.abs(nl - li)) / peak)
