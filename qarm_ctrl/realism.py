@@ -21,8 +21,11 @@ paper's linearisation point) turns unstable, found on a doubling grid and refine
 bisection to 2 % — and confirmed by two nonlinear runs of the ``torque-step``
 scenario, just below and just above it.
 
-Effects not modelled by the simulation yet (sensor noise, the estimators in the loop)
-are listed in :data:`NOT_MODELLED`, not silently skipped.  docs/realism.md section 5
+The last two effects put the estimators in the loop (the controller reads
+``<state>_hat``; docs/sensing.md): the analysis studies their linear blocks, the engine
+runs the compiled filters on sampled sensors, first error-free, then with the default
+sensors' noise, biases, fix latency and encoder steps.  Effects a study leaves out are
+listed in :data:`NOT_MODELLED` (none now).  docs/realism.md section 5
 shows a run.
 """
 
@@ -39,7 +42,12 @@ __all__ = ["EFFECTS", "NOT_MODELLED", "RealismStudy", "realism_study", "Bandwidt
 
 #: The effects, each a set of design changes added to the ideal design (the realistic
 #: rotor time constant of ``QuadArmParams.preset("realistic")``; a 500 Hz controller,
-#: both rate groups; one period of computation delay on top; all three together).
+#: both rate groups; one period of computation delay on top; all three together; the
+#: controller reading the estimators (docs/sensing.md) from the default sensors without
+#: their errors (the filters still designed for them; the run option
+#: ``simulate.sensor_errors = False``), then with their noise, biases and walks, the
+#: fix's latency, and the encoder's steps).  A key ``simulate.X`` is an option of the
+#: run, not a design key.
 EFFECTS: dict[str, dict[str, Any]] = {
     "ideal": {},
     "rotor lag 25 ms": {"params.tau_m": 0.025},
@@ -48,9 +56,12 @@ EFFECTS: dict[str, dict[str, Any]] = {
                               "digital.computation_delay": True},
     "all three": {"params.tau_m": 0.025, "digital.attitude_rate": 500.0,
                   "digital.position_rate": 500.0, "digital.computation_delay": True},
+    "estimators": {"digital.estimation": "estimators", "simulate.sensor_errors": False},
+    "estimators + sensor errors": {"digital.estimation": "estimators"},
 }
-#: Effects the issue names that the simulation does not model yet.
-NOT_MODELLED = ("sensor noise", "state estimators in the loop")
+#: Effects the issue names that the study does not model (none since the estimators and
+#: sensors run in the loop).
+NOT_MODELLED: tuple[str, ...] = ()
 #: Metrics of the nonlinear run shown.
 METRICS = ("rms_x_error", "rms_z_error", "max_abs_pitch_deg", "rms_torque")
 #: Largest bandwidth factor searched.
@@ -150,13 +161,13 @@ class RealismStudy:
         """The study as text."""
         out = [f"realism study of {self.design!r} (margins with the arm hanging; "
                f"{self.scenario} metrics)"]
-        head = f"{'effect':24s}{'ctrl':>9s}{'stable':>8s}"
+        head = f"{'effect':28s}{'ctrl':>9s}{'stable':>8s}"
         for p in self.points:
             head += f"{p + ' PM':>12s}{'DM ms':>8s}"
         head += "".join(f"{m[:12]:>14s}" for m in METRICS)
         out.append(head)
         for r in self.rows:
-            line = f"{r['effect']:24s}{r['controller']:>9s}{'yes' if r['stable'] else 'NO':>8s}"
+            line = f"{r['effect']:28s}{r['controller']:>9s}{'yes' if r['stable'] else 'NO':>8s}"
             for p in self.points:
                 m = r["margins"][p]
                 line += f"{m['phase_margin_deg']:12.2f}{1e3 * m['delay_margin_s']:8.1f}"
@@ -167,17 +178,18 @@ class RealismStudy:
         out += ["", "observer bandwidth limit (g_1, g_2, g_3 scaled together; DOB):"]
         for b in self.limits:
             if b.factor is None:
-                out.append(f"  {b.effect:24s} stable up to {MAX_FACTOR:g}x")
+                out.append(f"  {b.effect:28s} stable up to {MAX_FACTOR:g}x")
                 continue
             if b.factor == 0.0:
-                out.append(f"  {b.effect:24s} unstable at every factor down to "
+                out.append(f"  {b.effect:28s} unstable at every factor down to "
                            f"1/{MAX_FACTOR:g} (q1 = {b.arm_angle_deg:g} deg)")
                 continue
             conf = {None: "not checked", True: "confirmed", False: "NOT confirmed"}[
                 b.confirmed]
-            out.append(f"  {b.effect:24s} unstable from {b.factor:.3g}x (g_2 = {b.g_2:.4g} "
+            out.append(f"  {b.effect:28s} unstable from {b.factor:.3g}x (g_2 = {b.g_2:.4g} "
                        f"rad/s) at q1 = {b.arm_angle_deg:g} deg; nonlinear: {conf}")
-        out.append("not modelled yet: " + ", ".join(self.not_modelled))
+        if self.not_modelled:
+            out.append("not modelled yet: " + ", ".join(self.not_modelled))
         return "\n".join(out)
 
     def to_dict(self) -> dict:
@@ -307,7 +319,8 @@ def realism_study(design=None, *, effects: Mapping[str, Mapping[str, Any]] | Non
         The ideal design (the paper's hover design by default); each effect's changes
         are applied to it with :meth:`Design.replace`.
     effects : mapping of str to mapping, optional
-        Effect name -> dotted-key changes (:data:`EFFECTS` by default).
+        Effect name -> dotted-key changes of the design, and ``simulate.X`` options of
+        its runs (:data:`EFFECTS` by default).
     points : sequence of str
         Analysis points whose margins are shown.
     scenario : str
@@ -373,7 +386,10 @@ def realism_study(design=None, *, effects: Mapping[str, Mapping[str, Any]] | Non
             if bandwidth:
                 limits.append(done_limits[name])
             continue
-        base = design.replace(**dict(changes)) if changes else design
+        run = {k.removeprefix("simulate."): v for k, v in changes.items()
+               if k.startswith("simulate.")}
+        keys = {k: v for k, v in changes.items() if not k.startswith("simulate.")}
+        base = design.replace(**keys) if keys else design
         for ctrl in ("baseline", "dob"):
             d = base.replace(controller=ctrl)
             say(f"{name}, {ctrl}: margins and stability")
@@ -393,7 +409,7 @@ def realism_study(design=None, *, effects: Mapping[str, Mapping[str, Any]] | Non
                     "stable": bool(m.stable)}
             unstable = [math.degrees(q) for q in angles if not _stable(d, q)[0]]
             say(f"{name}, {ctrl}: {scenario}")
-            res = d.simulate(scenario, duration=duration)
+            res = d.simulate(scenario, duration=duration, **run)
             met = {k: float(res.metrics[k]) for k in METRICS if k in res.metrics}
             met["diverged"] = bool(res.diverged)
             rows.append({"effect": name, "controller": ctrl, "changes": dict(changes),

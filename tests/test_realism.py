@@ -25,7 +25,7 @@ def test_delay_costs_the_yaw_loop_three_half_periods():
             "delay_margin_s"]
         assert loss == pytest.approx(1.5 / 500.0, rel=0.1)
         assert not late["metrics"]["diverged"]
-    assert "not modelled yet: sensor noise" in st.table()
+    assert "not modelled yet" not in st.table()
 
 
 @pytest.mark.slow
@@ -56,9 +56,9 @@ def test_cli_prints_the_study(capsys, tmp_path):
     assert main(["realism", "--duration", "0.5", "--point", "tau_z", "--no-bandwidth",
                  "--json", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "rotor lag 25 ms" in text and "not modelled yet" in text
+    assert "rotor lag 25 ms" in text and "estimators + sensor errors" in text
     data = json.loads(out.read_text())
-    assert len(data["rows"]) == 10 and data["limits"] == [] and data["points"] == ["tau_z"]
+    assert len(data["rows"]) == 14 and data["limits"] == [] and data["points"] == ["tau_z"]
     assert main(["realism", "--duration", "-1"]) == 2
     assert "--duration -1.0: must be > 0 s" in capsys.readouterr().err
 
