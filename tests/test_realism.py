@@ -54,11 +54,12 @@ def test_cli_prints_the_study(capsys, tmp_path):
 
     out = tmp_path / "r.json"
     assert main(["realism", "--duration", "0.5", "--point", "tau_z", "--no-bandwidth",
+                 "--effect", "rotor lag 25 ms", "--effect", "estimators + sensor errors",
                  "--json", str(out)]) == 0
     text = capsys.readouterr().out
     assert "rotor lag 25 ms" in text and "estimators + sensor errors" in text
     data = json.loads(out.read_text())
-    assert len(data["rows"]) == 14 and data["limits"] == [] and data["points"] == ["tau_z"]
+    assert len(data["rows"]) == 4 and data["limits"] == [] and data["points"] == ["tau_z"]
     assert main(["realism", "--duration", "-1"]) == 2
     assert "--duration -1.0: must be > 0 s" in capsys.readouterr().err
 
