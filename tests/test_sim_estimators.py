@@ -205,12 +205,15 @@ def test_python_control_engine_runs_the_same_sampled_loop():
     assert ref.meta["ticks"] == 301
 
 
+@pytest.mark.slow          # (27 s at load 5: four lifted loops)
 def test_realistic_hover_design_and_scenario():
     """The shipped design and scenario: they load and fly (2 s); the linear analysis the
     design file's header cites -- with the design's gains the lifted 500/100 Hz loop
     (true state) and the continuous loop with the continuous estimators are stable at
-    every 15 degrees of arm angle, while the paper's Table 3 gains with the same rotor lag
-    are not at q1 = +90 degrees."""
+    every 15 degrees of arm angle, and the sampled loop with the estimators at -90 and
+    +90 degrees, while the paper's Table 3 gains with the same rotor lag are not at
+    q1 = +90 degrees (continuous, and sampled with the estimators: spectral radius 1.165
+    per 20 ms, measured)."""
     from pathlib import Path
 
     from qarm_ctrl.design import Design
@@ -230,12 +233,20 @@ def test_realistic_hover_design_and_scenario():
     rho = [np.max(np.abs(np.linalg.eigvals(np.asarray(truth.closed_loop(float(q)).A))))
            for q in angles]
     assert max(rho) < 1.0
+    # the sampled loop with the estimators (lifted over 20 ms; 2-3 s each: two angles,
+    # the hanging arm, where its spectral radius is largest, and +90 degrees)
+    for q in (-math.pi / 2, math.pi / 2):
+        A = np.asarray(d.closed_loop(q).A)
+        assert np.max(np.abs(np.linalg.eigvals(A))) < 1.0
     cont = d.replace("digital.attitude_rate", 0.0, "digital.position_rate", 0.0)
     re = [np.max(np.linalg.eigvals(np.asarray(cont.closed_loop(float(q)).A)).real)
           for q in angles]
     assert max(re) < 0.0
     paper = Design.paper("hover").replace("params.tau_m", 0.025)
     assert np.max(np.linalg.eigvals(np.asarray(paper.closed_loop(math.pi / 2).A)).real) > 0.0
+    paper = paper.replace("digital.attitude_rate", 500.0, "digital.position_rate", 100.0,
+                          "digital.estimation", "estimators")
+    assert np.max(np.abs(np.linalg.eigvals(np.asarray(paper.closed_loop(math.pi / 2).A)))) > 1.1
 
 
 def _linear_tick_loop(p, digital, n_ticks, step, suite):
@@ -345,3 +356,19 @@ def test_small_step_with_estimators_and_rotor_lag_matches_the_linear_loop():
             assert np.max(np.abs(nl)) < 1e-3 * step
             continue
         assert np.max(np.abs(nl - li)) < 1e-6 * peak, (name, np.max(np.abs(nl - li)) / peak)
+    # and the analysis's sampled loop with the estimators (Design.closed_loop: lifted over
+    # the least common period, 20 ms), at its period boundaries
+    import control
+
+    from qarm_ctrl.design import Design
+
+    d = Design.paper("hover").replace("params.tau_m", LAGGED.tau_m, "digital.attitude_rate",
+                                      DIGITAL.attitude_rate, "digital.position_rate",
+                                      DIGITAL.position_rate, "digital.estimation", "estimators")
+    cl = d.closed_loop(-math.pi / 2)
+    t = np.arange(int(round(dur / cl.dt)) + 1) * cl.dt
+    sub = cl[[cl.output_labels.index(o) for o in ("x", "theta")], cl.input_labels.index("x_ref")]
+    y = control.forced_response(sub, t, step * np.ones_like(t)).outputs
+    idx = np.rint(t / 1e-3).astype(int)
+    for k, name in enumerate(("x", "theta")):
+        assert np.max(np.abs(r[name][idx] - y[k])) < 1e-6 * np.max(np.abs(y[k])), name
