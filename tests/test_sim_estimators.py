@@ -372,3 +372,21 @@ def test_small_step_with_estimators_and_rotor_lag_matches_the_linear_loop():
     idx = np.rint(t / 1e-3).astype(int)
     for k, name in enumerate(("x", "theta")):
         assert np.max(np.abs(r[name][idx] - y[k])) < 1e-6 * np.max(np.abs(y[k])), name
+
+
+def test_progress_chunks_carry_the_estimators_and_a_continuous_controller_runs():
+    """A run split into chunks for a progress callback carries the estimators' state from
+    one chunk to the next (same histories, bit for bit: every chunk boundary is a grid
+    point the steps land on); a continuous-time controller reading the held estimates
+    runs too."""
+    kw = dict(digital=DIGITAL, params=LAGGED, duration=1.0, output_dt=0.01)
+    a = simulate("position-step", **kw)
+    calls = []
+    b = simulate("position-step", progress=lambda t, end: calls.append(t), **kw)
+    assert len(calls) == 50
+    for s in ("x", "theta", "phi_hat", "theta_hat", "x_hat", "vx_hat", "x_fix"):
+        np.testing.assert_array_equal(a[s], b[s], err_msg=s)
+    c = simulate("position-step", params=LAGGED, duration=1.0, output_dt=0.01,
+                 digital=DigitalConfig(estimation="estimators"))
+    assert c.message == "completed" and c.meta["accepted_steps"] >= 1000
+    assert np.max(np.abs(c["x"] - a["x"])) < 2e-3        # the same 1 cm step, roughly
