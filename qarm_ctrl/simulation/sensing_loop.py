@@ -131,7 +131,17 @@ class SensingSetup:
     cf, kf : ComplementaryFilter, PositionKalmanFilter
         The filters, designed for ``sensors``.
     streams : dict
-        Sensor key -> its :class:`~qarm_ctrl.sensing.sensors.SensorStream`.
+        Sensor key -> its :class:`~qarm_ctrl.sensing.sensors.SensorStream` (drawn for the
+        run's duration and two base periods more: a stream's prefix does not depend on
+        its length).
+    arrays : tuple of ndarray
+        :func:`~qarm_ctrl.sensing.kernels.sensor_tick_kernel`'s arrays after ``sf``: the
+        filters' constants, their states (mutated by the run), scratch, and the errors
+        of the gyro, accelerometer, heading and fix (indices 9-12).
+    si, sf : ndarray
+        Its integer configuration (:data:`~qarm_ctrl.sensing.kernels.TICK_INT`, the state
+        indices, the signal slots written by :meth:`bind`) and float constants (g, the
+        ranges, the encoder count, the filter's gains, the base rate last).
     """
 
     sensors: SensorSuite
