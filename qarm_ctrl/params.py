@@ -312,12 +312,20 @@ class QuadArmParams(_FlatTomlMixin):
         "m_2", "I_x2", "I_y2", "I_z2", "L_1", "L_2", "g",
     )
 
+    #: The kernel vector's entries after :attr:`KERNEL_FIELDS`: ``m_p``, a payload held
+    #: at the end effector [kg] -- not a vehicle parameter: 0 here, set by a scenario's
+    #: ``[payload]`` from its pick-up time (``model.coupled.with_payload``,
+    #: docs/assumptions.md §27).
+    KERNEL_EXTRA: ClassVar[tuple[str, ...]] = ("m_p",)
+
     def as_array(self) -> np.ndarray:
-        """The mechanical parameters as a float64 vector in :attr:`KERNEL_FIELDS` order.
+        """The mechanical parameters as a float64 vector in :attr:`KERNEL_FIELDS` order,
+        then :attr:`KERNEL_EXTRA` (the payload mass, 0).
 
         This is the only form the compiled dynamics kernels accept.
         """
-        return np.array([getattr(self, n) for n in self.KERNEL_FIELDS], dtype=np.float64)
+        return np.array([getattr(self, n) for n in self.KERNEL_FIELDS] + [0.0],
+                        dtype=np.float64)
 
 
 #: Shipped parameter sets: ``"paper"`` (the defaults: Table 2 and the assumptions) and

@@ -17,7 +17,7 @@ from qarm_ctrl.model.coupled import INPUT_NAMES, STATE_NAMES, mass_matrix_forcin
 def test_symbol_orders_match_the_plant_and_the_params():
     assert derivation.STATE_NAMES == STATE_NAMES
     assert derivation.INPUT_NAMES == INPUT_NAMES
-    assert derivation.PARAM_NAMES == QuadArmParams.KERNEL_FIELDS
+    assert derivation.PARAM_NAMES == QuadArmParams.KERNEL_FIELDS + QuadArmParams.KERNEL_EXTRA
 
 
 @pytest.fixture(scope="module")
@@ -37,10 +37,13 @@ def test_generated_kernel_equals_fresh_derivation(symbolic):
         params = QuadArmParams(m_q=rng.uniform(0.5, 3), m_2=rng.uniform(0.05, 1),
                                L_1=rng.uniform(0.01, 0.2), L_2=rng.uniform(0.1, 1),
                                I_x2=1e-5, I_y2=(i2 := rng.uniform(1e-3, 1e-2)), I_z2=i2 - 5e-6)
-        M, F = mass_matrix_forcing(state, inputs, params)
-        args = (*state, *inputs, *params.as_array())
-        np.testing.assert_allclose(M, M_sym(*args), rtol=1e-12, atol=1e-14)
-        np.testing.assert_allclose(F, F_sym(*args).ravel(), rtol=1e-12, atol=1e-12)
+        for payload in (0.0, rng.uniform(0.01, 1.0)):   # with a payload: its own branch
+            M, F = mass_matrix_forcing(state, inputs, params, payload=payload)
+            p = params.as_array()
+            p[-1] = payload
+            args = (*state, *inputs, *p)
+            np.testing.assert_allclose(M, M_sym(*args), rtol=1e-12, atol=1e-14)
+            np.testing.assert_allclose(F, F_sym(*args).ravel(), rtol=1e-12, atol=1e-12)
 
 
 def test_committed_sources_are_what_the_generator_writes():

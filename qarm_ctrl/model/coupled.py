@@ -43,6 +43,9 @@ __all__ = [
     "state_derivative_kernel",
     "prescribed_state_derivative_kernel",
     "end_effector_kernel",
+    "with_payload",
+    "PAYLOAD_SLOT",
+    "pickup_jump",
 ]
 
 INPUT_NAMES = ("T", "tau_x", "tau_y", "tau_z", "tau_j", "fe_x", "fe_y", "fe_z")
@@ -202,11 +205,34 @@ def end_effector_kernel(state, p, out):  # pragma: no cover - compiled
     out[2] = state[2] - st * bx + cf * ct * bz
 
 
-def _param_array(params: QuadArmParams | None) -> np.ndarray:
+#: The kernel vector's slot of the payload mass (``QuadArmParams.KERNEL_EXTRA``).
+PAYLOAD_SLOT = len(QuadArmParams.KERNEL_FIELDS)
+
+
+def with_payload(p: np.ndarray, mass: float) -> np.ndarray:
+    """A copy of the kernel parameter vector ``p`` with a point mass ``mass`` [kg] held
+    at the end effector (docs/assumptions.md §27).
+
+    Parameters
+    ----------
+    p : ndarray
+        ``QuadArmParams.as_array()`` (or a vector from this function).
+    mass : float
+        The payload's mass [kg], finite and >= 0.
+    """
+    mass = float(mass)
+    if not (np.isfinite(mass) and mass >= 0.0):
+        raise ValueError(f"payload.mass = {mass!r}: must be a finite number >= 0 [kg]")
+    out = np.array(p, dtype=np.float64)
+    out[PAYLOAD_SLOT] = mass
+    return out
+
+
+def _param_array(params: QuadArmParams | None, payload: float = 0.0) -> np.ndarray:
     if params is None:
         params = QuadArmParams()
     if isinstance(params, QuadArmParams):
-        return params.as_array()
+        return with_payload(params.as_array(), payload) if payload else params.as_array()
     raise TypeError(f"params must be a QuadArmParams, got {type(params).__name__}")
 
 
@@ -218,7 +244,7 @@ def _vector(value, n: int, what: str) -> np.ndarray:
 
 
 def mass_matrix_forcing(state, inputs, params: QuadArmParams | None = None, *,
-                        compiled: bool = True):
+                        compiled: bool = True, payload: float = 0.0):
     """Evaluate Kane's mass matrix ``M`` (7, 7) and forcing ``F`` (7,).
 
     Parameters
@@ -233,16 +259,19 @@ def mass_matrix_forcing(state, inputs, params: QuadArmParams | None = None, *,
         ``False`` runs the same generated code interpreted (about 0.1 ms a call, with
         identical results): for a handful of evaluations, such as a trim, that is
         quicker than loading the compiled kernel from numba's cache (seconds).
+    payload : float
+        A point mass [kg] held at the end effector (docs/assumptions.md §27).
     """
     M = np.empty((7, 7))
     F = np.empty(7)
     kernel = mass_forcing if compiled else mass_forcing.py_func
-    kernel(_vector(state, 14, "state"), _vector(inputs, 8, "inputs"), _param_array(params),
-           M, F)
+    kernel(_vector(state, 14, "state"), _vector(inputs, 8, "inputs"),
+           _param_array(params, payload), M, F)
     return M, F
 
 
-def state_derivative(state, inputs, params: QuadArmParams | None = None) -> np.ndarray:
+def state_derivative(state, inputs, params: QuadArmParams | None = None, *,
+                     payload: float = 0.0) -> np.ndarray:
     """Time derivative of the 14-state for the torque-driven joint.
 
     Rows 6-11 are the linear acceleration of the body origin in world axes and
@@ -260,6 +289,8 @@ def state_derivative(state, inputs, params: QuadArmParams | None = None) -> np.n
         and the force applied to the end effector, world axes [N].
     params : QuadArmParams, optional
         Defaults to the paper's (Table 2).
+    payload : float
+        A point mass [kg] held at the end effector (docs/assumptions.md §27).
 
     Returns
     -------
@@ -279,11 +310,12 @@ def state_derivative(state, inputs, params: QuadArmParams | None = None) -> np.n
     """
     out = np.empty(14)
     state_derivative_kernel(_vector(state, 14, "state"), _vector(inputs, 8, "inputs"),
-                            _param_array(params), out)
+                            _param_array(params, payload), out)
     return out
 
 
-def prescribed_state_derivative(state, inputs, params: QuadArmParams | None = None):
+def prescribed_state_derivative(state, inputs, params: QuadArmParams | None = None, *,
+                                payload: float = 0.0):
     """State derivative with the joint acceleration imposed, and the torque it takes.
 
     Parameters
@@ -296,6 +328,8 @@ def prescribed_state_derivative(state, inputs, params: QuadArmParams | None = No
         replaces the joint torque.
     params : QuadArmParams, optional
         Defaults to the paper's (Table 2).
+    payload : float
+        A point mass [kg] held at the end effector (docs/assumptions.md §27).
 
     Returns
     -------
@@ -305,7 +339,8 @@ def prescribed_state_derivative(state, inputs, params: QuadArmParams | None = No
     """
     out = np.empty(14)
     tau_j = prescribed_state_derivative_kernel(
-        _vector(state, 14, "state"), _vector(inputs, 8, "inputs"), _param_array(params), out)
+        _vector(state, 14, "state"), _vector(inputs, 8, "inputs"),
+        _param_array(params, payload), out)
     return out, float(tau_j)
 
 
@@ -316,7 +351,7 @@ _UDOT_ROWS = np.array([6, 7, 8, 9, 10, 11, 13])
 
 
 def dynamics_jacobians(state, inputs, params: QuadArmParams | None = None, *,
-                       joint: str = "torque"):
+                       joint: str = "torque", payload: float = 0.0):
     r"""Exact Jacobians of the state derivative and the end-effector position.
 
     From the symbolic model (``_kane_jacobian.py``): with :math:`a = M^{-1}F`,
@@ -333,6 +368,8 @@ def dynamics_jacobians(state, inputs, params: QuadArmParams | None = None, *,
         ``"torque"``: all 14 states and 8 inputs.  ``"locked"``: the joint is
         held at ``state[12]`` by an ideal servo (``dq1 = ddq1 = 0``); ``q1``,
         ``dq1`` and ``tau_j`` drop out, leaving 12 states and 7 inputs.
+    payload : float
+        A point mass [kg] held at the end effector (docs/assumptions.md §27).
 
     Returns
     -------
@@ -351,13 +388,14 @@ def dynamics_jacobians(state, inputs, params: QuadArmParams | None = None, *,
         x[13] = 0.0
         u = u.copy()
         u[4] = 0.0
-    M, F = mass_matrix_forcing(x, u, params)
+    M, F = mass_matrix_forcing(x, u, params, payload=payload)
     if joint == "torque":
         acc = np.linalg.solve(M, F)
     else:
         acc = np.zeros(7)
         acc[:6] = np.linalg.solve(M[:6, :6], F[:6])
-    dF_dx, dF_du, dMa_dx, dqdot_dx, dee_dx = _generated_jacobians(x, u, acc, _param_array(params))
+    dF_dx, dF_du, dMa_dx, dqdot_dx, dee_dx = _generated_jacobians(
+        x, u, acc, _param_array(params, payload))
     A = np.zeros((14, 14))
     B = np.zeros((14, 8))
     A[_QDOT_ROWS] = dqdot_dx
@@ -370,3 +408,83 @@ def dynamics_jacobians(state, inputs, params: QuadArmParams | None = None, *,
     keep_x = np.arange(12)
     keep_u = np.array([0, 1, 2, 3, 5, 6, 7])
     return A[np.ix_(keep_x, keep_x)], B[np.ix_(keep_x, keep_u)], dee_dx[:, keep_x]
+
+
+def pickup_jump(state, params: QuadArmParams | None = None, *, mass: float,
+                payload_velocity=(0.0, 0.0, 0.0), before: float = 0.0,
+                joint: str = "prescribed") -> np.ndarray:
+    r"""The state just after the end effector grabs a point mass (docs/assumptions.md §27).
+
+    The grab is inelastic and instantaneous: the payload moves with the end effector
+    from then on.  Only the contact impulse between end effector and payload acts
+    impulsively (thrust, gravity and the joint's finite torque do not), so the
+    generalised momentum of vehicle plus payload is conserved:
+
+    .. math::  M^+ u^+ = M^- u^- + J_E^T\, m_p v_p,
+
+    with :math:`M^-` the mass matrix before (holding ``before`` kg), :math:`M^+` after
+    (``before + mass``), :math:`J_E = \partial v_E / \partial u` the end effector's
+    velocity Jacobian and :math:`v_p` the payload's velocity before the grab (at rest:
+    0).  With ``joint = "prescribed"`` the joint follows its imposed motion through
+    the grab (the servo takes the joint row's impulse), so :math:`\dot q_1` is kept and
+    only the six rigid-body rows are conserved; ``"torque"``: all seven.  Positions do
+    not jump.
+
+    Parameters
+    ----------
+    state : array_like, shape (14,)
+        The state just before the grab.
+    params : QuadArmParams, optional
+        Defaults to the paper's (Table 2).
+    mass : float
+        The payload's mass [kg], >= 0.
+    payload_velocity : array_like, shape (3,)
+        Its velocity before the grab, world axes [m/s].
+    before : float
+        The payload already held before the grab [kg].
+    joint : {"prescribed", "torque"}
+        How the joint moves (see above).
+
+    Returns
+    -------
+    ndarray, shape (14,)
+        The state just after.
+    """
+    if joint not in ("prescribed", "torque"):
+        raise ValueError(f"joint = {joint!r}: must be 'prescribed' or 'torque'")
+    x = _vector(state, 14, "state").copy()
+    p0 = _param_array(params)
+    p_minus, p_plus = with_payload(p0, before), with_payload(p0, before + mass)
+    zero = np.zeros(8)
+    M_minus, M_plus = np.empty((7, 7)), np.empty((7, 7))
+    F = np.empty(7)
+    mass_forcing(x, zero, p_minus, M_minus, F)
+    mass_forcing(x, zero, p_plus, M_plus, F)
+    u = np.array([x[6], x[7], x[8], x[9], x[10], x[11], x[13]])
+    J = _generated_jacobians(x, zero, np.zeros(7), p0)[4]   # d ee / d state
+    # v_E = d ee/dt = (d ee/d q) q-dot, with q-dot = (v, W w, dq1): J_E = d ee/d u.
+    W = np.empty(14)
+    JE = np.empty((3, 7))
+    for k, row in enumerate((6, 7, 8, 9, 10, 11, 13)):
+        e = np.zeros(14)
+        e[row] = 1.0
+        _kinematic_rates_py(x, e, W)
+        JE[:, k] = J @ W
+    rhs = M_minus @ u + JE.T @ (float(mass) * np.asarray(payload_velocity, dtype=float))
+    if joint == "torque":
+        u_plus = np.linalg.solve(M_plus, rhs)
+    else:
+        u_plus = u.copy()
+        u_plus[:6] = np.linalg.solve(M_plus[:6, :6], rhs[:6] - M_plus[:6, 6] * u[6])
+    x[[6, 7, 8, 9, 10, 11, 13]] = u_plus
+    return x
+
+
+def _kinematic_rates_py(state, speeds, out):
+    """d(q)/dt (rows 0-5, 12 of ``out``; others 0) at the configuration of ``state``
+    for the generalised speeds in ``speeds`` (rows 6-11, 13): linear in the speeds."""
+    s = state.copy()
+    s[6:12] = speeds[6:12]
+    s[13] = speeds[13]
+    out[:] = 0.0
+    _kinematic_rates.py_func(s, out)

@@ -34,9 +34,11 @@ __all__ = [
 ]
 
 INPUT_NAMES = ("T", "tau_x", "tau_y", "tau_z", "tau_j", "fe_x", "fe_y", "fe_z")
-#: Must equal ``QuadArmParams.KERNEL_FIELDS`` (checked by the tests).
+#: Must equal ``QuadArmParams.KERNEL_FIELDS`` plus ``m_p``, the payload: a point mass
+#: at the end effector (0 unless a scenario's ``[payload]`` has been picked up;
+#: docs/assumptions.md §27) -- checked by the tests.
 PARAM_NAMES = ("m_q", "I_x", "I_y", "I_z", "m_1", "I_x1", "I_y1", "I_z1",
-               "m_2", "I_x2", "I_y2", "I_z2", "L_1", "L_2", "g")
+               "m_2", "I_x2", "I_y2", "I_z2", "L_1", "L_2", "g", "m_p")
 
 GENERATED_PATH = Path(__file__).with_name("_kane_code.py")
 JACOBIAN_PATH = Path(__file__).with_name("_kane_jacobian.py")
@@ -71,8 +73,19 @@ class KaneEquations:
 
 
 @functools.cache
-def derive_equations() -> KaneEquations:
-    """Derive the coupled equations of motion with Kane's method (cached)."""
+def derive_equations(payload: bool = True) -> KaneEquations:
+    """Derive the coupled equations of motion with Kane's method (cached).
+
+    Parameters
+    ----------
+    payload : bool
+        Include the payload, a particle of mass ``m_p`` at the end effector
+        (docs/assumptions.md §27).  ``False``: the vehicle alone (``m_p`` appears
+        nowhere), the part of the model the generated code evaluates first, unchanged
+        from before the payload existed; M and F are linear in ``m_p``, so the whole
+        model is that part plus ``m_p`` times the derivative with respect to ``m_p``
+        (:func:`generate_module_source`).
+    """
     t = me.dynamicsymbols._t
     x, y, z, phi, theta, psi, q1 = me.dynamicsymbols("x y z phi theta psi q1")
     vx, vy, vz, wx, wy, wz, dq1 = me.dynamicsymbols("vx vy vz wx wy wz dq1")
@@ -80,7 +93,7 @@ def derive_equations() -> KaneEquations:
     T, tau_x, tau_y, tau_z, tau_j, fe_x, fe_y, fe_z = inputs
     params = sp.symbols(PARAM_NAMES, positive=True)
     (m_q, I_x, I_y, I_z, m_1, I_x1, I_y1, I_z1,
-     m_2, I_x2, I_y2, I_z2, L_1, L_2, g) = params
+     m_2, I_x2, I_y2, I_z2, L_1, L_2, g, m_p) = params
 
     N = me.ReferenceFrame("N")                     # world, z up
     # Body->world R = Rz(psi) Ry(theta) Rx(phi): the paper's matrix.
@@ -110,11 +123,13 @@ def derive_equations() -> KaneEquations:
         me.RigidBody("link1", C1, B, m_1, (me.inertia(B, I_x1, I_y1, I_z1), C1)),
         me.RigidBody("link2", C2, L, m_2, (me.inertia(L, I_x2, I_y2, I_z2), C2)),
     ]
+    if payload:
+        bodies.append(me.Particle("payload", E, m_p))          # held at the end effector
     loads = [
         (Bo, T * B.z - m_q * g * N.z),
         (C1, -m_1 * g * N.z),
         (C2, -m_2 * g * N.z),
-        (E, fe_x * N.x + fe_y * N.y + fe_z * N.z),
+        (E, fe_x * N.x + fe_y * N.y + fe_z * N.z - (m_p * g * N.z if payload else 0)),
         # Joint motor: tau_j about z_1 = -y_b on link 2, the reaction on the body.
         (B, tau_x * B.x + tau_y * B.y + tau_z * B.z + tau_j * B.y),
         (L, -tau_j * B.y),
@@ -188,10 +203,28 @@ def _unpack_lines(eqs: KaneEquations, extra: tuple = ()) -> list[str]:
     return lines
 
 
+def _payload_part(full: sp.Matrix, base: sp.Matrix, m_p: sp.Symbol) -> sp.Matrix:
+    """d(full)/d(m_p), checked to be all of the difference: ``full = base + m_p * it``."""
+    part = full.diff(m_p)
+    if any(e != 0 for e in part.diff(m_p)):
+        raise RuntimeError("the model is not linear in the payload mass")
+    return part
+
+
 def generate_module_source(eqs: KaneEquations | None = None) -> str:
-    """Python source of ``_kane_code.py``: a numba kernel evaluating M and F."""
+    """Python source of ``_kane_code.py``: a numba kernel evaluating M and F.
+
+    The vehicle alone (:func:`derive_equations` with ``payload=False``) is evaluated
+    first, by the same code as before the payload existed (so a run without a payload
+    is the same to the bit); then, only if ``m_p != 0``, ``m_p`` times the payload's
+    part, ``dM/dm_p`` and ``dF/dm_p`` (M and F are linear in ``m_p``).
+    """
     eqs = eqs or derive_equations()
-    M, F = eqs.mass_matrix, eqs.forcing
+    base = derive_equations(payload=False)
+    m_p = eqs.params[-1]
+    M, F = base.mass_matrix, base.forcing
+    Mp = _payload_part(eqs.mass_matrix, M, m_p)
+    Fp = _payload_part(eqs.forcing, F, m_p)
     upper = [(i, j) for i in range(7) for j in range(i, 7)]
     exprs = [M[i, j] for i, j in upper] + list(F)
     replacements, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("c"), optimizations="basic")
@@ -201,7 +234,7 @@ def generate_module_source(eqs: KaneEquations | None = None) -> str:
         "Mass matrix and forcing of the coupled quadrotor-arm model, M(q) du/dt = F.",
         "@numba.njit(cache=True, nogil=True, error_model=\"numpy\", inline=\"always\")\n"
         "def mass_forcing(state, inputs, p, M, F):  # pragma: no cover - compiled",
-        "Fill M (7, 7) and F (7,) for the 14-state, 8-input, 15-parameter vectors.",
+        "Fill M (7, 7) and F (7,) for the 14-state, 8-input, 16-parameter vectors.",
         module="numba",
     )
     lines += _unpack_lines(eqs)
@@ -213,6 +246,19 @@ def generate_module_source(eqs: KaneEquations | None = None) -> str:
         lines.append(f"    {target} = {printer.doprint(expr)}")
     for i, expr in enumerate(reduced[n_upper:]):
         lines.append(f"    F[{i}] = {printer.doprint(expr)}")
+    entries = [("M", i, j, Mp[i, j]) for i, j in upper if Mp[i, j] != 0] + [
+        ("F", i, None, Fp[i]) for i in range(7) if Fp[i] != 0]
+    rep_p, red_p = sp.cse([e[3] for e in entries], symbols=sp.numbered_symbols("d"),
+                          optimizations="basic")
+    lines.append("    if m_p != 0.0:  # the payload at the end effector: m_p * d(M, F)/dm_p")
+    lines += [f"        {sym} = {printer.doprint(expr)}" for sym, expr in rep_p]
+    for (name, i, j, _), expr in zip(entries, red_p, strict=True):
+        if name == "F":
+            lines.append(f"        F[{i}] += m_p*({printer.doprint(expr)})")
+        else:
+            lines.append(f"        M[{i}, {j}] += m_p*({printer.doprint(expr)})")
+            if i != j:
+                lines.append(f"        M[{j}, {i}] = M[{i}, {j}]")
     return "\n".join(lines) + "\n"
 
 
@@ -227,19 +273,31 @@ def generate_jacobian_source(eqs: KaneEquations | None = None) -> str:
     would cost more than it saves).
     """
     eqs = eqs or derive_equations()
+    base = derive_equations(payload=False)
+    m_p = eqs.params[-1]
     acc = sp.symbols("a0:7")
     states, inputs = list(eqs.states), list(eqs.inputs)
-    blocks = {
-        "dF_dx": eqs.forcing.jacobian(states),
-        "dF_du": eqs.forcing.jacobian(inputs),
-        "dMa_dx": (eqs.mass_matrix * sp.Matrix(acc)).jacobian(states),
-        "dqdot_dx": eqs.qdot.jacobian(states),
-        "dee_dx": eqs.end_effector.jacobian(states),
-    }
+
+    def blocks_of(e: KaneEquations) -> dict:
+        return {
+            "dF_dx": e.forcing.jacobian(states),
+            "dF_du": e.forcing.jacobian(inputs),
+            "dMa_dx": (e.mass_matrix * sp.Matrix(acc)).jacobian(states),
+            "dqdot_dx": e.qdot.jacobian(states),
+            "dee_dx": e.end_effector.jacobian(states),
+        }
+
+    blocks = blocks_of(base)            # the vehicle alone, then the payload's part
+    full = blocks_of(eqs)
+    parts = {name: _payload_part(full[name], m, m_p) for name, m in blocks.items()}
     entries = [(name, i, j, m[i, j]) for name, m in blocks.items()
                for i in range(m.rows) for j in range(m.cols) if m[i, j] != 0]
     replacements, reduced = sp.cse([e[3] for e in entries], symbols=sp.numbered_symbols("c"),
                                    optimizations="basic")
+    extra = [(name, i, j, m[i, j]) for name, m in parts.items()
+             for i in range(m.rows) for j in range(m.cols) if m[i, j] != 0]
+    rep_p, red_p = sp.cse([e[3] for e in extra], symbols=sp.numbered_symbols("d"),
+                          optimizations="basic")
     printer = _KernelPrinter({"fully_qualified_modules": True})
     lines = _header(
         "Exact Jacobians of the coupled quadrotor-arm model (for linearisation).",
@@ -252,6 +310,10 @@ def generate_jacobian_source(eqs: KaneEquations | None = None) -> str:
     lines += [f"    {sym} = {printer.doprint(expr)}" for sym, expr in replacements]
     for (name, i, j, _), expr in zip(entries, reduced, strict=True):
         lines.append(f"    {name}[{i}, {j}] = {printer.doprint(expr)}")
+    lines.append("    if m_p != 0.0:  # the payload at the end effector: m_p * d(...)/dm_p")
+    lines += [f"        {sym} = {printer.doprint(expr)}" for sym, expr in rep_p]
+    for (name, i, j, _), expr in zip(extra, red_p, strict=True):
+        lines.append(f"        {name}[{i}, {j}] += m_p*({printer.doprint(expr)})")
     lines.append(f"    return {', '.join(blocks)}")
     return "\n".join(lines) + "\n"
 

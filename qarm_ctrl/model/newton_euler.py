@@ -108,6 +108,7 @@ def reaction_wrench(
     ddq1: float,
     fe: ArrayLike,
     params: QuadArmParams,
+    payload: float = 0.0,
 ) -> ReactionWrench:
     r"""Reaction wrench of the arm on the quadrotor, by the paper's Newton-Euler recursion.
 
@@ -137,6 +138,12 @@ def reaction_wrench(
 
     and :math:`f = -F_1`, :math:`n = -\mu_1`, :math:`\tau_j = z_1 \cdot \mu_2`.
 
+    A payload (docs/assumptions.md §27), a point mass :math:`m_p` held at the end
+    effector, is one more body at the end of the chain: the end effector pushes it
+    with :math:`m_p(\dot v_E + g e_3)`, :math:`\dot v_E = \dot v_1 + \dot\omega_2
+    \times d_{1,2} + \omega_2 \times (\omega_2 \times d_{1,2})`, which adds to
+    :math:`F_e` (both act at the end effector).
+
     Parameters
     ----------
     R : array_like, shape (3, 3)
@@ -153,6 +160,8 @@ def reaction_wrench(
         Force applied TO the end effector by the environment, world axes [N]
         (the paper's :math:`F_e` is :math:`-f_e`).
     params : QuadArmParams
+    payload : float
+        A point mass [kg] held at the end effector.
 
     Returns
     -------
@@ -218,6 +227,9 @@ def reaction_wrench(
     dv1 = dV + np.cross(dw1, d_bm1) + np.cross(w1, np.cross(w1, d_bm1))
     w2 = w1 + dq1 * z1
     dw2 = dw1 + ddq1 * z1 + np.cross(w1, dq1 * z1)  # docs/assumptions.md §2
+    if payload:   # the payload at the end effector: its inertial force and weight
+        a_e = dv1 + np.cross(dw2, d_12) + np.cross(w2, np.cross(w2, d_12))
+        Fe = Fe + float(payload) * (a_e + g * _E3)
 
     # Inward recursion (docs/assumptions.md §1), link 2: the paper's F_2 and mu_2 equations.
     # F_2 is the force of link 1 on link 2 at the joint, mu_2 the moment about
@@ -257,6 +269,7 @@ def newton_euler_wrench(
     state_dot: ArrayLike,
     fe: ArrayLike,
     params: QuadArmParams,
+    payload: float = 0.0,
 ) -> ReactionWrench:
     r""":func:`reaction_wrench` for a 14-state and its time derivative.
 
@@ -277,6 +290,8 @@ def newton_euler_wrench(
     fe : array_like, shape (3,)
         Force applied TO the end effector, world axes [N].
     params : QuadArmParams
+    payload : float
+        A point mass [kg] held at the end effector (:func:`reaction_wrench`).
 
     Returns
     -------
@@ -296,7 +311,7 @@ def newton_euler_wrench(
     xd = _as_state(state_dot, "state_dot")
     R = rotation_zyx(x[3], x[4], x[5])
     return reaction_wrench(
-        R, R @ x[9:12], R @ xd[9:12], xd[6:9], x[12], x[13], xd[13], fe, params
+        R, R @ x[9:12], R @ xd[9:12], xd[6:9], x[12], x[13], xd[13], fe, params, payload
     )
 
 
@@ -307,6 +322,7 @@ def quadrotor_residual(
     tau_body: ArrayLike,
     fe: ArrayLike,
     params: QuadArmParams,
+    payload: float = 0.0,
 ) -> FloatArray:
     r"""Residual of the quadrotor's own Newton-Euler equations with the arm's reaction.
 
@@ -336,6 +352,8 @@ def quadrotor_residual(
     fe : array_like, shape (3,)
         Force applied TO the end effector, world axes [N].
     params : QuadArmParams
+    payload : float
+        A point mass [kg] held at the end effector (:func:`reaction_wrench`).
 
     Returns
     -------
@@ -355,7 +373,7 @@ def quadrotor_residual(
     x = _as_state(state, "state")
     xd = _as_state(state_dot, "state_dot")
     tau_body = _vec3(tau_body, "tau_body")
-    w = newton_euler_wrench(x, xd, fe, params)
+    w = newton_euler_wrench(x, xd, fe, params, payload)
     R = rotation_zyx(x[3], x[4], x[5])
     I = np.diag([params.I_x, params.I_y, params.I_z])
     omega, domega = x[9:12], xd[9:12]

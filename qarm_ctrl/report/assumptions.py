@@ -476,4 +476,24 @@ rotational components (p_g, q_g, r_g) and its variation over the vehicle's size 
 modelled: the turbulence enters only as the air velocity in §25's drag. Each component
 is sampled exactly from its forming filter on a fixed grid and joined linearly, seeded
 per component, so the field does not depend on the integrator.
+
+**§27 A payload picked up mid-run.** The paper's arm carries nothing. Decision (issue 12
+item 7, `[payload] mass, time, velocity` in a scenario; `qarm_ctrl/model/derivation.py`,
+`model/coupled.py`): the payload is a point mass at the end effector (no inertia of its
+own, no offset from the tip), added to the Kane model as a particle, so link 2's own
+mass, centre of mass and inertia stay Table 2's. The grab at `time` is instantaneous and
+perfectly inelastic: from then on the payload moves with the end effector. During the
+grab only the contact impulse between end effector and payload is impulsive — thrust,
+gravity and the prescribed joint's torque are finite, and the joint's impulse is
+internal to the vehicle — so the linear and angular momentum of vehicle plus payload
+are conserved, and with them the generalised momentum of the rigid-body rows:
+M⁺u⁺ = M⁻u⁻ + J_Eᵀ m_p v_p (v_p the payload's velocity before, at rest by default). The
+joint is prescribed in the scenarios, so its servo keeps q̇₁ through the grab and takes
+the joint row's impulse (with a torque-driven joint all seven rows would be conserved;
+`pickup_jump(joint="torque")`). Positions do not jump. The kinetic energy lost is the
+inelastic collision's. The controllers are not told: they keep the nominal model (the
+command law's nominal mass, the observer's nominal inertias), as a vehicle that
+grabs an unknown load would. Only the compiled engine models it; a run shortened below the
+pick-up time (`simulate(duration=)`) ends before it, while a scenario file's pick-up
+must lie inside its own run.
 '''

@@ -56,8 +56,10 @@ from qarm_ctrl.model.coupled import (
     PRESCRIBED_INPUT_NAMES,
     STATE_NAMES,
     end_effector_kernel,
+    pickup_jump,
     prescribed_state_derivative_force_work,
     prescribed_state_derivative_work,
+    with_payload,
 )
 from qarm_ctrl.model.kinematics import end_effector_position
 from qarm_ctrl.model.plant import PLANT_OUTPUT_NAMES
@@ -1424,6 +1426,18 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
         t_grid, is_output = t_out, np.ones(t_out.size, dtype=bool)
         kinds = np.zeros(t_out.size, dtype=np.int64)
         grid_hooks = np.zeros(0, dtype=np.int64)
+    # A payload grabbed mid-run (scenarios.Payload): a grid point at t_pick, where the
+    # run is split, the plant's velocities jump (model.coupled.pickup_jump) and its
+    # parameters switch (model.coupled.with_payload).  Not an output time unless it is one.
+    pick = None
+    pl = sc.payload
+    if pl is not None and pl.mass > 0.0 and pl.time < t_grid[-1]:
+        pick = int(np.searchsorted(t_grid, pl.time))
+        if abs(t_grid[pick] - pl.time) > 1e-12 * max(1.0, pl.time):
+            t_grid = np.insert(t_grid, pick, pl.time)
+            is_output = np.insert(is_output, pick, False)
+            kinds = np.insert(kinds, pick, 0)
+            grid_hooks = grid_hooks + (grid_hooks >= pick)
     t_out = t_grid
     m = t_out.size
     sig_out = np.full((m, nsig), np.nan)
@@ -1452,7 +1466,16 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     hooked = (_HookDriver(hook, lay, drive, held, pending, hook_times) if hook is not None
               else None)
     shown = 0.0
+    pp = lay.pp
+    if pick is not None and pick > 0:
+        segments = [piece for a, b in segments for piece in (
+            ((a, pick), (pick, b)) if a < pick < b else ((a, b),))]
     for a, b in segments:
+        if pick is not None and a == pick:
+            n_plant = len(lay.plant_states)
+            X[:n_plant] = pickup_jump(X[:n_plant], ctrl.params, mass=pl.mass,
+                                      payload_velocity=pl.velocity, joint="prescribed")
+            pp = with_payload(lay.pp, pl.mass)
         if hooked is not None and a in hook_at:
             hooked.sample(t_out[a], X)
         flags = kinds[a:b + 1].copy()
@@ -1462,7 +1485,7 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
             flags[-1] = 0                # sampled at the next segment's start, after the hook
         chunk = np.empty((b - a + 1, nsig))
         k, acc, rej, status, t_stop, _ = _integrate(
-            X, t_out[a:b + 1], lay.pp, prog, lay.ci, lay.cv, lay.kv, svec, lay.rec,
+            X, t_out[a:b + 1], pp, prog, lay.ci, lay.cv, lay.kv, svec, lay.rec,
             lay.angles, lay.positions, limits, rtol, atol, step, hmin, max_steps, chunk, X_end,
             counts, flags, zpi, zpv, zai, zav, held, pending, cfg, src, lay.peaks,
             peak_val, *sn)
@@ -2144,6 +2167,9 @@ def simulate(
         raise ValueError(f"max_steps = {max_steps!r}: must be a positive integer")
     rtol, atol = _check_positive(rtol, "rtol"), _check_positive(atol, "atol")
     params = params or QuadArmParams()
+    if sc.payload is not None and engine != "fast":
+        raise ValueError("payload: the payload is modelled by engine='fast' only "
+                         "(docs/simulation.md, section 2.4)")
     if sc.wind is not None and engine != "fast":
         raise ValueError("wind: the wind is modelled by engine='fast' only "
                          "(docs/simulation.md, section 2.3)")

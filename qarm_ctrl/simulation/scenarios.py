@@ -47,7 +47,46 @@ from qarm_ctrl.simulation.contact import CONTACT_KEYS, Contact
 from qarm_ctrl.simulation.signals import Signal, _check_finite_rows
 from qarm_ctrl.simulation.wind import WIND_KEYS, Wind
 
-__all__ = ["Scenario", "SCENARIO_NAMES", "STARTS", "load_scenario", "scenario_names"]
+__all__ = ["Scenario", "SCENARIO_NAMES", "STARTS", "load_scenario", "scenario_names",
+           "Payload", "PAYLOAD_KEYS"]
+
+#: Keys of a scenario's ``[payload]`` table.
+PAYLOAD_KEYS = ("mass", "time", "velocity")
+
+
+@dataclass(frozen=True)
+class Payload:
+    """A point mass the end effector grabs at ``time`` and holds to the end of the run
+    (docs/assumptions.md §27; the engine: docs/simulation.md §2.4).
+
+    Parameters
+    ----------
+    mass : float
+        m_p [kg], finite and >= 0.
+    time : float
+        The pick-up time t_pick [s], >= 0 (and, in a scenario file, before its end).
+    velocity : tuple of 3 float
+        The payload's velocity just before the grab, world axes [m/s] (default at rest).
+    """
+
+    mass: float
+    time: float
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        for key in ("mass", "time"):
+            v = getattr(self, key)
+            if (isinstance(v, bool) or not isinstance(v, (int, float))
+                    or not math.isfinite(v) or v < 0.0):
+                unit = "kg" if key == "mass" else "s"
+                raise ValueError(f"payload.{key} = {v!r}: must be a finite number >= 0 "
+                                 f"[{unit}]")
+            object.__setattr__(self, key, float(v))
+        object.__setattr__(self, "velocity", _vec3(self.velocity, "payload.velocity"))
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``[payload]`` table."""
+        return {"mass": self.mass, "time": self.time, "velocity": list(self.velocity)}
 
 _SECTIONS = {
     "initial": ("position", "psi"),
@@ -57,6 +96,7 @@ _SECTIONS = {
     "disturbance": ("torque",),
     "contact": CONTACT_KEYS,
     "wind": WIND_KEYS,
+    "payload": PAYLOAD_KEYS,
 }
 _TOP = ("name", "description", "duration", "gains", "controllers", "start")
 #: How the controllers start (docs/assumptions.md §23): ``"cold"`` (every controller
@@ -126,6 +166,8 @@ class Scenario:
     #: Steady wind, a 1-cosine gust and Dryden turbulence
     #: (:class:`~qarm_ctrl.simulation.wind.Wind`); None: still air.
     wind: Wind | None = None
+    #: A payload grabbed mid-run (:class:`Payload`); None: none.
+    payload: Payload | None = None
     source: str = field(default="", compare=False)
 
     def __post_init__(self) -> None:
@@ -314,6 +356,8 @@ class Scenario:
             out["contact"] = self.contact.to_dict()
         if self.wind is not None:
             out["wind"] = self.wind.to_dict()
+        if self.payload is not None:
+            out["payload"] = self.payload.to_dict()
         return out
 
     @classmethod
@@ -413,6 +457,22 @@ class Scenario:
                 kw["wind"] = Wind.from_dict(sec["wind"])
             except (TypeError, ValueError) as exc:
                 raise ValueError(f"{source}: {exc}") from None
+        if "payload" in data:
+            pl = sec["payload"]
+            missing = [k for k in ("mass", "time") if k not in pl]
+            if missing:
+                raise ValueError(f"{source}: [payload] needs {', '.join(missing)} "
+                                 f"(keys: {', '.join(PAYLOAD_KEYS)})")
+            try:
+                kw["payload"] = Payload(pl["mass"], pl["time"],
+                                        pl.get("velocity", (0.0, 0.0, 0.0)))
+            except (TypeError, ValueError) as exc:
+                raise ValueError(f"{source}: {exc}") from None
+            end = kw.get("duration", cls.duration)
+            if not kw["payload"].time < end:
+                raise ValueError(f"{source}: payload.time = {kw['payload'].time:g}: the "
+                                 f"pick-up must be inside the run, 0 <= time < duration "
+                                 f"= {end:g} s")
         if "waypoints" in sec["arm"] and "q1" not in sec["arm"]:
             try:
                 kw["q1"] = _real(sec["arm"]["waypoints"][0][1], "arm.waypoints")
