@@ -860,19 +860,10 @@ class Design:
                                  f"{', '.join(ANALYSIS_POINTS)}")
             out = _estimator_margins(self, ctrl, points, q)
         elif self.digital.multirate:
-            from qarm_ctrl.analysis.sampled import (
-                closed_loop_poles,
-                delay_search_ticks,
-                multirate_margins,
-            )
+            from qarm_ctrl.analysis.sampled import delay_search_ticks, multirate_point_margins
 
-            if point is not None and point not in ANALYSIS_POINTS:
-                raise ValueError(f"point = {point!r}: must be one of "
-                                 f"{', '.join(ANALYSIS_POINTS)}")
-            poles = closed_loop_poles(ctrl, self.digital, q)
             n = delay_search_ticks(self.digital, self.requirements.delay_margin_s)
-            out = {p: multirate_margins(p, ctrl, self.digital, q, poles=poles,
-                                        max_delay_ticks=n) for p in points}
+            out = multirate_point_margins(ctrl, self.digital, q, points, max_delay_ticks=n)
         else:
             out = {p: allmargin(loop_transfer(p, ctrl=ctrl, q1=q, digital=self.digital,
                                               sensors=self.sensors,
@@ -944,7 +935,9 @@ class Design:
 
     def robustness_map(self, axis: str = "pitch", **options) -> RobustnessMap:
         """The observer's robustness map for one axis
-        (:func:`~qarm_ctrl.analysis.robustness.robustness_map`).
+        (:func:`~qarm_ctrl.analysis.robustness.robustness_map`); of the sampled axis
+        loop (the attitude group's period and computation delay) when :attr:`digital`
+        is sampled, unless ``sample_times`` is given.
 
         Parameters
         ----------

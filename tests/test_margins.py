@@ -835,6 +835,27 @@ def test_factored_and_realisation_evaluations_agree(monkeypatch):
     assert allmargin(control.c2d(control.ss(loops[0]), 0.01)).evaluation == "state space"
 
 
+def test_discrete_disk_margin_peak_at_z_minus_one_is_found():
+    """The disk margin's peak of a discrete loop can sit at the Nyquist frequency
+    (z = -1), the end of its frequency axis, which the grid need not reach.  L = 0.5/z:
+    S = z/(z + 0.5), |S - 1/2| is 1.5 at z = -1 (its maximum on the unit circle: by hand,
+    |S - 1/2| = |z - 0.5|/(2|z + 0.5|)), so alpha = 2/3; and a dense evaluation of a
+    second-order loop agrees (1e-6)."""
+    import control
+
+    from qarm_ctrl.analysis.margins import allmargin
+
+    dt = 0.1
+    m = allmargin(control.tf([0.5], [1.0, 0.0], dt))
+    assert m.disk_margin == pytest.approx(2.0 / 3.0, rel=1e-12)
+    assert m.disk_frequency == pytest.approx(math.pi / dt, rel=1e-12)
+    L = control.tf([0.3, 0.15], [1.0, -0.2, 0.0], dt)
+    w = np.linspace(0.0, math.pi / dt, 200001)
+    Lw = np.array([complex(L(z)) for z in np.exp(1j * w[::100] * dt)])
+    dense = 1.0 / np.abs(1.0 / (1.0 + Lw) - 0.5).max()
+    assert allmargin(L).disk_margin == pytest.approx(dense, rel=1e-6)
+
+
 def test_discrete_phase_crossover_at_z_minus_one_is_reported():
     """A discrete loop's Nyquist curve ends on the real axis at z = -1; L(-1) < 0 is a
     phase crossover at pi/dt even when the frequency grid stops short of it.

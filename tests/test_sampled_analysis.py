@@ -102,7 +102,11 @@ def test_500_125_gain_and_delay_margins_are_the_periodic_loops(m125):
     lifted = allmargin(L)
     assert ax.approximate == ()
     assert np.allclose(ax.phase_margin, lifted.phase_margin, rtol=1e-12)
-    assert ax.disk_margin == lifted.disk_margin > 0
+    # the disk margin's peak is at the lifted Nyquist frequency (allmargin's grid stopped
+    # short of it before; a dense evaluation gives 0.10179 there)
+    assert ax.disk_margin == pytest.approx(lifted.disk_margin, rel=1e-9)
+    assert ax.disk_margin == pytest.approx(0.101786, abs=1e-6)
+    assert ax.disk_frequency == pytest.approx(math.pi / 0.008, rel=1e-9)
     assert ax.delay_ticks == 4 and ax.binding_delay_margin == pytest.approx(0.006)
     # ay: no whole-tick delay up to the searched 20 ticks (40 ms) destabilises
     ay = margins["ay"]
@@ -235,8 +239,41 @@ def test_survey_of_a_sampled_design_is_the_sampled_loop(hover, fp):
     r = s.get(gains=d.name, controller=d.controller, derivative="error", q1=0.0,
               point="tau_y")
     if fp == 500.0:
-        assert r.margins.to_dict() == allmargin(d.loop("tau_y", 0.0)).to_dict()
+        ref = allmargin(d.loop("tau_y", 0.0))
+        for k in ("binding_gain_margin", "binding_phase_margin", "binding_pm_frequency",
+                  "binding_delay_margin", "disk_margin"):
+            assert getattr(r.margins, k) == pytest.approx(getattr(ref, k), rel=1e-9), k
         assert 1.0 < r.ms < 2.0
+
+
+@pytest.mark.parametrize("changes, points", [
+    ({"digital.computation_delay": True}, ("T", "tau_x", "ay")),
+    ({"digital.position_rate": 125.0}, ("tau_y", "ax")),
+    ({"params.tau_m": 0.02, "digital.position_rate": 250.0}, ("T", "az")),
+])
+def test_the_survey_opens_the_sampled_wiring_as_loop_transfer_does(hover, changes, points):
+    """The survey samples the wiring once and opens it at each point (_Prepared):
+    L(z) equals loop_transfer's on the unit circle (1e-10 relative; with lagging rotors
+    the wrench points fall back to it) and the tick loops equal those periodic_margins
+    breaks (1e-12)."""
+    from qarm_ctrl.analysis.sampled import _Prepared
+
+    d = hover.replace("digital.attitude_rate", 500.0, *[x for kv in changes.items()
+                                                       for x in kv])
+    ctrl = d.controller_blocks()
+    prep = _Prepared(ctrl, d.digital, Q1)
+    for p in points:
+        mine, ref = prep.loop(p), loop_transfer(p, ctrl=ctrl, q1=Q1, digital=d.digital)
+        assert mine.dt == ref.dt
+        z = np.exp(1j * np.geomspace(0.01, 0.99 * math.pi, 25))
+        a = np.array([complex(mine(x)) for x in z])
+        b = np.array([complex(ref(x)) for x in z])
+        assert np.allclose(a, b, rtol=1e-10, atol=0), p
+        if d.digital.multirate:
+            for t1, t2 in zip(prep.ticks(p), _break_ticks(ctrl, d.digital, Q1, p),
+                              strict=True):
+                for m1, m2 in zip(t1, t2, strict=True):
+                    assert np.allclose(m1, m2, rtol=0, atol=1e-12), p
 
 
 def test_check_of_the_unstable_multirate_design_fails_stability(m100):
@@ -253,3 +290,49 @@ def test_check_of_the_unstable_multirate_design_fails_stability(m100):
     # the continuous design's check at the same pose: stable
     continuous = Design.paper("hover").replace(arm_angles_deg=(-90.0,))
     assert continuous.check(points=["tau_y"]).worst[0].passed
+
+
+def test_robustness_map_of_a_sampled_design_is_its_sampled_axis_loop(hover):
+    """A sampled design's map is of its sampled axis loop (the attitude period and
+    computation delay; a slower position group does not enter the axis loop).  By hand,
+    at a low observer bandwidth (3 rad/s, nominal inertia): the hold costs T/2 of delay
+    margin (2 %), and a computation delay one more T exactly (a pure delay in the loop,
+    1e-9)."""
+    kw = dict(ratios=[1.0], bandwidths=[3.0])
+    cont = hover.robustness_map("pitch", **kw)
+    fast = hover.replace("digital.attitude_rate", 500.0)
+    late = fast.replace("digital.computation_delay", True)
+    multi = fast.replace("digital.position_rate", 100.0)
+    m, md, mm = (d.robustness_map("pitch", **kw) for d in (fast, late, multi))
+    assert (m.sample_times, m.computation_delay) == ((0.002,), False)
+    assert (md.sample_times, md.computation_delay) == ((0.002,), True)
+    dm, dmd, dmc = (float(x.delay_margin.ravel()[0]) for x in (m, md, cont))
+    assert dmc - dm == pytest.approx(0.001, rel=0.02)
+    assert dm - dmd == pytest.approx(0.002, abs=1e-9)
+    assert np.array_equal(mm.delay_margin, m.delay_margin)
+    # an explicit choice wins
+    assert fast.robustness_map("pitch", sample_times=(None,), **kw).sample_times == (None,)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fp, delay, q1", [(125.0, False, Q1), (250.0, True, 0.5),
+                                           (100.0, False, 0.5)])
+def test_the_survey_gain_scan_is_periodic_margins(hover, fp, delay, q1):
+    """The survey's gain margins (stacked scan on the gain-dependent part of the loop)
+    and whole-tick delay margins are periodic_margins' own (its grid, its bisection:
+    the same numbers, 1e-9 dB after the round trip through a ratio), at every point."""
+    from qarm_ctrl.analysis.sampled import multirate_point_margins
+
+    d = hover.replace("digital.attitude_rate", 500.0, "digital.position_rate", fp,
+                      "digital.computation_delay", delay)
+    ctrl = d.controller_blocks()
+    mine = multirate_point_margins(ctrl, d.digital, q1, ("T", "tau_y", "ax", "ay"),
+                                   max_delay_ticks=8)
+    for p, m in mine.items():
+        ref = periodic_margins(p, ctrl=ctrl, digital=d.digital, q1=q1, max_delay_ticks=8)
+        assert m.stable == ref.stable and m.spectral_radius == pytest.approx(
+            ref.spectral_radius, rel=1e-12)
+        g = np.asarray(m.gain_margin)
+        assert _db(g.max()) == pytest.approx(ref.gain_margin_db, abs=1e-9)
+        assert _db(g.min()) == pytest.approx(ref.gain_reduction_margin_db, abs=1e-9)
+        assert m.delay_ticks == ref.delay_ticks, p

@@ -962,6 +962,11 @@ def _disk(loop: _Loop, w, Lw, skew: float) -> tuple[float, tuple[float, float], 
             ends.append((abs(1.0 / (1.0 + D) - a), math.inf))
         else:  # 1/(1 + D e^{j theta}) traces a circle: centre 1/(1-D^2), radius |D|/(1-D^2)
             ends.append((abs(1.0 / (1 - D * D) - a) + abs(D) / (1 - D * D), math.inf))
+    else:
+        # The Nyquist frequency pi/dt, z = -1: the grid need not reach it (a peak there
+        # was missed for the lifted multi-rate loops, docs/analysis.md §18).
+        wn = math.pi / loop.dt
+        ends.append((float(peak_fn(complex(loop.scalar(wn)))), wn))
     best_f, best_w = max(ends, key=lambda e: e[0])
     # Interior peaks: refine the three largest local maxima of the sampled curve.
     if fw.size >= 3:

@@ -1321,8 +1321,8 @@ def robustness_map(
     bandwidths=None,
     q_orders=(1,),
     delays=(0.0,),
-    sample_times=(None,),
-    computation_delay: bool = False,
+    sample_times=None,
+    computation_delay: bool | None = None,
     params: QuadArmParams | None = None,
     gains: ControllerGains | None = None,
     config: ControllerConfig | None = None,
@@ -1342,10 +1342,15 @@ def robustness_map(
         Q orders (relative degree ``config.q_relative_degree``, default = order).
     delays : sequence of float
         Input delays :math:`\tau_d \ge 0` [s], exact.
-    sample_times : sequence of (float or None)
-        ``None`` for continuous time; else the controller's sample time [s].
-    computation_delay : bool
-        One sample of computation delay in every sampled loop.
+    sample_times : sequence of (float or None), optional
+        ``None`` for continuous time; else the controller's sample time [s].  By
+        default the design's: its attitude group's period when its ``[digital]`` table
+        is sampled (the axis's loop is the attitude group's: a slower position group
+        does not enter it), else continuous, ``(None,)``.
+    computation_delay : bool, optional
+        One sample of computation delay in every sampled loop; by default the
+        design's ``digital.computation_delay`` when the sample times are the design's,
+        else False.
     params, gains, config
         As for :func:`axis_loop`.
     loop : {"pid+dob", "dob"}
@@ -1384,6 +1389,12 @@ def robustness_map(
     from qarm_ctrl.design import resolve_design
 
     params, gains, config = resolve_design(design, params, gains, config)
+    digital = getattr(design, "digital", None)
+    own = sample_times is None and digital is not None and digital.sampled
+    if sample_times is None:
+        sample_times = (1.0 / digital.attitude_rate,) if own else (None,)
+    if computation_delay is None:
+        computation_delay = bool(own and digital.computation_delay)
     ax = _setup(axis, params, gains, config, loop)
     rat = _vector(np.geomspace(0.2, 5, 41) if ratios is None else ratios, "ratios")
     bws = _vector(np.geomspace(0.3, 300, 41) if bandwidths is None else bandwidths,

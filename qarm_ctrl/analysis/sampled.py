@@ -41,7 +41,8 @@ import numpy as np
 from qarm_ctrl.analysis.margins import LoopMargins, _db, _json_number, allmargin
 from qarm_ctrl.controller.digital import DigitalConfig, rate_group
 
-__all__ = ["SampledLoopMargins", "multirate_margins", "closed_loop_poles",
+__all__ = ["SampledLoopMargins", "multirate_margins", "multirate_point_margins",
+           "closed_loop_poles",
            "sampled_stability", "delay_search_ticks", "ZPLANE_TOLERANCE"]
 
 #: Closed-loop eigenvalues with :math:`|z| \ge 1 - ` this count as unstable (marginal
@@ -334,10 +335,197 @@ def multirate_margins(point: str, ctrl, digital: DigitalConfig, q1: float, *,
                       max_delay_ticks=max_delay_ticks)[0]
 
 
+class _Prepared:
+    """One sampled closed loop (controller blocks, digital, arm angle) and each point's
+    loop opened from it: the wiring is sampled once (and once more at the attitude rate
+    for the single-rate approximation of a multi-rate loop), then opened at each point's
+    held command by :func:`~qarm_ctrl.controller.loops.open_at_command` (the point's
+    summing block acts on held signals, so opening the sampled wiring is sampling the
+    opened one: equal to loop_transfer's, tests/test_sampled_analysis.py).  With lagging
+    rotors the wrench points' summing blocks are inside the held vehicle; those points
+    fall back to loop_transfer and periodic_margins."""
+
+    def __init__(self, ctrl, digital: DigitalConfig, q1: float):
+        from qarm_ctrl.controller.loops import sampled_wiring
+        from qarm_ctrl.controller.wiring import closed_loop_wiring
+
+        self.ctrl, self.digital, self.q1 = ctrl, digital, float(q1)
+        wiring = closed_loop_wiring(ctrl, plant="linear", q1=self.q1)
+        self.groups = {b.name: rate_group(b.name) for b in wiring.blocks
+                       if b.role == "controller"}
+        self.producer = {y: b.name for b in wiring.blocks for y in b.outputs}
+        self.sw = sampled_wiring(wiring, digital)
+        closed = self.sw.lifted()
+        A = np.asarray(closed.A, float)
+        self.poles = np.linalg.eigvals(A) if A.shape[0] else np.zeros(0, complex)
+        self.period = float(closed.dt)
+        self.sw1 = (sampled_wiring(wiring, dataclasses.replace(digital, position_rate=0.0))
+                    if digital.multirate else self.sw)
+        self._names = {b.name for b in self.sw.wiring.blocks}
+
+    def group(self, point: str) -> str:
+        """The rate group that writes the point's command."""
+        from qarm_ctrl.controller.loops import ANALYSIS_POINTS
+
+        return self.groups[self.producer[ANALYSIS_POINTS[point][0]]]
+
+    def _opened(self, sw, point: str):
+        from qarm_ctrl.controller.loops import open_at_command
+
+        if f"ap_{point}" not in self._names:
+            return None
+        return dataclasses.replace(sw, wiring=open_at_command(sw.wiring, point))
+
+    def loop(self, point: str):
+        """L at the point: exact at one rate and at a position point (lifted), the
+        single-rate approximation at an attitude point of a multi-rate loop; states with
+        no structural path from its input to its output dropped (exact)."""
+        import control
+
+        from qarm_ctrl.controller.loops import ANALYSIS_POINTS, loop_transfer
+
+        command, plant_side = ANALYSIS_POINTS[point]
+        sw = self.sw if self.group(point) == "position" else self.sw1
+        opened = self._opened(sw, point)
+        if opened is None:
+            return loop_transfer(point, ctrl=self.ctrl, q1=self.q1, digital=self.digital)
+        lifted = opened.lifted()
+        sub = lifted.select([command], [plant_side])
+        A, b, c = (np.asarray(sub.A, float), np.asarray(sub.B, float)[:, 0],
+                   np.asarray(sub.C, float)[0])
+        from qarm_ctrl.analysis.survey import _structural_mask
+
+        keep = _structural_mask(A, b, c)
+        return control.ss(A[np.ix_(keep, keep)], b[keep, None], -c[None, keep],
+                          -np.asarray(sub.D, float), float(lifted.dt), inputs=[plant_side],
+                          outputs=[command], name=f"L_{point}")
+
+    def ticks(self, point: str):
+        """Per base tick of one period: (A, b, c, d) of the loop opened at the point."""
+        from qarm_ctrl.controller.loops import ANALYSIS_POINTS
+
+        opened = self._opened(self.sw, point)
+        if opened is None:
+            return _break_ticks(self.ctrl, self.digital, self.q1, point)
+        command, plant_side = ANALYSIS_POINTS[point]
+        out = []
+        for lp in opened.tick_loops():
+            s = lp.select([command], [plant_side])
+            out.append((np.asarray(s.A, float), np.asarray(s.B, float)[:, 0],
+                        np.asarray(s.C, float)[0], float(np.asarray(s.D)[0, 0])))
+        return out
+
+
+def _batched_radius(ticks, gains: np.ndarray) -> np.ndarray:
+    """Spectral radius over one period for each gain (the delay-free case of
+    periodic_margins' ``_radius``, stacked)."""
+    M = None
+    for A, b, c, d in ticks:
+        with np.errstate(divide="ignore"):
+            f = gains / (1.0 - gains * d)
+        Acl = A[None] + f[:, None, None] * np.outer(b, c)[None]
+        M = Acl if M is None else Acl @ M
+    return np.abs(np.linalg.eigvals(M)).max(axis=1)
+
+
+def _coupled_ticks(ticks):
+    """The ticks restricted to the states structurally reachable from the loop's input
+    and observable at its output in some tick.  The span of the reachable states and of
+    the unobservable ones is invariant under every tick's matrix, and the feedback at
+    the point only adds edges from observable to reachable states, so the closed loop's
+    other eigenvalues do not depend on the gain: for a stable nominal loop, the radius
+    reaches 1 exactly when this part's does."""
+    G = np.zeros(ticks[0][0].shape, dtype=bool)
+    b = np.zeros(G.shape[0], dtype=bool)
+    c = np.zeros(G.shape[0], dtype=bool)
+    for A, bi, ci, _ in ticks:
+        G |= A != 0
+        b |= bi != 0
+        c |= ci != 0
+    reach, seen = b.copy(), c.copy()
+    while True:
+        new = reach | G[:, reach].any(axis=1)
+        if np.array_equal(new, reach):
+            break
+        reach = new
+    while True:
+        new = seen | G[seen, :].any(axis=0)
+        if np.array_equal(new, seen):
+            break
+        seen = new
+    keep = reach & seen
+    return [(A[np.ix_(keep, keep)], bi[keep], ci[keep], d) for A, bi, ci, d in ticks]
+
+
+def _periodic_gains(ticks, chunk: int = 40) -> tuple[float, float]:
+    """(reduction, increase) margins [dB] exactly as periodic_margins finds them: the
+    first grid point of 0.25 dB steps to +-60 dB where the spectral radius is >= 1,
+    refined by bisection on its ``_radius``.  The grid is evaluated stacked, ``chunk``
+    points at a time outward from 0 dB, on the gain-dependent part of the loop
+    (:func:`_coupled_ticks`); the nominal loop must be stable."""
+    from scipy.optimize import brentq
+
+    from qarm_ctrl.controller.loops import _radius
+
+    part = _coupled_ticks(ticks)
+    out = []
+    for grid in (np.arange(0.0, -60.0 - 1e-9, -0.25), np.arange(0.0, 60.0 + 1e-9, 0.25)):
+        found = None
+        for start in range(1, grid.size, chunk):
+            sub = grid[start:start + chunk]
+            hit = np.nonzero(_batched_radius(part, 10.0 ** (sub / 20.0)) >= 1.0)[0]
+            if hit.size:
+                found = start + int(hit[0])
+                break
+        if found is None:
+            out.append(math.inf if grid[-1] > 0 else -math.inf)
+            continue
+        out.append(float(brentq(lambda v: _radius(ticks, 10 ** (v / 20)) - 1.0,
+                                grid[found - 1], grid[found], xtol=1e-10)))
+    return out[0], out[1]
+
+
+def multirate_point_margins(ctrl, digital: DigitalConfig, q1: float, points=None, *,
+                            max_delay_ticks: int | None = None
+                            ) -> dict[str, SampledLoopMargins]:
+    """:func:`multirate_margins` at several points of one closed loop, its wiring sampled
+    once.
+
+    Parameters
+    ----------
+    ctrl : PaperController
+        The controller blocks.
+    digital : DigitalConfig
+        Multi-rate.
+    q1 : float
+        Arm angle of the linearisation [rad].
+    points : iterable of str, optional
+        Analysis points (all by default).
+    max_delay_ticks : int, optional
+        As for :func:`multirate_margins`.
+
+    Returns
+    -------
+    dict of str to SampledLoopMargins
+    """
+    from qarm_ctrl.controller.loops import ANALYSIS_POINTS
+
+    points = list(ANALYSIS_POINTS) if points is None else list(points)
+    for p in points:
+        if p not in ANALYSIS_POINTS:
+            raise ValueError(f"point = {p!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
+    if not (isinstance(digital, DigitalConfig) and digital.multirate):
+        raise ValueError(f"digital = {digital!r}: multirate_margins needs a multi-rate "
+                         "DigitalConfig (digital.position_rate < digital.attitude_rate)")
+    prep = _Prepared(ctrl, digital, q1)
+    return {p: _multirate(p, ctrl, digital, q1, max_delay_ticks=max_delay_ticks,
+                          prepared=prep)[0] for p in points}
+
+
 def _multirate(point: str, ctrl, digital: DigitalConfig, q1: float, *, poles=None,
-               max_delay_ticks: int | None = None):
+               max_delay_ticks: int | None = None, prepared: _Prepared | None = None):
     """:func:`multirate_margins` and the loop its phase margins are allmargin's of."""
-    from qarm_ctrl.controller.loops import ANALYSIS_POINTS, loop_transfer, periodic_margins
+    from qarm_ctrl.controller.loops import ANALYSIS_POINTS, _radius
 
     if point not in ANALYSIS_POINTS:
         raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
@@ -347,37 +535,38 @@ def _multirate(point: str, ctrl, digital: DigitalConfig, q1: float, *, poles=Non
     q1 = float(q1)
     if max_delay_ticks is None:
         max_delay_ticks = delay_search_ticks(digital)
-    poles, period = closed_loop_poles(ctrl, digital, q1) if poles is None else poles
+    prep = _Prepared(ctrl, digital, q1) if prepared is None else prepared
+    poles, period = (prep.poles, prep.period) if poles is None else poles
     stable, n_bad, n_marg, _ = sampled_stability(poles, period)
     rho = float(np.abs(poles).max()) if poles.size else 0.0
-    per = periodic_margins(point, ctrl=ctrl, digital=digital, q1=q1,
-                           max_delay_ticks=max_delay_ticks)
-    if (per.spectral_radius < 1.0) != (rho < 1.0) and abs(rho - 1.0) > 1e-9:
+    ticks = prep.ticks(point)
+    dt = prep.sw.dt
+    rho_point = _radius(ticks, 1.0)
+    if (rho_point < 1.0) != (rho < 1.0) and abs(rho - 1.0) > 1e-9:
         raise RuntimeError(f"{point}: the lifted closed loop (spectral radius {rho:.9g}) and "
-                           f"the loop reclosed at the point ({per.spectral_radius:.9g}) "
-                           "disagree")
-    loop = loop_transfer(point, ctrl=ctrl, q1=q1, digital=digital)
+                           f"the loop reclosed at the point ({rho_point:.9g}) disagree")
+    loop = prep.loop(point)
     lm = _quiet(allmargin, loop)
-    command = ANALYSIS_POINTS[point][0]
-    lifted = _command_group(ctrl, point, q1, command) == "position"
+    lifted = prep.group(point) == "position"
     approximate = () if lifted else ("phase_margin", "disk_margin", "max_sensitivity")
     gm, gm_w, dm, dm_w = lm.gain_margin, lm.gm_frequency, lm.delay_margin, lm.dm_frequency
+    delay_ticks = 0
     if stable:
-        ticks = _break_ticks(ctrl, digital, q1, point)
         gains, freqs = [], []
-        for g_db in (per.gain_reduction_margin_db, per.gain_margin_db):
+        for g_db in _periodic_gains(ticks):
             if math.isfinite(g_db):
                 k = 10.0 ** (g_db / 20.0)
                 gains.append(k)
                 beyond = 10.0 ** (math.copysign(1e-6, g_db) / 20.0)   # 1e-6 dB past it
-                freqs.append(_mode_frequency(ticks, k * beyond, per.dt))
+                freqs.append(_mode_frequency(ticks, k * beyond, dt))
         gm, gm_w = np.array(gains), np.array(freqs)
-        n = per.delay_ticks
-        if n is None:
-            dm, dm_w = np.array([max_delay_ticks * per.dt]), np.array([math.nan])
+        delay_ticks = next((n for n in range(1, max_delay_ticks + 1)
+                            if _radius(ticks, 1.0, n) >= 1.0), None)
+        if delay_ticks is None:
+            dm, dm_w = np.array([max_delay_ticks * dt]), np.array([math.nan])
         else:
-            dm = np.array([(n - 1) * per.dt])
-            dm_w = np.array([_mode_frequency(ticks, 1.0, per.dt, n)])
+            dm = np.array([(delay_ticks - 1) * dt])
+            dm_w = np.array([_mode_frequency(ticks, 1.0, dt, delay_ticks)])
         exact = _EXACT
     else:
         approximate = tuple(dict.fromkeys(approximate + ("gain_margin", "delay_margin")))
@@ -386,24 +575,25 @@ def _multirate(point: str, ctrl, digital: DigitalConfig, q1: float, *, poles=Non
     if not stable:
         disk = dict(disk_margin=0.0, disk_gain_margin=(1.0, 1.0), disk_phase_margin=0.0,
                     disk_frequency=math.nan)
-    where = (f"the loop lifted over the position period {per.period:g} s (exact: ax_d is "
+    where = (f"the loop lifted over the position period {period:g} s (exact: ax_d is "
              "held over it)" if lifted else
              "the single-rate approximation (position PID at the attitude rate; "
              "approximate)")
     definition = (
         "stable: spectral radius of the closed loop lifted over the period (exact); gain "
         "margins: the constant gains at the held command where the lifted loop's "
-        "spectral radius reaches 1 (exact, periodic_margins); delay margin: the largest "
-        "whole number of base ticks of delay at the held command that keeps it below 1 "
-        f"(exact, in ticks of {per.dt:g} s); phase and disk margins: allmargin of {where}")
+        "spectral radius reaches 1 (exact, as periodic_margins); delay margin: the "
+        "largest whole number of base ticks of delay at the held command that keeps it "
+        f"below 1 (exact, in ticks of {dt:g} s); phase and disk margins: allmargin of "
+        f"{where}")
     fields = {f.name: getattr(lm, f.name) for f in dataclasses.fields(LoopMargins)}
     fields.update(
         gain_margin=_frozen(gm), gm_frequency=_frozen(gm_w), delay_margin=_frozen(dm),
         dm_frequency=_frozen(dm_w), stable=stable, unstable_closed_loop_poles=n_bad,
         marginal_closed_loop_poles=n_marg, stability_method="lifted eigenvalues", **disk)
     return SampledLoopMargins(
-        **fields, point=point, period=per.period, base_dt=per.dt, spectral_radius=rho,
-        delay_ticks=per.delay_ticks, max_delay_ticks=per.max_delay_ticks, exact=exact,
+        **fields, point=point, period=period, base_dt=dt, spectral_radius=rho,
+        delay_ticks=delay_ticks, max_delay_ticks=max_delay_ticks, exact=exact,
         approximate=approximate, definition=definition), loop
 
 
@@ -411,11 +601,3 @@ def _frozen(values) -> np.ndarray:
     a = np.array(values, dtype=float).reshape(-1)
     a.setflags(write=False)
     return a
-
-
-def _command_group(ctrl, point: str, q1: float, command: str) -> str:
-    """The rate group of the block that writes ``command``."""
-    from qarm_ctrl.controller.wiring import closed_loop_wiring
-
-    wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1)
-    return rate_group(wiring.producer(command)[0].name)

@@ -637,6 +637,58 @@ def _sensitivity_peaks_discrete(L) -> tuple[float, float, float, float]:
     return float(peak[0]), float(w_peak[0]), float(peak[1]), float(w_peak[1])
 
 
+def _survey_estimator_closed_loop(label, design, ctrl, q1, points, requirements
+                                  ) -> list[SurveyRow]:
+    """The rows of a sampled design that reads the estimators: Design.margins' own
+    definition for that loop (exact stability, gain and whole-tick delay margins;
+    phase and disk margins where the opened loop is LTI, else NaN), :math:`M_s` where
+    it is LTI (else NaN, which fails ``max_sensitivity`` as unknown)."""
+    from qarm_ctrl.controller.loops import estimator_loop_is_lti, loop_transfer
+    from qarm_ctrl.design import _estimator_margins
+
+    margins = _estimator_margins(design, ctrl, list(points), q1)
+    rows = []
+    for p in points:
+        lm = margins[p]
+        stable = bool(lm.stable)
+        rho = float(lm.spectral_radius)
+        max_re = math.log(rho) / lm.period if rho > 0 else -math.inf
+        ms = w_ms = w_disk = math.nan
+        alpha, (g_lo, g_hi), dpm = 0.0, (1.0, 1.0), 0.0
+        if stable and estimator_loop_is_lti(p, ctrl, design.digital, design.sensors, q1)[0]:
+            L = loop_transfer(p, ctrl=ctrl, q1=q1, digital=design.digital,
+                              sensors=design.sensors, estimators=design.estimators)
+            ms, w_ms, half, w_half = _sensitivity_peaks_discrete(L)
+            alpha, w_disk = 1.0 / half, w_half
+            if lm.disk_margin < alpha:
+                alpha, w_disk = lm.disk_margin, lm.disk_frequency
+            (g_lo, g_hi), dpm = _disk_intercepts(alpha, 0.0)
+        elif stable:
+            alpha, w_disk = lm.disk_margin, lm.disk_frequency
+            (g_lo, g_hi), dpm = (math.nan, math.nan), math.nan
+        rows.append(_row(label, ctrl, q1, p, stable, lm.unstable_closed_loop_poles, max_re,
+                         lm, ms, w_ms, alpha, (g_lo, g_hi), dpm, w_disk, requirements))
+    return rows
+
+
+def _row(label, ctrl, q1, p, stable, n_bad, max_re, lm, ms, w_ms, alpha, g, dpm, w_disk,
+         requirements) -> SurveyRow:
+    up, w_up, lo, w_lo = _one_sided(lm)
+    checks = requirements.check(lm, ms, stable=stable, max_pole_real=max_re)
+    return SurveyRow(
+        gains=label, controller=ctrl.variant, derivative=ctrl.config.derivative,
+        q1=float(q1), point=p, stable=stable, unstable_poles=int(n_bad), max_pole_real=max_re,
+        gm_db=lm.binding_gain_margin_db, gm_frequency=lm.binding_gm_frequency,
+        gm_increase_db=db(up), gm_increase_frequency=w_up,
+        gm_reduction_db=db(lo), gm_reduction_frequency=w_lo,
+        pm_deg=lm.binding_phase_margin, pm_frequency=lm.binding_pm_frequency,
+        dm_s=lm.binding_delay_margin, dm_frequency=lm.binding_dm_frequency,
+        disk_alpha=float(alpha), disk_gain_db=(db(g[0]), db(g[1])),
+        disk_phase_deg=float(dpm), disk_frequency=float(w_disk), ms=ms,
+        ms_frequency=w_ms, n_gain_crossovers=int(lm.phase_margin.size),
+        n_phase_crossovers=int(lm.gain_margin.size), checks=checks, margins=lm)
+
+
 def _survey_sampled_closed_loop(label, ctrl, q1, points, requirements, digital
                                 ) -> list[SurveyRow]:
     r"""The rows of one closed loop of a sampled design, judged on its sampled loop.
@@ -649,27 +701,25 @@ def _survey_sampled_closed_loop(label, ctrl, q1, points, requirements, digital
     """
     from qarm_ctrl.analysis.sampled import (
         _multirate,
-        closed_loop_poles,
+        _Prepared,
         delay_search_ticks,
         sampled_stability,
     )
-    from qarm_ctrl.controller.loops import loop_transfer
 
-    # Each point's loop is loop_transfer's, opened at the held command (not -G/(1 + G)
-    # of the closed loop as in the continuous survey: the ZOH's integrators are not
-    # structural zeros, so that subtraction leaves round-off poles near z = 1 and
-    # spurious phase crossovers at 1e-5 rad/s).
-    single = not digital.multirate
-    poles, period = closed_loop_poles(ctrl, digital, q1)
+    # Each point's loop is opened at its held command from the one sampled wiring
+    # (_Prepared: equal to loop_transfer's), not -G/(1 + G) of the closed loop as in the
+    # continuous survey: the ZOH's integrators are not structural zeros, so that
+    # subtraction would leave round-off poles near z = 1 and spurious phase crossovers.
+    prep = _Prepared(ctrl, digital, q1)
+    poles, period = prep.poles, prep.period
     stable, n_bad, _, max_re = sampled_stability(poles, period)
     n_delay = delay_search_ticks(digital, requirements.delay_margin_s)
     rows = []
     for p in points:
-        if not single:
-            lm, L = _multirate(p, ctrl, digital, q1, poles=(poles, period),
-                               max_delay_ticks=n_delay)
+        if digital.multirate:
+            lm, L = _multirate(p, ctrl, digital, q1, max_delay_ticks=n_delay, prepared=prep)
         else:
-            L = loop_transfer(p, ctrl=ctrl, q1=q1, digital=digital)
+            L = prep.loop(p)
             with np.errstate(divide="ignore", invalid="ignore"):
                 lm = allmargin(L)
             if lm.stable != stable:
@@ -830,7 +880,14 @@ def margin_survey(
             for c in controllers:
                 ctrl = paper_controller(params, g, variant=c, config=cfg)
                 for q1 in angles:
-                    if sampled:
+                    if sampled and digital.uses_estimators:
+                        if design is None:
+                            raise ValueError("digital.estimation = 'estimators': the "
+                                             "survey needs design= (its [sensors] and "
+                                             "[estimators] tables)")
+                        rows += _survey_estimator_closed_loop(label, design, ctrl, q1,
+                                                              points, requirements)
+                    elif sampled:
                         rows += _survey_sampled_closed_loop(label, ctrl, q1, points,
                                                             requirements, digital)
                     else:
