@@ -193,3 +193,24 @@ def test_turbulence_keys_need_turbulence():
     with pytest.raises(ValueError, match="wind.turbulence_seed is given but wind.turbulence "
                                          "is 'none'"):
         Scenario.from_dict({"name": "t", "wind": {"turbulence_seed": 3}})
+
+
+def test_signal_sum_is_the_sum_of_the_terms_everywhere():
+    """Signal.sum (the union of the breakpoints, each term re-expanded about them)
+    against the terms evaluated one by one, before, inside and beyond every term's
+    breakpoints (1e-12 of the values' size); the compiled evaluation of the packed sum
+    (bisection over 2,001 segments) gives the same numbers."""
+    from qarm_ctrl.simulation.signals import Signal, pack_signals, signal_value
+
+    rng = np.random.default_rng(4)
+    terms = [Signal.min_jerk([0.5, 2.0, 5.0], [1.0, 3.0, -0.5]),
+             Signal.table(np.linspace(0.0, 10.0, 2001), rng.normal(0, 1, 2001)),
+             Signal.line(2.0, 0.3),
+             Wind(gust_start=1.0, gust_duration=2.0, gust_amplitude=(4.0, 0, 0)).signals()[0]]
+    total = Signal.sum(terms)
+    t = np.concatenate([np.linspace(-1.0, 12.0, 5001), rng.uniform(0.0, 10.0, 500)])
+    ref = sum(s(t) for s in terms)
+    np.testing.assert_allclose(total(t), ref, atol=1e-12 * np.abs(ref).max())
+    packed = pack_signals([total])
+    got = np.array([signal_value(packed, 0, ti) for ti in t])
+    np.testing.assert_allclose(got, total(t), atol=1e-13 * np.abs(ref).max())
