@@ -20,6 +20,9 @@ the one definition both engines read):
   agreement tests);
 * how the controllers start, ``start``: ``"cold"`` (every state zero, the default)
   or ``"bumpless"`` (:data:`STARTS`, docs/assumptions.md §23);
+* a wall to push (``[contact]``), wind (``[wind]``: steady, a 1-cosine gust, Dryden
+  turbulence; docs/assumptions.md §25-§26) and a payload the end effector grabs
+  mid-run (``[payload] mass, time, velocity``: :class:`Payload`, §27);
 * the gain preset and the controllers the paper compares.
 
 Shipped scenarios (``qarm_ctrl/data/scenarios``): ``"hover-arm"``,
