@@ -1440,7 +1440,6 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
             grid_hooks = grid_hooks + (grid_hooks >= pick)
     t_out = t_grid
     m = t_out.size
-    sig_out = np.full((m, nsig), np.nan)
     X_end = np.empty_like(X)
     sn = (sensing.si, sensing.sf, *sensing.arrays) if sensing is not None else _NO_SENSING
     # Integrate in segments: between the hook's samples (the hook is called at each
@@ -1458,7 +1457,6 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
         segments = [(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:], strict=True)
                     if b > a]
     accepted = rejected = 0
-    written = 1
     status = 0
     step = np.array([1e-3, 1e-4, 0.0])     # the step controller's state (h, err_old, rejected)
     counts = np.zeros(3, dtype=np.int64)
@@ -1470,7 +1468,11 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     if pick is not None and pick > 0:
         segments = [piece for a, b in segments for piece in (
             ((a, pick), (pick, b)) if a < pick < b else ((a, b),))]
-    for a, b in segments:
+    # Each chunk's rows are kept only at the output times (a grid with every base tick
+    # of a run with estimators is 20 times longer than the output grid: the chunk's rows
+    # elsewhere are never written, nor touched); a row two chunks share is the later's.
+    parts, rows = [], []
+    for i_seg, (a, b) in enumerate(segments):
         if pick is not None and a == pick:
             n_plant = len(lay.plant_states)
             X[:n_plant] = pickup_jump(X[:n_plant], ctrl.params, mass=pl.mass,
@@ -1489,8 +1491,13 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
             lay.angles, lay.positions, limits, rtol, atol, step, hmin, max_steps, chunk, X_end,
             counts, flags, zpi, zpv, zai, zav, held, pending, cfg, src, lay.peaks,
             peak_val, *sn)
-        sig_out[a:a + k] = chunk[:k]
-        written = a + k
+        sel = is_output[a:a + k].copy()
+        if status:
+            sel[-1] = True               # the last sample is where the run stopped
+        elif i_seg + 1 < len(segments) and segments[i_seg + 1][0] == a + k - 1:
+            sel[-1] = False              # the next chunk starts there and writes it
+        parts.append(chunk[:k][sel])
+        rows.append(np.arange(a, a + k)[sel])
         accepted += acc
         rejected += rej
         X = X_end.copy()
@@ -1500,11 +1507,9 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
             progress(t_out[a + k - 1], t_out[-1])
         if status:
             break
-    t = t_out[:written].copy()
+    t = t_out[np.concatenate(rows)]
     if status:
         t[-1] = t_stop  # the last sample is where the run stopped
-    keep = is_output[:written].copy()
-    keep[-1] = True
     q = X[lay.quad_first:lay.quad_first + len(_QUADRATURES)]
     exact = {"integrals": {name: float(v) for (name, _, _), v in zip(_QUADRATURES, q,
                                                                     strict=True)},
@@ -1518,7 +1523,7 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     if sensing is not None:
         meta["sensing"] = sensing.summary()
         meta["recorded"] = SIGNALS + SENSING_SIGNALS
-    return sig_out[:written][keep], t[keep], status, meta
+    return np.concatenate(parts), t, status, meta
 
 
 #: The reference the hook reads, in this order.
