@@ -26,6 +26,8 @@ See docs/simulation.md §1.7.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 
@@ -180,10 +182,11 @@ class SensingSetup:
         SensingSetup
         """
         from qarm_ctrl.model.kinematics import STATE_NAMES
-        from qarm_ctrl.sensing.kernels import TICK_INT, complementary_arrays, kalman_arrays
+        from qarm_ctrl.sensing.kernels import TICK_INT
 
         base = check_sensing(sensors, digital)
-        cf, kf = estimators.build(sensors, g=g)
+        cf, kf, gains, M, F, G, K, Fpow = _filters(dataclasses.replace(sensors, seed=0),
+                                                   estimators, float(g))
         # one period more than the run: a stream's prefix does not depend on its length
         streams = {k: sensors.stream(k, duration + 2.0 / base)
                    for k in ("gyro", "accel", "heading", "position")}
@@ -194,12 +197,10 @@ class SensingSetup:
                       dtype=np.int64)
         si[:5] = (ticks["heading"], n_fix, ticks["encoder"], delay, delay // n_fix + 2)
         si[5:5 + len(_TICK_STATES)] = [STATE_NAMES.index(s) for s in _TICK_STATES]
-        gains, M = complementary_arrays(cf)
         sf = np.concatenate([[g, sensors.gyro.range, sensors.accel.range,
                               sensors.encoder.lsb], gains, [base]])   # (the engine reads base)
         x0 = np.asarray(initial_state, dtype=float)
         cf_x = np.concatenate([x0[3:6], np.zeros(3)])
-        F, G, K, Fpow = kalman_arrays(kf)
         ring = np.zeros((delay + 1, 3, kf.nx))
         ring[0] = kf.initial_state(x0[0:3])
         arrays = (M, cf_x, np.empty(6), F, G, K, Fpow, ring, np.empty((3, kf.nx)),
@@ -310,6 +311,18 @@ class PythonSensing:
         self.hist[k + 1] = est @ kf.F.T + a_world[:, None] * kf.G
         self.hist.pop(k - d, None)            # no fix will correct it any more
         return v
+
+
+@functools.lru_cache(maxsize=32)
+def _filters(sensors: SensorSuite, estimators: EstimatorConfig, g: float):
+    """The filters designed for a suite (its seed set to 0: the design does not depend on
+    it) and their kernels' constant arrays, computed once per suite and settings (the
+    Riccati solutions and matrix exponentials cost about 0.1 s a run under load); the
+    arrays are shared between runs and only read."""
+    from qarm_ctrl.sensing.kernels import complementary_arrays, kalman_arrays
+
+    cf, kf = estimators.build(sensors, g=g)
+    return (cf, kf, *complementary_arrays(cf), *kalman_arrays(kf))
 
 
 def _rotation(phi, theta, psi):
