@@ -336,7 +336,7 @@ def test_margins_with_estimators_exact_where_the_loop_is_lti_and_periodic_otherw
                                       "digital.attitude_rate", 500.0)
     with pytest.raises(ValueError, match=r"repeats every 20 base ticks.*periodic_margins"):
         loop_transfer("tau_x", d)
-    dm = d.margins("tau_z")
+    dm = d.margins("ax")
     assert dm.stable and dm.period == pytest.approx(0.02) and dm.base_dt == 1e-3
     assert dm.spectral_radius == pytest.approx(
         np.abs(np.linalg.eigvals(d.closed_loop().A)).max(), rel=1e-12)

@@ -60,7 +60,7 @@ from qarm_ctrl.params import ControllerGains, QuadArmParams
 
 __all__ = ["ANALYSIS_POINTS", "REFERENCE_INPUTS", "FORCE_INPUTS", "MEASURED", "closed_loop",
            "loop_transfer", "SampledWiring", "sampled_wiring", "open_at_command",
-           "sampled_loop", "PeriodicMargins", "periodic_margins"]
+           "sampled_loop", "PeriodicMargins", "periodic_margins", "estimator_loop_is_lti"]
 
 #: The controller signals every closed loop reports besides the plant's outputs.
 CONTROLLER_OUTPUTS = ("T_cmd", "tau_x_cmd", "tau_y_cmd", "tau_z_cmd", "ax_d", "ay_d", "az_d",
@@ -754,6 +754,7 @@ def _sampling(est: dict, ctrl: PaperController) -> dict:
 def _closed_outputs(loop: SampledLoop, open_at: str | None) -> list[str]:
     outputs = list(loop.plant_outputs) + list(CONTROLLER_OUTPUTS)
     outputs += [s for s in MIXED.values() if s in loop.outputs]
+    outputs += [f"{s}_hat" for s in MEASURED if f"{s}_hat" in loop.outputs]
     if open_at is not None and ANALYSIS_POINTS[open_at][0] not in outputs:
         outputs.append(ANALYSIS_POINTS[open_at][0])
     return outputs
