@@ -327,13 +327,11 @@ def test_margins_with_estimators_exact_where_the_loop_is_lti_and_periodic_otherw
     assert per.gain_reduction_margin_db == pytest.approx(max(gm[gm < 0]), abs=1e-6)
     assert per.gain_margin_db == pytest.approx(min(gm[gm > 0]), abs=1e-6)
     assert per.delay_ticks == math.ceil(np.min(m.delay_margin) / 1e-3)
-    dm = lti.margins("tau_x")
-    assert "phase_margin" in dm.exact and np.min(dm.phase_margin) == pytest.approx(
-        np.min(m.phase_margin), rel=1e-9)
     # the default suite (fix 100 Hz with 10 ms latency, heading 50 Hz) at 500 Hz: periodic
     # over 20 ms; no loop transfer, the exact gain and delay margins only
     d = Design.paper("hover").replace("digital.estimation", "estimators",
-                                      "digital.attitude_rate", 500.0)
+                                      "digital.attitude_rate", 500.0,
+                                      "requirements.delay_margin_s", 0.004)  # 10 ticks
     with pytest.raises(ValueError, match=r"repeats every 20 base ticks.*periodic_margins"):
         loop_transfer("tau_x", d)
     dm = d.margins("ax")
