@@ -378,8 +378,7 @@ class _Prepared:
 
     def loop(self, point: str):
         """L at the point: exact at one rate and at a position point (lifted), the
-        single-rate approximation at an attitude point of a multi-rate loop; states with
-        no structural path from its input to its output dropped (exact)."""
+        single-rate approximation at an attitude point of a multi-rate loop."""
         import control
 
         from qarm_ctrl.controller.loops import ANALYSIS_POINTS, loop_transfer
@@ -391,14 +390,13 @@ class _Prepared:
             return loop_transfer(point, ctrl=self.ctrl, q1=self.q1, digital=self.digital)
         lifted = opened.lifted()
         sub = lifted.select([command], [plant_side])
-        A, b, c = (np.asarray(sub.A, float), np.asarray(sub.B, float)[:, 0],
-                   np.asarray(sub.C, float)[0])
-        from qarm_ctrl.analysis.survey import _structural_mask
-
-        keep = _structural_mask(A, b, c)
-        return control.ss(A[np.ix_(keep, keep)], b[keep, None], -c[None, keep],
-                          -np.asarray(sub.D, float), float(lifted.dt), inputs=[plant_side],
-                          outputs=[command], name=f"L_{point}")
+        # (all the opened loop's states, as loop_transfer's: dropping the structurally
+        # disconnected ones is exact but changed the round-off of L at 1e-5 rad/s enough
+        # for allmargin to find thousands of spurious phase crossovers there)
+        return control.ss(np.asarray(sub.A, float), np.asarray(sub.B, float),
+                          -np.asarray(sub.C, float), -np.asarray(sub.D, float),
+                          float(lifted.dt), inputs=[plant_side], outputs=[command],
+                          name=f"L_{point}")
 
     def ticks(self, point: str):
         """Per base tick of one period: (A, b, c, d) of the loop opened at the point."""
