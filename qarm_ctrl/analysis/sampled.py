@@ -184,9 +184,12 @@ class SampledLoopMargins(LoopMargins):
             lines.append(f"Delay ({tag}): tolerates {self.delay_ticks - 1} tick(s) "
                          f"({self.binding_delay_margin:.6g} s); {self.delay_ticks} tick(s) "
                          f"({self.delay_ticks * self.base_dt:.6g} s) destabilise")
-        tag = ("approximate: the single-rate loop, position PID at the attitude rate"
-               if "phase_margin" in self.approximate else "exact: the loop lifted over "
-               f"{self.period:g} s")
+        if "phase_margin" in self.approximate:
+            tag = "approximate: the single-rate loop, position PID at the attitude rate"
+        elif "phase_margin" in self.exact or math.isfinite(self.disk_margin):
+            tag = f"exact: the loop lifted over {self.period:g} s"
+        else:
+            tag = "not defined: the opened loop is periodic, see the definition"
         lines.append(f"Phase and disk margins ({tag}):")
         if not self.phase_margin.size:
             lines.append("  (no gain crossover)")
