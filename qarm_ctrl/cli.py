@@ -168,12 +168,16 @@ class _Progress:
 
 # -- the design a command works on ------------------------------------------------------
 
-_DESIGN_PREFIXES = ("name", "description", "controller", "arm_angles_deg", "params.", "gains.",
-                    "config.", "requirements.")
+def _design_prefixes() -> tuple[str, ...]:
+    """The design's top-level keys and its tables' prefixes (``params.``, ``mpc.``, ...),
+    from the design module itself, so a new table is settable with ``--set``."""
+    from qarm_ctrl.design import _SECTIONS, _TOP
+
+    return (*_TOP, *(f"{s}." for s in _SECTIONS))
 
 
 def _is_design_key(key: str) -> bool:
-    return any(key == p or (p.endswith(".") and key.startswith(p)) for p in _DESIGN_PREFIXES)
+    return any(key == p or (p.endswith(".") and key.startswith(p)) for p in _design_prefixes())
 
 
 def _design(args: argparse.Namespace, *, default: str = "hover", scenario_keys: bool = False):
@@ -190,9 +194,9 @@ def _design(args: argparse.Namespace, *, default: str = "hover", scenario_keys: 
     design_sets = [(k, v) for k, v in sets if _is_design_key(k)]
     other = {k: v for k, v in sets if not _is_design_key(k)}
     if other and not scenario_keys:
-        raise UserError(f"cannot set {next(iter(other))!r}: not a design key (params.*, "
-                        "gains.*, config.*, requirements.*, name, description, controller, "
-                        "arm_angles_deg)")
+        raise UserError(f"cannot set {next(iter(other))!r}: not a design key ("
+                        + ", ".join(p + "*" if p.endswith(".") else p
+                                    for p in _design_prefixes()) + ")")
     path = getattr(args, "design", None)
     explicit = bool(path or args.params or design_sets)
     design = Design.from_toml(path) if path else Design.paper(default)

@@ -349,6 +349,14 @@ class Design:
                              f"{', '.join(CONTROLLERS)}")
         if self.controller == "mpc":
             _check_mpc_hover(self.params, self.mpc, "Design")
+            if self.digital != DigitalConfig():
+                changed = next(k for k in DIGITAL_KEYS if getattr(self.digital, k)
+                               != getattr(DigitalConfig(), k))
+                raise ValueError(
+                    f"digital.{changed} = {getattr(self.digital, changed)!r}: an MPC design "
+                    "(controller = 'mpc') has no [digital] table: its rate is "
+                    "mpc.sample_time, its delay the run's computation_delay, and it reads "
+                    "the true state (docs/mpc.md)")
         angles = self.arm_angles_deg
         if isinstance(angles, str) or not isinstance(angles, Iterable):
             raise ValueError(f"Design.arm_angles_deg = {angles!r}: must be a list of angles "

@@ -37,11 +37,14 @@ def add_parser(subparsers, design_options: argparse.ArgumentParser | None = None
     design_options : argparse.ArgumentParser, optional
         The shared ``--design``, ``--params``, ``--set`` options.
     """
+    from qarm_ctrl.realism import EFFECTS
+
     p = subparsers.add_parser(
         "realism", parents=[design_options] if design_options is not None else [],
-        help="what rotor lag, sampling and delay do to a design, one effect at a time",
-        description="Each implementation effect (25 ms rotor lag, a 500 Hz controller, "
-                    "a one-period computation delay, all three) added to the design alone: "
+        help="what rotor lag, sampling, delay, estimators and sensor errors do to a "
+             "design, one effect at a time",
+        description="Each implementation effect (" + ", ".join(
+            e for e in EFFECTS if e != "ideal") + ") added to the design alone: "
                     "margins, stability over the arm's range, hover-arm metrics, and the "
                     "observer bandwidth at which it turns the loop unstable. See "
                     "docs/realism.md.",

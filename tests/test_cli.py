@@ -206,3 +206,32 @@ def test_reproduce_refuses_a_design_with_its_own_gains(capsys):
     err = capsys.readouterr().err
     assert "changes gains.g_2" in err and "qarm-ctrl compare" in err
     assert len(err.strip().splitlines()) == 1
+
+
+def test_set_takes_every_table_of_a_design(capsys, tmp_path):
+    """``--set`` takes the keys of every design table (the prefixes come from the design
+    module): mpc.*, digital.*, sensors.*, estimators.*; a scenario key is still refused
+    by a command without scenario keys, with the tables listed."""
+    import math
+    from pathlib import Path
+
+    from qarm_ctrl.design import Design
+
+    root = Path(__file__).resolve().parents[1]
+    mpc = str(root / "designs" / "mpc-hover.toml")
+    assert main(["margins", "--design", mpc, "--point", "tau_y", "--json",
+                 "--set", "mpc.horizon=10"]) == 0
+    got = json.loads(capsys.readouterr().out)["tau_y"]
+    want = Design.from_toml(mpc).replace("mpc.horizon", 10).margins("tau_y", -math.pi / 2)
+    assert got["phase_margin"] == pytest.approx(list(want.phase_margin), rel=1e-9)
+    assert main(["margins", "--point", "tau_z", "--json", "--set",
+                 "digital.attitude_rate=500", "--set", "digital.position_rate=500"]) == 0
+    sampled = json.loads(capsys.readouterr().out)["tau_z"]
+    want = Design.paper("hover").replace("digital.attitude_rate", 500.0,
+                                         "digital.position_rate", 500.0).margins(
+        "tau_z", -math.pi / 2)
+    assert sampled["phase_margin"] == pytest.approx(list(want.phase_margin), rel=1e-9)
+    assert main(["trim", "--set", "sensors.gyro.noise_density=-1"]) == 2
+    assert "sensors.gyro.noise_density = -1" in capsys.readouterr().err
+    assert main(["trim", "--set", "arm.q1=1"]) == 2
+    assert "mpc.*" in capsys.readouterr().err

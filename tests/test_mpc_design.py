@@ -112,3 +112,15 @@ def test_design_simulate_sample_time_sets_the_mpc_rate():
     assert r.meta["mpc"]["steps"] == 101
     assert r.meta["controller_hook"]["calls"] == 101
     assert math.isfinite(r.metrics["rms_x_error"])
+
+
+def test_an_mpc_design_refuses_a_digital_table():
+    """The MPC's rate is mpc.sample_time and it reads the true state: a [digital] table
+    on an MPC design is one error naming the key, not silently ignored."""
+    from qarm_ctrl.design import Design
+
+    d = Design.paper("hover")
+    for key, value in (("digital.estimation", "estimators"), ("digital.attitude_rate", 500.0)):
+        with pytest.raises(ValueError, match=rf"digital\.{key.split('.')[1]} = .*an MPC "
+                                             r"design .* mpc\.sample_time"):
+            d.replace(key, value).replace(controller="mpc")

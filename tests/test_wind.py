@@ -103,6 +103,42 @@ def test_sampled_turbulence_has_the_dryden_variance_and_spectrum():
             assert abs(ratio - 1.0) < 0.10, (comp, lo, hi, ratio)
 
 
+class _Basis:
+    """A stand-in generator whose draws are all 0 but one, 1: the record it gives is one
+    column of the linear map from the draws to the samples."""
+
+    def __init__(self, j: int):
+        self.j, self.used = j, 0
+
+    def standard_normal(self, shape):
+        size = int(np.prod(shape))
+        out = np.zeros(size)
+        if self.used <= self.j < self.used + size:
+            out[self.j - self.used] = 1.0
+        self.used += size
+        return out.reshape(shape)
+
+
+@pytest.mark.parametrize("comp", ["u", "v", "w"])
+def test_sampled_turbulence_has_the_exact_dryden_covariance(comp):
+    """The samples are linear in the draws, so their covariance is M Mᵀ exactly (M built
+    column by column).  It must equal the continuous process's autocorrelation at every
+    pair of grid times, from the standard's closed forms (u: σ² e^{-r}; v, w:
+    σ² e^{-r}(1 - r/2), r = |t_i - t_j| V / L), to 1e-10: stationary from t = 0 and the
+    step noise's covariance exact (a 4 % error in Q_d, or a start from rest, fails)."""
+    from qarm_ctrl.simulation.wind import dryden_samples
+
+    sigma, length, airspeed, dt, n = 1.3, 40.0, 5.0, 0.7, 24
+    m = 1 if comp == "u" else 2
+    cols = [dryden_samples(sigma, length, airspeed, comp, dt, n, _Basis(j))
+            for j in range(m * (n + 1))]
+    M = np.column_stack(cols)
+    cov = M @ M.T
+    r = np.abs(np.subtract.outer(np.arange(n + 1), np.arange(n + 1))) * dt * airspeed / length
+    want = sigma**2 * np.exp(-r) * (1.0 if comp == "u" else (1.0 - r / 2.0))
+    assert np.max(np.abs(cov - want)) < 1e-10 * sigma**2
+
+
 def test_same_seed_same_field_other_seed_other_field():
     """Same seed: the same record, bit for bit, and a longer record starts with it;
     another seed: uncorrelated (|rho| < 0.1 over 4,000 samples = 200 L/V); the three
