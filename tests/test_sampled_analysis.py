@@ -243,7 +243,12 @@ def test_survey_of_a_sampled_design_is_the_sampled_loop(hover, fp):
         for k in ("binding_gain_margin", "binding_phase_margin", "binding_pm_frequency",
                   "binding_delay_margin", "disk_margin"):
             assert getattr(r.margins, k) == pytest.approx(getattr(ref, k), rel=1e-9), k
-        assert 1.0 < r.ms < 2.0
+        # M_s = max |1/(1 + L)| on the unit circle, on a dense grid of its own (200,001
+        # frequencies up to Nyquist; a grid can only miss the peak from below).
+        L = d.loop("tau_y", 0.0)
+        w = np.linspace(1e-3, math.pi / L.dt, 200_001)
+        ms_grid = float(np.max(np.abs(1.0 / (1.0 + L(np.exp(1j * w * L.dt)).ravel()))))
+        assert ms_grid <= r.ms * (1 + 1e-9) and r.ms == pytest.approx(ms_grid, rel=1e-5)
 
 
 @pytest.mark.parametrize("changes, points", [

@@ -433,14 +433,17 @@ def campaign_prediction(mpc, params, q1s, points, requirements, *,
     row: dict = {}
     worst, worst_q1 = -math.inf, math.nan
     ols = {q1: _open_loop(mpc, q1, params, delay) for q1 in q1s}
+    from qarm_ctrl.analysis.sampled import sampled_stability
+
+    stable = True
     for q1 in q1s:
         A, B, C = ols[q1]
-        rmax = float(np.abs(np.linalg.eigvals(A + B @ C)).max())
-        re = math.log(rmax) / Ts if rmax > 0 else -math.inf
+        ok, _, _, re = sampled_stability(np.linalg.eigvals(A + B @ C), Ts)
+        stable = stable and ok
         if re > worst or math.isnan(re):
             worst, worst_q1 = re, q1
     row["lin_max_real_pole"] = worst
-    row["lin_stable"] = bool(worst < 0)
+    row["lin_stable"] = bool(stable)     # the survey's rule: every |z| < 1 - 1e-9
     row["lin_worst_q1_deg"] = math.degrees(worst_q1)
     for p in points:
         if p not in POINTS:
