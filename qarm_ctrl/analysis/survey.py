@@ -582,31 +582,11 @@ def _survey_closed_loop(label, ctrl, q1, points, requirements) -> list[SurveyRow
         if stable and not lm.stable:
             raise RuntimeError(f"L_{p}: allmargin finds the loop unstable although every "
                                f"closed-loop pole is stable (numerical inconsistency)")
-        if stable:
-            ms, w_ms = float(peak[k]), float(w_peak[k])
-            alpha_own, w_own = 1.0 / float(peak[m + k]), float(w_peak[m + k])
-            if alpha_own < lm.disk_margin:
-                alpha, w_disk = alpha_own, w_own
-            else:
-                alpha, w_disk = lm.disk_margin, lm.disk_frequency
-            (g_lo, g_hi), dpm = _disk_intercepts(alpha, 0.0)
-        else:
-            ms = w_ms = w_disk = math.nan
-            alpha, (g_lo, g_hi), dpm = 0.0, (1.0, 1.0), 0.0
-        up, w_up, lo, w_lo = _one_sided(lm)
-        checks = requirements.check(lm, ms, stable=stable, max_pole_real=max_re)
-        rows.append(SurveyRow(
-            gains=label, controller=ctrl.variant, derivative=ctrl.config.derivative,
-            q1=float(q1), point=p, stable=stable, unstable_poles=n_bad, max_pole_real=max_re,
-            gm_db=lm.binding_gain_margin_db, gm_frequency=lm.binding_gm_frequency,
-            gm_increase_db=db(up), gm_increase_frequency=w_up,
-            gm_reduction_db=db(lo), gm_reduction_frequency=w_lo,
-            pm_deg=lm.binding_phase_margin, pm_frequency=lm.binding_pm_frequency,
-            dm_s=lm.binding_delay_margin, dm_frequency=lm.binding_dm_frequency,
-            disk_alpha=float(alpha), disk_gain_db=(db(g_lo), db(g_hi)),
-            disk_phase_deg=float(dpm), disk_frequency=float(w_disk), ms=ms,
-            ms_frequency=w_ms, n_gain_crossovers=int(lm.phase_margin.size),
-            n_phase_crossovers=int(lm.gain_margin.size), checks=checks, margins=lm))
+        ms, w_ms, alpha, g, dpm, w_disk = _disk_and_ms(lm, (
+            float(peak[k]), float(w_peak[k]), float(peak[m + k]), float(w_peak[m + k]))
+            if stable else None)
+        rows.append(_row(label, ctrl.variant, ctrl.config.derivative, q1, p, stable, n_bad,
+                         max_re, lm, ms, w_ms, alpha, g, dpm, w_disk, requirements))
     return rows
 
 
@@ -658,25 +638,39 @@ def _survey_estimator_closed_loop(label, design, ctrl, q1, points, requirements
         if stable and estimator_loop_is_lti(p, ctrl, design.digital, design.sensors, q1)[0]:
             L = loop_transfer(p, ctrl=ctrl, q1=q1, digital=design.digital,
                               sensors=design.sensors, estimators=design.estimators)
-            ms, w_ms, half, w_half = _sensitivity_peaks_discrete(L)
-            alpha, w_disk = 1.0 / half, w_half
-            if lm.disk_margin < alpha:
-                alpha, w_disk = lm.disk_margin, lm.disk_frequency
-            (g_lo, g_hi), dpm = _disk_intercepts(alpha, 0.0)
+            ms, w_ms, alpha, (g_lo, g_hi), dpm, w_disk = _disk_and_ms(
+                lm, _sensitivity_peaks_discrete(L))
         elif stable:
             alpha, w_disk = lm.disk_margin, lm.disk_frequency
             (g_lo, g_hi), dpm = (math.nan, math.nan), math.nan
-        rows.append(_row(label, ctrl, q1, p, stable, lm.unstable_closed_loop_poles, max_re,
-                         lm, ms, w_ms, alpha, (g_lo, g_hi), dpm, w_disk, requirements))
+        rows.append(_row(label, ctrl.variant, ctrl.config.derivative, q1, p, stable,
+                         lm.unstable_closed_loop_poles, max_re, lm, ms, w_ms, alpha,
+                         (g_lo, g_hi), dpm, w_disk, requirements))
     return rows
 
 
-def _row(label, ctrl, q1, p, stable, n_bad, max_re, lm, ms, w_ms, alpha, g, dpm, w_disk,
-         requirements) -> SurveyRow:
+def _disk_and_ms(lm, peaks):
+    """``(M_s, its frequency, disk alpha, disk gains, disk phase, disk frequency)`` of a
+    row: ``peaks`` is ``(M_s, w, sup|S - 1/2|, w)`` of a stable loop (the balanced disk
+    margin the smaller of ``1 / sup|S - 1/2|`` and allmargin's), ``None`` for an unstable
+    one (no margin)."""
+    if peaks is None:
+        return math.nan, math.nan, 0.0, (1.0, 1.0), 0.0, math.nan
+    ms, w_ms, half, w_half = peaks
+    alpha, w_disk = 1.0 / half, w_half
+    if lm.disk_margin < alpha:
+        alpha, w_disk = lm.disk_margin, lm.disk_frequency
+    g, dpm = _disk_intercepts(alpha, 0.0)
+    return ms, w_ms, alpha, g, dpm, w_disk
+
+
+def _row(label, controller, derivative, q1, p, stable, n_bad, max_re, lm, ms, w_ms, alpha, g,
+         dpm, w_disk, requirements) -> SurveyRow:
+    """One :class:`SurveyRow` from a loop's margins and its disk margin and M_s."""
     up, w_up, lo, w_lo = _one_sided(lm)
     checks = requirements.check(lm, ms, stable=stable, max_pole_real=max_re)
     return SurveyRow(
-        gains=label, controller=ctrl.variant, derivative=ctrl.config.derivative,
+        gains=label, controller=controller, derivative=derivative,
         q1=float(q1), point=p, stable=stable, unstable_poles=int(n_bad), max_pole_real=max_re,
         gm_db=lm.binding_gain_margin_db, gm_frequency=lm.binding_gm_frequency,
         gm_increase_db=db(up), gm_increase_frequency=w_up,
@@ -726,29 +720,10 @@ def _survey_sampled_closed_loop(label, ctrl, q1, points, requirements, digital
                 raise RuntimeError(f"L_{p}: allmargin's verdict ({lm.stable}) is not the "
                                    f"sampled closed loop's ({stable}) (numerical "
                                    "inconsistency)")
-        if stable:
-            ms, w_ms, half, w_half = _sensitivity_peaks_discrete(L)
-            alpha, w_disk = 1.0 / half, w_half
-            if lm.disk_margin < alpha:
-                alpha, w_disk = lm.disk_margin, lm.disk_frequency
-            (g_lo, g_hi), dpm = _disk_intercepts(alpha, 0.0)
-        else:
-            ms = w_ms = w_disk = math.nan
-            alpha, (g_lo, g_hi), dpm = 0.0, (1.0, 1.0), 0.0
-        up, w_up, lo, w_lo = _one_sided(lm)
-        checks = requirements.check(lm, ms, stable=stable, max_pole_real=max_re)
-        rows.append(SurveyRow(
-            gains=label, controller=ctrl.variant, derivative=ctrl.config.derivative,
-            q1=float(q1), point=p, stable=stable, unstable_poles=n_bad, max_pole_real=max_re,
-            gm_db=lm.binding_gain_margin_db, gm_frequency=lm.binding_gm_frequency,
-            gm_increase_db=db(up), gm_increase_frequency=w_up,
-            gm_reduction_db=db(lo), gm_reduction_frequency=w_lo,
-            pm_deg=lm.binding_phase_margin, pm_frequency=lm.binding_pm_frequency,
-            dm_s=lm.binding_delay_margin, dm_frequency=lm.binding_dm_frequency,
-            disk_alpha=float(alpha), disk_gain_db=(db(g_lo), db(g_hi)),
-            disk_phase_deg=float(dpm), disk_frequency=float(w_disk), ms=ms,
-            ms_frequency=w_ms, n_gain_crossovers=int(lm.phase_margin.size),
-            n_phase_crossovers=int(lm.gain_margin.size), checks=checks, margins=lm))
+        ms, w_ms, alpha, g, dpm, w_disk = _disk_and_ms(
+            lm, _sensitivity_peaks_discrete(L) if stable else None)
+        rows.append(_row(label, ctrl.variant, ctrl.config.derivative, q1, p, stable, n_bad,
+                         max_re, lm, ms, w_ms, alpha, g, dpm, w_disk, requirements))
     return rows
 
 

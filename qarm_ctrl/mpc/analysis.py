@@ -222,15 +222,6 @@ def margins(mpc, points=POINTS, q1: float | None = None) -> dict:
     return {pt: allmargin(loop_at(mpc, pt, q1)) for pt in points}
 
 
-def _sensitivity_peaks(L: control.StateSpace, n: int = 1500):
-    """``(max |S|, w at it, max |S - 1/2|, w at it)`` of ``S = 1/(1 + L)`` over
-    ``n`` log-spaced frequencies up to the Nyquist frequency (and at it)."""
-    w = np.geomspace(1e-3, np.pi / float(L.dt), n)
-    S = 1.0 / (1.0 + np.ravel(L.frequency_response(w).complex))
-    k1, k2 = int(np.argmax(np.abs(S))), int(np.argmax(np.abs(S - 0.5)))
-    return float(np.abs(S[k1])), float(w[k1]), float(np.abs(S[k2] - 0.5)), float(w[k2])
-
-
 def survey(design, *, points=None, arm_angles_deg=None, progress=None):
     r"""An MPC design's margins at its wrench points over arm angles, against its
     requirements: :meth:`Design.survey` for ``controller = "mpc"``.
@@ -241,8 +232,9 @@ def survey(design, *, points=None, arm_angles_deg=None, progress=None):
     :func:`~qarm_ctrl.analysis.survey.margin_survey`'s: ``allmargin`` of
     :func:`loop_at`; stability from the closed loop's eigenvalues (``max_pole_real`` is
     :math:`\ln(\max|z|)/T_s` [1/s], the equivalent continuous pole's real part);
-    :math:`M_s` and the balanced disk margin also from :math:`1/(1+L)` on 1500
-    frequencies up to the Nyquist frequency (the smaller of that and ``allmargin``'s).
+    :math:`M_s` and the balanced disk margin also from :math:`1/(1+L)` on the unit
+    circle, as the survey of a sampled design finds them (the smaller of that and
+    ``allmargin``'s).
 
     Parameters
     ----------
@@ -264,9 +256,13 @@ def survey(design, *, points=None, arm_angles_deg=None, progress=None):
     import math
     import time
 
-    from qarm_ctrl.analysis.margins import _disk_intercepts, allmargin
-    from qarm_ctrl.analysis.survey import MarginSurvey, SurveyRow
-    from qarm_ctrl.requirements import _one_sided, db
+    from qarm_ctrl.analysis.margins import allmargin
+    from qarm_ctrl.analysis.survey import (
+        MarginSurvey,
+        _disk_and_ms,
+        _row,
+        _sensitivity_peaks_discrete,
+    )
 
     t0 = time.perf_counter()
     points = tuple(POINTS) if points is None else tuple(points)
@@ -292,29 +288,10 @@ def survey(design, *, points=None, arm_angles_deg=None, progress=None):
         for p in points:
             L = _loop(ol, p, Ts)
             lm = allmargin(L)
-            if stable:
-                ms, w_ms, half, w_half = _sensitivity_peaks(L)
-                alpha, w_disk = 1.0 / half, w_half
-                if lm.disk_margin < alpha:
-                    alpha, w_disk = lm.disk_margin, lm.disk_frequency
-                (g_lo, g_hi), dpm = _disk_intercepts(alpha, 0.0)
-            else:
-                ms = w_ms = w_disk = math.nan
-                alpha, (g_lo, g_hi), dpm = 0.0, (1.0, 1.0), 0.0
-            up, w_up, lo, w_lo = _one_sided(lm)
-            checks = req.check(lm, ms, stable=stable, max_pole_real=max_re)
-            rows.append(SurveyRow(
-                gains=design.name, controller="mpc", derivative="-", q1=float(q1), point=p,
-                stable=stable, unstable_poles=n_bad, max_pole_real=max_re,
-                gm_db=lm.binding_gain_margin_db, gm_frequency=lm.binding_gm_frequency,
-                gm_increase_db=db(up), gm_increase_frequency=w_up,
-                gm_reduction_db=db(lo), gm_reduction_frequency=w_lo,
-                pm_deg=lm.binding_phase_margin, pm_frequency=lm.binding_pm_frequency,
-                dm_s=lm.binding_delay_margin, dm_frequency=lm.binding_dm_frequency,
-                disk_alpha=float(alpha), disk_gain_db=(db(g_lo), db(g_hi)),
-                disk_phase_deg=float(dpm), disk_frequency=float(w_disk), ms=ms,
-                ms_frequency=w_ms, n_gain_crossovers=int(lm.phase_margin.size),
-                n_phase_crossovers=int(lm.gain_margin.size), checks=checks, margins=lm))
+            ms, w_ms, alpha, g, dpm, w_disk = _disk_and_ms(
+                lm, _sensitivity_peaks_discrete(L) if stable else None)
+            rows.append(_row(design.name, "mpc", "-", q1, p, stable, n_bad, max_re, lm, ms,
+                             w_ms, alpha, g, dpm, w_disk, req))
         if progress is not None:
             progress(done, len(q1s))
     return MarginSurvey(tuple(rows), req, time.perf_counter() - t0)
@@ -425,6 +402,7 @@ def campaign_prediction(mpc, params, q1s, points, requirements, *,
     import math
 
     from qarm_ctrl.analysis.margins import allmargin
+    from qarm_ctrl.analysis.survey import _sensitivity_peaks_discrete
     from qarm_ctrl.campaign.definition import LINEAR_COLUMNS
 
     better = {"gain_margin": min, "gain_reduction_margin": max, "phase_margin": min,
@@ -455,7 +433,7 @@ def campaign_prediction(mpc, params, q1s, points, requirements, *,
         for q1 in q1s:
             L = _loop(ols[q1], p, Ts)
             lm = allmargin(L)
-            ms = _sensitivity_peaks(L)[0] if lm.stable else math.nan
+            ms = _sensitivity_peaks_discrete(L)[0] if lm.stable else math.nan
             for c in requirements.check(lm, ms):
                 if c.name in better:
                     v = float(c.value)
