@@ -698,7 +698,7 @@ def test_public_api_and_doctests():
         "bode_margins_plot", "nyquist_encirclements", "nyquist_plot", "nichols_plot",
         "sensitivity_plot", "disturbance_plot", "noise_plot", "robustness_map_plot",
         "time_history_plot", "arm_range_plot", "bode_overlay_plot", "nyquist_overlay_plot",
-        "pole_map_plot"}
+        "pole_map_plot", "realism_plot"}
     for name in plots.__all__:
         assert getattr(plots, name).__doc__
     from qarm_ctrl.plots import bode_margins_plot, nyquist_encirclements  # noqa: F401

@@ -168,3 +168,39 @@ def test_design_report_realism_section_computed(tmp_path):
     direct = realism_study(points=("tau_z",), duration=0.5, bandwidth=False)
     assert out2.numbers["realism"] == direct.to_dict()
     assert [r["effect"] for r in out2.numbers["realism"]["rows"][::2]] == list(EFFECTS)
+
+
+def test_realism_plot_draws_the_study_it_is_given():
+    """Each point's phase margins are drawn at the study's values, filled where the
+    effect leaves the loop stable over the arm's range and open where not; the limits
+    panel puts each limit at its factor (a hand-made study: no computation)."""
+    import math
+
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    from qarm_ctrl.plots import realism_plot
+    from qarm_ctrl.realism import BandwidthLimit, RealismStudy
+
+    def row(effect, pm, stable):
+        return {"effect": effect, "controller": "dob", "changes": {}, "stable": stable,
+                "unstable_angles_deg": [] if stable else [90.0],
+                "margins": {"tau_y": {"phase_margin_deg": pm, "gain_margin_db": 10.0,
+                                      "gain_reduction_margin_db": -10.0,
+                                      "delay_margin_s": 0.005, "stable": True}},
+                "metrics": {"diverged": False}}
+
+    st = RealismStudy("d", (row("a", 80.0, True), row("b", 30.0, False)),
+                      (BandwidthLimit("a", None, None, None), BandwidthLimit(
+                          "b", 12.5, 37.5, -90.0)), (), "hover-arm", ("tau_y",))
+    cplt = realism_plot(st)
+    a, b = cplt.axes[0, 0], cplt.axes[0, 1]
+    filled = next(ln for ln in a.lines if ln.get_gid() == "pm-tau_y")
+    opened = next(ln for ln in a.lines if ln.get_gid() == "pm-tau_y-unstable")
+    assert np.allclose(filled.get_xdata(), [80.0, math.nan], equal_nan=True)
+    assert np.allclose(opened.get_xdata(), [math.nan, 30.0], equal_nan=True)
+    lim = next(ln for ln in b.lines if ln.get_gid() == "limit")
+    assert np.allclose(lim.get_xdata(), [math.nan, 12.5], equal_nan=True)
+    with pytest.raises(ValueError, match="controller = 'baseline'"):
+        realism_plot(st, "baseline")
+    plt.close(cplt.figure)
