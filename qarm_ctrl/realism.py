@@ -223,8 +223,7 @@ class RealismStudy:
         try:
             rows = tuple({**r, "margins": {p: {k: _number(v) for k, v in m.items()}
                                            for p, m in r["margins"].items()},
-                          "metrics": {k: v if isinstance(v, bool) else _number(v)
-                                      for k, v in r["metrics"].items()}}
+                          "metrics": {k: _number(v) for k, v in r["metrics"].items()}}
                          for r in data["rows"])
             limits = tuple(BandwidthLimit(b["effect"], b["factor"], b["g_2"],
                                           b["arm_angle_deg"], b["below"], b["above"])
@@ -233,13 +232,16 @@ class RealismStudy:
             return cls(str(data["design"]), rows, limits, tuple(data["not_modelled"]),
                        str(data["scenario"]), tuple(data["points"]),
                        None if duration is None else float(duration))
-        except (KeyError, TypeError, AttributeError) as exc:
+        except (KeyError, TypeError, AttributeError, ValueError) as exc:
             raise ValueError(f"{source}: not a realism study written by qarm-ctrl realism "
                              f"--json (missing or malformed {exc})") from None
 
 
-def _number(v) -> float:
-    """A JSON number back to float (``json_safe`` writes inf as a string, nan as null)."""
+def _number(v):
+    """A JSON value back to its number (``json_safe`` writes inf as a string, nan as
+    null); a flag stays a flag."""
+    if isinstance(v, bool):
+        return v
     return math.nan if v is None else float(v)
 
 

@@ -73,7 +73,12 @@ def test_saved_study_reads_back_and_resumes_where_it_stopped():
     kw = dict(effects={"ideal": {}, "delay": DELAY}, points=("tau_z",),
               scenario="torque-step", duration=1.0, bandwidth=False)
     whole = realism_study(**kw)
-    assert RealismStudy.from_dict(whole.to_dict()).to_dict() == whole.to_dict()
+    back = RealismStudy.from_dict(whole.to_dict())
+    assert back.to_dict() == whole.to_dict()
+    for a, b in zip(back.rows, whole.rows, strict=True):      # types kept, not only values
+        for p, m in a["margins"].items():
+            assert {k: type(v) for k, v in m.items()} == {
+                k: type(v) for k, v in b["margins"][p].items()}
     saved = []
 
     def stop_after_first(st):
