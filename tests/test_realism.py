@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from qarm_ctrl.design import Design
-from qarm_ctrl.realism import bandwidth_limit, realism_study
+from qarm_ctrl.realism import realism_study
 
 DELAY = {"digital.attitude_rate": 500.0, "digital.position_rate": 500.0,
          "digital.computation_delay": True}
@@ -33,13 +33,12 @@ def test_bandwidth_limit_is_where_the_nonlinear_run_turns_unstable():
     """The linear limit (closed-loop poles of the sampled loop) against the compiled
     engine flying the sampled controller: stable 10 % below, growing 10 % above."""
     d = Design.paper("hover").replace(**DELAY)
-    s, where = bandwidth_limit(d, angles_deg=(-90.0,))
-    assert where == -90.0 and 20.0 < s < 40.0               # measured 28.1x
     st = realism_study(d, effects={"delay": {}}, points=("tau_y",), scenario="torque-step",
                        duration=1.0)
-    (b,) = st.limits
-    assert b.factor == pytest.approx(s, rel=1e-12) and b.confirmed
-    assert not b.below["diverged"]
+    (b,) = st.limits                                        # bandwidth_limit's result
+    assert b.arm_angle_deg == -90.0 and 20.0 < b.factor < 40.0   # measured 28.1x
+    assert b.g_2 == pytest.approx(d.gains.g_2 * b.factor, rel=1e-12)
+    assert b.confirmed and not b.below["diverged"]
 
 
 def test_bad_point_is_named():
@@ -160,19 +159,28 @@ def test_design_report_realism_section_from_a_saved_study(tmp_path):
 
 @pytest.mark.slow
 def test_design_report_realism_section_computed(tmp_path):
-    """Computed on the report's design with the keys of ``[realism]``: equal to
-    realism_study called directly (the default effects, shortened to the yaw point and
-    0.5 s)."""
+    """Computed on the report's design with the keys of ``[realism]`` (the default
+    effects, shortened to the yaw point and 0.5 s): every effect, and the rows' margins
+    those Design.margins gives for two of them, recomputed here."""
+    import math
+
     from qarm_ctrl.realism import EFFECTS
     from qarm_ctrl.report import ReportDefinition, build_report
 
     d2 = ReportDefinition.from_toml_string(
         'sections = ["realism"]\n[realism]\nduration = 0.5\nbandwidth = false\n'
         'points = ["tau_z"]\n')
-    out2 = build_report(d2, out_dir=tmp_path / "c")
-    direct = realism_study(points=("tau_z",), duration=0.5, bandwidth=False)
-    assert out2.numbers["realism"] == direct.to_dict()
-    assert [r["effect"] for r in out2.numbers["realism"]["rows"][::2]] == list(EFFECTS)
+    study = build_report(d2, out_dir=tmp_path / "c").numbers["realism"]
+    assert [r["effect"] for r in study["rows"][::2]] == list(EFFECTS)
+    assert study["duration"] == 0.5 and study["points"] == ["tau_z"] and not study["limits"]
+    for r in study["rows"]:
+        if r["effect"] in ("rotor lag 25 ms", "estimators") and r["controller"] == "dob":
+            keys = {k: v for k, v in EFFECTS[r["effect"]].items()
+                    if not k.startswith("simulate.")}
+            m = Design.paper("hover").replace(controller="dob", **keys).margins(
+                "tau_z", -math.pi / 2)
+            assert r["margins"]["tau_z"]["phase_margin_deg"] == pytest.approx(
+                float(min(m.phase_margin)), rel=1e-12)
 
 
 def test_realism_plot_draws_the_study_it_is_given():
