@@ -205,6 +205,36 @@ class RealismStudy:
                         "above": b.above, "confirmed": b.confirmed} for b in self.limits]})
 
     @classmethod
+    def read(cls, path, *, source: str | None = None) -> RealismStudy:
+        """The study saved in a JSON file (``qarm-ctrl realism --json``).
+
+        Parameters
+        ----------
+        path : str or Path
+        source : str, optional
+            Named in the error (the path by default).
+
+        Raises
+        ------
+        ValueError
+            For a missing file, one that is not JSON, or not a study.
+        """
+        import json
+        from pathlib import Path
+
+        source = source or str(path)
+        try:
+            data = json.loads(Path(path).read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ValueError(f"{source}: no such file") from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{source}: not a JSON realism study ({exc})") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"{source}: not a JSON realism study (top level is not a "
+                             "table)")
+        return cls.from_dict(data, source=source)
+
+    @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "realism study"
                   ) -> RealismStudy:
         """The study :meth:`to_dict` wrote (a ``--json`` file read back).

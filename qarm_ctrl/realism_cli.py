@@ -70,20 +70,6 @@ def add_parser(subparsers, design_options: argparse.ArgumentParser | None = None
     return p
 
 
-def _read_study(path: str):
-    from qarm_ctrl.realism import RealismStudy
-
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise ValueError(f"{path}: no such file") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ValueError(f"{path}: not a JSON realism study ({exc})") from None
-    if not isinstance(data, dict):
-        raise ValueError(f"{path}: not a JSON realism study (top level is not a table)")
-    return RealismStudy.from_dict(data, source=path)
-
-
 def _write_json(path: str, study) -> None:
     """``path`` written to a temporary name and renamed: never half a file."""
     from qarm_ctrl._io import write_text_atomic
@@ -104,7 +90,7 @@ def run(args: argparse.Namespace) -> tuple[str, int]:
         A mistake in the input.
     """
     from qarm_ctrl.cli import _design
-    from qarm_ctrl.realism import realism_study
+    from qarm_ctrl.realism import RealismStudy, realism_study
 
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration {args.duration!r}: must be > 0 s")
@@ -113,7 +99,7 @@ def run(args: argparse.Namespace) -> tuple[str, int]:
     if args.from_json and (args.resume or args.json):
         raise ValueError("--from: renders a saved study; it takes no --json or --resume")
     if args.from_json:
-        study = _read_study(args.from_json)
+        study = RealismStudy.read(args.from_json)
         source = args.from_json
     else:
         design, source = _design(args)[0], getattr(args, "design", None) or ""
@@ -127,7 +113,7 @@ def run(args: argparse.Namespace) -> tuple[str, int]:
                 raise ValueError(f"--effect {bad[0]!r}: unknown; allowed: "
                                  + ", ".join(repr(e) for e in EFFECTS))
             effects = {e: EFFECTS[e] for e in args.effect}
-        resume = _read_study(args.json) if args.resume and Path(args.json).exists() else None
+        resume = RealismStudy.read(args.json) if args.resume and Path(args.json).exists() else None
         say = lambda m: print(m, file=sys.stderr, flush=True)  # noqa: E731
         save = (lambda st: _write_json(args.json, st)) if args.json else None
         try:

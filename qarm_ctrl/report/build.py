@@ -905,12 +905,7 @@ def section_realism(ctx: _Context) -> Section:
 
     spec = ctx.definition.realism
     if spec.study:
-        try:
-            data = json.loads(Path(spec.study).read_text(encoding="utf-8"))
-            study = RealismStudy.from_dict(data, source=f"realism.study = {spec.study!r}")
-        except (OSError, json.JSONDecodeError, AttributeError, TypeError) as exc:
-            raise ValueError(f"realism.study = {spec.study!r}: not a study written by "
-                             f"qarm-ctrl realism --json ({exc})") from None
+        study = RealismStudy.read(spec.study, source=f"realism.study = {spec.study!r}")
     else:
         design = ctx.design if ctx.design is not None else Design.paper("hover")
         study = realism_study(design, points=spec.points, duration=spec.duration,
