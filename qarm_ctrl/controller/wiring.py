@@ -60,7 +60,7 @@ from qarm_ctrl.model.rotors import ROTOR_COMMAND_NAMES, has_rotor_lag, rotor_ios
 __all__ = [
     "ANALYSIS_POINTS", "REFERENCE_INPUTS", "FORCE_INPUTS", "JOINT_INPUTS", "MEASURED",
     "MIXED", "BLOCK_KINDS", "ROLES", "Block", "Wiring", "closed_loop_wiring", "controller_side",
-    "estimator_blocks",
+    "estimator_blocks", "estimate_names",
 ]
 
 #: Analysis point -> (controller-side signal, plant-side signal).
@@ -520,6 +520,13 @@ def estimator_blocks(plant: control.StateSpace, g: float, suite=None, config=Non
             Block(kf.continuous_block(), "lti", "estimator"))
 
 
+def estimate_names() -> dict[str, str]:
+    """The one renaming by which the controller blocks read the estimates: each state of
+    :data:`MEASURED` -> ``<state>_hat`` (the signals the estimators produce, in the
+    analysis's linear blocks and in the simulation's sensing stage alike)."""
+    return {s: f"{s}_hat" for s in MEASURED}
+
+
 def closed_loop_wiring(
     ctrl: PaperController,
     *,
@@ -532,6 +539,7 @@ def closed_loop_wiring(
     q1: float = -math.pi / 2,
     estimators=None,
     suite=None,
+    estimates: Literal["blocks", "inputs"] | None = None,
 ) -> Wiring:
     """The closed loop of the vehicle and the controller ``ctrl`` as one wiring.
 
@@ -572,6 +580,14 @@ def closed_loop_wiring(
     suite : SensorSuite, optional
         The sensors the estimators are designed for (with ``estimators``; the default
         suite if not given).
+    estimates : {"blocks", "inputs"}, optional
+        Where the estimates ``<state>_hat`` that the controller reads come from:
+        ``"blocks"`` (the default with ``estimators``), the estimators' linear blocks;
+        ``"inputs"``, inputs of the loop, driven by the simulation's sensing stage (the
+        compiled sensors and estimators at every IMU tick), for either plant and with no
+        ``sensors`` block or noise inputs.  Both make the controller read the
+        estimates by the one renaming ``<state>`` -> ``<state>_hat`` of its blocks'
+        inputs (:func:`estimate_names`).
 
     Returns
     -------
@@ -579,8 +595,9 @@ def closed_loop_wiring(
         Inputs, in this order: :data:`REFERENCE_INPUTS`, :data:`FORCE_INPUTS`, the
         plant's joint input if any (``ddq1``), ``<point>_dis`` of every closed
         point, ``<state>_noise`` (with sensors; with ``estimators`` the sensors'
-        ``<sensor output>_noise``: ``wx_gyro_noise .. z_fix_noise``), and the open
-        point's plant side.
+        ``<sensor output>_noise``: ``wx_gyro_noise .. z_fix_noise``; with ``estimates =
+        "inputs"`` the estimates ``<state>_hat`` of :data:`MEASURED` instead), and the
+        open point's plant side.
     """
     if plant not in ("linear", "nonlinear"):
         raise ValueError(f"plant = {plant!r}: must be 'linear' or 'nonlinear'")
@@ -590,9 +607,17 @@ def closed_loop_wiring(
     mixer = (plant == "nonlinear") if mixer is None else bool(mixer)
     if open_at is not None and open_at not in ANALYSIS_POINTS:
         raise ValueError(f"open_at = {open_at!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
+    if estimates not in (None, "blocks", "inputs"):
+        raise ValueError(f"estimates = {estimates!r}: must be 'blocks' or 'inputs'")
+    if estimates == "blocks" and estimators is None:
+        raise ValueError("estimates = 'blocks': give estimators= (the estimators' settings)")
+    if estimates == "inputs" and estimators is not None:
+        raise ValueError("estimates = 'inputs': the estimates are inputs of the loop, so "
+                         "estimators= (their linear blocks) cannot be given too")
     if estimators is not None and (plant != "linear" or not sensors):
         raise ValueError("estimators: the estimators' linear blocks need plant='linear' and "
                          "sensors=True (the simulation runs their nonlinear steps)")
+    reads_estimates = estimators is not None or estimates == "inputs"
     p = ctrl.params
     rotors = has_rotor_lag(p)
     if rotors and plant == "nonlinear" and not mixer:
@@ -613,6 +638,8 @@ def closed_loop_wiring(
         est = estimator_blocks(blocks[0].system, p.g, suite, estimators)
         blocks += est
         noise_inputs = [u for u in est[0].inputs if u.endswith("_noise")]
+    elif estimates == "inputs":
+        noise_inputs = [f"{s}_hat" for s in MEASURED]
     elif sensors:
         blocks.append(Block(_sensors(), "lti", "sensors"))
         noise_inputs = [f"{s}_noise" for s in MEASURED]
@@ -624,8 +651,8 @@ def closed_loop_wiring(
                                  (ctrl.command_mass, p.g)))
     controllers.append(Block(ctrl.inner, "lti", "controller"))
     # With the sensors the controller blocks read the measurements <state>_meas, with
-    # the estimators their estimates <state>_hat.
-    measured = ({s: f"{s}_hat" for s in MEASURED} if estimators is not None
+    # the estimators (blocks or inputs) their estimates <state>_hat.
+    measured = (estimate_names() if reads_estimates
                 else {s: f"{s}_meas" for s in MEASURED} if sensors else {})
     blocks += [b.renamed(measured) for b in controllers]
     achieved = tuple(MIXED[c] for c in COMMAND_NAMES)
@@ -653,6 +680,6 @@ def closed_loop_wiring(
     inputs += noise_inputs
     if open_at is not None:
         inputs.append(ANALYSIS_POINTS[open_at][1])
-    name = (f"closed_loop_{ctrl.variant}" + ("_estimators" if estimators is not None else "")
+    name = (f"closed_loop_{ctrl.variant}" + ("_estimators" if reads_estimates else "")
             + (f"_open_{open_at}" if open_at else ""))
     return Wiring(tuple(blocks), tuple(inputs), name)
