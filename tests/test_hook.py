@@ -18,6 +18,8 @@ from qarm_ctrl.controller.config import ControllerConfig
 from qarm_ctrl.controller.digital import DigitalConfig
 from qarm_ctrl.model.kinematics import STATE_NAMES
 from qarm_ctrl.params import QuadArmParams, gains_preset
+from qarm_ctrl.sensing.estimators import ESTIMATED
+from qarm_ctrl.sensing.sensors import Accelerometer, SensorSuite
 from qarm_ctrl.simulation.engine import HOOK_REFERENCE, simulate
 from qarm_ctrl.simulation.scenarios import load_scenario
 
@@ -193,3 +195,76 @@ def test_hook_contract_is_checked():
             raise ZeroDivisionError("inside the hook")
     with pytest.raises(ZeroDivisionError, match="inside the hook"):
         simulate("torque-step", duration=0.1, controller_hook=Boom(hover))
+
+
+# -- the hook on estimates (digital.estimation = "estimators") ------------------------------
+
+#: A large accelerometer turn-on bias (1 m/s², about 6 degrees of apparent tilt), so the
+#: estimates and the true state differ visibly.
+BIASED = SensorSuite(accel=Accelerometer(bias_initial_std=1.0), seed=1)
+ESTIMATING = DigitalConfig(attitude_rate=RATE, position_rate=RATE, estimation="estimators")
+
+
+class RecordingHook(PaperHook):
+    """The paper's controller as a hook, recording the state it is given."""
+
+    def reset(self):
+        super().reset()
+        self.xs: list[np.ndarray] = []
+
+    def __call__(self, t, x, ref):
+        self.xs.append(x.copy())
+        return super().__call__(t, x, ref)
+
+
+@pytest.mark.parametrize("mode", ["position", "cascade"])
+def test_hook_on_estimates_flies_as_the_compiled_controller_on_estimates(mode):
+    """With estimators, the paper's controller as a hook (position PID + command law, or
+    the whole cascade, at 250 Hz) == the compiled 250/250 Hz controller reading the same
+    estimates: the hook reads each base tick's estimates after the sensors and the
+    estimators stepped there, as the compiled controller does."""
+    hook = RecordingHook("position-step", mode)
+    kw = dict(duration=1.0, digital=ESTIMATING, sensors=BIASED, rtol=1e-10, atol=1e-12)
+    r = simulate("position-step", controller_hook=hook, **kw)
+    c = simulate("position-step", **kw)
+    assert r.message == "completed" and r.meta["controller_hook"]["reads"] == "estimates"
+    assert _max_rel_error(r, c) < TOL
+    for group in (("phi_hat", "theta_hat", "psi_hat"), ("x_hat", "y_hat", "z_hat")):
+        peak = max(np.abs(c[s] - c[s][0]).max() for s in group)
+        for s in group:
+            np.testing.assert_allclose(r[s], c[s], rtol=0, atol=TOL * peak, err_msg=s)
+    tau = [f"tau_{a}_cmd" for a in "xyz"]
+    peak = max(np.abs(c.signals[s]).max() for s in tau)
+    for s in tau:
+        np.testing.assert_allclose(r.signals[s], c.signals[s], rtol=0, atol=TOL * peak,
+                                   err_msg=s)
+
+
+def test_hook_receives_the_ticks_estimates_not_the_true_state():
+    """What the hook is given at t_k: the estimates recorded at t_k (those after the
+    tick's update; the recorded estimates are checked against the Python filters in
+    test_sim_estimators.py) where estimated, the true q1, dq1; the biased accelerometer
+    makes them differ visibly from the true state."""
+    hook = RecordingHook("position-step", "position", rate=125.0)
+    r = simulate("position-step", duration=1.0, output_dt=0.008,
+                 digital=DigitalConfig(attitude_rate=RATE, position_rate=125.0,
+                                       estimation="estimators"),
+                 sensors=BIASED, controller_hook=hook)
+    assert r.message == "completed"
+    xs = np.array(hook.xs)
+    np.testing.assert_allclose(hook.times, r.t, rtol=0, atol=1e-12)   # 126 samples
+    for i, s in enumerate(STATE_NAMES):
+        seen = r[f"{s}_hat"] if s in ESTIMATED else r[s]
+        np.testing.assert_allclose(xs[:, i], seen, rtol=0, atol=1e-12, err_msg=s)
+    # the true state is not what the hook got: the tilt estimate is off by ~0.1 degrees
+    # after 1 s (the complementary filter's 0.2 rad/s crossover), the rates by the gyro's
+    # noise and bias
+    k = STATE_NAMES.index
+    assert np.abs(xs[:, k("theta")] - r["theta"]).max() > np.radians(0.05)
+    assert np.abs(xs[:, k("wy")] - r["wy"]).max() > 1e-3
+
+
+def test_hook_on_estimates_must_sample_at_base_ticks():
+    with pytest.raises(ValueError, match="controller_hook.rate = 300.0: must divide the base"):
+        simulate("torque-step", duration=0.1, controller_hook=_Fixed([16.47, 0, 0, 0], 300.0),
+                 digital=DigitalConfig(estimation="estimators", attitude_rate=0.0))

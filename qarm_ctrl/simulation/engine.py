@@ -65,6 +65,7 @@ from qarm_ctrl.model.kinematics import end_effector_position
 from qarm_ctrl.model.plant import PLANT_OUTPUT_NAMES
 from qarm_ctrl.model.rotors import ROTOR_COMMAND_NAMES, ROTOR_STATE_NAMES, wrench_kernel
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
+from qarm_ctrl.sensing.estimators import ESTIMATED
 from qarm_ctrl.sensing.kernels import sensor_tick_kernel
 from qarm_ctrl.simulation.contact import PACKED as _CONTACT_PACKED
 from qarm_ctrl.simulation.contact import contact_force_kernel
@@ -1404,10 +1405,13 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
         cfg[_CFG_EXTERNAL] = ext
         hook_times, _ = _sample_grid(t_out, 1.0 / hook.rate)
         if ext == _EXT_CASCADE:       # the compiled controller is off
-            samples, kinds_s = np.zeros(0), np.zeros(0, dtype=np.int64)
+            if sensing is not None:   # the base ticks stay; nothing the plant sees changes
+                kinds_s = np.full(samples.size, _IMU_DENSE, dtype=np.int64)  # there
+            else:
+                samples, kinds_s = np.zeros(0), np.zeros(0, dtype=np.int64)
             held[0:3] = pending[0:3] = 1.0
         else:
-            kinds_s = kinds_s & _ATT_SAMPLE
+            kinds_s = kinds_s & (_ATT_SAMPLE | _SENSE)
             held[0:2] = pending[0:2] = 1.0
     else:
         hook_times = np.zeros(0)
@@ -1444,7 +1448,10 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     sn = (sensing.si, sensing.sf, *sensing.arrays) if sensing is not None else _NO_SENSING
     # Integrate in segments: between the hook's samples (the hook is called at each
     # segment's start; a hook sample at the run's end is a segment of one point), else in
-    # chunks so a progress callback can report between them.
+    # chunks so a progress callback can report between them.  With estimators a hook
+    # sample's base tick (sensors, estimators) is the end of the segment before it, so
+    # the hook reads the tick's estimates, as the compiled controller does; the
+    # controller's own sample there is the next segment's start, after the hook.
     hook_at = set(grid_hooks.tolist())
     if hook is not None:
         starts = sorted(hook_at | {m - 1})
@@ -1461,8 +1468,8 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
     step = np.array([1e-3, 1e-4, 0.0])     # the step controller's state (h, err_old, rejected)
     counts = np.zeros(3, dtype=np.int64)
     peak_val = np.full(lay.peaks.shape[0], -np.inf)
-    hooked = (_HookDriver(hook, lay, drive, held, pending, hook_times) if hook is not None
-              else None)
+    hooked = (_HookDriver(hook, lay, drive, held, pending, hook_times,
+                          estimates=sensing is not None) if hook is not None else None)
     shown = 0.0
     pp = lay.pp
     if pick is not None and pick > 0:
@@ -1479,12 +1486,16 @@ def _run_fast(ctrl: PaperController, sc: Scenario, t_out: np.ndarray, *, rtol: f
                                       payload_velocity=pl.velocity, joint="prescribed")
             pp = with_payload(lay.pp, pl.mass)
         if hooked is not None and a in hook_at:
-            hooked.sample(t_out[a], X)
+            if a == 0 and kinds[0] & _SENSE:    # the first base tick, before the first call
+                sensor_tick_kernel(0, X, np.zeros(X.size), src, *sn)
+            hooked.sample(t_out[a], X, src)
         flags = kinds[a:b + 1].copy()
         if a > 0 and a not in hook_at:
             flags[0] = 0                 # a chunk's first point was sampled by the last chunk
-        if b != a and b in hook_at:
-            flags[-1] = 0                # sampled at the next segment's start, after the hook
+        elif a in hook_at:
+            flags[0] &= ~_SENSE          # its base tick came before the hook (above, or at
+        if b != a and b in hook_at:      # the last segment's end)
+            flags[-1] &= _SENSE | _NOT_OUT   # the controller: the next segment, after the hook
         chunk = np.empty((b - a + 1, nsig))
         k, acc, rej, status, t_stop, _ = _integrate(
             X, t_out[a:b + 1], pp, prog, lay.ci, lay.cv, lay.kv, svec, lay.rec,
@@ -1574,7 +1585,7 @@ class _HookDriver:
     reference at every sample is evaluated once, up front, by the compiled signals."""
 
     def __init__(self, hook, lay: _Layout, drive: dict, held: np.ndarray,
-                 pending: np.ndarray, times: np.ndarray):
+                 pending: np.ndarray, times: np.ndarray, estimates: bool = False):
         self.hook, self.held, self.pending = hook, held, pending
         self.mode = hook.mode
         self.rate = float(hook.rate)
@@ -1596,15 +1607,22 @@ class _HookDriver:
             pack_signals([drive.get(s) or Signal.line(0.0) for s in HOOK_REFERENCE]),
             _f64(times), len(HOOK_REFERENCE))
         self.n_plant = len(lay.plant_states)
+        # With estimators: the estimated states' places in x and their <state>_hat slots.
+        self.estimates = estimates
+        hats = ESTIMATED if estimates else ()
+        self.hat_index = np.array([lay.plant_states.index(s) for s in hats], dtype=np.int64)
+        self.hat_slots = np.array([lay.external[f"{s}_hat"] for s in hats], dtype=np.int64)
         self.calls = 0
         self.wall = 0.0
         self.last = None
         if hasattr(hook, "reset"):
             hook.reset()
 
-    def sample(self, t: float, X: np.ndarray) -> None:
-        """The hook's sample at t (the next of its samples), X the engine's state."""
+    def sample(self, t: float, X: np.ndarray, src: np.ndarray) -> None:
+        """The hook's sample at t (the next of its samples), X the engine's state, src
+        its signal vector (with estimators: the estimates of the tick at t)."""
         x = X[:self.n_plant].copy()
+        x[self.hat_index] = src[self.hat_slots]
         ref = self.reference[self.calls].copy()
         start = time.perf_counter()
         out = self.hook(float(t), x, ref)
@@ -1624,7 +1642,8 @@ class _HookDriver:
 
     def summary(self) -> dict:
         return {"mode": self.mode, "rate": self.rate, "calls": self.calls,
-                "wall_time_s": self.wall, "computation_delay": self.delay}
+                "wall_time_s": self.wall, "computation_delay": self.delay,
+                "reads": "estimates" if self.estimates else "true state"}
 
 
 def _python_control_system(ctrl: PaperController, *, saturate: bool,
@@ -2070,15 +2089,23 @@ def simulate(
         A Python sampled controller (fast engine only): ``hook.rate`` [Hz],
         ``hook.mode`` (``"position"`` or ``"cascade"``), optional
         ``hook.computation_delay`` and ``hook.reset()``.  At each ``t_k = k / rate``
-        the engine calls ``hook(t_k, x, ref)`` with ``x`` the plant's state in the
-        order of :data:`~qarm_ctrl.model.coupled.STATE_NAMES` and ``ref`` the
-        reference :data:`HOOK_REFERENCE` at t_k; the four values it returns are held
-        until the next sample.  ``"position"``: ``(T_cmd, phi_d, theta_d, psi_d)``
-        in place of the position PID and the command law (the attitude PID and
-        observer stay compiled, sampled by ``digital`` if it is sampled);
+        the engine calls ``hook(t_k, x, ref)`` with ``x`` the state the compiled
+        controller reads, in the order of :data:`~qarm_ctrl.model.coupled.STATE_NAMES`
+        (a new array at each call), and ``ref`` the reference :data:`HOOK_REFERENCE` at
+        t_k; the four values it returns are held until the next sample.  ``x`` is the
+        plant's true state, except with ``digital.estimation = "estimators"``: then
+        the estimated states (:data:`~qarm_ctrl.sensing.estimators.ESTIMATED`) are
+        their estimates ``<state>_hat`` after the base tick at t_k (the sensors
+        sampled, both estimators stepped, as the compiled controller reads them there;
+        ``hook.rate`` must divide the base rate), and ``q1``, ``dq1``, which no
+        estimator estimates and the compiled controller does not read, stay true.
+        ``"position"``: ``(T_cmd, phi_d, theta_d, psi_d)`` in place of the position
+        PID and the command law (the attitude PID and observer stay compiled, sampled
+        by ``digital`` if it is sampled);
         ``"cascade"``: ``(T_cmd, tau_x_cmd, tau_y_cmd, tau_z_cmd)`` to the mixer.
         The signals the hook replaces without giving are recorded as NaN;
-        ``meta["controller_hook"]`` counts the calls and the time spent in them.
+        ``meta["controller_hook"]`` counts the calls and the time spent in them, and
+        says what ``x`` was (``"reads"``: ``"estimates"`` or ``"true state"``).
     sensors : SensorSuite or dict, optional
         The sensors (a :class:`~qarm_ctrl.sensing.sensors.SensorSuite` or a
         ``[sensors]`` table), used when ``digital.estimation = "estimators"``: the
@@ -2150,8 +2177,6 @@ def simulate(
                    "continuous-time controller with estimators runs on engine='fast'")
         elif sample_time is not None:
             why = "not with sample_time (give the rates as digital.attitude_rate)"
-        elif controller_hook is not None:
-            why = "not with a controller_hook (the hook reads the true state)"
         if why:
             raise ValueError(f"digital.estimation = 'estimators': {why}")
     elif not sensor_errors:
@@ -2201,6 +2226,13 @@ def simulate(
     if estimating:
         sensing = _sensing_setup(sensors, estimators, digital, params, sc, sensor_errors)
         periods.append(1.0 / sensing.base_rate)
+        if controller_hook is not None:
+            ticks = sensing.base_rate / float(controller_hook.rate)
+            if abs(ticks - round(ticks)) > 1e-9 * ticks or round(ticks) < 1:
+                raise ValueError(
+                    f"controller_hook.rate = {controller_hook.rate!r}: must divide the base "
+                    f"(IMU) rate {sensing.base_rate:g} Hz of a run with estimators (the hook "
+                    f"reads the estimates of a base tick; got {ticks:.6g} ticks)")
     _check_history_size(sc.duration, output_dt, min(periods) if periods else None)
     ctrl = paper_controller(params, gains, variant=controller, config=config)
     t_out = _time_grid(sc.duration, min(output_dt, sc.duration))
