@@ -837,11 +837,14 @@ class Design:
         With a multi-rate :attr:`digital` (a position group slower than the attitude
         group) the loop is periodic: each point's margins are a
         :class:`~qarm_ctrl.analysis.sampled.SampledLoopMargins`
-        (:func:`~qarm_ctrl.analysis.sampled.multirate_margins`): stability from the
-        lifted closed loop, gain margins and whole-tick delay margins exact
-        (:func:`~qarm_ctrl.controller.loops.periodic_margins`), phase and disk margins
-        of the lifted loop at ``ax, ay, az`` and of the single-rate approximation at the
-        attitude points, labelled (docs/analysis.md §18).
+        (:func:`~qarm_ctrl.analysis.sampled.multirate_margins`), every margin exact
+        against a constant complex gain at the point's held command: stability from
+        the lifted closed loop, gain margins as
+        :func:`~qarm_ctrl.controller.loops.periodic_margins`, phase and disk margins
+        and :math:`M_s` from its Floquet multipliers and characteristic loci, the delay
+        margin in whole ticks (docs/analysis.md §18); the same with the estimators
+        (``digital.estimation = "estimators"``), whose loop is periodic over the
+        sensors' cycles.
 
         Parameters
         ----------
@@ -883,9 +886,8 @@ class Design:
                arm_angles_deg: Iterable[float] | None = None, progress=None) -> MarginSurvey:
         """Margins at every analysis point and arm angle against the requirements
         (:func:`~qarm_ctrl.analysis.survey.margin_survey` with ``design=self``); of the
-        sampled loop when :attr:`digital` is sampled, as :meth:`margins` (multi-rate:
-        exact stability, gain and whole-tick delay margins, the rest labelled;
-        docs/analysis.md §18).  For an MPC
+        sampled loop when :attr:`digital` is sampled, as :meth:`margins` (multi-rate
+        or with the estimators: the periodic loop's margins, docs/analysis.md §18).  For an MPC
         design, the discrete loops of its unconstrained law at its four wrench points
         on the plant linearised at each arm angle (:func:`qarm_ctrl.mpc.survey`).
 
@@ -1005,75 +1007,16 @@ class Design:
 
 
 def _estimator_margins(design: Design, ctrl, points: list[str], q1: float) -> dict:
-    """Design.margins of a sampled loop with the estimators: exact stability (the lifted
-    closed loop), gain and whole-tick delay margins (periodic_margins) at every point;
-    phase and disk margins of the loop lifted over its period where the point's command
-    is held over it (then the lifted loop is the loop), else NaN (not defined)."""
-    import numpy as np
+    """Design.margins of a sampled loop with the estimators: the periodic loop's exact
+    margins against a constant complex gain at each point's held command
+    (:func:`~qarm_ctrl.analysis.sampled.multirate_point_margins`; docs/analysis.md §18),
+    the delay searched to twice the requirement in IMU ticks."""
+    from qarm_ctrl.analysis.sampled import delay_search_ticks, multirate_point_margins
 
-    from qarm_ctrl.analysis.margins import LoopMargins, allmargin
-    from qarm_ctrl.analysis.sampled import (
-        SampledLoopMargins,
-        delay_search_ticks,
-        sampled_stability,
-    )
-    from qarm_ctrl.controller.loops import (
-        estimator_loop_is_lti,
-        loop_transfer,
-        periodic_margins,
-        sampled_loop,
-    )
-
-    kw = {"sensors": design.sensors, "estimators": design.estimators}
-    closed = sampled_loop(ctrl, design.digital, q1=q1, **kw)
-    poles = np.linalg.eigvals(closed.A)
-    stable, n_bad, n_marg, _ = sampled_stability(poles, closed.dt)
-    rho = float(np.abs(poles).max()) if poles.size else 0.0
-    base_dt = 1.0 / design.digital.base_rate(design.sensors)
-    n_max = max(10, math.ceil(2.0 * design.requirements.delay_margin_s / base_dt - 1e-9))
-    del delay_search_ticks
-    nan = np.array([math.nan])
-    out = {}
-    for p in points:
-        per = periodic_margins(p, ctrl=ctrl, digital=design.digital, q1=q1,
-                               max_delay_ticks=n_max, **kw)
-        lti = estimator_loop_is_lti(p, ctrl, design.digital, design.sensors, q1)[0]
-        if lti:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                lm = allmargin(loop_transfer(p, ctrl=ctrl, q1=q1, digital=design.digital,
-                                             **kw))
-            fields = {f.name: getattr(lm, f.name) for f in dataclasses.fields(LoopMargins)}
-        else:
-            fields = dict(phase_margin=nan, pm_frequency=nan, disk_margin=math.nan,
-                          disk_gain_margin=(math.nan, math.nan), disk_phase_margin=math.nan,
-                          disk_frequency=math.nan, skew=0.0, delay=0.0, dt=closed.dt,
-                          integrators=0, omega_range=(math.nan, math.nan),
-                          evaluation="not defined (periodic loop)")
-        gains = [10.0 ** (g / 20.0) for g in (per.gain_reduction_margin_db,
-                                              per.gain_margin_db) if math.isfinite(g)]
-        n = per.delay_ticks
-        dm = (n_max if n is None else n - 1) * per.dt
-        fields.update(gain_margin=np.array(gains), gm_frequency=np.full(len(gains), math.nan),
-                      delay_margin=np.array([dm]), dm_frequency=nan, stable=stable,
-                      unstable_closed_loop_poles=n_bad, marginal_closed_loop_poles=n_marg,
-                      stability_method="lifted eigenvalues")
-        where = ("allmargin of the loop lifted over the period (exact: the command is held "
-                 "over it)" if lti else "not defined: the loop repeats over the sensors' "
-                 "cycles while the command changes within them, so opened at the point it "
-                 "is periodic, not LTI (NaN)")
-        definition = (
-            "with the estimators at the IMU rate: stable: spectral radius of the closed loop "
-            "lifted over the period (exact); gain margins: the constant gains at the held "
-            "command where it reaches 1 (exact, periodic_margins); delay margin: the "
-            f"largest whole number of base ticks ({per.dt:g} s) of delay that keeps it below "
-            f"1 (exact); phase and disk margins: {where}")
-        out[p] = SampledLoopMargins(
-            **fields, point=p, period=closed.dt, base_dt=per.dt, spectral_radius=rho,
-            delay_ticks=per.delay_ticks, max_delay_ticks=per.max_delay_ticks,
-            exact=("stable", "gain_margin", "delay_margin")
-            + (("phase_margin", "disk_margin", "max_sensitivity") if lti else ()),
-            approximate=(), definition=definition)
-    return out
+    n = delay_search_ticks(design.digital, design.requirements.delay_margin_s,
+                           sensors=design.sensors)
+    return multirate_point_margins(ctrl, design.digital, q1, points, max_delay_ticks=n,
+                                   sensors=design.sensors, estimators=design.estimators)
 
 
 def _section_dict(design: Design, section: str) -> dict[str, Any]:

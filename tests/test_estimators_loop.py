@@ -328,7 +328,8 @@ def test_margins_with_estimators_exact_where_the_loop_is_lti_and_periodic_otherw
     assert per.gain_margin_db == pytest.approx(min(gm[gm > 0]), abs=1e-6)
     assert per.delay_ticks == math.ceil(np.min(m.delay_margin) / 1e-3)
     # the default suite (fix 100 Hz with 10 ms latency, heading 50 Hz) at 500 Hz: periodic
-    # over 20 ms; no loop transfer, the exact gain and delay margins only
+    # over 20 ms; no loop transfer: the periodic loop's margins against a constant
+    # complex gain at the held command (docs/analysis.md §18; tests/test_sampled_analysis.py)
     d = Design.paper("hover").replace("digital.estimation", "estimators",
                                       "digital.attitude_rate", 500.0,
                                       "requirements.delay_margin_s", 0.004)  # 10 ticks
@@ -340,4 +341,4 @@ def test_margins_with_estimators_exact_where_the_loop_is_lti_and_periodic_otherw
         np.abs(np.linalg.eigvals(d.closed_loop().A)).max(), rel=1e-12)
     assert len(dm.gain_margin) == 2 and dm.gain_margin.min() < 1 < dm.gain_margin.max()
     assert dm.delay_margin[0] == pytest.approx((dm.delay_ticks - 1) * 1e-3)
-    assert np.isnan(dm.phase_margin).all() and "phase_margin" not in dm.exact
+    assert np.isfinite(dm.phase_margin).all() and "phase_margin" in dm.exact

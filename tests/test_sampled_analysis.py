@@ -1,10 +1,12 @@
 """Margins, survey and checks of a sampled design judged on its sampled loop (issue 12).
 
 Independent references: the lifted loop's own frequency response at a position point
-(``L(-1)``, a real phase crossover at the lifted Nyquist frequency); allmargin's phase
-crossovers of a time-invariant (single-rate) loop for the mode frequencies; the closed
-loop's eigenvalues through python-control (``sample_system`` of the pieces, single
-rate) and the lifted spectral radius (multi-rate) for the survey's verdicts.
+(``L(-1)``, a real phase crossover at the lifted Nyquist frequency; allmargin of the
+lifted SISO loop); allmargin of a time-invariant (single-rate) loop lifted N-fold for
+the periodic definitions (phase, disk margins, M_s, mode frequencies); the Floquet
+multipliers of the tick loops closed in the test with the reported complex gain; the
+closed loop's eigenvalues through python-control (``sample_system`` of the pieces,
+single rate) and the lifted spectral radius (multi-rate) for the survey's verdicts.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.optimize import minimize_scalar
 
 from qarm_ctrl.analysis.margins import LoopMargins, allmargin
 from qarm_ctrl.analysis.sampled import (
@@ -78,7 +81,7 @@ def test_500_125_gain_and_delay_margins_are_the_periodic_loops(m125):
     (periodic_margins; the single-rate approximation said 9.5 dB), the roll 4.2 dB; at
     ``ax`` the exact gain margin from the eigenvalue scan equals the lifted loop's own
     frequency response, 1/|L(-1)| at pi/T_p (1e-6 dB), and its phase margins are the lifted
-    loop's (exact, nothing approximate); the whole-tick delay margins."""
+    loop's allmargin (every crossover, 1e-7 deg); the whole-tick delay margins."""
     d, margins = m125
     ty = margins["tau_y"]
     assert ty.stable and ty.spectral_radius == pytest.approx(0.99993, abs=1e-5)
@@ -87,8 +90,8 @@ def test_500_125_gain_and_delay_margins_are_the_periodic_loops(m125):
     assert _db(max(ty.gain_margin)) == pytest.approx(ref.gain_margin_db, abs=1e-9)
     assert _db(min(ty.gain_margin)) == pytest.approx(ref.gain_reduction_margin_db, abs=1e-9)
     assert _db(max(margins["tau_x"].gain_margin)) == pytest.approx(4.209, abs=1e-3)
-    assert ty.approximate == ("phase_margin", "disk_margin", "max_sensitivity")
-    assert set(ty.exact) == {"stable", "gain_margin", "delay_margin"}
+    assert set(ty.exact) == {"stable", "gain_margin", "delay_margin", "phase_margin",
+                             "disk_margin", "max_sensitivity"}
     # whole ticks: 3 ticks (6 ms) destabilise the pitch loop, 2 (4 ms) do not
     assert (ty.delay_ticks, ty.binding_delay_margin) == (3, pytest.approx(0.004, abs=1e-12))
     ax = margins["ax"]
@@ -100,8 +103,8 @@ def test_500_125_gain_and_delay_margins_are_the_periodic_loops(m125):
     assert ax.gm_frequency[np.argmax(ax.gain_margin)] == pytest.approx(math.pi / 0.008,
                                                                        rel=1e-9)
     lifted = allmargin(L)
-    assert ax.approximate == ()
-    assert np.allclose(ax.phase_margin, lifted.phase_margin, rtol=1e-12)
+    assert np.allclose(ax.phase_margin, lifted.phase_margin, rtol=0, atol=1e-7)
+    assert np.allclose(ax.pm_frequency, lifted.pm_frequency, rtol=1e-7)
     # the disk margin's peak is at the lifted Nyquist frequency (allmargin's grid stopped
     # short of it before; a dense evaluation gives 0.10179 there)
     assert ax.disk_margin == pytest.approx(lifted.disk_margin, rel=1e-9)
@@ -114,7 +117,7 @@ def test_500_125_gain_and_delay_margins_are_the_periodic_loops(m125):
     checks = {c.name: c for c in d.requirements.check(ay, 1.5)}
     assert checks["delay_margin"].passed
     assert not {c.name: c for c in d.requirements.check(ty, 1.0)}["delay_margin"].passed
-    assert "approximate" in ty.table() and "exact" in ax.table()
+    assert "exact" in ty.table() and "approximate" not in ty.table()
     json.dumps(ty.to_dict(), allow_nan=False)
 
 
@@ -130,6 +133,89 @@ def test_mode_frequencies_are_the_phase_crossovers_of_a_time_invariant_loop(hove
         for g, w in zip(m.gain_margin, m.gm_frequency, strict=True):
             beyond = g * 10 ** (math.copysign(1e-6, _db(g)) / 20)
             assert _mode_frequency(ticks * 4, beyond, 0.002) == pytest.approx(w, rel=1e-6)
+
+
+@pytest.mark.parametrize("n", [2, 5])
+def test_periodic_margins_of_a_time_invariant_loop_lifted_n_fold_are_allmargins(hover, n):
+    """A single-rate (500 Hz) loop repeated as an n-tick period is time-invariant: the
+    periodic definitions (a constant complex gain at every tick; Floquet multipliers,
+    characteristic loci of the n x n lifted loop) give allmargin's phase margins and
+    gain-crossover frequencies (1e-7 deg, 1e-7 relative), its disk margin (1e-7) and
+    the M_s of the survey's unit-circle search (1e-7 relative).  For n = 2 the
+    Nyquist-frequency peak (z = -1 per tick) sits at z = 1 per period, on the
+    integrators of the lifted loop."""
+    from qarm_ctrl.analysis.sampled import _complex_gain_margins
+    from qarm_ctrl.analysis.survey import _sensitivity_peaks_discrete
+
+    d = hover.replace("digital.attitude_rate", 500.0)
+    ctrl = d.controller_blocks()
+    for point in ("T", "tau_x", "ax"):
+        L = d.loop(point)
+        ref = allmargin(L)
+        ms = _sensitivity_peaks_discrete(L)[0]
+        cx = _complex_gain_margins(_break_ticks(ctrl, d.digital, Q1, point) * n, 0.002, True)
+        assert cx["phase_margin"].size == ref.phase_margin.size >= 1, point
+        assert np.allclose(cx["phase_margin"], ref.phase_margin, rtol=0, atol=1e-7), point
+        assert np.allclose(cx["pm_frequency"], ref.pm_frequency, rtol=1e-7), point
+        assert cx["disk_margin"] == pytest.approx(ref.disk_margin, abs=1e-7), point
+        assert cx["max_sensitivity"] == pytest.approx(ms, rel=1e-7), point
+
+
+def _tick_closed(design: Design, point: str, q1: float = Q1):
+    """The loop opened at the point's held command, per base tick, from the sampled
+    wiring's own tick loops: f -> the Floquet multipliers of the loop closed with
+    plant side = f * command at every tick."""
+    from qarm_ctrl.controller.loops import open_at_command, sampled_wiring
+    from qarm_ctrl.controller.wiring import closed_loop_wiring
+
+    command, plant_side = ANALYSIS_POINTS[point]
+    wiring = open_at_command(closed_loop_wiring(design.controller_blocks(), plant="linear",
+                                                q1=q1), point)
+    parts = []
+    for lp in sampled_wiring(wiring, design.digital).tick_loops():
+        s = lp.select([command], [plant_side])
+        parts.append((np.asarray(s.A), np.asarray(s.B)[:, 0], np.asarray(s.C)[0],
+                      float(np.asarray(s.D)[0, 0])))
+
+    def multipliers(f: complex) -> np.ndarray:
+        M = np.eye(parts[0][0].shape[0], dtype=complex)
+        for A, b, c, dd in parts:
+            M = (A + f / (1.0 - f * dd) * np.outer(b, c)) @ M
+        return np.linalg.eigvals(M)
+
+    return multipliers
+
+
+def test_at_the_phase_and_disk_margins_a_floquet_multiplier_is_on_the_unit_circle(m125):
+    """500/125 Hz, the periodic attitude points: closed with f = exp(-j PM) at every
+    tick a multiplier is on the unit circle (1e-8) and with 0.95 PM all are inside; on
+    the boundary of the disk D(alpha) (f = (2 + delta)/(2 - delta), |delta| = alpha) the
+    largest multiplier's modulus peaks at 1 (1e-8, maximised here over arg delta) and on
+    D(0.95 alpha) every multiplier is inside.  The exact pitch margins differ from the
+    single-rate approximation's (82.0 deg, 0.996)."""
+    d, margins = m125
+    psi = np.linspace(0.0, 2.0 * np.pi, 361)[:-1]
+    for point in ("T", "tau_x", "tau_y"):
+        m = margins[point]
+        mult = _tick_closed(d, point)
+        pm = math.radians(abs(m.binding_phase_margin))
+        assert np.min(np.abs(np.abs(mult(np.exp(-1j * pm))) - 1.0)) < 1e-8, point
+        assert np.abs(mult(np.exp(-1j * 0.95 * pm))).max() < 1.0, point
+
+        def rho(angle, alpha, mult=mult):
+            delta = alpha * np.exp(1j * angle)
+            return float(np.abs(mult((2.0 + delta) / (2.0 - delta))).max())
+
+        a = m.disk_margin
+        r = np.array([rho(x, a) for x in psi])
+        k = int(np.argmax(r))
+        res = minimize_scalar(lambda x, a=a, rho=rho: -rho(x, a),
+                              bounds=(psi[k] - 0.02, psi[k] + 0.02),
+                              method="bounded", options={"xatol": 1e-12})
+        assert -res.fun == pytest.approx(1.0, abs=1e-8), point
+        assert max(rho(x, 0.95 * a) for x in psi) < 1.0, point
+    assert margins["tau_y"].binding_phase_margin == pytest.approx(28.10, abs=0.01)
+    assert margins["tau_y"].disk_margin == pytest.approx(0.1106, abs=1e-4)
 
 
 def test_single_rate_and_continuous_margins_are_unchanged(hover):
@@ -233,7 +319,7 @@ def test_survey_of_a_sampled_design_is_the_sampled_loop(hover, fp):
             k = 10 ** (r.gm_increase_db / 20)
             assert _radius(_tick_maps(d, q1, 500.0, fp, (signal, k))) == pytest.approx(
                 1.0, abs=1e-6), (q1, point)
-            assert r.margins.dt == (period if point == "ax" else 0.002)
+            assert r.margins.dt == 0.002
             assert isinstance(r.margins, SampledLoopMargins) == (fp != 500.0)
     # the single-rate rows are allmargin of the design's own discrete loop
     r = s.get(gains=d.name, controller=d.controller, derivative="error", q1=0.0,
@@ -257,10 +343,10 @@ def test_survey_of_a_sampled_design_is_the_sampled_loop(hover, fp):
     ({"params.tau_m": 0.02, "digital.position_rate": 250.0}, ("T", "az")),
 ])
 def test_the_survey_opens_the_sampled_wiring_as_loop_transfer_does(hover, changes, points):
-    """The survey samples the wiring once and opens it at each point (_Prepared):
-    L(z) equals loop_transfer's on the unit circle (1e-10 relative; with lagging rotors
-    the wrench points fall back to it) and the tick loops equal those periodic_margins
-    breaks (1e-12)."""
+    """The survey samples the wiring once and opens it at each point (_Prepared): at one
+    rate L(z) equals loop_transfer's on the unit circle (1e-10 relative); multi-rate, the
+    tick loops equal those periodic_margins breaks (1e-12; with lagging rotors the
+    wrench points fall back to that construction)."""
     from qarm_ctrl.analysis.sampled import _Prepared
 
     d = hover.replace("digital.attitude_rate", 500.0, *[x for kv in changes.items()
@@ -268,13 +354,14 @@ def test_the_survey_opens_the_sampled_wiring_as_loop_transfer_does(hover, change
     ctrl = d.controller_blocks()
     prep = _Prepared(ctrl, d.digital, Q1)
     for p in points:
-        mine, ref = prep.loop(p), loop_transfer(p, ctrl=ctrl, q1=Q1, digital=d.digital)
-        assert mine.dt == ref.dt
-        z = np.exp(1j * np.geomspace(0.01, 0.99 * math.pi, 25))
-        a = np.array([complex(mine(x)) for x in z])
-        b = np.array([complex(ref(x)) for x in z])
-        assert np.allclose(a, b, rtol=1e-10, atol=0), p
-        if d.digital.multirate:
+        if not d.digital.multirate:
+            mine, ref = prep.loop(p), loop_transfer(p, ctrl=ctrl, q1=Q1, digital=d.digital)
+            assert mine.dt == ref.dt
+            z = np.exp(1j * np.geomspace(0.01, 0.99 * math.pi, 25))
+            a = np.array([complex(mine(x)) for x in z])
+            b = np.array([complex(ref(x)) for x in z])
+            assert np.allclose(a, b, rtol=1e-10, atol=0), p
+        else:
             for t1, t2 in zip(prep.ticks(p), _break_ticks(ctrl, d.digital, Q1, p),
                               strict=True):
                 for m1, m2 in zip(t1, t2, strict=True):

@@ -4,30 +4,45 @@ A design whose ``[digital]`` table is sampled (``digital.attitude_rate > 0``) is
 its loop in discrete time (:func:`~qarm_ctrl.controller.loops.sampled_loop`, the one
 wiring sampled).  With every rate group at one rate that loop is time-invariant and
 :func:`~qarm_ctrl.analysis.margins.allmargin` of
-:func:`~qarm_ctrl.controller.loops.loop_transfer` is exact.  With a slower position group
-the loop is *periodic* (period :math:`T_p`, the position period) and a loop broken at an
-attitude point (``T``, ``tau_*``) is not LTI, so its Bode picture is not defined; this
-module reports, per point (:func:`multirate_margins`, a :class:`SampledLoopMargins`):
+:func:`~qarm_ctrl.controller.loops.loop_transfer` is exact.  With a slower position group,
+or with the estimators stepped at the IMU rate (``digital.estimation = "estimators"``),
+the loop is *periodic* (period :math:`T_p = N T`, :math:`T` the base period) and a loop
+broken at a point whose command changes within the period has no frequency response.
+Every margin is then defined by the perturbation that defines it for a time-invariant
+loop: **a constant complex gain** :math:`f` applied at every base tick to the held
+command at the break point (``plant side = f * command``).  The loop closed with
+:math:`f` is still periodic; it is stable when its Floquet multipliers (the eigenvalues
+of its monodromy over :math:`T_p`) lie inside the unit circle.  :math:`f` is
+*critical* when a multiplier lies on it, equivalently when :math:`1/f` is an eigenvalue
+of the lifted :math:`N \times N` loop :math:`H(e^{j\theta})` (its characteristic loci).
+For a time-invariant loop these are the Nyquist condition :math:`1 + f L(z) = 0` on
+:math:`|z| = 1` and every margin below is the classical one (tested against allmargin
+for a single-rate loop lifted 2- and 5-fold).  Per point (:func:`multirate_margins`, a
+:class:`SampledLoopMargins`), all exact:
 
-* **exact**: stability, from the spectral radius of the closed loop lifted over
-  :math:`T_p`; the gain-increase and gain-reduction margins, and the fewest whole base
-  ticks of added delay that destabilise, from
-  :func:`~qarm_ctrl.controller.loops.periodic_margins` (a constant gain or a whole-tick
-  delay at the held command is a time-invariant perturbation, so the perturbed loop is
-  still periodic); the *delay margin* reported is the largest whole-tick delay the loop
-  tolerates, :math:`(n - 1)\,T`, ``n`` those fewest ticks;
-* **the lifted loop's own** (exact in the lifted sense) at the position points
-  ``ax, ay, az``: the held ``ax_d`` is constant over :math:`T_p`, so the loop lifted
-  over the period is SISO and LTI at :math:`T_p`; its phase and disk margins are
-  allmargin's of that loop;
-* **approximate** at the attitude points: the phase margin, the disk margin and
-  :math:`M_s` of :func:`~qarm_ctrl.controller.loops.loop_transfer`'s single-rate
-  approximation (the position PID run at the attitude rate), named in
-  :attr:`SampledLoopMargins.approximate`.
+* **stable**: the closed loop's lifted spectral radius below 1;
+* **gain margins** (:math:`f = k` real): the gains nearest 1 either way at which the
+  spectral radius reaches 1 (:func:`~qarm_ctrl.controller.loops.periodic_margins`'
+  scan and bisection);
+* **phase margins** (:math:`f = e^{-j\varphi}`): every :math:`\varphi \in (0, 180°]`
+  at which a multiplier crosses the unit circle (the number outside changes; a
+  0.25° scan bisected to round-off), signed and placed at the frequency of the mode
+  that crosses (its mean rotation per base tick), as allmargin's for an LTI loop;
+* **disk margin** (:math:`f` in the disk family of skew :math:`\sigma`,
+  :math:`f = (2 + (1-\sigma)\delta)/(2 - (1+\sigma)\delta)`, :math:`|\delta| < \alpha`):
+  the smallest :math:`|\delta|` of a critical :math:`f = 1/\lambda` over the loci,
+  :math:`\alpha = \min_{\theta, i} |2(1 - \lambda_i)/((1-\sigma)\lambda_i + 1 + \sigma)|`;
+* :math:`M_s`: :math:`1/\min_{\theta,i}|1 - \lambda_i(e^{j\theta})|` (the skew-1 disk:
+  for an LTI loop :math:`\max|S|`).  The :math:`\ell_2` gain of the periodic
+  sensitivity operator, :math:`\sup_\theta \bar\sigma((I - H)^{-1})`, is at least this
+  and is not computed;
+* **delay margin**: the largest whole number of base ticks of delay at the held command
+  the loop tolerates, :math:`(n - 1)\,T`, ``n`` the fewest that destabilise (a
+  fractional delay inside the hold is not a perturbation of the ticks; not computed).
 
 Never "stable" for an unstable closed loop: :attr:`SampledLoopMargins.stable` is the
-lifted closed loop's verdict whatever the approximation says.  See docs/analysis.md
-§18.
+lifted closed loop's verdict; an unstable loop has disk margin 0 and no :math:`M_s`.
+See docs/analysis.md §18.
 """
 
 from __future__ import annotations
@@ -37,9 +52,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import linalg, optimize
 
-from qarm_ctrl.analysis.margins import LoopMargins, _db, _json_number, allmargin
-from qarm_ctrl.controller.digital import DigitalConfig, rate_group
+from qarm_ctrl.analysis._frequency import dynamics_grid
+from qarm_ctrl.analysis.margins import LoopMargins, _db, _disk_intercepts, _json_number
+from qarm_ctrl.controller.digital import DigitalConfig
 
 __all__ = ["SampledLoopMargins", "multirate_margins", "multirate_point_margins",
            "closed_loop_poles",
@@ -50,13 +67,8 @@ __all__ = ["SampledLoopMargins", "multirate_margins", "multirate_point_margins",
 #: does for continuous poles.
 ZPLANE_TOLERANCE = 1e-9
 
-_EXACT = ("stable", "gain_margin", "delay_margin")
-
-
-def _quiet(fn, *args, **kwargs):
-    # allmargin maps z = 0 poles of a sampled loop with ln(z)/dt = -inf (a numpy warning)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return fn(*args, **kwargs)
+_EXACT = ("stable", "gain_margin", "delay_margin", "phase_margin", "disk_margin",
+          "max_sensitivity")
 
 
 def closed_loop_poles(ctrl, digital: DigitalConfig, q1: float) -> tuple[np.ndarray, float]:
@@ -111,15 +123,17 @@ def sampled_stability(poles: np.ndarray, period: float) -> tuple[bool, int, int,
 
 @dataclass(frozen=True)
 class SampledLoopMargins(LoopMargins):
-    r"""Margins of one analysis point of a multi-rate sampled loop (:func:`multirate_margins`).
+    r"""Margins of one analysis point of a periodic sampled loop (:func:`multirate_margins`).
 
-    A :class:`~qarm_ctrl.analysis.margins.LoopMargins` whose fields hold, for the names in
-    :attr:`exact`, the exact values of the periodic loop (``stable``, the gain margins,
-    the delay margin) and, for those in :attr:`approximate`, the single-rate
-    approximation's (phase and disk margins at an attitude point).  ``gm_frequency`` is
-    the frequency of the mode that reaches the unit circle at that gain, its mean
-    rotation per base tick in :math:`[0, \pi/T]` (for a time-invariant loop, the
-    phase-crossover frequency).
+    A :class:`~qarm_ctrl.analysis.margins.LoopMargins` whose every field is the periodic
+    loop's against a constant complex gain at the held command (module docstring):
+    ``stable``, the gain margins, the phase margins (every critical
+    :math:`\varphi`, signed as allmargin's), the disk margin and :math:`M_s`
+    (:attr:`max_sensitivity`) exactly, the delay margin in whole base ticks.
+    Frequencies are those of the closed loop's mode that reaches the unit circle: the
+    alias of its Floquet multiplier's :math:`\arg\mu / T_p` nearest its mean rotation
+    per base tick, in :math:`[0, \pi/T]` (for a time-invariant loop the crossover
+    frequencies of its frequency response).  ``dt`` is the base period :math:`T`.
     ``delay_margin`` holds one value: the largest whole-tick delay at the held command
     that the loop tolerates, :math:`(n - 1) T` (``dm_frequency``: the frequency of the
     mode ``n`` ticks destabilise).
@@ -139,10 +153,13 @@ class SampledLoopMargins(LoopMargins):
         none up to :attr:`max_delay_ticks`).
     max_delay_ticks : int
         How far the delay was searched.
+    max_sensitivity : float
+        :math:`M_s = 1/\min|1 - \lambda|` over the characteristic loci (nan if unstable).
+    ms_frequency : float
+        The frequency of its critical mode [rad/s].
     exact : tuple of str
-        Fields that are exact for the periodic loop.
-    approximate : tuple of str
-        Fields taken from the single-rate approximation (empty at a position point).
+        The fields that are exact for the periodic loop (all of them; the delay margin
+        in whole ticks).
     definition : str
         What each number means, in words.
     """
@@ -153,63 +170,57 @@ class SampledLoopMargins(LoopMargins):
     spectral_radius: float = math.nan
     delay_ticks: int | None = None
     max_delay_ticks: int = 0
+    max_sensitivity: float = math.nan
+    ms_frequency: float = math.nan
     exact: tuple[str, ...] = ()
-    approximate: tuple[str, ...] = ()
     definition: str = ""
 
     def table(self) -> str:
-        """A plain-text table: exact values first, then the labelled approximate ones."""
+        """A plain-text table of every margin of the periodic loop."""
         verdict = "STABLE" if self.stable else "NOT STABLE"
-        lines = [f"Loop margins: multi-rate sampled loop at {self.point!r} (base period "
-                 f"{self.base_dt:g} s, periodic over {self.period:g} s)",
-                 f"Closed loop {verdict} (exact): lifted spectral radius "
+        lines = [f"Loop margins: periodic sampled loop at {self.point!r} (base period "
+                 f"{self.base_dt:g} s, periodic over {self.period:g} s); every margin "
+                 "against a constant complex gain at the held command (exact)",
+                 f"Closed loop {verdict}: lifted spectral radius "
                  f"{self.spectral_radius:.6g} per {self.period:g} s; "
                  f"{self.unstable_closed_loop_poles} unstable, "
                  f"{self.marginal_closed_loop_poles} marginal eigenvalue(s)"]
         if not self.stable:
             lines.append("  (margins below are distances to the boundary, not guarantees)")
-        tag = "approximate" if "gain_margin" in self.approximate else "exact"
-        lines.append(f"Gain margins ({tag}):")
+        lines.append("Gain margins:")
         if not self.gain_margin.size:
             lines.append("  (no destabilising gain within +/-60 dB)")
         for g, w in zip(self.gain_margin, self.gm_frequency, strict=True):
             lines.append(f"  GM {g:.6g} ({_db(g):+.4g} dB), mode at {w:.6g} rad/s")
-        tag = "approximate" if "delay_margin" in self.approximate else "exact, whole ticks"
         if self.delay_ticks is None:
-            lines.append(f"Delay ({tag}): no whole-tick delay up to {self.max_delay_ticks} "
-                         f"ticks destabilises (DM >= {self.binding_delay_margin:.6g} s)")
-        elif "delay_margin" in self.approximate:
-            lines.append(f"Delay ({tag}): DM {self.binding_delay_margin:.6g} s")
+            lines.append(f"Delay (whole ticks): no whole-tick delay up to "
+                         f"{self.max_delay_ticks} ticks destabilises "
+                         f"(DM >= {self.binding_delay_margin:.6g} s)")
         else:
-            lines.append(f"Delay ({tag}): tolerates {self.delay_ticks - 1} tick(s) "
-                         f"({self.binding_delay_margin:.6g} s); {self.delay_ticks} tick(s) "
-                         f"({self.delay_ticks * self.base_dt:.6g} s) destabilise")
-        if "phase_margin" in self.approximate:
-            tag = "approximate: the single-rate loop, position PID at the attitude rate"
-        elif "phase_margin" in self.exact or math.isfinite(self.disk_margin):
-            tag = f"exact: the loop lifted over {self.period:g} s"
-        else:
-            tag = "not defined: the opened loop is periodic, see the definition"
-        lines.append(f"Phase and disk margins ({tag}):")
+            lines.append(f"Delay (whole ticks): tolerates {max(self.delay_ticks - 1, 0)} "
+                         f"tick(s) ({self.binding_delay_margin:.6g} s); {self.delay_ticks} "
+                         f"tick(s) ({self.delay_ticks * self.base_dt:.6g} s) destabilise")
+        lines.append("Phase margins:")
         if not self.phase_margin.size:
-            lines.append("  (no gain crossover)")
+            lines.append("  (no critical phase)")
         for p, w in zip(self.phase_margin, self.pm_frequency, strict=True):
-            lines.append(f"  PM {p:+.6g} deg at {w:.6g} rad/s")
+            lines.append(f"  PM {p:+.6g} deg, mode at {w:.6g} rad/s")
         lo, hi = self.disk_gain_margin
-        lines.append(f"  disk margin alpha {self.disk_margin:.6g} at {self.disk_frequency:.6g} "
+        lines.append(f"Disk margin alpha {self.disk_margin:.6g} at {self.disk_frequency:.6g} "
                      f"rad/s; gain {_db(lo):+.4g}/{_db(hi):+.4g} dB; phase "
-                     f"+/-{self.disk_phase_margin:.6g} deg")
+                     f"+/-{self.disk_phase_margin:.6g} deg; Ms {self.max_sensitivity:.6g} "
+                     f"at {self.ms_frequency:.6g} rad/s")
         lines.append(f"Definition: {self.definition}")
         return "\n".join(lines)
 
     def to_dict(self) -> dict:
         """A JSON-able dict (as :meth:`LoopMargins.to_dict`, plus the periodic fields)."""
-        base = dataclasses.replace(self, exact=(), approximate=(), delay_ticks=0)
+        base = dataclasses.replace(self, exact=(), delay_ticks=0)
         out = LoopMargins.to_dict(base)
-        out["exact"], out["approximate"] = list(self.exact), list(self.approximate)
+        out["exact"] = list(self.exact)
         out["delay_ticks"] = self.delay_ticks
         out["definition"] = self.definition
-        for k in ("spectral_radius", "period", "base_dt"):
+        for k in ("spectral_radius", "period", "base_dt", "max_sensitivity", "ms_frequency"):
             out[k] = _json_number(getattr(self, k))
         return out
 
@@ -217,14 +228,27 @@ class SampledLoopMargins(LoopMargins):
 # --------------------------------------------------------------------------------------
 # The periodic loop broken at a point
 # --------------------------------------------------------------------------------------
-def _break_ticks(ctrl, digital: DigitalConfig, q1: float, point: str):
-    """Per base tick of one period: (A, b, c, d) of the loop opened at the held command."""
+def _estimation(ctrl, digital: DigitalConfig, sensors, estimators) -> tuple[dict, dict]:
+    """closed_loop_wiring's and sampled_wiring's estimator arguments (none unless the
+    controller reads the estimators)."""
+    from qarm_ctrl.controller.loops import _estimation as est_args
+    from qarm_ctrl.controller.loops import _sampling
+
+    est = est_args(digital, sensors, estimators)
+    return est, _sampling(est, ctrl)
+
+
+def _break_ticks(ctrl, digital: DigitalConfig, q1: float, point: str, sensors=None,
+                 estimators=None):
+    """Per base tick of one period: (A, b, c, d) of the loop opened at the held command
+    (periodic_margins' construction)."""
     from qarm_ctrl.controller.loops import ANALYSIS_POINTS, open_at_command, sampled_wiring
     from qarm_ctrl.controller.wiring import closed_loop_wiring
 
     command, plant_side = ANALYSIS_POINTS[point]
-    wiring = open_at_command(closed_loop_wiring(ctrl, plant="linear", q1=q1), point)
-    sw = sampled_wiring(wiring, digital)
+    est, samp = _estimation(ctrl, digital, sensors, estimators)
+    wiring = open_at_command(closed_loop_wiring(ctrl, plant="linear", q1=q1, **est), point)
+    sw = sampled_wiring(wiring, digital, **samp)
     out = []
     for lp in sw.tick_loops():
         s = lp.select([command], [plant_side])
@@ -233,16 +257,18 @@ def _break_ticks(ctrl, digital: DigitalConfig, q1: float, point: str):
     return out
 
 
-def _closed_ticks(ticks, k: float, delay: int = 0) -> list[np.ndarray]:
+def _closed_ticks(ticks, k, delay: int = 0) -> list[np.ndarray]:
     """Each base tick's closed-loop matrix with ``plant side = k * command`` delayed by
-    ``delay`` base ticks (the construction of periodic_margins, as matrices)."""
+    ``delay`` base ticks (the construction of periodic_margins, as matrices); ``k`` may
+    be complex."""
     out = []
+    dtype = complex if np.iscomplexobj(k) else float
     for A, b, c, d in ticks:
         n = A.shape[0]
         if delay == 0:
             Acl = A + np.outer(b, c) * (k / (1.0 - k * d))
         else:
-            Acl = np.zeros((n + delay, n + delay))
+            Acl = np.zeros((n + delay, n + delay), dtype)
             Acl[:n, :n] = A
             Acl[:n, n + delay - 1] = k * b
             Acl[n, :n] = c
@@ -257,18 +283,230 @@ def _mode_frequency(ticks, k: float, dt: float, delay: int = 0) -> float:
 
     The largest Floquet multiplier of the closed loop (gain ``k``, ``delay`` ticks) and
     its eigenvector :math:`v`, stepped through the period's ticks
-    (:math:`x_{i+1} = A_i x_i`, :math:`x_0 = v`); the per-tick multiplier is the least-squares
-    :math:`\hat z = \sum x_i^H x_{i+1} / \sum x_i^H x_i` and the frequency
-    :math:`|rg\hat z| / T` in :math:`[0, \pi/T]`.  For a time-invariant loop
-    :math:`x_i = z^i v` exactly, so this is the phase-crossover frequency of its
-    frequency response; for a periodic loop it is the mode's mean rotation per tick.
+    (:math:`x_{i+1} = A_i x_i`, :math:`x_0 = v`); the per-tick multiplier is the
+    least-squares :math:`\hat z = \sum x_i^H x_{i+1} / \sum x_i^H x_i` and the frequency
+    the alias of the multiplier's :math:`\arg\mu / T_p` nearest :math:`\arg\hat z / T`,
+    in :math:`[0, \pi/T]`.  For a time-invariant loop :math:`x_i = z^i v` exactly, so
+    this is the phase-crossover frequency of its frequency response; for a periodic
+    loop it is the mode's mean rotation per tick.
     """
-    mats = _closed_ticks(ticks, k, delay)
+    return abs(_signed_mode_frequency(_closed_ticks(ticks, k, delay), dt, largest=True))
+
+
+# --------------------------------------------------------------------------------------
+# Exact margins against a constant complex gain at the break point
+# --------------------------------------------------------------------------------------
+#: Phase-margin scan step [rad] (0.25 deg) of the perturbation f = e^{-j phi}; 1 deg for
+#: a loop of more than _LARGE_LOOP gain-dependent states (the estimators' loops).
+_PHASE_STEP = math.radians(0.25)
+_PHASE_STEP_LARGE = math.radians(1.0)
+_LARGE_LOOP = 40
+#: Loci below this are structural zeros (critical gains beyond 1e9 are not perturbations).
+_ZERO_LOCUS = 1e-9
+#: Loci above this: H is evaluated next to an open-loop multiplier (its pencil instead).
+_LARGE_LOCUS = 1e5
+#: Uniform points in theta in [0, pi] added to the dynamics grid of the lifted loop.
+_UNIFORM_THETA = 1000
+#: Distance to a multiplier of the open loop within which the loci come from the pencil.
+_NEAR_POLE = 1e-7
+#: Next to an open-loop multiplier, the loci on every this-many-th grid point (pencil).
+_PENCIL_THIN = 10
+#: The few smallest local minima of a locus function refined (as allmargin's disk peaks).
+_REFINED_MINIMA = 3
+
+
+class _LiftedLoop:
+    r"""The loop opened at a point, lifted over one period of :math:`N` base ticks.
+
+    From the ticks :math:`x_{k+1} = A_k x_k + b_k u_k`, :math:`y_k = c_k x_k + d_k u_k`
+    (``u`` the plant side, ``y`` the held command; nominally :math:`u = y`):
+
+    .. math::
+
+        x_N = \Phi x_0 + Q\,\mathbf u,\qquad \mathbf y = C x_0 + D\,\mathbf u,
+
+    :math:`\mathbf u, \mathbf y \in \mathbb C^N` the period's samples; :math:`H(z) = D + C
+    (zI - \Phi)^{-1} Q` is the lifted :math:`N \times N` loop (from ``u`` to ``y``).
+    Closed with ``u = f y`` at every tick, the monodromy is
+    :math:`M(f) = \Phi + f\,Q (I - f D)^{-1} C`, and :math:`\det(zI - M(f)) = 0` with
+    :math:`\det(zI - \Phi) \ne 0` iff :math:`1/f` is an eigenvalue of :math:`H(z)`.
+    Built on the gain-dependent part of the loop (:func:`_coupled_ticks`).
+    """
+
+    def __init__(self, ticks, dt: float):
+        self.ticks = _coupled_ticks(ticks)
+        self.dt = float(dt)
+        self.N = len(self.ticks)
+        n = self.ticks[0][0].shape[0]
+        P, Q = np.eye(n), np.zeros((n, self.N))
+        C, D = np.zeros((self.N, n)), np.zeros((self.N, self.N))
+        for k, (A, b, c, d) in enumerate(self.ticks):
+            C[k], D[k] = c @ P, c @ Q
+            D[k, k] += d
+            P, Q = A @ P, A @ Q
+            Q[:, k] += b
+        self.Phi, self.Q, self.C, self.D = P, Q, C, D
+        self.n = n
+        # complex Schur form Phi = U T U^H: H(z) = D + (C U)(zI - T)^-1 (U^H Q), one
+        # triangular solve per frequency (back substitution, stacked over frequencies)
+        T, U = linalg.schur(P.astype(complex), output="complex") if n else (P, P)
+        self._T, self._CU, self._UQ = T, C @ U, U.conj().T @ Q
+        self.open_poles = np.diag(T).copy() if n else np.zeros(0, complex)
+
+    # -- the closed loop with a constant gain f ---------------------------------------
+    def monodromy(self, f) -> np.ndarray:
+        """:math:`M(f)` for each gain of ``f`` (shape (m,); real or complex): shape
+        (m, n, n)."""
+        f = np.atleast_1d(np.asarray(f))
+        if not np.iscomplexobj(f):
+            f = f.astype(float)
+        eye = np.eye(self.N)
+        with np.errstate(all="ignore"):
+            K = np.linalg.solve(eye[None] - f[:, None, None] * self.D[None],
+                                np.broadcast_to(self.C.astype(f.dtype),
+                                                (f.size, self.N, self.n)))
+        return self.Phi[None] + f[:, None, None] * (self.Q[None] @ K)
+
+    def multipliers(self, f) -> np.ndarray:
+        """Floquet multipliers of the loop closed with each gain of ``f``: (m, n)."""
+        if not self.n:
+            return np.zeros((np.size(f), 0), complex)
+        return np.linalg.eigvals(self.monodromy(f))
+
+    def outside(self, f) -> np.ndarray:
+        """How many multipliers lie outside the unit circle, per gain of ``f``."""
+        return np.sum(np.abs(self.multipliers(f)) > 1.0, axis=-1)
+
+    # -- the lifted loop's characteristic loci ----------------------------------------
+    def loci(self, theta, thin: int = 1) -> np.ndarray:
+        r"""Eigenvalues of :math:`H(e^{j\theta})`, shape (m, N); structural zeros
+        (critical only for :math:`f = \infty`) as nan.  Next to the open loop's
+        multipliers (integrators at :math:`z = 1`) :math:`H` is large and its finite
+        eigenvalues lose digits: those rows come from the pencil (:meth:`_pencil_loci`,
+        backward stable); with ``thin > 1`` only every ``thin``-th of them (and the first
+        and last), the others all nan."""
+        theta = np.atleast_1d(np.asarray(theta, float))
+        z = np.exp(1j * theta)
+        lam = np.full((z.size, self.N), np.nan, complex)
+        near = (np.abs(z[:, None] - self.open_poles[None]) < _NEAR_POLE).any(axis=1)
+        far = np.nonzero(~near)[0]
+        if self.n and far.size:
+            lam[far] = np.linalg.eigvals(self.D[None] + self._resolvent_product(z[far]))
+        elif far.size:
+            lam[far] = np.linalg.eigvals(self.D)[None]
+        with np.errstate(invalid="ignore"):
+            big = np.nanmax(np.abs(lam), axis=1, initial=0.0) > _LARGE_LOCUS
+        rows = np.nonzero(near | big)[0]
+        lam[rows] = np.nan
+        if thin > 1 and rows.size > 2:
+            rows = np.unique(np.concatenate([rows[::thin], rows[[0, -1]]]))
+        for i in rows:
+            lam[i] = self._pencil_loci(z[i])
+        with np.errstate(invalid="ignore"):
+            return np.where(np.abs(lam) > _ZERO_LOCUS, lam, np.nan)
+
+    def _resolvent_product(self, z: np.ndarray) -> np.ndarray:
+        r""":math:`C (zI - \Phi)^{-1} Q` for each ``z``, shape (m, N, N): back
+        substitution in the Schur form, stacked over ``z``."""
+        T, n = self._T, self.n
+        X = np.zeros((z.size, n, self.N), complex)
+        for i in range(n - 1, -1, -1):
+            rhs = self._UQ[i][None] + np.einsum("j,mjk->mk", T[i, i + 1:], X[:, i + 1:])
+            X[:, i] = rhs / (z - T[i, i])[:, None]
+        return self._CU[None] @ X
+
+    def radius(self, gains) -> np.ndarray:
+        """Spectral radius of the loop closed with each real gain (lifted monodromy)."""
+        return np.abs(self.multipliers(np.asarray(gains, float))).max(axis=-1)
+
+    def _pencil_loci(self, z: complex) -> np.ndarray:
+        r"""The loci at ``z`` on or next to a multiplier of :math:`\Phi` (an integrator
+        at :math:`z = 1`): the finite eigenvalues of the pencil
+        :math:`\left(\begin{smallmatrix} zI - \Phi & -Q \\ C & D\end{smallmatrix}\right)
+        - \lambda \left(\begin{smallmatrix} 0 & 0 \\ 0 & I\end{smallmatrix}\right)`,
+        the limits of the loci that stay finite (the rest, padded with nan)."""
+        n, N = self.n, self.N
+        A = np.block([[z * np.eye(n) - self.Phi, -self.Q], [self.C, self.D]]).astype(complex)
+        B = np.zeros((n + N, n + N))
+        B[n:, n:] = np.eye(N)
+        ab = linalg.eigvals(A, B, homogeneous_eigvals=True)
+        alpha, beta = ab[0], ab[1]
+        finite = np.abs(beta) > 1e-9 * np.maximum(np.abs(alpha), 1.0)
+        lam = alpha[finite] / beta[finite]
+        out = np.full(N, np.nan, complex)
+        lam = lam[np.argsort(np.abs(lam))][:N]
+        out[:lam.size] = lam
+        return out
+
+    def theta_grid(self) -> np.ndarray:
+        r""":math:`\theta = \omega T_p` in :math:`(0, \pi]`: the dynamics grid of the open
+        loop's multipliers (as continuous-time equivalents :math:`\ln z / T_p`) cut at
+        :math:`\pi`, plus a uniform grid, both ends included."""
+        Tp = self.N * self.dt
+        z = self.open_poles[np.abs(self.open_poles) > 1e-300]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.log(z.astype(complex)) / Tp
+        w = dynamics_grid(s[np.isfinite(s)])
+        theta = np.concatenate([w * Tp, np.linspace(0.0, math.pi, _UNIFORM_THETA + 1)[1:]])
+        theta = theta[(theta > 0) & (theta < math.pi)]
+        return np.unique(np.concatenate([theta, [0.0, math.pi]]))
+
+    def locus_minima(self, funs) -> list[tuple[float, float, complex]]:
+        r"""Per function of ``funs``, ``(min, theta, lambda)`` of ``fun(lambda)`` over
+        the loci on the unit circle (:math:`0 \le \theta \le \pi`: the loci at
+        :math:`-\theta` are the conjugates): on the grid of :meth:`theta_grid` (one
+        evaluation of the loci; next to the open loop's multipliers every
+        :data:`_PENCIL_THIN`-th point), its few smallest local minima refined."""
+        theta = self.theta_grid()
+        lam_grid = self.loci(theta, thin=_PENCIL_THIN)
+        kept = ~np.all(np.isnan(lam_grid), axis=1) | (theta == 0.0) | (theta == math.pi)
+        theta, lam_grid = theta[kept], lam_grid[kept]
+
+        def best_of(fun, lam):
+            with np.errstate(invalid="ignore"):
+                v = np.where(np.isnan(lam), np.inf, fun(np.nan_to_num(lam, nan=0.0)))
+            i = np.argmin(v, axis=1)
+            rows = np.arange(v.shape[0])
+            return v[rows, i], lam[rows, i]
+
+        out = []
+        for fun in funs:
+            v, lam = best_of(fun, lam_grid)
+            k = int(np.argmin(v))
+            best = (float(v[k]), float(theta[k]), complex(lam[k]))
+            interior = np.nonzero((v[1:-1] <= v[:-2]) & (v[1:-1] <= v[2:]))[0] + 1
+            for i in interior[np.argsort(v[interior])[:_REFINED_MINIMA]]:
+                res = optimize.minimize_scalar(
+                    lambda t, fun=fun: float(best_of(fun, self.loci(np.array([t])))[0][0]),
+                    bounds=(theta[i - 1], theta[i + 1]), method="bounded",
+                    options={"xatol": 1e-13})
+                if res.fun < best[0]:
+                    t = float(res.x)
+                    best = (float(res.fun), t,
+                            complex(best_of(fun, self.loci(np.array([t])))[1][0]))
+            out.append(best)
+        return out
+
+    # -- the frequency of a critical mode ---------------------------------------------
+    def mode_frequency(self, f: complex, target: complex | None = None) -> float:
+        r"""Signed frequency [rad/s] in :math:`[-\pi/T, \pi/T]` of the closed loop's mode
+        (gain ``f``) whose multiplier is nearest ``target`` (nearest the unit circle by
+        default): the alias of its multiplier's :math:`\arg\mu / T_p` nearest its mean
+        rotation per base tick (:func:`_mode_frequency`)."""
+        return _signed_mode_frequency(_closed_ticks(self.ticks, f), self.dt, target)
+
+
+def _signed_mode_frequency(mats, dt: float, target=None, largest: bool = False) -> float:
     M = mats[0]
     for A in mats[1:]:
         M = A @ M
     z, V = np.linalg.eig(M)
-    i = int(np.argmax(np.abs(z)))
+    if largest:
+        i = int(np.argmax(np.abs(z)))
+    elif target is None:
+        i = int(np.argmin(np.abs(np.abs(z) - 1.0)))
+    else:
+        i = int(np.argmin(np.abs(z - target)))
     x = V[:, i]
     num = den = 0j
     for A in mats:
@@ -276,16 +514,75 @@ def _mode_frequency(ticks, k: float, dt: float, delay: int = 0) -> float:
         num += np.vdot(x, x1)
         den += np.vdot(x, x)
         x = x1
-    rotation = abs(np.angle(num / den)) / dt
-    # the multiplier's own frequency is exact modulo 2 pi / T_p: the alias nearest the
-    # mode's rotation per tick
+    rotation = float(np.angle(num / den)) / dt
     n, theta = len(mats), float(np.angle(z[i]))
-    aliases = np.abs(theta + 2.0 * np.pi * np.arange(-n, n + 1)) / (n * dt)
-    aliases = aliases[aliases <= np.pi / dt * (1 + 1e-12)]
+    aliases = (theta + 2.0 * np.pi * np.arange(-n, n + 1)) / (n * dt)
+    aliases = aliases[np.abs(aliases) <= np.pi / dt * (1 + 1e-12)]
     return float(aliases[np.argmin(np.abs(aliases - rotation))])
 
 
-def delay_search_ticks(digital: DigitalConfig, requirement_s: float = 0.020) -> int:
+def _count_changes(count, grid: np.ndarray) -> list[float]:
+    """Where the integer function ``count`` (vectorised) changes along the monotone
+    ``grid``: each change bracketed by the grid and bisected to round-off."""
+    c = count(grid)
+    out = []
+    for i in np.nonzero(np.diff(c))[0]:
+        a, b, ca = float(grid[i]), float(grid[i + 1]), c[i]
+        for _ in range(200):
+            m = 0.5 * (a + b)
+            if m in (a, b):
+                break
+            if count(np.array([m]))[0] == ca:
+                a = m
+            else:
+                b = m
+        out.append(0.5 * (a + b))
+    return out
+
+
+def _disk_delta(lam: np.ndarray, skew: float) -> np.ndarray:
+    r""":math:`|\delta|` of the critical gain :math:`f = 1/\lambda` in the disk family
+    :math:`f = (2 + (1-\sigma)\delta) / (2 - (1+\sigma)\delta)`."""
+    return np.abs(2.0 * (1.0 - lam) / ((1.0 - skew) * lam + (1.0 + skew)))
+
+
+def _complex_gain_margins(ticks, dt: float, stable: bool, skew: float = 0.0, *,
+                          loop: _LiftedLoop | None = None) -> dict:
+    """The phase margins, the disk margin and M_s of the loop at a point against a
+    constant complex gain ``f`` at the held command (module docstring)."""
+    loop = _LiftedLoop(ticks, dt) if loop is None else loop
+    # Phase margins: each phi in (0, pi] where the loop closed with e^{-j phi} has a
+    # multiplier on the unit circle (the count outside changes), signed and placed at
+    # the frequency of the mode that crosses (a time-invariant loop: allmargin's).
+    step = _PHASE_STEP if loop.n <= _LARGE_LOOP else _PHASE_STEP_LARGE
+    grid = np.linspace(0.0, math.pi, round(math.pi / step) + 1)
+    pms, pm_w = [], []
+    for phi in _count_changes(lambda p: loop.outside(np.exp(-1j * p)), grid):
+        w = loop.mode_frequency(complex(np.exp(-1j * phi)))
+        pms.append(math.degrees(phi) * (1.0 if w >= 0 else -1.0))
+        pm_w.append(abs(w))
+    order = np.argsort(pm_w, kind="stable")
+    out = dict(phase_margin=_frozen(np.array(pms)[order]),
+               pm_frequency=_frozen(np.array(pm_w)[order]),
+               integrators=int(np.sum(np.abs(loop.open_poles - 1.0) < 1e-9)),
+               omega_range=(0.0, math.pi / dt), skew=float(skew))
+    if not stable:
+        return out | dict(disk_margin=0.0, disk_gain_margin=(1.0, 1.0), disk_phase_margin=0.0,
+                          disk_frequency=math.nan, max_sensitivity=math.nan,
+                          ms_frequency=math.nan)
+    (alpha, t_d, lam_d), (inv_ms, t_s, lam_s) = loop.locus_minima(
+        [lambda lam: _disk_delta(lam, skew), lambda lam: np.abs(1.0 - lam)])
+    (g_lo, g_hi), dpm = _disk_intercepts(alpha, skew)
+    out.update(
+        disk_margin=float(alpha), disk_gain_margin=(g_lo, g_hi), disk_phase_margin=dpm,
+        disk_frequency=abs(loop.mode_frequency(1.0 / lam_d, np.exp(1j * t_d))),
+        max_sensitivity=1.0 / inv_ms if inv_ms > 0 else math.inf,
+        ms_frequency=abs(loop.mode_frequency(1.0 / lam_s, np.exp(1j * t_s))))
+    return out
+
+
+def delay_search_ticks(digital: DigitalConfig, requirement_s: float = 0.020,
+                       sensors=None) -> int:
     """How many base ticks of delay :func:`multirate_margins` searches by default: twice
     the delay-margin requirement, at least 10 (each tick adds a state to the loop, so the
     search costs about the cube of this).
@@ -296,14 +593,27 @@ def delay_search_ticks(digital: DigitalConfig, requirement_s: float = 0.020) -> 
         Sampled.
     requirement_s : float
         The delay-margin requirement [s].
+    sensors : SensorSuite, optional
+        With ``digital.estimation = "estimators"``: the sensors, whose IMU rate is the
+        base rate (the default suite if not given).
     """
-    return max(10, math.ceil(2.0 * requirement_s * digital.base_rate() - 1e-9))
+    return max(10, math.ceil(2.0 * requirement_s * digital.base_rate(sensors) - 1e-9))
+
+
+def _check_periodic(digital) -> None:
+    if not (isinstance(digital, DigitalConfig) and digital.sampled
+            and (digital.multirate or digital.uses_estimators)):
+        raise ValueError(f"digital = {digital!r}: multirate_margins needs a periodic "
+                         "sampled loop: a multi-rate DigitalConfig (digital.position_rate "
+                         "< digital.attitude_rate) or one reading the estimators "
+                         "(digital.estimation = 'estimators')")
 
 
 def multirate_margins(point: str, ctrl, digital: DigitalConfig, q1: float, *,
                       poles: tuple[np.ndarray, float] | None = None,
-                      max_delay_ticks: int | None = None) -> SampledLoopMargins:
-    """Margins of the multi-rate sampled loop at ``point`` (module docstring).
+                      max_delay_ticks: int | None = None, sensors=None,
+                      estimators=None) -> SampledLoopMargins:
+    """Margins of the periodic sampled loop at ``point`` (module docstring).
 
     Parameters
     ----------
@@ -312,7 +622,7 @@ def multirate_margins(point: str, ctrl, digital: DigitalConfig, q1: float, *,
     ctrl : PaperController
         The controller blocks.
     digital : DigitalConfig
-        Multi-rate (``digital.multirate``).
+        Multi-rate (``digital.multirate``), or reading the estimators.
     q1 : float
         Arm angle of the linearisation [rad].
     poles : (ndarray, float), optional
@@ -321,6 +631,10 @@ def multirate_margins(point: str, ctrl, digital: DigitalConfig, q1: float, *,
         How many base ticks of delay to search (:func:`delay_search_ticks` by default:
         twice the default 20 ms requirement).  If none destabilises, the delay margin
         reported is ``max_delay_ticks`` ticks, a lower bound.
+    sensors : SensorSuite, optional
+        With ``digital.estimation = "estimators"``: the sensors (default suite).
+    estimators : EstimatorConfig, optional
+        With ``digital.estimation = "estimators"``: their settings (defaults).
 
     Returns
     -------
@@ -329,68 +643,64 @@ def multirate_margins(point: str, ctrl, digital: DigitalConfig, q1: float, *,
     Raises
     ------
     ValueError
-        For an unknown point, or a ``digital`` that is not multi-rate.
+        For an unknown point, or a ``digital`` whose loop is not periodic.
     RuntimeError
         If the lifted closed loop and the loop reclosed at the point disagree about
         stability (they are the same loop).
     """
-    return _multirate(point, ctrl, digital, q1, poles=poles,
-                      max_delay_ticks=max_delay_ticks)[0]
+    from qarm_ctrl.controller.loops import ANALYSIS_POINTS
+
+    if point not in ANALYSIS_POINTS:
+        raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
+    _check_periodic(digital)
+    prep = _Prepared(ctrl, digital, q1, sensors=sensors, estimators=estimators)
+    return _periodic(point, prep, poles=poles, max_delay_ticks=max_delay_ticks)
 
 
 class _Prepared:
-    """One sampled closed loop (controller blocks, digital, arm angle) and each point's
-    loop opened from it: the wiring is sampled once (and once more at the attitude rate
-    for the single-rate approximation of a multi-rate loop), then opened at each point's
+    """One sampled closed loop (controller blocks, digital, arm angle, sensors) and each
+    point's loop opened from it: the wiring is sampled once, then opened at each point's
     held command by :func:`~qarm_ctrl.controller.loops.open_at_command` (the point's
     summing block acts on held signals, so opening the sampled wiring is sampling the
-    opened one: equal to loop_transfer's, tests/test_sampled_analysis.py).  With lagging
-    rotors the wrench points' summing blocks are inside the held vehicle; those points
-    fall back to loop_transfer and periodic_margins."""
+    opened one: equal to loop_transfer's and periodic_margins' ticks,
+    tests/test_sampled_analysis.py).  With lagging rotors the wrench points' summing
+    blocks are inside the held vehicle; those points fall back to sampling the opened
+    wiring (:func:`_break_ticks`, loop_transfer)."""
 
-    def __init__(self, ctrl, digital: DigitalConfig, q1: float):
+    def __init__(self, ctrl, digital: DigitalConfig, q1: float, *, sensors=None,
+                 estimators=None):
         from qarm_ctrl.controller.loops import sampled_wiring
         from qarm_ctrl.controller.wiring import closed_loop_wiring
 
         self.ctrl, self.digital, self.q1 = ctrl, digital, float(q1)
-        wiring = closed_loop_wiring(ctrl, plant="linear", q1=self.q1)
-        self.groups = {b.name: rate_group(b.name) for b in wiring.blocks
-                       if b.role == "controller"}
-        self.producer = {y: b.name for b in wiring.blocks for y in b.outputs}
-        self.sw = sampled_wiring(wiring, digital)
+        self.sensors, self.estimators = sensors, estimators
+        est, samp = _estimation(ctrl, digital, sensors, estimators)
+        wiring = closed_loop_wiring(ctrl, plant="linear", q1=self.q1, **est)
+        self.sw = sampled_wiring(wiring, digital, **samp)
         closed = self.sw.lifted()
         A = np.asarray(closed.A, float)
         self.poles = np.linalg.eigvals(A) if A.shape[0] else np.zeros(0, complex)
         self.period = float(closed.dt)
-        self.sw1 = (sampled_wiring(wiring, dataclasses.replace(digital, position_rate=0.0))
-                    if digital.multirate else self.sw)
         self._names = {b.name for b in self.sw.wiring.blocks}
 
-    def group(self, point: str) -> str:
-        """The rate group that writes the point's command."""
-        from qarm_ctrl.controller.loops import ANALYSIS_POINTS
-
-        return self.groups[self.producer[ANALYSIS_POINTS[point][0]]]
-
-    def _opened(self, sw, point: str):
+    def _opened(self, point: str):
         from qarm_ctrl.controller.loops import open_at_command
 
         if f"ap_{point}" not in self._names:
             return None
-        return dataclasses.replace(sw, wiring=open_at_command(sw.wiring, point))
+        return dataclasses.replace(self.sw, wiring=open_at_command(self.sw.wiring, point))
 
     def loop(self, point: str):
-        """L at the point: exact at one rate and at a position point (lifted), the
-        single-rate approximation at an attitude point of a multi-rate loop."""
+        """L at the point of a time-invariant (single-rate) loop."""
         import control
 
         from qarm_ctrl.controller.loops import ANALYSIS_POINTS, loop_transfer
 
         command, plant_side = ANALYSIS_POINTS[point]
-        sw = self.sw if self.group(point) == "position" else self.sw1
-        opened = self._opened(sw, point)
+        opened = self._opened(point)
         if opened is None:
-            return loop_transfer(point, ctrl=self.ctrl, q1=self.q1, digital=self.digital)
+            return loop_transfer(point, ctrl=self.ctrl, q1=self.q1, digital=self.digital,
+                                 sensors=self.sensors, estimators=self.estimators)
         lifted = opened.lifted()
         sub = lifted.select([command], [plant_side])
         # (all the opened loop's states, as loop_transfer's: dropping the structurally
@@ -405,9 +715,10 @@ class _Prepared:
         """Per base tick of one period: (A, b, c, d) of the loop opened at the point."""
         from qarm_ctrl.controller.loops import ANALYSIS_POINTS
 
-        opened = self._opened(self.sw, point)
+        opened = self._opened(point)
         if opened is None:
-            return _break_ticks(self.ctrl, self.digital, self.q1, point)
+            return _break_ticks(self.ctrl, self.digital, self.q1, point, self.sensors,
+                                self.estimators)
         command, plant_side = ANALYSIS_POINTS[point]
         out = []
         for lp in opened.tick_loops():
@@ -417,16 +728,29 @@ class _Prepared:
         return out
 
 
-def _batched_radius(ticks, gains: np.ndarray) -> np.ndarray:
-    """Spectral radius over one period for each gain (the delay-free case of
-    periodic_margins' ``_radius``, stacked)."""
-    M = None
-    for A, b, c, d in ticks:
-        with np.errstate(divide="ignore"):
-            f = gains / (1.0 - gains * d)
-        Acl = A[None] + f[:, None, None] * np.outer(b, c)[None]
-        M = Acl if M is None else Acl @ M
-    return np.abs(np.linalg.eigvals(M)).max(axis=1)
+def _periodic_gains(loop: _LiftedLoop, chunk: int = 40) -> tuple[float, float]:
+    """(reduction, increase) margins [dB] as periodic_margins finds them: the first grid
+    point of 0.25 dB steps to +-60 dB where the spectral radius is >= 1, refined by
+    bisection (brentq, 1e-10 dB).  The grid is evaluated stacked, ``chunk`` points at a
+    time outward from 0 dB, on the gain-dependent part of the loop lifted over the
+    period (:class:`_LiftedLoop`: the other multipliers do not depend on the gain); the
+    nominal loop must be stable."""
+    out = []
+    for grid in (np.arange(0.0, -60.0 - 1e-9, -0.25), np.arange(0.0, 60.0 + 1e-9, 0.25)):
+        found = None
+        for start in range(1, grid.size, chunk):
+            sub = grid[start:start + chunk]
+            hit = np.nonzero(loop.radius(10.0 ** (sub / 20.0)) >= 1.0)[0]
+            if hit.size:
+                found = start + int(hit[0])
+                break
+        if found is None:
+            out.append(math.inf if grid[-1] > 0 else -math.inf)
+            continue
+        out.append(float(optimize.brentq(
+            lambda v: float(loop.radius([10.0 ** (v / 20.0)])[0]) - 1.0,
+            grid[found - 1], grid[found], xtol=1e-10)))
+    return out[0], out[1]
 
 
 def _coupled_ticks(ticks):
@@ -458,37 +782,22 @@ def _coupled_ticks(ticks):
     return [(A[np.ix_(keep, keep)], bi[keep], ci[keep], d) for A, bi, ci, d in ticks]
 
 
-def _periodic_gains(ticks, chunk: int = 40) -> tuple[float, float]:
-    """(reduction, increase) margins [dB] exactly as periodic_margins finds them: the
-    first grid point of 0.25 dB steps to +-60 dB where the spectral radius is >= 1,
-    refined by bisection on its ``_radius``.  The grid is evaluated stacked, ``chunk``
-    points at a time outward from 0 dB, on the gain-dependent part of the loop
-    (:func:`_coupled_ticks`); the nominal loop must be stable."""
-    from scipy.optimize import brentq
+def _unstable_gains(loop: _LiftedLoop) -> tuple[float, float]:
+    """(reduction, increase) [dB] of an unstable loop: the gains nearest 0 dB either way
+    on the same 0.25 dB grid to +-60 dB at which the number of multipliers outside the
+    unit circle changes (distances to the boundary, as allmargin's crossovers of an
+    unstable LTI loop), bisected."""
+    def count(v):
+        return loop.outside(10.0 ** (np.asarray(v, float) / 20.0))
 
-    from qarm_ctrl.controller.loops import _radius
-
-    part = _coupled_ticks(ticks)
-    out = []
-    for grid in (np.arange(0.0, -60.0 - 1e-9, -0.25), np.arange(0.0, 60.0 + 1e-9, 0.25)):
-        found = None
-        for start in range(1, grid.size, chunk):
-            sub = grid[start:start + chunk]
-            hit = np.nonzero(_batched_radius(part, 10.0 ** (sub / 20.0)) >= 1.0)[0]
-            if hit.size:
-                found = start + int(hit[0])
-                break
-        if found is None:
-            out.append(math.inf if grid[-1] > 0 else -math.inf)
-            continue
-        out.append(float(brentq(lambda v: _radius(ticks, 10 ** (v / 20)) - 1.0,
-                                grid[found - 1], grid[found], xtol=1e-10)))
-    return out[0], out[1]
+    down = _count_changes(count, np.arange(-60.0, 0.0 + 1e-9, 0.25))
+    up = _count_changes(count, np.arange(0.0, 60.0 + 1e-9, 0.25))
+    return (down[-1] if down else -math.inf), (up[0] if up else math.inf)
 
 
 def multirate_point_margins(ctrl, digital: DigitalConfig, q1: float, points=None, *,
-                            max_delay_ticks: int | None = None
-                            ) -> dict[str, SampledLoopMargins]:
+                            max_delay_ticks: int | None = None, sensors=None,
+                            estimators=None) -> dict[str, SampledLoopMargins]:
     """:func:`multirate_margins` at several points of one closed loop, its wiring sampled
     once.
 
@@ -497,13 +806,17 @@ def multirate_point_margins(ctrl, digital: DigitalConfig, q1: float, points=None
     ctrl : PaperController
         The controller blocks.
     digital : DigitalConfig
-        Multi-rate.
+        Multi-rate, or reading the estimators.
     q1 : float
         Arm angle of the linearisation [rad].
     points : iterable of str, optional
         Analysis points (all by default).
     max_delay_ticks : int, optional
         As for :func:`multirate_margins`.
+    sensors : SensorSuite, optional
+        With ``digital.estimation = "estimators"``: the sensors (default suite).
+    estimators : EstimatorConfig, optional
+        With ``digital.estimation = "estimators"``: their settings (defaults).
 
     Returns
     -------
@@ -515,87 +828,76 @@ def multirate_point_margins(ctrl, digital: DigitalConfig, q1: float, points=None
     for p in points:
         if p not in ANALYSIS_POINTS:
             raise ValueError(f"point = {p!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
-    if not (isinstance(digital, DigitalConfig) and digital.multirate):
-        raise ValueError(f"digital = {digital!r}: multirate_margins needs a multi-rate "
-                         "DigitalConfig (digital.position_rate < digital.attitude_rate)")
-    prep = _Prepared(ctrl, digital, q1)
-    return {p: _multirate(p, ctrl, digital, q1, max_delay_ticks=max_delay_ticks,
-                          prepared=prep)[0] for p in points}
+    _check_periodic(digital)
+    prep = _Prepared(ctrl, digital, q1, sensors=sensors, estimators=estimators)
+    return {p: _periodic(p, prep, max_delay_ticks=max_delay_ticks) for p in points}
 
 
-def _multirate(point: str, ctrl, digital: DigitalConfig, q1: float, *, poles=None,
-               max_delay_ticks: int | None = None, prepared: _Prepared | None = None):
-    """:func:`multirate_margins` and the loop its phase margins are allmargin's of."""
-    from qarm_ctrl.controller.loops import ANALYSIS_POINTS, _radius
+def _periodic(point: str, prep: _Prepared, *, poles=None,
+              max_delay_ticks: int | None = None) -> SampledLoopMargins:
+    """:func:`multirate_margins` of one point of a prepared loop."""
+    from qarm_ctrl.controller.loops import _radius
 
-    if point not in ANALYSIS_POINTS:
-        raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
-    if not (isinstance(digital, DigitalConfig) and digital.multirate):
-        raise ValueError(f"digital = {digital!r}: multirate_margins needs a multi-rate "
-                         "DigitalConfig (digital.position_rate < digital.attitude_rate)")
-    q1 = float(q1)
+    digital = prep.digital
     if max_delay_ticks is None:
-        max_delay_ticks = delay_search_ticks(digital)
-    prep = _Prepared(ctrl, digital, q1) if prepared is None else prepared
+        max_delay_ticks = delay_search_ticks(
+            digital, sensors=prep.sensors if digital.uses_estimators else None)
     poles, period = (prep.poles, prep.period) if poles is None else poles
     stable, n_bad, n_marg, _ = sampled_stability(poles, period)
     rho = float(np.abs(poles).max()) if poles.size else 0.0
     ticks = prep.ticks(point)
     dt = prep.sw.dt
+    loop = _LiftedLoop(ticks, dt)
+    part = loop.ticks
     rho_point = _radius(ticks, 1.0)
     if (rho_point < 1.0) != (rho < 1.0) and abs(rho - 1.0) > 1e-9:
         raise RuntimeError(f"{point}: the lifted closed loop (spectral radius {rho:.9g}) and "
                            f"the loop reclosed at the point ({rho_point:.9g}) disagree")
-    loop = prep.loop(point)
-    lm = _quiet(allmargin, loop)
-    lifted = prep.group(point) == "position"
-    approximate = () if lifted else ("phase_margin", "disk_margin", "max_sensitivity")
-    gm, gm_w, dm, dm_w = lm.gain_margin, lm.gm_frequency, lm.delay_margin, lm.dm_frequency
-    delay_ticks = 0
     if stable:
-        gains, freqs = [], []
-        for g_db in _periodic_gains(ticks):
-            if math.isfinite(g_db):
-                k = 10.0 ** (g_db / 20.0)
-                gains.append(k)
-                beyond = 10.0 ** (math.copysign(1e-6, g_db) / 20.0)   # 1e-6 dB past it
-                freqs.append(_mode_frequency(ticks, k * beyond, dt))
-        gm, gm_w = np.array(gains), np.array(freqs)
+        gains_db = _periodic_gains(loop)
         delay_ticks = next((n for n in range(1, max_delay_ticks + 1)
-                            if _radius(ticks, 1.0, n) >= 1.0), None)
-        if delay_ticks is None:
-            dm, dm_w = np.array([max_delay_ticks * dt]), np.array([math.nan])
-        else:
-            dm = np.array([(delay_ticks - 1) * dt])
-            dm_w = np.array([_mode_frequency(ticks, 1.0, dt, delay_ticks)])
-        exact = _EXACT
+                            if _radius(part, 1.0, n) >= 1.0), None)
     else:
-        approximate = tuple(dict.fromkeys(approximate + ("gain_margin", "delay_margin")))
-        exact = ("stable",)
-    disk = {}
-    if not stable:
-        disk = dict(disk_margin=0.0, disk_gain_margin=(1.0, 1.0), disk_phase_margin=0.0,
-                    disk_frequency=math.nan)
-    where = (f"the loop lifted over the position period {period:g} s (exact: ax_d is "
-             "held over it)" if lifted else
-             "the single-rate approximation (position PID at the attitude rate; "
-             "approximate)")
+        gains_db = _unstable_gains(loop)
+        delay_ticks = 0
+    gains, freqs = [], []
+    for g_db in gains_db:
+        if math.isfinite(g_db):
+            k = 10.0 ** (g_db / 20.0)
+            gains.append(k)
+            # just past it: the crossing mode is then the largest (stable) or the one
+            # nearest the circle
+            beyond = 10.0 ** (math.copysign(1e-6, g_db) / 20.0)
+            freqs.append(_mode_frequency(part, k * beyond, dt) if stable else
+                         abs(_signed_mode_frequency(_closed_ticks(part, k), dt)))
+    if delay_ticks is None:
+        dm, dm_w = [max_delay_ticks * dt], [math.nan]
+    elif delay_ticks == 0:
+        dm, dm_w = [0.0], [math.nan]
+    else:
+        dm = [(delay_ticks - 1) * dt]
+        dm_w = [_mode_frequency(part, 1.0, dt, delay_ticks)]
+    cx = _complex_gain_margins(ticks, dt, stable, loop=loop)
+    ms, w_ms = cx.pop("max_sensitivity"), cx.pop("ms_frequency")
     definition = (
-        "stable: spectral radius of the closed loop lifted over the period (exact); gain "
-        "margins: the constant gains at the held command where the lifted loop's "
-        "spectral radius reaches 1 (exact, as periodic_margins); delay margin: the "
-        "largest whole number of base ticks of delay at the held command that keeps it "
-        f"below 1 (exact, in ticks of {dt:g} s); phase and disk margins: allmargin of "
-        f"{where}")
-    fields = {f.name: getattr(lm, f.name) for f in dataclasses.fields(LoopMargins)}
-    fields.update(
-        gain_margin=_frozen(gm), gm_frequency=_frozen(gm_w), delay_margin=_frozen(dm),
-        dm_frequency=_frozen(dm_w), stable=stable, unstable_closed_loop_poles=n_bad,
-        marginal_closed_loop_poles=n_marg, stability_method="lifted eigenvalues", **disk)
+        "every margin against a constant complex gain f at the held command, applied at "
+        f"every base tick ({dt:g} s) of the loop periodic over {period:g} s: stable: "
+        "spectral radius of the closed loop lifted over the period below 1; gain margins: "
+        "the real f nearest 1 where it reaches 1 (periodic_margins); phase margins: each "
+        "phi where f = exp(-j phi) puts a Floquet multiplier on the unit circle; disk "
+        "margin: the smallest |delta| of such an f in the disk family (characteristic "
+        "loci of the loop lifted over the period); Ms: 1/min|1 - lambda| over the loci; "
+        "delay margin: the largest whole number of base ticks of delay that keeps the "
+        "loop stable (in ticks)")
     return SampledLoopMargins(
-        **fields, point=point, period=period, base_dt=dt, spectral_radius=rho,
-        delay_ticks=delay_ticks, max_delay_ticks=max_delay_ticks, exact=exact,
-        approximate=approximate, definition=definition), loop
+        gain_margin=_frozen(gains), gm_frequency=_frozen(freqs), delay_margin=_frozen(dm),
+        dm_frequency=_frozen(dm_w), stable=stable, unstable_closed_loop_poles=n_bad,
+        marginal_closed_loop_poles=n_marg, delay=0.0, dt=dt,
+        stability_method="lifted eigenvalues", high_frequency_gain=math.nan,
+        evaluation="periodic loop: monodromy and characteristic loci", **cx,
+        point=point, period=period, base_dt=dt, spectral_radius=rho,
+        delay_ticks=delay_ticks, max_delay_ticks=max_delay_ticks, max_sensitivity=ms,
+        ms_frequency=w_ms, exact=_EXACT, definition=definition)
 
 
 def _frozen(values) -> np.ndarray:

@@ -617,38 +617,6 @@ def _sensitivity_peaks_discrete(L) -> tuple[float, float, float, float]:
     return float(peak[0]), float(w_peak[0]), float(peak[1]), float(w_peak[1])
 
 
-def _survey_estimator_closed_loop(label, design, ctrl, q1, points, requirements
-                                  ) -> list[SurveyRow]:
-    """The rows of a sampled design that reads the estimators: Design.margins' own
-    definition for that loop (exact stability, gain and whole-tick delay margins;
-    phase and disk margins where the opened loop is LTI, else NaN), :math:`M_s` where
-    it is LTI (else NaN, which fails ``max_sensitivity`` as unknown)."""
-    from qarm_ctrl.controller.loops import estimator_loop_is_lti, loop_transfer
-    from qarm_ctrl.design import _estimator_margins
-
-    margins = _estimator_margins(design, ctrl, list(points), q1)
-    rows = []
-    for p in points:
-        lm = margins[p]
-        stable = bool(lm.stable)
-        rho = float(lm.spectral_radius)
-        max_re = math.log(rho) / lm.period if rho > 0 else -math.inf
-        ms = w_ms = w_disk = math.nan
-        alpha, (g_lo, g_hi), dpm = 0.0, (1.0, 1.0), 0.0
-        if stable and estimator_loop_is_lti(p, ctrl, design.digital, design.sensors, q1)[0]:
-            L = loop_transfer(p, ctrl=ctrl, q1=q1, digital=design.digital,
-                              sensors=design.sensors, estimators=design.estimators)
-            ms, w_ms, alpha, (g_lo, g_hi), dpm, w_disk = _disk_and_ms(
-                lm, _sensitivity_peaks_discrete(L))
-        elif stable:
-            alpha, w_disk = lm.disk_margin, lm.disk_frequency
-            (g_lo, g_hi), dpm = (math.nan, math.nan), math.nan
-        rows.append(_row(label, ctrl.variant, ctrl.config.derivative, q1, p, stable,
-                         lm.unstable_closed_loop_poles, max_re, lm, ms, w_ms, alpha,
-                         (g_lo, g_hi), dpm, w_disk, requirements))
-    return rows
-
-
 def _disk_and_ms(lm, peaks):
     """``(M_s, its frequency, disk alpha, disk gains, disk phase, disk frequency)`` of a
     row: ``peaks`` is ``(M_s, w, sup|S - 1/2|, w)`` of a stable loop (the balanced disk
@@ -683,18 +651,21 @@ def _row(label, controller, derivative, q1, p, stable, n_bad, max_re, lm, ms, w_
         n_phase_crossovers=int(lm.gain_margin.size), checks=checks, margins=lm)
 
 
-def _survey_sampled_closed_loop(label, ctrl, q1, points, requirements, digital
-                                ) -> list[SurveyRow]:
+def _survey_sampled_closed_loop(label, ctrl, q1, points, requirements, digital, *,
+                                sensors=None, estimators=None,
+                                delay_ticks: int | None = None) -> list[SurveyRow]:
     r"""The rows of one closed loop of a sampled design, judged on its sampled loop.
 
     One rate: allmargin of the discrete :func:`~qarm_ctrl.controller.loops.loop_transfer`
-    (exact).  Multi-rate: :func:`~qarm_ctrl.analysis.sampled.multirate_margins` (exact
-    stability, gain and whole-tick delay margins; the rest labelled).  The verdict is
-    the closed loop's (lifted) eigenvalues; ``max_pole_real`` is
-    :math:`\ln\max|z| / T` [1/s], the continuous-time equivalent.
+    and :math:`M_s` on the unit circle (exact).  Periodic (a slower position group, or
+    the estimators at the IMU rate):
+    :func:`~qarm_ctrl.analysis.sampled.multirate_margins` (every margin exact against a
+    constant complex gain at the point, :math:`M_s` and the disk margin from the
+    characteristic loci).  The verdict is the closed loop's (lifted) eigenvalues;
+    ``max_pole_real`` is :math:`\ln\max|z| / T_p` [1/s], the continuous-time equivalent.
     """
     from qarm_ctrl.analysis.sampled import (
-        _multirate,
+        _periodic,
         _Prepared,
         delay_search_ticks,
         sampled_stability,
@@ -704,14 +675,20 @@ def _survey_sampled_closed_loop(label, ctrl, q1, points, requirements, digital
     # (_Prepared: equal to loop_transfer's), not -G/(1 + G) of the closed loop as in the
     # continuous survey: the ZOH's integrators are not structural zeros, so that
     # subtraction would leave round-off poles near z = 1 and spurious phase crossovers.
-    prep = _Prepared(ctrl, digital, q1)
+    prep = _Prepared(ctrl, digital, q1, sensors=sensors, estimators=estimators)
     poles, period = prep.poles, prep.period
     stable, n_bad, _, max_re = sampled_stability(poles, period)
-    n_delay = delay_search_ticks(digital, requirements.delay_margin_s)
+    periodic = digital.multirate or digital.uses_estimators
+    if delay_ticks is None:
+        delay_ticks = delay_search_ticks(digital, requirements.delay_margin_s,
+                                         sensors=sensors if digital.uses_estimators
+                                         else None)
     rows = []
     for p in points:
-        if digital.multirate:
-            lm, L = _multirate(p, ctrl, digital, q1, max_delay_ticks=n_delay, prepared=prep)
+        if periodic:
+            lm = _periodic(p, prep, max_delay_ticks=delay_ticks)
+            peaks = ((lm.max_sensitivity, lm.ms_frequency, 1.0 / lm.disk_margin,
+                      lm.disk_frequency) if stable else None)
         else:
             L = prep.loop(p)
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -720,8 +697,8 @@ def _survey_sampled_closed_loop(label, ctrl, q1, points, requirements, digital
                 raise RuntimeError(f"L_{p}: allmargin's verdict ({lm.stable}) is not the "
                                    f"sampled closed loop's ({stable}) (numerical "
                                    "inconsistency)")
-        ms, w_ms, alpha, g, dpm, w_disk = _disk_and_ms(
-            lm, _sensitivity_peaks_discrete(L) if stable else None)
+            peaks = _sensitivity_peaks_discrete(L) if stable else None
+        ms, w_ms, alpha, g, dpm, w_disk = _disk_and_ms(lm, peaks)
         rows.append(_row(label, ctrl.variant, ctrl.config.derivative, q1, p, stable, n_bad,
                          max_re, lm, ms, w_ms, alpha, g, dpm, w_disk, requirements))
     return rows
@@ -785,9 +762,9 @@ def margin_survey(
         The digital controller; the design's by default, else the continuous-time one.
         Sampled: every loop is judged on the sampled loop (docs/analysis.md §18): one
         rate, allmargin of the discrete loop and :math:`M_s` on the unit circle; a
-        slower position group, :func:`~qarm_ctrl.analysis.sampled.multirate_margins`
-        (exact stability, gain and whole-tick delay margins; phase, disk margins and
-        :math:`M_s` labelled in :attr:`SurveyRow.margins`).  ``max_pole_real`` is then
+        periodic loop (a slower position group, or the estimators at the IMU rate),
+        :func:`~qarm_ctrl.analysis.sampled.multirate_margins` (every margin exact
+        against a constant complex gain at the point).  ``max_pole_real`` is then
         :math:`\ln\max|z| / T` [1/s].
 
     Returns
@@ -848,6 +825,8 @@ def margin_survey(
         raise ValueError(f"q1s = {q1s!r}: need at least one finite arm angle [rad]")
     base = config or ControllerConfig()
     rows: list[SurveyRow] = []
+    est = ({"sensors": design.sensors, "estimators": design.estimators}
+           if sampled and digital.uses_estimators and design is not None else {})
     total, done = len(gain_sets) * len(derivatives) * len(controllers) * len(angles), 0
     for label, g in gain_sets:
         for d in derivatives:
@@ -855,16 +834,13 @@ def margin_survey(
             for c in controllers:
                 ctrl = paper_controller(params, g, variant=c, config=cfg)
                 for q1 in angles:
-                    if sampled and digital.uses_estimators:
-                        if design is None:
-                            raise ValueError("digital.estimation = 'estimators': the "
-                                             "survey needs design= (its [sensors] and "
-                                             "[estimators] tables)")
-                        rows += _survey_estimator_closed_loop(label, design, ctrl, q1,
-                                                              points, requirements)
-                    elif sampled:
+                    if sampled and digital.uses_estimators and design is None:
+                        raise ValueError("digital.estimation = 'estimators': the "
+                                         "survey needs design= (its [sensors] and "
+                                         "[estimators] tables)")
+                    if sampled:
                         rows += _survey_sampled_closed_loop(label, ctrl, q1, points,
-                                                            requirements, digital)
+                                                            requirements, digital, **est)
                     else:
                         rows += _survey_closed_loop(label, ctrl, q1, points, requirements)
                     done += 1
