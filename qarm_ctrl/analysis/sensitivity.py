@@ -26,6 +26,7 @@ from qarm_ctrl.analysis._frequency import (
     frozen,
     is_stable,
     peaks,
+    state_space_response,
     unstable_count,
 )
 from qarm_ctrl.controller.blocks import (
@@ -52,6 +53,11 @@ __all__ = [
     "SensitivityRow",
     "SensitivityTable",
     "sensitivity_table",
+    "SENSOR_NOISE_INPUTS",
+    "SENSOR_NOISE_CHANNELS",
+    "SENSOR_NOISE_OUTPUTS",
+    "SensorNoise",
+    "sensor_noise",
 ]
 
 #: Loop output ``y`` through which the gang of four splits the loop at each point.
@@ -75,6 +81,9 @@ NOISE_CHANNELS = (
 )
 
 _UNITS = {
+    "wx_gyro": "rad/s", "wy_gyro": "rad/s", "wz_gyro": "rad/s",
+    "fx_acc": "m/s^2", "fy_acc": "m/s^2", "fz_acc": "m/s^2", "psi_heading": "rad",
+    "x_fix": "m", "y_fix": "m", "z_fix": "m", "q1_enc": "rad",
     "x": "m", "y": "m", "z": "m", "ee_x": "m", "ee_y": "m", "ee_z": "m",
     "phi": "rad", "theta": "rad", "psi": "rad", "phi_d": "rad", "theta_d": "rad",
     "vx": "m/s", "vy": "m/s", "vz": "m/s",
@@ -322,8 +331,9 @@ def loop_sensitivities(
 # --------------------------------------------------------------------------------------
 # Closed-loop channel responses (shared by the disturbance and noise results)
 # --------------------------------------------------------------------------------------
-def _channel_responses(ctrls: Sequence[PaperController], channels, q1, omega):
-    """Per controller: response (n_ch, n_w), DC, feed-through, peaks, stability."""
+def _channel_responses(ctrls: Sequence[PaperController], channels, q1, omega, loop=None):
+    """Per controller: response (n_ch, n_w), DC, feed-through, peaks, stability;
+    ``loop(ctrl)`` builds the closed loop (:func:`closed_loop` by default)."""
     n_c, n_ch = len(ctrls), len(channels)
     resp = np.empty((n_c, n_ch, omega.size), complex)
     dc = np.full((n_c, n_ch), math.nan)
@@ -336,7 +346,7 @@ def _channel_responses(ctrls: Sequence[PaperController], channels, q1, omega):
     outs = list(dict.fromkeys(o for _, o in channels))
     sel = [(outs.index(o), ins.index(i)) for i, o in channels]
     for k, ctrl in enumerate(ctrls):
-        sys = closed_loop(ctrl=ctrl, q1=q1)
+        sys = closed_loop(ctrl=ctrl, q1=q1) if loop is None else loop(ctrl)
         model = Channels.of(sys, outs, ins)
         poles = sys.poles()
         w, at = _search_grid(omega, poles)
@@ -570,6 +580,10 @@ class NoiseSensitivity:
     peak_gain, peak_frequency : ndarray, shape (2, n_ch)
         :math:`\|G\|_\infty` (nan if unstable) and its frequency [rad/s].
     stable : ndarray of bool, shape (2,)
+    sensor_density, sensor_bandwidth : tuple of float or None
+        For a design whose controller reads the estimators: each channel's noise density
+        from the design's suite [unit/√Hz] and its sensor's Nyquist frequency [Hz], the
+        defaults of :meth:`rms` (``None`` otherwise).
     """
 
     omega: np.ndarray
@@ -586,14 +600,16 @@ class NoiseSensitivity:
     _models: tuple = dataclasses.field(repr=False, default=())
     _poles: tuple = dataclasses.field(repr=False, default=())
     _select: tuple = dataclasses.field(repr=False, default=())
+    sensor_density: tuple | None = None
+    sensor_bandwidth: tuple | None = None
 
     @property
     def magnitude(self) -> np.ndarray:
         """``abs(response)``, shape (2, n_ch, n_w)."""
         return np.abs(self.response)
 
-    def rms(self, density, bandwidth: float) -> np.ndarray:
-        r"""RMS torque command for band-limited white measurement noise.
+    def rms(self, density=None, bandwidth=None) -> np.ndarray:
+        r"""RMS output for band-limited white measurement noise.
 
         .. math::
 
@@ -605,17 +621,21 @@ class NoiseSensitivity:
 
         Parameters
         ----------
-        density : float or array_like, shape (n_ch,)
+        density : float or array_like, shape (n_ch,), optional
             One-sided amplitude spectral density of each channel's noise input, in its
             unit per :math:`\sqrt{\text{Hz}}`: rad/s/√Hz for gyro noise, rad/√Hz for
-            angles, m/s/√Hz for velocities.
-        bandwidth : float
-            Noise bandwidth :math:`B` [Hz] (e.g. the gyro's output data rate / 2).
+            angles, m/s/√Hz for velocities.  For sensor channels (a design reading the
+            estimators) the suite's own densities by default
+            (:attr:`sensor_density`).
+        bandwidth : float or array_like, shape (n_ch,), optional
+            Noise bandwidth :math:`B` [Hz] (e.g. the gyro's output data rate / 2); for
+            sensor channels each sensor's Nyquist frequency by default
+            (:attr:`sensor_bandwidth`).
 
         Returns
         -------
         ndarray, shape (2, n_ch)
-            RMS of each torque command [N m] (nan for an unstable closed loop).
+            RMS of each output [its unit] (nan for an unstable closed loop).
 
         Notes
         -----
@@ -623,30 +643,27 @@ class NoiseSensitivity:
         :math:`10^{-8}\cdot 2\pi B` to :math:`2\pi B` plus 25 across each closed-loop
         pole with damping < 0.5, and :math:`|G(0)|^2` below.
         """
+        if density is None or bandwidth is None:
+            if self.sensor_density is None:
+                raise ValueError("density, bandwidth: give both (the channels are not a "
+                                 "suite's sensor channels, which would supply them)")
+            density = self.sensor_density if density is None else density
+            bandwidth = self.sensor_bandwidth if bandwidth is None else bandwidth
         n = np.broadcast_to(np.asarray(density, dtype=float), (len(self.channels),))
         if not (np.all(np.isfinite(n)) and np.all(n >= 0)):
             raise ValueError(f"density = {density!r}: must be finite and >= 0 [unit/sqrt(Hz)]")
-        B = float(bandwidth)
-        if not (math.isfinite(B) and B > 0):
+        Bs = np.broadcast_to(np.asarray(bandwidth, dtype=float), (len(self.channels),))
+        if not (np.all(np.isfinite(Bs)) and np.all(Bs > 0)):
             raise ValueError(f"bandwidth = {bandwidth!r}: must be a finite frequency > 0 [Hz]")
-        wB = 2 * math.pi * B
         out = np.full((len(self.controllers), len(self.channels)), math.nan)
         for k, (model, poles) in enumerate(zip(self._models, self._poles, strict=True)):
             if not self.stable[k]:
                 continue
-            w = np.geomspace(1e-8 * wB, wB, 4000)
-            bands = [w]
-            for p in poles:
-                if p.imag > 0 and -p.real / abs(p) < 0.5 and abs(p) < wB:
-                    z = max(-p.real / abs(p), 1e-6)
-                    bands.append(abs(p) * (1 + z * np.linspace(-6, 6, 25)))
-            w = np.unique(np.concatenate(bands))
-            w = w[(w > 0) & (w <= wB)]
-            G = model.response(w)
-            G0 = model.dc()
-            for c, (o, i) in enumerate(self._select):
-                power = np.trapezoid(np.abs(G[:, o, i]) ** 2, w) + G0[o, i] ** 2 * w[0]
-                out[k, c] = n[c] * math.sqrt(power / (2 * math.pi))
+            for B in np.unique(Bs):
+                power = _band_power(model, poles, 2 * math.pi * float(B))
+                for c, (o, i) in enumerate(self._select):
+                    if Bs[c] == B:
+                        out[k, c] = n[c] * math.sqrt(power[o, i])
         return out
 
     def table(self) -> str:
@@ -665,9 +682,17 @@ def noise_sensitivity(
     config: ControllerConfig | None = None,
     q1: float = -math.pi / 2,
     omega=None,
-    channels: Sequence[tuple[str, str]] = NOISE_CHANNELS,
+    channels: Sequence[tuple[str, str]] | None = None,
 ) -> NoiseSensitivity:
     r"""Measurement noise to torque commands, without and with the observer.
+
+    With a ``design`` whose controller reads the estimators (``digital.estimation =
+    "estimators"``) the noise enters at the sensors, through the estimators' linear
+    blocks (the continuous loop of :func:`~qarm_ctrl.controller.loops.closed_loop`
+    with the estimators): the channels are the sensors' noise inputs
+    (:data:`SENSOR_NOISE_CHANNELS` by default) and :meth:`NoiseSensitivity.rms` takes
+    the suite's densities and Nyquist frequencies by default.  For the sampled loop's
+    RMS, per sensor, see :func:`sensor_noise`.
 
     Parameters
     ----------
@@ -676,9 +701,10 @@ def noise_sensitivity(
     controller : str, optional
         A variant (the design's, else ``"dob"``); the result holds it and its
         counterpart with the observer toggled (``"dob"`` -> ``("baseline", "dob")``).
-    channels : sequence of (noise input, output)
+    channels : sequence of (noise input, output), optional
         :data:`NOISE_CHANNELS` by default: gyro, angle and horizontal-velocity noise to
-        the torque command of the same axis.
+        the torque command of the same axis (with the estimators:
+        :data:`SENSOR_NOISE_CHANNELS`).
 
     Returns
     -------
@@ -697,17 +723,35 @@ def noise_sensitivity(
     if controller not in VARIANTS:
         raise ValueError(f"controller = {controller!r}: must be one of {', '.join(VARIANTS)}")
     w = _grid(omega)
+    estimated = design is not None and design.digital.uses_estimators
+    if channels is None:
+        channels = SENSOR_NOISE_CHANNELS if estimated else NOISE_CHANNELS
     channels = _check_channels(channels)
     pair = (_without_observer(controller), _with_observer(controller))
     ctrls = [_controller(params, gains, c, config) for c in pair]
+    loop, density, bandwidth = None, None, None
+    if estimated:
+        from qarm_ctrl.controller.digital import DigitalConfig
+
+        def loop(ctrl):
+            return closed_loop(ctrl=ctrl, q1=q1, digital=DigitalConfig(estimation="estimators"),
+                               sensors=design.sensors, estimators=design.estimators)
+
+        dens = {f"{k}_noise": v for k, v in design.sensors.noise_densities().items()}
+        nyq = {u: getattr(design.sensors, k).rate / 2
+               for k, ins in SENSOR_NOISE_INPUTS.items() for u in ins}
+        if all(i in dens for i, _ in channels):
+            density = tuple(dens[i] for i, _ in channels)
+            bandwidth = tuple(nyq[i] for i, _ in channels)
     resp, dc, hf, peak, w_peak, stable, models, poles, sel = _channel_responses(
-        ctrls, channels, q1, w)
+        ctrls, channels, q1, w, loop)
     return NoiseSensitivity(
         omega=w, controllers=pair, derivative=ctrls[0].config.derivative, channels=channels,
         units=tuple(_channel_unit(i, o) for i, o in channels), response=frozen(resp),
         high_frequency_gain=frozen(hf), dc_gain=frozen(dc), peak_gain=frozen(peak),
         peak_frequency=frozen(w_peak), stable=frozen(stable), _models=tuple(models),
-        _poles=tuple(poles), _select=tuple(sel))
+        _poles=tuple(poles), _select=tuple(sel), sensor_density=density,
+        sensor_bandwidth=bandwidth)
 
 
 # --------------------------------------------------------------------------------------
@@ -844,3 +888,324 @@ def sensitivity_table(
                     rows.append(SensitivityRow(label, d, c, p, stable, n_bad,
                                                float(poles.real.max()), *peaks))
     return SensitivityTable(tuple(rows))
+
+
+# --------------------------------------------------------------------------------------
+# Sensor noise through the estimators
+# --------------------------------------------------------------------------------------
+#: Each sensor's noise inputs in the loop with the estimators: the sensors' own outputs
+#: (docs/sensing.md, "Signals") plus ``_noise``.
+SENSOR_NOISE_INPUTS = {
+    "gyro": ("wx_gyro_noise", "wy_gyro_noise", "wz_gyro_noise"),
+    "accel": ("fx_acc_noise", "fy_acc_noise", "fz_acc_noise"),
+    "position": ("x_fix_noise", "y_fix_noise", "z_fix_noise"),
+    "heading": ("psi_heading_noise",),
+    "encoder": ("q1_enc_noise",),
+}
+#: Default channels of :func:`noise_sensitivity` for a design reading the estimators:
+#: (sensor noise input, command) through the estimators.
+SENSOR_NOISE_CHANNELS = (
+    ("wx_gyro_noise", "tau_x_cmd"), ("wy_gyro_noise", "tau_y_cmd"),
+    ("wz_gyro_noise", "tau_z_cmd"), ("fy_acc_noise", "tau_x_cmd"),
+    ("fx_acc_noise", "tau_y_cmd"), ("fz_acc_noise", "T_cmd"),
+    ("psi_heading_noise", "tau_z_cmd"), ("y_fix_noise", "tau_x_cmd"),
+    ("x_fix_noise", "tau_y_cmd"), ("z_fix_noise", "T_cmd"),
+)
+#: Default outputs of :func:`sensor_noise`: the commands and the position.
+SENSOR_NOISE_OUTPUTS = ("T_cmd", "tau_x_cmd", "tau_y_cmd", "tau_z_cmd", "x", "y", "z")
+
+
+def _sample_std(suite) -> dict[str, float]:
+    """Each noise input's standard deviation per sample of its sensor."""
+    from qarm_ctrl.sensing.sensors import white_noise_std
+
+    g = white_noise_std(suite.gyro.noise_density, suite.gyro.rate)
+    a = white_noise_std(suite.accel.noise_density, suite.accel.rate)
+    out = {f"w{c}_gyro_noise": g for c in "xyz"}
+    out.update({f"f{c}_acc_noise": a for c in "xyz"})
+    out.update({"x_fix_noise": suite.position.noise_horizontal,
+                "y_fix_noise": suite.position.noise_horizontal,
+                "z_fix_noise": suite.position.noise_vertical,
+                "psi_heading_noise": suite.heading.noise,
+                "q1_enc_noise": suite.encoder.lsb / math.sqrt(12.0)})
+    return out
+
+
+def _band_power(model: Channels, poles: np.ndarray, wB: float) -> np.ndarray:
+    r""":math:`\frac{1}{2\pi}\int_0^{\omega_B}|G(j\omega)|^2 d\omega` of every channel,
+    shape (n_out, n_in): the trapezoidal rule on 4000 log-spaced points from
+    :math:`10^{-8}\omega_B` to :math:`\omega_B` plus 25 across each closed-loop pole with
+    damping < 0.5 below :math:`\omega_B`, and :math:`|G(0)|^2` below the first point."""
+    w = np.geomspace(1e-8 * wB, wB, 4000)
+    bands = [w]
+    for p in poles:
+        if p.imag > 0 and -p.real / abs(p) < 0.5 and abs(p) < wB:
+            z = max(-p.real / abs(p), 1e-6)
+            bands.append(abs(p) * (1 + z * np.linspace(-6, 6, 25)))
+    w = np.unique(np.concatenate(bands))
+    w = w[(w > 0) & (w <= wB)]
+    G = model.response(w)
+    G0 = model.dc()
+    power = np.trapezoid(np.abs(G) ** 2, w, axis=0) + np.abs(G0) ** 2 * w[0]
+    return power / (2 * math.pi)
+
+
+def _periodic_mean_square(ticks, var: np.ndarray) -> tuple[np.ndarray, float]:
+    r"""Time-averaged mean square of the outputs of a periodic discrete loop driven by
+    white noise, in its periodic steady state, and the loop's spectral radius.
+
+    ``ticks``: one ``(A, B, C, D)`` per base tick of the period; ``var``: the variance of
+    each input per tick.  :math:`P_{k+1} = A_k P_k A_k^T + B_k \Sigma B_k^T`; the
+    periodic solution from :math:`P_0 = \Phi P_0 \Phi^T + Q` (:math:`\Phi` the period's
+    monodromy, :math:`Q` the covariance one period builds from rest), then
+    :math:`E[y_k^2] = \mathrm{diag}(C_k P_k C_k^T + D_k \Sigma D_k^T)` averaged over the
+    period."""
+    from scipy.linalg import solve_discrete_lyapunov
+
+    n = ticks[0][0].shape[0]
+    P = np.zeros((n, n))
+    Phi = np.eye(n)
+    for A, B, _, _ in ticks:
+        P = A @ P @ A.T + (B * var) @ B.T
+        Phi = A @ Phi
+    rho = float(np.abs(np.linalg.eigvals(Phi)).max()) if n else 0.0
+    if rho >= 1.0:
+        return np.full(ticks[0][2].shape[0], math.nan), rho
+    P = solve_discrete_lyapunov(Phi, P)
+    P = (P + P.T) / 2
+    ms = np.zeros(ticks[0][2].shape[0])
+    for A, B, C, D in ticks:
+        ms += np.einsum("ij,jk,ik->i", C, P, C) + np.einsum("ij,j,ij->i", D, var, D)
+        P = A @ P @ A.T + (B * var) @ B.T
+    return ms / len(ticks), rho
+
+
+@dataclass(frozen=True, eq=False)
+class SensorNoise:
+    r"""The sensors' white noise through the estimators to the commands and the position.
+
+    For a design with ``digital.estimation = "estimators"``: the noise enters where it
+    does on the vehicle, at each sensor's own output (``wy_gyro_noise``, ``fx_acc_noise``,
+    ``psi_heading_noise``, ``x_fix_noise``, ...), and reaches the commands through the
+    estimators and the controller.
+
+    Attributes
+    ----------
+    sensors : tuple of str
+        The sensors, axis 0 of :attr:`rms` (``gyro, accel, position, heading, encoder``).
+    inputs : tuple of tuple of str
+        Each sensor's noise inputs.
+    outputs : tuple of str
+        Axis 1 of :attr:`rms`.
+    units : tuple of str
+        Unit of each output.
+    density : dict of str -> float
+        Each noise input's one-sided white-noise density [unit/√Hz]
+        (:meth:`~qarm_ctrl.sensing.sensors.SensorSuite.noise_densities`).
+    sample_std : dict of str -> float
+        Its standard deviation per sample of its sensor [unit] (:math:`n\sqrt{f_s/2}`).
+    rate : dict of str -> float
+        Each sensor's sample rate [Hz].
+    rms : ndarray, shape (n_sensors, n_out)
+        Predicted RMS of each output from that sensor's noise alone (nan if the loop is
+        unstable); ``0`` for a sensor whose noise reaches no output (the encoder: the
+        analysed loop locks the joint and the controller reads no joint angle).
+    dt : float
+        0 for the continuous loop; else the base (IMU) period [s].
+    definition : str
+        How :attr:`rms` was computed.
+    stable : bool
+    spectral_radius : float
+        Of the sampled loop over its period (nan for the continuous loop).
+    omega : ndarray or None
+        Frequencies [rad/s] of :attr:`response` (to the Nyquist frequency for a sampled
+        loop).
+    response : ndarray or None, shape (n_in, n_out, n_w)
+        Frequency responses from each noise input (the sensors' inputs concatenated in
+        :attr:`inputs` order) to each output; for a sampled loop :math:`G(e^{j\omega T})`.
+        ``None`` when the sampled loop is periodic (a position fix or heading slower than
+        the IMU): a periodic loop has no transfer function, and :attr:`rms` comes from its
+        periodic covariance instead.
+    not_in_loop : tuple of str
+        Noise inputs the analysed loop does not have (``q1_enc_noise``).
+    """
+
+    sensors: tuple[str, ...]
+    inputs: tuple[tuple[str, ...], ...]
+    outputs: tuple[str, ...]
+    units: tuple[str, ...]
+    density: dict
+    sample_std: dict
+    rate: dict
+    rms: np.ndarray
+    dt: float
+    definition: str
+    stable: bool
+    spectral_radius: float
+    omega: np.ndarray | None
+    response: np.ndarray | None
+    not_in_loop: tuple[str, ...]
+
+    @property
+    def total_rms(self) -> np.ndarray:
+        """RMS of each output with every sensor's noise (independent: root sum of
+        squares over :attr:`rms`), shape (n_out,)."""
+        return np.sqrt(np.sum(self.rms ** 2, axis=0))
+
+    def get(self, sensor: str, output: str) -> float:
+        """The predicted RMS of ``output`` from ``sensor``'s noise alone."""
+        if sensor not in self.sensors or output not in self.outputs:
+            raise KeyError(f"no ({sensor!r}, {output!r}): sensors {self.sensors}, "
+                           f"outputs {self.outputs}")
+        return float(self.rms[self.sensors.index(sensor), self.outputs.index(output)])
+
+    def table(self) -> str:
+        """A plain-text table: RMS of each output per sensor, and all together."""
+        head = f"{'sensor':<10}" + "".join(f"{o + ' [' + u + ']':>18}"
+                                           for o, u in zip(self.outputs, self.units,
+                                                           strict=True))
+        lines = [head, "-" * len(head)]
+        for k, s in enumerate(self.sensors):
+            lines.append(f"{s:<10}" + "".join(f"{v:>18.4g}" for v in self.rms[k]))
+        lines.append(f"{'all':<10}" + "".join(f"{v:>18.4g}" for v in self.total_rms))
+        return "\n".join(lines)
+
+
+def sensor_noise(design: Design, *, outputs: Sequence[str] = SENSOR_NOISE_OUTPUTS,
+                 q1: float = -math.pi / 2, omega=None) -> SensorNoise:
+    r"""Each sensor's white noise, at its own output, to the commands and the position.
+
+    For a design whose controller reads the estimators (``digital.estimation =
+    "estimators"``): the loop the design runs, with the sensors' and estimators' linear
+    blocks (:func:`~qarm_ctrl.controller.wiring.closed_loop_wiring` with
+    ``estimators=``), the noise inputs the sensors' ``<output>_noise``, weighted by the
+    suite's own densities (``design.sensors``).
+
+    * **Continuous controller** (``digital.attitude_rate = 0``): the continuous loop;
+      each sensor's noise is band-limited white, density :math:`n` up to its Nyquist
+      frequency :math:`f_s/2`: :math:`\sigma_y^2 = \sum_i n_i^2\int_0^{f_s/2}
+      |G_{y i}(j2\pi f)|^2 df` over the sensor's inputs :math:`i`.
+    * **Sampled controller**: the sampled loop the simulation runs, tick by tick at the
+      IMU rate (:func:`~qarm_ctrl.controller.loops.sampled_wiring`), each sensor's error
+      a white sequence of variance :math:`\sigma^2 = n^2 f_s/2` per sample (the fix's and
+      the heading's :math:`\sigma` per fix); exact: the periodic steady-state covariance
+      of the loop, the mean square of each output averaged over the loop's period (the
+      commands are held between base ticks, so this is their time average).
+
+    Parameters
+    ----------
+    design : Design
+        With ``digital.estimation = "estimators"``.
+    outputs : sequence of str
+        Closed-loop outputs (:data:`SENSOR_NOISE_OUTPUTS` by default).
+    q1 : float
+        Arm angle of the linearisation [rad].
+    omega : array_like, optional
+        Frequencies of :attr:`SensorNoise.response` [rad/s] (:func:`default_omega`,
+        clipped to the Nyquist frequency of a sampled loop).
+
+    Returns
+    -------
+    SensorNoise
+
+    Raises
+    ------
+    ValueError
+        If the design's controller reads the true state (``digital.estimation =
+        "true-state"``: use :func:`noise_sensitivity`), or an output the loop does not
+        have.
+    """
+    from qarm_ctrl.controller.loops import sampled_wiring
+    from qarm_ctrl.controller.wiring import closed_loop_wiring
+
+    if not isinstance(design, Design):
+        raise ValueError(f"design = {design!r}: must be a Design")
+    if design.controller == "mpc":
+        raise ValueError("controller = 'mpc': sensor_noise analyses the PID/DOB cascade")
+    if not design.digital.uses_estimators:
+        raise ValueError(f"digital.estimation = {design.digital.estimation!r}: sensor_noise "
+                         "needs 'estimators' (the controller reading the estimates); for "
+                         "noise on the true state use noise_sensitivity")
+    outputs = tuple(str(o) for o in outputs)
+    if not outputs:
+        raise ValueError("outputs: need at least one output")
+    suite, est = design.sensors, design.estimators
+    density = {f"{k}_noise": v for k, v in suite.noise_densities().items()}
+    std = _sample_std(suite)
+    rate = {k: float(getattr(suite, k).rate) for k in SENSOR_NOISE_INPUTS}
+    sensors = tuple(SENSOR_NOISE_INPUTS)
+    ctrl = design.controller_blocks()
+    p = design.params
+    w = _grid(omega)
+    units = tuple(_unit(o) for o in outputs)
+    rms = np.zeros((len(sensors), len(outputs)))
+    if not design.digital.sampled:
+        from qarm_ctrl.controller.digital import DigitalConfig
+
+        sys = closed_loop(ctrl=ctrl, q1=q1, digital=DigitalConfig(estimation="estimators"),
+                          sensors=suite, estimators=est)
+        present = [u for s in sensors for u in SENSOR_NOISE_INPUTS[s]
+                   if u in sys.input_labels]
+        _check_outputs(outputs, sys.output_labels)
+        model = Channels.of(sys, list(outputs), present)
+        poles = sys.poles()
+        stable = is_stable(poles)
+        resp = np.transpose(model.response(w), (2, 1, 0))
+        for k, s in enumerate(sensors):
+            cols = [present.index(u) for u in SENSOR_NOISE_INPUTS[s] if u in present]
+            if not cols:
+                continue
+            if not stable:
+                rms[k] = math.nan
+                continue
+            power = _band_power(Channels(model.A, model.B[:, cols], model.C,
+                                         model.D[:, cols]), poles, math.pi * rate[s])
+            n2 = np.array([density[present[c]] ** 2 for c in cols])
+            rms[k] = np.sqrt(power @ n2)
+        return SensorNoise(
+            sensors, tuple(SENSOR_NOISE_INPUTS[s] for s in sensors), outputs, units,
+            density, std, rate, frozen(rms), 0.0,
+            "continuous loop; each sensor's noise band-limited white up to its Nyquist "
+            "frequency, density from the suite", stable, math.nan, w,
+            frozen(resp), tuple(u for s in sensors for u in SENSOR_NOISE_INPUTS[s]
+                                if u not in present))
+    wiring = closed_loop_wiring(ctrl, plant="linear", q1=q1, estimators=est, suite=suite)
+    sw = sampled_wiring(wiring, design.digital, sensors=suite, estimators=est, g=p.g)
+    loops = sw.tick_loops()
+    first = loops[0]
+    _check_outputs(outputs, first.outputs)
+    present = [u for s in sensors for u in SENSOR_NOISE_INPUTS[s] if u in first.inputs]
+    sel = [lp.select(list(outputs), present) for lp in loops]
+    ticks = [(s.A, s.B, s.C, s.D) for s in sel]
+    rho = math.nan
+    for k, s in enumerate(sensors):
+        var = np.array([std[u] ** 2 if u in SENSOR_NOISE_INPUTS[s] else 0.0
+                        for u in present])
+        if not var.any():
+            continue
+        ms, rho = _periodic_mean_square(ticks, var)
+        rms[k] = np.sqrt(np.maximum(ms, 0.0))   # (round-off below 0 for a ~0 channel)
+    if math.isnan(rho):
+        rho = float(np.abs(np.linalg.eigvals(sw.lifted().A)).max())
+    dt = sw.dt
+    resp, w_out = None, None
+    if sw.period == 1:
+        w_out = w[w <= math.pi / dt]
+        z = np.exp(1j * w_out * dt)
+        A, B, C, D = ticks[0]
+        resp = frozen(np.transpose(state_space_response(A, B, C, D, s=z), (2, 1, 0)))
+        w_out = frozen(w_out)
+    return SensorNoise(
+        sensors, tuple(SENSOR_NOISE_INPUTS[s] for s in sensors), outputs, units, density,
+        std, rate, frozen(rms), dt,
+        f"sampled loop at the IMU rate ({1 / dt:g} Hz), periodic over {sw.period} ticks; "
+        "exact periodic steady-state covariance, each sensor's error white per sample",
+        bool(rho < 1.0), rho, w_out, resp,
+        tuple(u for s in sensors for u in SENSOR_NOISE_INPUTS[s] if u not in present))
+
+
+def _check_outputs(outputs, labels) -> None:
+    missing = [o for o in outputs if o not in labels]
+    if missing:
+        raise ValueError(f"outputs: the loop has no output {missing[0]!r}; it has "
+                         + ", ".join(labels))
