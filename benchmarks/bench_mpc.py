@@ -27,8 +27,10 @@ The load average is printed before and after (2 cores shared by several sessions
     python benchmarks/bench_mpc.py --realism       # and the realism scenarios (§8)
     python benchmarks/bench_mpc.py --campaigns [--samples 16] [--duration 40] [--workers 2]
                                                    # yields on the shipped campaigns (§11)
-    python benchmarks/bench_mpc.py --constrained [--rounds 2]
-                                                   # solve time with the limits binding (§6)
+    python benchmarks/bench_mpc.py --constrained [--rounds 2] [--options osqp|fallback]
+                                   [--tilt-only]   # solve time with the limits binding (§6);
+                                                   # --options osqp: OSQP's own settings,
+                                                   # fallback: an iteration cap
 """
 
 import math
@@ -168,7 +170,7 @@ def realism():
                 f"{v.disk_margin:.3f}" for k, v in res.items()))
 
 
-def constrained(rounds):
+def constrained(rounds, options=None):
     """Solve time where the limits bind (issue 16 part 2, item 4; docs/mpc.md §6).
 
     Two scenarios in which the QP's limits bind: ``tilt``, a 20 m step (position-step
@@ -193,16 +195,46 @@ def constrained(rounds):
                                                    duration=6.0)
     base = MPCConfig(disturbance="augmented")
     variants = [
-        ("default (polish, eps 1e-5, warm)", {}, True),
-        ("polish off", {"polish": False}, True),
-        ("eps 1e-4", {"eps_abs": 1e-4, "eps_rel": 1e-4}, True),
-        ("eps 1e-4, polish off", {"eps_abs": 1e-4, "eps_rel": 1e-4, "polish": False}, True),
-        ("eps 1e-3", {"eps_abs": 1e-3, "eps_rel": 1e-3}, True),
-        ("eps 1e-3, polish off", {"eps_abs": 1e-3, "eps_rel": 1e-3, "polish": False}, True),
-        ("warm start off", {}, False),
-        ("max_iter 100", {"max_iter": 100}, True),
-        ("max_iter 25", {"max_iter": 25}, True),
+        ("default (polish, eps 1e-5, warm)", {}, True, {}),
+        ("polish off", {"polish": False}, True, {}),
+        ("eps 1e-4", {"eps_abs": 1e-4, "eps_rel": 1e-4}, True, {}),
+        ("eps 1e-4, polish off", {"eps_abs": 1e-4, "eps_rel": 1e-4, "polish": False}, True,
+         {}),
+        ("eps 1e-3", {"eps_abs": 1e-3, "eps_rel": 1e-3}, True, {}),
+        ("eps 1e-3, polish off", {"eps_abs": 1e-3, "eps_rel": 1e-3, "polish": False}, True,
+         {}),
+        ("warm start off", {}, False, {}),
+        ("max_iter 100", {"max_iter": 100}, True, {}),
+        ("max_iter 25", {"max_iter": 25}, True, {}),
     ]
+    if options == "osqp":   # OSQP's own settings, passed to its setup (osqp_settings)
+        variants = [variants[0]] + [
+            (f"{k} {v}", {}, True, {k: v}) for k, v in (
+                ("check_dualgap", 0), ("check_termination", 5), ("check_termination", 1),
+                ("adaptive_rho_interval", 25), ("adaptive_rho_interval", 10),
+                ("adaptive_rho_tolerance", 2.0), ("adaptive_rho", 0), ("alpha", 1.0),
+                ("scaling", 0), ("scaling", 25), ("polish_refine_iter", 0))] + [
+            ("check_dualgap 0, check_termination 5", {}, True,
+             {"check_dualgap": 0, "check_termination": 5}),
+            ("check_dualgap 0, check_termination 1", {}, True,
+             {"check_dualgap": 0, "check_termination": 1}),
+            ("eps 1e-4", {"eps_abs": 1e-4, "eps_rel": 1e-4}, True, {}),
+            ("eps 1e-4, check_dualgap 0, check_termination 5",
+             {"eps_abs": 1e-4, "eps_rel": 1e-4}, True,
+             {"check_dualgap": 0, "check_termination": 5}),
+        ]
+    elif options == "fallback":   # an iteration cap with OSQP's last iterate applied
+        e4 = {"eps_abs": 1e-4, "eps_rel": 1e-4}
+        variants = [variants[0], variants[2]] + [
+            (f"max_iter {n}, fallback iterate", {"max_iter": n, "fallback": "iterate"},
+             True, {}) for n in (50, 100, 200)] + [
+            (f"eps 1e-4, max_iter {n}, fallback iterate",
+             {**e4, "max_iter": n, "fallback": "iterate"}, True, {}) for n in (50, 100)] + [
+            ("scaling 0", {}, True, {"scaling": 0}),
+            ("eps 1e-4, scaling 0", e4, True, {"scaling": 0}),
+            ("max_iter 100, fallback iterate, scaling 0",
+             {"max_iter": 100, "fallback": "iterate"}, True, {"scaling": 0}),
+        ]
     simulate_mpc("hover-arm", MPC(base), duration=0.1)                # load caches
     print(f"\nSolve time with the limits active (augmented MPC, N = 20, 100 Hz, "
           f"{rounds} rounds); {_load()}")
@@ -210,13 +242,15 @@ def constrained(rounds):
             f"{'wall med':>8s} {'p99':>6s} {'worst':>6s} [ms] {'QP/steps':>9s} "
             f"{'iter med':>8s} {'p99':>5s} {'max':>5s} {'polish%':>7s} {'soft':>4s} "
             f"{'fallbk':>6s} {'pitch':>6s} {'rotor':>6s} {'dpitch':>7s}")
-    for sc_name, sc in (("tilt", tilt), ("rotor", rotor)):
+    scenarios = (("tilt", tilt),) if "--tilt-only" in sys.argv else (("tilt", tilt),
+                                                                     ("rotor", rotor))
+    for sc_name, sc in scenarios:
         print(head)
         ref_pitch = None
-        for label, changes, warm in variants:
+        for label, changes, warm, osqp_settings in variants:
             cpu, wall, its, sol, pol = [], [], [], [], []
             for _ in range(rounds):
-                m = MPC(base.replace(**changes))
+                m = MPC(base.replace(**changes), osqp_settings=osqp_settings)
                 if not warm:   # after each reset: OSQP's warm_start() turns it back on
                     reset = m.reset
 
@@ -319,7 +353,7 @@ def campaigns(samples, duration, workers=2):
 
 if __name__ == "__main__":
     if "--constrained" in sys.argv:
-        constrained(_arg("--rounds", 2, int))
+        constrained(_arg("--rounds", 2, int), options=_arg("--options", None, str))
         sys.exit(0)
     if "--campaigns" in sys.argv:
         print(_load())

@@ -757,8 +757,15 @@ class Design:
     def mpc_controller(self):
         """A fresh :class:`~qarm_ctrl.mpc.MPC` of this design: its :attr:`mpc` settings on
         its vehicle, with its gains and config for the ``"dob"`` disturbance model (the
-        observer's bandwidths and structure).  One object per run (it holds the
-        observer state and the warm start)."""
+        observer's bandwidths and structure); with ``mpc.scope = "position"`` a
+        :class:`~qarm_ctrl.mpc.PositionMPC`, its gains and config those of the attitude
+        PID + DOB inside.  One object per run (it holds the observer state and the warm
+        start)."""
+        if self.mpc.scope == "position":
+            from qarm_ctrl.mpc.position import PositionMPC
+
+            return PositionMPC(self.mpc, self.params, gains=self.gains,
+                               controller_config=self.config)
         from qarm_ctrl.mpc.controller import MPC
 
         return MPC(self.mpc, self.params, gains=self.gains, controller_config=self.config)
@@ -857,9 +864,9 @@ class Design:
         from qarm_ctrl.controller.loops import ANALYSIS_POINTS, loop_transfer
 
         if self.controller == "mpc":
-            from qarm_ctrl.mpc.analysis import POINTS, margins
+            from qarm_ctrl.mpc.analysis import margins
 
-            out = margins(self.mpc_controller(), POINTS if point is None else (point,),
+            out = margins(self.mpc_controller(), None if point is None else (point,),
                           q1=self._q1(q1))
             return out if point is None else out[point]
         ctrl = self.controller_blocks()

@@ -13,6 +13,11 @@ map, :meth:`~qarm_ctrl.mpc.controller.MPC.lti_law`); nothing is recomputed.
 * :func:`margins`: :func:`~qarm_ctrl.analysis.margins.allmargin` at each point.
 * :func:`simulate_linear`: the MPC (its QP, every step) or its LTI law in closed loop
   with :func:`discrete_plant`, under constant disturbances (docs/mpc.md §4-§5).
+
+The position-loop MPC (:class:`~qarm_ctrl.mpc.PositionMPC`, ``scope = "position"``) is
+analysed by the same functions: its law :meth:`~qarm_ctrl.mpc.PositionMPC.lti_law` on
+:func:`~qarm_ctrl.mpc.position.inner_plant` (the attitude PID + DOB closed around the
+vehicle), broken at its outputs ``T, phi_d, theta_d`` (:data:`POSITION_POINTS`).
 """
 
 from __future__ import annotations
@@ -22,11 +27,26 @@ import numpy as np
 
 from qarm_ctrl.mpc.model import INPUTS, STATES, zoh
 
-__all__ = ["POINTS", "discrete_plant", "lti_system", "closed_loop_matrix", "closed_loop",
+__all__ = ["POINTS", "POSITION_POINTS", "points_of", "discrete_plant", "lti_system",
+           "closed_loop_matrix", "closed_loop",
            "loop_at", "margins", "survey", "campaign_prediction", "simulate_linear"]
 
 #: The analysis points of the MPC's loop: its four wrench outputs.
 POINTS = INPUTS
+#: The analysis points of the position MPC's loop: its outputs (thrust, roll and pitch
+#: set points; ``psi_d`` is the yaw reference, not fed back).
+POSITION_POINTS = ("T", "phi_d", "theta_d")
+
+
+def points_of(mpc) -> tuple[str, ...]:
+    """The analysis points of ``mpc``'s loop: :data:`POINTS` or, for a position MPC,
+    :data:`POSITION_POINTS`.
+
+    Parameters
+    ----------
+    mpc : MPC or PositionMPC
+    """
+    return POSITION_POINTS if getattr(mpc, "mode", "") == "position" else POINTS
 _DIST = ("fe_x", "fe_y", "fe_z", "tau_dx", "tau_dy", "tau_dz")
 
 
@@ -102,21 +122,32 @@ def lti_system(mpc) -> control.StateSpace:
 
 
 def _open_loop(mpc, q1=None, params=None, delay=False):
-    """(A, B, C) of the series controller * plant, wrench in -> controller's wrench out
-    (positive feedback closes it), reference off; with ``delay`` the wrench reaches the
-    plant one sample late (four delay states after the plant's)."""
-    G, K = discrete_plant(mpc, q1, params), lti_system(mpc)
-    Ag, Bg, Cg = np.asarray(G.A), np.asarray(G.B)[:, :4], np.asarray(G.C)
+    """(A, B, C) of the series controller * plant, the MPC's outputs in -> its outputs
+    out (positive feedback closes it), reference off; with ``delay`` the outputs reach
+    the plant one sample late (delay states after the plant's).  The whole-cascade MPC
+    on :func:`discrete_plant` (four wrench channels), the position MPC on
+    :func:`~qarm_ctrl.mpc.position.inner_plant` (three: thrust, roll and pitch set
+    points; ``psi_d`` held at the reference)."""
+    if getattr(mpc, "mode", "") == "position":
+        from qarm_ctrl.mpc.position import _IXP, inner_plant
+
+        G, law = inner_plant(mpc, q1, params), mpc.lti_law()
+        Ag, Bg, Cg = np.asarray(G.A), np.asarray(G.B)[:, :3], np.asarray(G.C)[_IXP]
+        Ak, Bk, Ck, Dk = law.A_c, law.B_c, law.C_c, law.D_c
+    else:
+        G, K = discrete_plant(mpc, q1, params), lti_system(mpc)
+        Ag, Bg, Cg = np.asarray(G.A), np.asarray(G.B)[:, :4], np.asarray(G.C)
+        Ak, Bk, Ck, Dk = (np.asarray(K.A), np.asarray(K.B)[:, :12], np.asarray(K.C),
+                          np.asarray(K.D)[:, :12])
+    m = Bg.shape[1]
     if delay:
         n = Ag.shape[0]
-        Ag = np.block([[Ag, Bg], [np.zeros((4, n + 4))]])
-        Bg = np.vstack([np.zeros((n, 4)), np.eye(4)])
-        Cg = np.hstack([Cg, np.zeros((Cg.shape[0], 4))])
-    Ak, Bk, Ck, Dk = (np.asarray(K.A), np.asarray(K.B)[:, :12], np.asarray(K.C),
-                      np.asarray(K.D)[:, :12])
+        Ag = np.block([[Ag, Bg], [np.zeros((m, n + m))]])
+        Bg = np.vstack([np.zeros((n, m)), np.eye(m)])
+        Cg = np.hstack([Cg, np.zeros((Cg.shape[0], m))])
     ng, nk = Ag.shape[0], Ak.shape[0]
     A = np.block([[Ag, np.zeros((ng, nk))], [Bk @ Cg, Ak]])
-    B = np.vstack([Bg, np.zeros((nk, 4))])
+    B = np.vstack([Bg, np.zeros((nk, m))])
     C = np.hstack([Dk @ Cg, Ck])
     return A, B, C
 
@@ -151,17 +182,28 @@ def closed_loop(mpc, q1: float | None = None) -> control.StateSpace:
     Returns
     -------
     control.StateSpace
-        Inputs ``T_dis .. tau_z_dis`` (wrench perturbations added at the plant's input);
-        outputs the 12 state deviations then the law's wrench ``T .. tau_z``; states the
+        Inputs ``T_dis .. tau_z_dis`` (wrench perturbations added at the plant's input;
+        a position MPC: ``T_dis, phi_d_dis, theta_d_dis``); outputs the plant's 12
+        state deviations (a position MPC: those of its
+        :func:`~qarm_ctrl.mpc.position.inner_plant`) then the law's outputs; states the
         plant's then the estimator's.
     """
+    pts = points_of(mpc)
     A, B, C = _open_loop(mpc, q1)
     n = A.shape[0]
-    Cx = np.zeros((12, n))
-    Cx[:, :12] = np.eye(12)
-    return control.ss(A + B @ C, B, np.vstack([Cx, C]), np.zeros((16, 4)),
-                      mpc.config.sample_time, inputs=[f"{p}_dis" for p in POINTS],
-                      outputs=list(STATES) + list(POINTS), name="mpc_closed_loop")
+    if getattr(mpc, "mode", "") == "position":
+        from qarm_ctrl.mpc.position import inner_plant
+
+        Cx = np.zeros((12, n))
+        Cg = np.asarray(inner_plant(mpc, q1).C)
+        Cx[:, :Cg.shape[1]] = Cg
+    else:
+        Cx = np.zeros((12, n))
+        Cx[:, :12] = np.eye(12)
+    m = len(pts)
+    return control.ss(A + B @ C, B, np.vstack([Cx, C]), np.zeros((12 + m, m)),
+                      mpc.config.sample_time, inputs=[f"{p}_dis" for p in pts],
+                      outputs=list(STATES) + list(pts), name="mpc_closed_loop")
 
 
 def loop_at(mpc, point: str, q1: float | None = None, *, params=None,
@@ -170,8 +212,9 @@ def loop_at(mpc, point: str, q1: float | None = None, *, params=None,
 
     Parameters
     ----------
-    mpc : MPC
+    mpc : MPC or PositionMPC
     point : {"T", "tau_x", "tau_y", "tau_z"}
+        A position MPC: ``"T"``, ``"phi_d"``, ``"theta_d"``.
     q1 : float, optional
         The plant's arm angle [rad] (:func:`discrete_plant`); the law is the MPC's,
         designed at ``config.q1``.
@@ -185,30 +228,31 @@ def loop_at(mpc, point: str, q1: float | None = None, *, params=None,
     control.StateSpace
         Discrete SISO :math:`L(z)` for negative feedback (closed loop :math:`1/(1+L)`).
     """
-    if point not in POINTS:
-        raise ValueError(f"point = {point!r}: must be one of {', '.join(POINTS)} (the MPC's "
-                         "loop points: its wrench outputs)")
-    return _loop(_open_loop(mpc, q1, params, delay), point, mpc.config.sample_time)
+    pts = points_of(mpc)
+    if point not in pts:
+        raise ValueError(f"point = {point!r}: must be one of {', '.join(pts)} (the MPC's "
+                         "loop points: its outputs)")
+    return _loop(_open_loop(mpc, q1, params, delay), point, mpc.config.sample_time, pts)
 
 
-def _loop(open_loop, point: str, dt: float) -> control.StateSpace:
-    """The loop at ``point`` from :func:`_open_loop`'s ``(A, B, C)``."""
+def _loop(open_loop, point: str, dt: float, points=POINTS) -> control.StateSpace:
+    """The loop at ``point`` (of ``points``) from :func:`_open_loop`'s ``(A, B, C)``."""
     A, B, C = open_loop
-    i = POINTS.index(point)
-    o = [j for j in range(4) if j != i]
+    i = points.index(point)
+    o = [j for j in range(len(points)) if j != i]
     Acl = A + B[:, o] @ C[o]
     return control.ss(Acl, B[:, [i]], -C[[i]], [[0.0]], dt,
                       inputs=[point], outputs=[f"{point}_loop"], name=f"L_{point}")
 
 
-def margins(mpc, points=POINTS, q1: float | None = None) -> dict:
+def margins(mpc, points=None, q1: float | None = None) -> dict:
     """:func:`~qarm_ctrl.analysis.margins.allmargin` of :func:`loop_at` at each point.
 
     Parameters
     ----------
-    mpc : MPC
-    points : sequence of str
-        Of :data:`POINTS`.
+    mpc : MPC or PositionMPC
+    points : sequence of str, optional
+        Of :func:`points_of` (all by default).
     q1 : float, optional
         The plant's arm angle [rad].
 
@@ -219,7 +263,14 @@ def margins(mpc, points=POINTS, q1: float | None = None) -> dict:
     """
     from qarm_ctrl.analysis.margins import allmargin
 
-    return {pt: allmargin(loop_at(mpc, pt, q1)) for pt in points}
+    pts = points_of(mpc)
+    points = pts if points is None else tuple(points)
+    for p in points:
+        if p not in pts:
+            raise ValueError(f"point = {p!r}: must be one of {', '.join(pts)} (the MPC's "
+                             "loop points: its outputs)")
+    ol = _open_loop(mpc, q1)
+    return {pt: allmargin(_loop(ol, pt, mpc.config.sample_time, pts)) for pt in points}
 
 
 def survey(design, *, points=None, arm_angles_deg=None, progress=None):
@@ -241,7 +292,8 @@ def survey(design, *, points=None, arm_angles_deg=None, progress=None):
     design : Design
         With ``controller = "mpc"``.
     points : iterable of str, optional
-        Of :data:`POINTS` (all by default).
+        Of :data:`POINTS` (a position MPC, ``scope = "position"``:
+        :data:`POSITION_POINTS`); all by default.
     arm_angles_deg : iterable of float, optional
         [deg]; the design's :attr:`~qarm_ctrl.design.Design.arm_angles_deg` by default.
     progress : callable(done, total), optional
@@ -265,16 +317,17 @@ def survey(design, *, points=None, arm_angles_deg=None, progress=None):
     )
 
     t0 = time.perf_counter()
-    points = tuple(POINTS) if points is None else tuple(points)
+    mpc = design.mpc_controller()
+    pts = points_of(mpc)
+    points = pts if points is None else tuple(points)
     for p in points:
-        if p not in POINTS:
+        if p not in pts:
             raise ValueError(f"points: {p!r} is not a point of the MPC's loop; allowed: "
-                             f"{', '.join(POINTS)}")
+                             f"{', '.join(pts)}")
     angles = design.arm_angles_deg if arm_angles_deg is None else tuple(arm_angles_deg)
     q1s = [math.radians(float(a)) for a in angles]
     if not q1s or not all(math.isfinite(q) for q in q1s):
         raise ValueError(f"arm_angles_deg = {arm_angles_deg!r}: need finite angles [deg]")
-    mpc = design.mpc_controller()
     Ts = mpc.config.sample_time
     req = design.requirements
     rows = []
@@ -286,7 +339,7 @@ def survey(design, *, points=None, arm_angles_deg=None, progress=None):
         n_bad = int(np.sum(np.abs(z) >= 1.0 - 1e-9))
         max_re = math.log(rmax) / Ts if rmax > 0 else -math.inf
         for p in points:
-            L = _loop(ol, p, Ts)
+            L = _loop(ol, p, Ts, pts)
             lm = allmargin(L)
             ms, w_ms, alpha, g, dpm, w_disk = _disk_and_ms(
                 lm, _sensitivity_peaks_discrete(L) if stable else None)
@@ -423,15 +476,16 @@ def campaign_prediction(mpc, params, q1s, points, requirements, *,
     row["lin_max_real_pole"] = worst
     row["lin_stable"] = bool(stable)     # the survey's rule: every |z| < 1 - 1e-9
     row["lin_worst_q1_deg"] = math.degrees(worst_q1)
+    pts = points_of(mpc)
     for p in points:
-        if p not in POINTS:
+        if p not in pts:
             row.update({f"lin_{p}_{c}": math.nan for c in LINEAR_COLUMNS})
             row[f"lin_{p}_passed"] = None
             continue
         vals: dict = {}
         ok = True
         for q1 in q1s:
-            L = _loop(ols[q1], p, Ts)
+            L = _loop(ols[q1], p, Ts, pts)
             lm = allmargin(L)
             ms = _sensitivity_peaks_discrete(L)[0] if lm.stable else math.nan
             for c in requirements.check(lm, ms):

@@ -13,7 +13,21 @@ from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
-__all__ = ["MPCConfig", "DISTURBANCE_MODELS", "DEFAULT_Q", "DEFAULT_R"]
+__all__ = ["MPCConfig", "DISTURBANCE_MODELS", "SCOPES", "KALMAN_DISTURBANCE", "DEFAULT_Q",
+           "DEFAULT_R"]
+
+#: What the MPC replaces (docs/mpc.md §1): ``"full"``, the whole cascade (the wrench out,
+#: :class:`~qarm_ctrl.mpc.MPC`), or ``"position"``, the position loop only (thrust and
+#: attitude set points out, the paper's attitude PID + DOB inside,
+#: :class:`~qarm_ctrl.mpc.PositionMPC`).
+SCOPES = ("full", "position")
+
+#: The augmented filter's disturbance intensity when ``kalman_disturbance`` is not given,
+#: per scope: the position scope's filter must be slower (at 1e-4 it reads the
+#: unmodelled attitude loop's lag as a disturbance and the nonlinear runs diverge; at
+#: 1e-7 the linear loop with the arm hanging has a mode at z = -1.00015, a 50 Hz
+#: oscillation growing e-fold in 67 s; docs/mpc.md §1).
+KALMAN_DISTURBANCE = {"full": 1e-4, "position": 1e-8}
 
 #: The disturbance models (docs/mpc.md §5): ``"none"`` (plain MPC), ``"augmented"``
 #: (constant accelerations estimated by a Kalman filter on the augmented model, the
@@ -66,6 +80,8 @@ def _positive(value, key: str, *, allow_inf: bool = False) -> float:
 
 #: Unit and meaning of each key of the ``[mpc]`` table (the design file's comments).
 _DOC = {
+    "scope": ("-", "full (the whole cascade) | position (position loop; attitude PID + DOB "
+                   "inside)"),
     "horizon": ("samples", "prediction horizon N, integer >= 1"),
     "sample_time": ("s", "controller sample time (100 Hz: 0.01)"),
     "Q": ("-", "state weight: 12 diagonal entries (x y z, phi theta psi, v, rates) or 12x12"),
@@ -77,13 +93,16 @@ _DOC = {
     "slack_weight": ("-", "rho of the tilt slack: cost rho (s^2 + s) per step"),
     "disturbance": ("-", "none | augmented (offset-free, Kalman) | dob (the DOB's estimate)"),
     "kalman_process": ("-", "augmented filter: state process variance per sample"),
-    "kalman_disturbance": ("-", "augmented filter: disturbance random-walk variance"),
+    "kalman_disturbance": ("-", "augmented filter: disturbance random-walk variance "
+                                "(absent: 1e-4, position scope 1e-8)"),
     "kalman_measurement": ("-", "augmented filter: measurement variance"),
     "dob_translation_bandwidth": ("rad/s", "'dob' variant: translational Q-filter corner"),
     "q1": ("rad", "arm angle of the prediction model's linearisation"),
     "eps_abs": ("-", "OSQP absolute tolerance"),
     "eps_rel": ("-", "OSQP relative tolerance"),
     "max_iter": ("-", "OSQP iteration limit per step (reaching it: the counted fallback)"),
+    "fallback": ("-", "at max_iter: law (the LTI law) | iterate (OSQP's last iterate); "
+                      "rotor speeds clipped"),
     "polish": ("-", "OSQP solution polishing"),
     "shortcut": ("-", "closed-form step when no limit binds (exact; OSQP otherwise)"),
 }
@@ -95,6 +114,12 @@ class MPCConfig:
 
     Attributes
     ----------
+    scope : {"full", "position"}
+        What the MPC replaces (:data:`SCOPES`): the whole cascade (default) or the
+        position loop only.  In the position scope the weights are ``Q``'s entries of
+        ``x, y, z, vx, vy, vz`` (the others unused) and ``R``'s first three, read as
+        the weights of the thrust [1/N^2] and of the roll and pitch set points
+        [1/rad^2]; ``disturbance = "dob"`` is refused there (the DOB runs inside).
     horizon : int
         Prediction horizon :math:`N` [samples], >= 1.
     sample_time : float
@@ -123,7 +148,9 @@ class MPCConfig:
     kalman_process, kalman_disturbance, kalman_measurement : float
         Noise intensities of the ``"augmented"`` observer's steady-state Kalman
         filter: state process, disturbance random walk and measurement variances
-        (per sample); only their ratios matter.
+        (per sample); only their ratios matter.  ``kalman_disturbance = None`` (the
+        default) is the scope's value, :data:`KALMAN_DISTURBANCE`
+        (:attr:`kalman_disturbance_value`).
     dob_translation_bandwidth : float
         Corner [rad/s] of the ``"dob"`` variant's translational observer filter
         (first order, as the paper's ``Q``); the rotational channels use the
@@ -134,6 +161,11 @@ class MPCConfig:
         OSQP tolerances.
     max_iter : int
         OSQP iteration limit per step; reaching it is a fallback (counted).
+    fallback : {"law", "iterate"}
+        What a step applies when OSQP stops at ``max_iter`` (the rotor speeds then
+        clipped to their limits): the unconstrained LTI law (default), or OSQP's last
+        ADMM iterate, which respects the limits approximately where the law ignores
+        them (docs/mpc.md §6).
     polish : bool
         OSQP's solution polishing (one more factorisation per step: the active set's
         exact solution; needed for the LTI-law match to 1e-6 on the lightly weighted
@@ -154,6 +186,7 @@ class MPCConfig:
     30
     """
 
+    scope: str = "full"
     horizon: int = 20
     sample_time: float = 0.01
     Q: tuple = field(default=DEFAULT_Q)
@@ -165,17 +198,22 @@ class MPCConfig:
     slack_weight: float = 1e5
     disturbance: str = "none"
     kalman_process: float = 1e-8
-    kalman_disturbance: float = 1e-4
+    kalman_disturbance: float | None = None
     kalman_measurement: float = 1e-6
     dob_translation_bandwidth: float = 3.0
     q1: float = -math.pi / 2
     eps_abs: float = 1e-5
     eps_rel: float = 1e-5
     max_iter: int = 4000
+    fallback: str = "law"
     polish: bool = True
     shortcut: bool = True
 
     def __post_init__(self) -> None:
+        if self.scope not in SCOPES:
+            raise ValueError(f"MPCConfig.scope = {self.scope!r}: must be one of "
+                             f"{', '.join(map(repr, SCOPES))} (the whole cascade or the "
+                             "position loop)")
         N = self.horizon
         if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 1:
             raise ValueError(f"MPCConfig.horizon = {N!r}: must be an integer >= 1 [samples]")
@@ -202,18 +240,32 @@ class MPCConfig:
         if self.disturbance not in DISTURBANCE_MODELS:
             raise ValueError(f"MPCConfig.disturbance = {self.disturbance!r}: must be one of "
                              f"{', '.join(map(repr, DISTURBANCE_MODELS))}")
+        if self.scope == "position" and self.disturbance == "dob":
+            raise ValueError("MPCConfig.disturbance = 'dob': not with scope = 'position' "
+                             "(the paper's DOB already runs inside); use 'none' or "
+                             "'augmented'")
         for key in ("kalman_process", "kalman_disturbance", "kalman_measurement",
                     "dob_translation_bandwidth", "eps_abs", "eps_rel"):
-            _positive(getattr(self, key), key)
+            if key != "kalman_disturbance" or self.kalman_disturbance is not None:
+                _positive(getattr(self, key), key)
         if not math.isfinite(self.q1):
             raise ValueError(f"MPCConfig.q1 = {self.q1!r}: must be finite [rad]")
         for key in ("polish", "shortcut", "rotor_constraints"):
             if not isinstance(getattr(self, key), bool):
                 raise ValueError(f"MPCConfig.{key} = {getattr(self, key)!r}: must be true or "
                                  "false")
+        if self.fallback not in ("law", "iterate"):
+            raise ValueError(f"MPCConfig.fallback = {self.fallback!r}: must be 'law' (the "
+                             "LTI law) or 'iterate' (OSQP's last iterate)")
         it = self.max_iter
         if isinstance(it, bool) or not isinstance(it, (int, np.integer)) or it < 1:
             raise ValueError(f"MPCConfig.max_iter = {it!r}: must be an integer >= 1")
+
+    @property
+    def kalman_disturbance_value(self) -> float:
+        """``kalman_disturbance``, or the scope's default (:data:`KALMAN_DISTURBANCE`)."""
+        return (KALMAN_DISTURBANCE[self.scope] if self.kalman_disturbance is None
+                else float(self.kalman_disturbance))
 
     @property
     def Q_matrix(self) -> np.ndarray:
@@ -254,7 +306,7 @@ class MPCConfig:
 
     def to_dict(self) -> dict:
         """A TOML-ready table: diagonal weights as lists of 12 / 4, else nested lists;
-        ``None`` limits left out."""
+        ``None`` limits and intensity left out."""
         d = asdict(self)
         for key in ("Q", "R"):
             W = np.array(d[key])

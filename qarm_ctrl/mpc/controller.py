@@ -31,7 +31,8 @@ the tilt limit is soft, so the QP is always feasible.  With ``config.shortcut`` 
 unconstrained solution is evaluated first in closed form (:meth:`MPC._build_unconstrained`)
 and OSQP is called only when a limit would bind over the horizon (docs/mpc.md §6).
 A step whose tilt slack is used is counted (``soft``); a step OSQP does not solve
-(iteration limit) falls back to the LTI law with the rotor speeds clipped, and is
+(iteration limit) falls back, with the rotor speeds clipped, to the LTI law
+(``config.fallback = "law"``) or to OSQP's last iterate (``"iterate"``), and is
 counted (``fallback``).
 """
 
@@ -184,7 +185,7 @@ def _augmented_estimator(model: PredictionModel, cfg: MPCConfig) -> Estimator:
     Aa = np.block([[A, E], [np.zeros((nd, nx)), np.eye(nd)]])
     Ba = np.vstack([B, np.zeros((nd, B.shape[1]))])
     Ca = np.hstack([np.eye(nx), np.zeros((nx, nd))])
-    W = np.diag([cfg.kalman_process] * nx + [cfg.kalman_disturbance] * nd)
+    W = np.diag([cfg.kalman_process] * nx + [cfg.kalman_disturbance_value] * nd)
     V = cfg.kalman_measurement * np.eye(nx)
     Pk = sla.solve_discrete_are(Aa.T, Ca.T, W, V)
     L = Pk @ Ca.T @ np.linalg.inv(Ca @ Pk @ Ca.T + V)    # filter gain (x_k|k)
@@ -206,6 +207,10 @@ class MPC:
         ``"paper-hover"`` by default.
     controller_config : ControllerConfig, optional
         The observer's structure for ``"dob"`` (Q order, nominal inertias).
+    osqp_settings : dict, optional
+        Further OSQP settings passed to its ``setup`` (e.g. ``check_termination``,
+        ``adaptive_rho_interval``, ``scaling``), over those the config sets; for
+        measuring the solver's options (``benchmarks/bench_mpc.py --constrained``).
 
     Examples
     --------
@@ -216,7 +221,8 @@ class MPC:
     """
 
     def __init__(self, config: MPCConfig | None = None, params: QuadArmParams | None = None,
-                 *, gains: ControllerGains | str | None = None, controller_config=None):
+                 *, gains: ControllerGains | str | None = None, controller_config=None,
+                 osqp_settings: dict | None = None):
         import osqp
 
         from qarm_ctrl.controller.config import ControllerConfig
@@ -311,9 +317,10 @@ class MPC:
         self._Pqp, self._Aqp = Pqp, Aqp
         self._set_bounds(np.zeros(nx), np.zeros(nx), np.zeros(nu))
         self._solver = osqp.OSQP()
-        self._solver.setup(Pqp, self._q, Aqp, self._l, self._u, eps_abs=cfg.eps_abs,
-                           eps_rel=cfg.eps_rel, max_iter=cfg.max_iter, polishing=cfg.polish,
-                           warm_starting=True, verbose=False)
+        settings = {"eps_abs": cfg.eps_abs, "eps_rel": cfg.eps_rel, "max_iter": cfg.max_iter,
+                    "polishing": cfg.polish, "warm_starting": True, "verbose": False,
+                    **(osqp_settings or {})}
+        self._solver.setup(Pqp, self._q, Aqp, self._l, self._u, **settings)
         self._ok = {osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE}
         self._inacc = osqp.SolverStatus.OSQP_SOLVED_INACCURATE
         self.reset()
@@ -520,10 +527,15 @@ class MPC:
             if np.max(np.abs(ang)) >= cfg.tilt_max * (1 - 1e-4):
                 st.tilt_active += 1
             iters = res.info.iter
-        else:                     # fallback: the LTI law, rotor speeds clipped
+        else:          # fallback (counted), rotor speeds clipped by step()
             st.fallback += 1
-            du = -self.K @ dx0
             slack, iters = float("nan"), res.info.iter
+            x_it = res.x
+            if (cfg.fallback == "iterate" and x_it is not None
+                    and np.all(np.isfinite(x_it[self._iu0:self._iu0 + nu]))):
+                du = x_it[self._iu0:self._iu0 + nu]     # OSQP's last ADMM iterate
+            else:
+                du = -self.K @ dx0                      # the LTI law
         return du, status, slack, iters, status in self._ok
 
     # -- one definition, two uses ------------------------------------------------------

@@ -14,24 +14,40 @@ weight) is evaluated first in closed form and OSQP called only when a bound woul
 ``disturbance="augmented"`` adds three constant accelerations and a steady-state
 Kalman filter (offset-free); ``"dob"`` is not offered here (the attitude DOB already
 runs inside).
+
+A design selects it with ``controller = "mpc"`` and ``[mpc] scope = "position"``
+(:meth:`~qarm_ctrl.design.Design.mpc_controller`).  Its unconstrained law is an LTI
+controller (:meth:`PositionMPC.lti_law`, the matrices the step evaluates); the plant it
+controls is the paper's attitude loop closed around the vehicle
+(:func:`inner_plant`: the one wiring without the position PID and the command law,
+discretised exactly with the set points held), so its margins at ``T``, ``phi_d``,
+``theta_d`` come from the same ``allmargin`` and survey as the whole-cascade MPC's
+(:mod:`qarm_ctrl.mpc.analysis`).
 """
 
 from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from qarm_ctrl.mpc.config import MPCConfig
+from qarm_ctrl.mpc.config import KALMAN_DISTURBANCE, MPCConfig
 from qarm_ctrl.mpc.model import STATES, prediction_model, zoh
 
-__all__ = ["POSITION_STATES", "POSITION_INPUTS", "position_model", "PositionMPC"]
+__all__ = ["POSITION_STATES", "POSITION_INPUTS", "INNER_INPUTS", "position_model",
+           "PositionMPC", "PositionLaw", "inner_plant"]
 
 POSITION_STATES = ("x", "y", "z", "vx", "vy", "vz")
+#: The position MPC's outputs (deviations: thrust from the trim [N], set points [rad]);
+#: also the analysis points of its loop.
 POSITION_INPUTS = ("T", "phi_d", "theta_d")
+#: The inner loop's inputs: the hook's held outputs (``psi_d`` is the yaw reference).
+INNER_INPUTS = ("T_cmd", "phi_d", "theta_d", "psi_d")
+_IXP = [STATES.index(k) for k in POSITION_STATES]
 
 
 def position_model(params=None, *, q1: float = -math.pi / 2, sample_time: float = 0.01):
@@ -74,42 +90,61 @@ class PositionMPC:
     ----------
     config : MPCConfig, optional
         ``horizon``, ``sample_time``, ``tilt_max``, ``omega_min/max``,
-        ``disturbance`` (``"none"`` or ``"augmented"``), ``kalman_*``, the OSQP settings
-        and ``shortcut`` are used; ``Q`` and ``R`` are not (see ``Q``, ``R`` here).
+        ``disturbance`` (``"none"`` or ``"augmented"``), ``kalman_*``, ``Q``, ``R``,
+        ``q1``, the OSQP settings and ``shortcut`` are used (``scope`` need not be
+        ``"position"``: this object is the position scope).
     params : QuadArmParams, optional
     Q : 6 numbers, optional
-        Diagonal weight on ``x, y, z, vx, vy, vz``; the translational entries of
-        :data:`~qarm_ctrl.mpc.config.DEFAULT_Q` by default.
+        Diagonal weight on ``x, y, z, vx, vy, vz``; by default the config's ``Q``
+        restricted to those states (:data:`~qarm_ctrl.mpc.config.DEFAULT_Q`: 40 x 3,
+        10 x 3).
     R : 3 numbers, optional
-        Diagonal weight on ``T`` [1/N^2] and the set points [1/rad^2]; (0.5, 50, 50).
-    kalman_disturbance : float
-        The augmented filter's disturbance intensity, in place of the config's: with
-        the config's 1e-4 the filter reads the unmodelled attitude loop's lag as a
-        disturbance and the loop diverges in the nonlinear runs; 1e-7 is stable
-        (docs/mpc.md §1).
+        Diagonal weight on ``T`` [1/N^2] and the set points [1/rad^2]; by default the
+        config's ``R`` restricted to its first three entries (0.5, 50, 50).
+    kalman_disturbance : float, optional
+        The augmented filter's disturbance intensity; by default the config's
+        ``kalman_disturbance``, or when that is not given
+        ``KALMAN_DISTURBANCE["position"]`` = 1e-8 (with 1e-4, the whole cascade's
+        default, the filter reads the unmodelled attitude loop's lag as a disturbance
+        and the nonlinear runs diverge; with 1e-7 the linear loop at the hanging arm
+        is unstable, docs/mpc.md §1).
+    gains : ControllerGains or preset name, optional
+        The inner attitude PID + DOB's gains (for the analysis's :func:`inner_plant`;
+        the engine flies the design's); ``"paper-hover"`` by default.
+    controller_config : ControllerConfig, optional
+        The inner loop's structure (Q order, nominal inertias).
+    osqp_settings : dict, optional
+        Further OSQP ``setup`` settings (as :class:`~qarm_ctrl.mpc.MPC`'s).
     """
 
     mode = "position"
 
     def __init__(self, config: MPCConfig | None = None, params=None, *, Q=None, R=None,
-                 kalman_disturbance: float = 1e-7):
+                 kalman_disturbance: float | None = None, gains=None,
+                 controller_config=None, osqp_settings: dict | None = None):
         import osqp
 
-        from qarm_ctrl.params import QuadArmParams
+        from qarm_ctrl.controller.config import ControllerConfig
+        from qarm_ctrl.params import QuadArmParams, gains_preset
 
         cfg = config or MPCConfig()
         if cfg.disturbance not in ("none", "augmented"):
             raise ValueError(f"MPCConfig.disturbance = {cfg.disturbance!r}: the position "
                              "MPC offers 'none' or 'augmented' (the DOB runs inside)")
         self.config, self.params = cfg, params or QuadArmParams()
+        self.gains = (gains_preset(gains) if isinstance(gains, str)
+                      else gains or gains_preset("paper-hover"))
+        self.controller_config = controller_config or ControllerConfig()
         A, B, E, self.T_trim, full = position_model(self.params, q1=cfg.q1,
                                                      sample_time=cfg.sample_time)
         self.A, self.B, self.E = A, B, E
-        Qd = np.array([40.0, 40.0, 40.0, 10.0, 10.0, 10.0] if Q is None else Q, float)
-        Rd = np.array([0.5, 50.0, 50.0] if R is None else R, float)
-        if Qd.shape != (6,) or np.any(Qd < 0) or Rd.shape != (3,) or np.any(Rd <= 0):
+        self.model = full
+        Qc, Rc = cfg.Q_matrix, cfg.R_matrix
+        Q = Qc[np.ix_(_IXP, _IXP)] if Q is None else np.diag(np.asarray(Q, float))
+        R = Rc[:3, :3] if R is None else np.diag(np.asarray(R, float))
+        if (Q.shape != (6, 6) or np.linalg.eigvalsh(Q).min() < -1e-12
+                or R.shape != (3, 3) or np.linalg.eigvalsh(R).min() <= 0):
             raise ValueError("PositionMPC: Q must be 6 numbers >= 0 and R 3 numbers > 0")
-        Q, R = np.diag(Qd), np.diag(Rd)
         self.Q, self.R = Q, R
         P = sla.solve_discrete_are(A, B, Q, R)
         K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
@@ -123,10 +158,14 @@ class PositionMPC:
         self.u_lo = np.array([self.T_limits[0] - self.T_trim, -cfg.tilt_max, -cfg.tilt_max])
         self.u_hi = np.array([self.T_limits[1] - self.T_trim, cfg.tilt_max, cfg.tilt_max])
         # Offset-free: augmented Kalman filter on three constant accelerations.
+        kd = (float(kalman_disturbance) if kalman_disturbance is not None
+              else cfg.kalman_disturbance if cfg.kalman_disturbance is not None
+              else KALMAN_DISTURBANCE["position"])
+        self.kalman_disturbance = kd
         if cfg.disturbance == "augmented":
             Aa = np.block([[A, E], [np.zeros((3, nx)), np.eye(3)]])
             Ca = np.hstack([np.eye(nx), np.zeros((nx, 3))])
-            W = np.diag([cfg.kalman_process] * nx + [float(kalman_disturbance)] * 3)
+            W = np.diag([cfg.kalman_process] * nx + [kd] * 3)
             V = cfg.kalman_measurement * np.eye(nx)
             Pk = sla.solve_discrete_are(Aa.T, Ca.T, W, V)
             self._L = Pk @ Ca.T @ np.linalg.inv(Ca @ Pk @ Ca.T + V)
@@ -165,9 +204,10 @@ class PositionMPC:
         self._l, self._u = np.zeros(Aqp.shape[0]), np.zeros(Aqp.shape[0])
         self._q = np.zeros(nX + nU)
         self._solver = osqp.OSQP()
-        self._solver.setup(Pqp, self._q, Aqp, self._l, self._u, eps_abs=cfg.eps_abs,
-                           eps_rel=cfg.eps_rel, max_iter=cfg.max_iter,
-                           polishing=cfg.polish, warm_starting=True, verbose=False)
+        settings = {"eps_abs": cfg.eps_abs, "eps_rel": cfg.eps_rel, "max_iter": cfg.max_iter,
+                    "polishing": cfg.polish, "warm_starting": True, "verbose": False,
+                    **(osqp_settings or {})}
+        self._solver.setup(Pqp, self._q, Aqp, self._l, self._u, **settings)
         self._ok = {osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE}
         self._Aqp = Aqp
         self.rate = 1.0 / cfg.sample_time
@@ -176,8 +216,15 @@ class PositionMPC:
 
     def reset(self) -> None:
         """Forget the filter, the warm start and the counters."""
-        self.stats = {"steps": 0, "qp_solves": 0, "fallback": 0, "bound_active": 0}
+        from qarm_ctrl.mpc.controller import MPCStats
+
+        #: The counters as the whole-cascade MPC's (:class:`~qarm_ctrl.mpc.MPCStats`):
+        #: ``tilt_active`` counts the steps whose first roll or pitch set point is on its
+        #: bound, ``rotor_active`` those whose thrust is on the rotors' collective range
+        #: (``soft`` and ``inaccurate`` stay 0: the bounds are hard).
+        self.stats = MPCStats()
         self.solve_times: list[float] = []
+        self.solve_cpu_times: list[float] = []
         self._xa = None
         self.d_hat = np.zeros(3)
         self._solver.warm_start(x=np.zeros(self._Aqp.shape[1]),
@@ -195,7 +242,7 @@ class PositionMPC:
         ref : ndarray, shape (7,)
             ``(x, y, z, vx, vy, vz, psi)`` reference [m, m/s, rad].
         """
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         cfg, N, nx, nu = self.config, self.config.horizon, 6, 3
         xp = np.concatenate([x[0:3], x[6:9]])
         if cfg.disturbance == "augmented":
@@ -209,14 +256,14 @@ class PositionMPC:
         dx0 = xp - x_s
         v = np.asarray(ref[3:6], dtype=float)
         st = self.stats
-        st["steps"] += 1
+        st.steps += 1
         du = None
         if cfg.shortcut:
             U = (self._Tu @ np.concatenate([dx0, v])).reshape(N, nu) + u_s
             if np.all(U > self.u_lo + 1e-9) and np.all(U < self.u_hi - 1e-9):
                 du = U[0] - u_s
         if du is None:
-            st["qp_solves"] += 1
+            st.qp_solves += 1
             l, u = self._l, self._u
             l[:nx] = u[:nx] = -dx0
             l[nx:self._nX] = u[nx:self._nX] = 0.0
@@ -233,13 +280,118 @@ class PositionMPC:
             if res.info.status_val in self._ok:
                 du = res.x[self._iu0:self._iu0 + nu]
             else:
-                st["fallback"] += 1
+                st.fallback += 1
                 du = np.clip(-self.K @ dx0, self.u_lo - u_s, self.u_hi - u_s)
             uu = du + u_s
-            if np.any(uu <= self.u_lo + 1e-6) or np.any(uu >= self.u_hi - 1e-6):
-                st["bound_active"] += 1
+            if uu[0] <= self.u_lo[0] + 1e-6 or uu[0] >= self.u_hi[0] - 1e-6:
+                st.rotor_active += 1
+            if np.any(uu[1:] <= self.u_lo[1:] + 1e-6) or np.any(uu[1:] >= self.u_hi[1:] - 1e-6):
+                st.tilt_active += 1
         u_dev = du + u_s
         if cfg.disturbance == "augmented":
             self._xa = self._Aa @ xa + self._Ba @ u_dev
         self.solve_times.append(time.perf_counter() - t0)
+        self.solve_cpu_times.append(time.thread_time() - c0)
         return np.array([self.T_trim + u_dev[0], u_dev[1], u_dev[2], ref[6]])
+
+    # -- one definition, two uses ------------------------------------------------------
+    def lti_law(self) -> PositionLaw:
+        r"""The unconstrained step as an LTI controller (:class:`PositionLaw`).
+
+        The same matrices :meth:`__call__` evaluates when no bound binds: the first
+        move :math:`-K(\delta x_p - [r; 0]) + F_v v` of the closed-form solution, the
+        target's :math:`u_s = -B_v^{-1}\hat d` and the filter's update
+        :math:`\hat x^+ = A_a(\hat x + L(\delta x_p - C_a\hat x)) + B_a u`.
+        """
+        cfg, K = self.config, self.K
+        nu = 3
+        F_v = self._Tu[:nu, 6:]
+        D_r = K[:, :3]
+        if cfg.disturbance != "augmented":
+            return PositionLaw(np.zeros((0, 0)), np.zeros((0, 6)), np.zeros((0, 3)),
+                               np.zeros((0, 3)), np.zeros((nu, 0)), -K, D_r, F_v,
+                               cfg.sample_time)
+        L, Aa, Ba, Ca = self._L, self._Aa, self._Ba, self._Ca
+        Sd = np.hstack([np.zeros((3, 6)), np.eye(3)])
+        ImLC = np.eye(9) - L @ Ca
+        C_c = -self._Binv_v @ Sd @ ImLC
+        D_c = -K - self._Binv_v @ Sd @ L
+        return PositionLaw(Aa @ ImLC + Ba @ C_c, Aa @ L + Ba @ D_c, Ba @ D_r, Ba @ F_v, C_c,
+                           D_c, D_r, F_v, cfg.sample_time)
+
+
+@dataclass(frozen=True, eq=False)
+class PositionLaw:
+    r"""The position MPC's unconstrained law as a discrete LTI controller.
+
+    :math:`\xi^+ = A_c\xi + B_c\,\delta x_p + B_r r + B_v v`,
+    :math:`\delta u = C_c\xi + D_c\,\delta x_p + D_r r + D_v v`, with
+    :math:`\delta x_p` the deviations of ``x, y, z, vx, vy, vz`` from the trim, ``r``
+    the position reference's and ``v`` the velocity reference; :math:`\delta u` the
+    thrust deviation and the roll and pitch set points; :math:`\xi` the augmented
+    filter's prior (none without a disturbance model).
+    """
+
+    A_c: np.ndarray
+    B_c: np.ndarray
+    B_r: np.ndarray
+    B_v: np.ndarray
+    C_c: np.ndarray
+    D_c: np.ndarray
+    D_r: np.ndarray
+    D_v: np.ndarray
+    sample_time: float
+
+
+def inner_plant(mpc: PositionMPC, q1: float | None = None, params=None):
+    """The plant the position MPC controls: the vehicle with the paper's attitude PID +
+    DOB closed around it, linear, discretised with the set points held (exact ZOH).
+
+    The one wiring (:func:`~qarm_ctrl.controller.wiring.closed_loop_wiring` of
+    ``paper_controller(params, mpc.gains, variant="dob", config=mpc.controller_config)``,
+    the rotor lag when ``params.tau_m > 0``) without the position PID and the
+    attitude-command law, whose outputs (``T_cmd, phi_d, theta_d, psi_d``) become the
+    loop's inputs, as the engine's hook mode ``"position"`` makes them.
+
+    Parameters
+    ----------
+    mpc : PositionMPC
+        Its ``gains``, ``controller_config``, ``config.q1`` and ``config.sample_time``.
+    q1 : float, optional
+        Arm angle [rad] of the plant's linearisation; ``config.q1`` by default.
+    params : QuadArmParams, optional
+        The plant's vehicle; ``mpc.params`` by default.
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete; inputs :data:`INNER_INPUTS` (deviations from the trim; ``psi_d``
+        [rad]); outputs the 12 rigid-body states (deviations); states the plant's,
+        the inner controller's (and the rotors').
+    """
+    import control
+
+    from qarm_ctrl.controller.blocks import paper_controller
+    from qarm_ctrl.controller.wiring import Wiring, closed_loop_wiring
+
+    p = mpc.params if params is None else params
+    q = mpc.config.q1 if q1 is None else float(q1)
+    ctrl = paper_controller(p, mpc.gains, variant="dob", config=mpc.controller_config)
+    w = closed_loop_wiring(ctrl, plant="linear", sensors=False, q1=q)
+    drop = {"position_pid", "attitude_command", "ap_ax", "ap_ay", "ap_az"}
+    blocks = [b for b in w.blocks if b.name not in drop]
+    read = {u for b in blocks for u in b.inputs}
+    made = {y for b in blocks for y in b.outputs}
+    inputs = [u for u in INNER_INPUTS] + [u for u in w.inputs if u in read and u not in made
+                                          and u not in INNER_INPUTS]
+    inner = Wiring(tuple(blocks), tuple(inputs), name="position_mpc_inner").driven(INNER_INPUTS)
+    unread = [y for b in inner.blocks for y in b.outputs
+              if y not in {u for c in inner.blocks for u in c.inputs} and y not in STATES]
+    sys = control.ss(inner.interconnect(list(STATES) + unread))   # the others held at 0
+    cols = [sys.input_labels.index(u) for u in INNER_INPUTS]
+    sys = sys[:len(STATES), :]
+    if np.any(np.asarray(sys.D)[:, cols]):
+        raise ValueError("inner_plant: the inner loop has feedthrough to the states")
+    Ad, Bd = zoh(np.asarray(sys.A), np.asarray(sys.B)[:, cols], mpc.config.sample_time)
+    return control.ss(Ad, Bd, np.asarray(sys.C), np.zeros((12, 4)), mpc.config.sample_time,
+                      inputs=list(INNER_INPUTS), outputs=list(STATES), name="inner_d")

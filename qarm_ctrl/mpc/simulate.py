@@ -129,6 +129,9 @@ def simulate_sampled(scenario, mpc, *, duration: float | None = None, substeps: 
     from qarm_ctrl.simulation.scenarios import load_scenario
 
     p = mpc.params
+    if getattr(mpc, "mode", "") == "position":
+        raise ValueError("simulate_sampled: the position MPC needs the compiled attitude "
+                         "loop inside; use simulate_mpc (the engine)")
     if p.tau_m > 0:
         raise ValueError("simulate_sampled: params.tau_m > 0 (rotor lag) is not modelled "
                          "here; use simulate_mpc (the engine)")
@@ -217,9 +220,12 @@ def simulate_mpc(scenario, mpc=None, *, design=None, sample_time: float | None =
     Parameters
     ----------
     scenario : str or Scenario
-    mpc : MPC, optional
+    mpc : MPC or PositionMPC, optional
         The controller; by default a fresh one from the design
-        (:meth:`~qarm_ctrl.design.Design.mpc_controller`).
+        (:meth:`~qarm_ctrl.design.Design.mpc_controller`).  A
+        :class:`~qarm_ctrl.mpc.PositionMPC` is the hook itself (mode ``"position"``),
+        the design's attitude PID + DOB (its gains and config; ``controller="dob"``)
+        running inside, compiled.
     design : Design, optional
         For the vehicle (and, with ``mpc=None``, the MPC's settings); a design with the
         MPC's ``params`` by default.  One of ``mpc`` and ``design`` is needed.
@@ -260,8 +266,12 @@ def simulate_mpc(scenario, mpc=None, *, design=None, sample_time: float | None =
         from qarm_ctrl.design import Design
         design = Design(params=mpc.params)
     kwargs.pop("controller", None)
-    r = simulate(scenario, design=design, controller="dob",
-                 controller_hook=MPCHook(mpc, computation_delay=computation_delay), **kwargs)
+    if getattr(mpc, "mode", "") == "position":      # the hook itself; PID + DOB inside
+        mpc.computation_delay = bool(computation_delay)
+        hook = mpc
+    else:
+        hook = MPCHook(mpc, computation_delay=computation_delay)
+    r = simulate(scenario, design=design, controller="dob", controller_hook=hook, **kwargs)
     st = np.array(mpc.solve_times)
     r = dataclasses.replace(r, controller="mpc")
     r.meta["mpc"] = {"config": mpc.config.to_dict(), **mpc.stats.to_dict(),
