@@ -27,10 +27,11 @@ The load average is printed before and after (2 cores shared by several sessions
     python benchmarks/bench_mpc.py --realism       # and the realism scenarios (§8)
     python benchmarks/bench_mpc.py --campaigns [--samples 16] [--duration 40] [--workers 2]
                                                    # yields on the shipped campaigns (§11)
-    python benchmarks/bench_mpc.py --constrained [--rounds 2] [--options osqp|fallback]
+    python benchmarks/bench_mpc.py --constrained [--rounds 2] [--options osqp|fallback|polish]
                                    [--tilt-only]   # solve time with the limits binding (§6);
                                                    # --options osqp: OSQP's own settings,
-                                                   # fallback: an iteration cap
+                                                   # fallback: an iteration cap;
+                                                   # polish: the cap, polish off
 """
 
 import math
@@ -235,6 +236,13 @@ def constrained(rounds, options=None):
             ("max_iter 100, fallback iterate, scaling 0",
              {"max_iter": 100, "fallback": "iterate"}, True, {"scaling": 0}),
         ]
+    elif options == "polish":    # the cap without polishing (polish's fixed cost)
+        e4 = {"eps_abs": 1e-4, "eps_rel": 1e-4, "polish": False}
+        variants = [variants[0], variants[2], variants[3]] + [
+            (f"eps 1e-4, polish off, max_iter {n}, fallback iterate",
+             {**e4, "max_iter": n, "fallback": "iterate"}, True, {}) for n in (50, 100)] + [
+            ("polish off, max_iter 100, fallback iterate",
+             {"polish": False, "max_iter": 100, "fallback": "iterate"}, True, {})]
     simulate_mpc("hover-arm", MPC(base), duration=0.1)                # load caches
     print(f"\nSolve time with the limits active (augmented MPC, N = 20, 100 Hz, "
           f"{rounds} rounds); {_load()}")

@@ -752,7 +752,7 @@ class Design:
         if self.controller == "mpc":
             raise ValueError(f"Design.controller = 'mpc': {what} is of the PID controllers "
                              "only (the MPC's: mpc_controller(), loop(), margins(), survey(), "
-                             "check(), simulate(); docs/mpc.md)")
+                             "check(), sensitivity(), simulate(); docs/mpc.md)")
 
     def mpc_controller(self):
         """A fresh :class:`~qarm_ctrl.mpc.MPC` of this design: its :attr:`mpc` settings on
@@ -935,7 +935,10 @@ class Design:
 
     def sensitivity(self, point: str, q1: float | None = None, **options) -> LoopSensitivity:
         """Loop-at-a-time sensitivities at an analysis point
-        (:func:`~qarm_ctrl.analysis.sensitivity.loop_sensitivities`).
+        (:func:`~qarm_ctrl.analysis.sensitivity.loop_sensitivities`).  For an MPC
+        design, those of its unconstrained law's discrete loop at one of its points
+        (:func:`qarm_ctrl.mpc.analysis.sensitivity`: the loop of :meth:`loop` on the
+        unit circle, up to the Nyquist frequency).
 
         Parameters
         ----------
@@ -947,7 +950,10 @@ class Design:
         """
         from qarm_ctrl.analysis.sensitivity import loop_sensitivities
 
-        self._no_mpc("sensitivity()")
+        if self.controller == "mpc":
+            from qarm_ctrl.mpc.analysis import sensitivity
+
+            return sensitivity(self.mpc_controller(), point, q1=self._q1(q1), **options)
         return loop_sensitivities(point, design=self, q1=self._q1(q1), **options)
 
     def robustness_map(self, axis: str = "pitch", **options) -> RobustnessMap:

@@ -124,3 +124,30 @@ def test_an_mpc_design_refuses_a_digital_table():
         with pytest.raises(ValueError, match=rf"digital\.{key.split('.')[1]} = .*an MPC "
                                              r"design .* mpc\.sample_time"):
             d.replace(key, value).replace(controller="mpc")
+
+
+@pytest.mark.parametrize("scope, point", [("full", "tau_y"), ("full", "T"),
+                                          ("position", "phi_d")])
+def test_mpc_sensitivity_is_one_plus_the_closed_loop(scope, point):
+    # S = u_p / d at the point = 1 + (u_c / d) of the closed loop with every point
+    # closed (Design.closed_loop, python-control's frequency response), independent of
+    # the loop-at-a-time L the sensitivity is computed from; T = 1 - S; PS = y / d.
+    import control
+
+    d = Design(controller="mpc").replace("mpc.scope", scope, "mpc.disturbance",
+                                         "augmented")
+    s = d.sensitivity(point)
+    assert s.stable and s.controller == "mpc" and s.omega.max() < math.pi / 0.01
+    cl = d.closed_loop()
+    w = s.omega[::7]
+    G = control.frequency_response(cl[[point, s.output], f"{point}_dis"], w)
+    Gc = np.asarray(G.complex).reshape(2, -1)
+    np.testing.assert_allclose(s.S[::7], 1.0 + Gc[0], rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(s.T[::7], -Gc[0], rtol=1e-7, atol=1e-9)
+    np.testing.assert_allclose(s.PS[::7], Gc[1], rtol=1e-7, atol=1e-12)
+    # M_s agrees with the survey's row at the hanging arm.
+    row = next(r for r in d.survey(arm_angles_deg=(-90.0,)).rows if r.point == point)
+    assert s.Ms == pytest.approx(row.ms, rel=1e-9)
+    assert s.Ms >= np.abs(s.S).max() - 1e-12 and s.Mt >= np.abs(s.T).max() - 1e-12
+    with pytest.raises(ValueError, match="point = 'ax'"):
+        d.sensitivity("ax")

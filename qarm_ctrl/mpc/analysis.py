@@ -28,7 +28,7 @@ import numpy as np
 from qarm_ctrl.mpc.model import INPUTS, STATES, zoh
 
 __all__ = ["POINTS", "POSITION_POINTS", "points_of", "discrete_plant", "lti_system",
-           "closed_loop_matrix", "closed_loop",
+           "closed_loop_matrix", "closed_loop", "sensitivity", "MPC_LOOP_OUTPUTS",
            "loop_at", "margins", "survey", "campaign_prediction", "simulate_linear"]
 
 #: The analysis points of the MPC's loop: its four wrench outputs.
@@ -496,3 +496,117 @@ def campaign_prediction(mpc, params, q1s, points, requirements, *,
         row.update({f"lin_{p}_{c}": vals.get(c, math.nan) for c in LINEAR_COLUMNS})
         row[f"lin_{p}_passed"] = ok
     return row
+
+
+#: The loop output of each MPC point's gang-of-four split (as
+#: :data:`~qarm_ctrl.analysis.sensitivity.LOOP_OUTPUTS` for the PID's points).
+MPC_LOOP_OUTPUTS = {"T": "z", "tau_x": "phi", "tau_y": "theta", "tau_z": "psi",
+                    "phi_d": "y", "theta_d": "x"}
+
+
+def sensitivity(mpc, point: str, q1: float | None = None, *, omega=None,
+                output: str | None = None):
+    r"""Loop-at-a-time sensitivities of the unconstrained law at one of its points:
+    :meth:`Design.sensitivity` for ``controller = "mpc"``.
+
+    The loop :func:`loop_at` (the others closed) on the unit circle,
+    :math:`z = e^{j\omega T_s}`: :math:`S = 1/(1+L)`, :math:`T = L/(1+L)`, :math:`P`
+    from the plant side of the point to ``output`` with the point open,
+    :math:`PS`, :math:`CS = T/P`; :math:`M_s` (refined, as the survey's) and
+    :math:`M_t` over :math:`[0, \pi/T_s]`.
+
+    Parameters
+    ----------
+    mpc : MPC or PositionMPC
+    point : str
+        Of :func:`points_of`.
+    q1 : float, optional
+        The plant's arm angle [rad].
+    omega : array_like, optional
+        Frequencies [rad/s], below the Nyquist frequency :math:`\pi/T_s`;
+        :func:`~qarm_ctrl.analysis.sensitivity.default_omega` cut there by default.
+    output : str, optional
+        One of the 12 states; :data:`MPC_LOOP_OUTPUTS` by default.
+
+    Returns
+    -------
+    LoopSensitivity
+        ``controller = "mpc"``, ``derivative = "-"``; ``closed_loop_poles`` the
+        discrete closed loop's eigenvalues as :math:`\ln z / T_s` [rad/s].
+    """
+    import math
+
+    from qarm_ctrl.analysis._frequency import dynamics_grid, peaks, state_space_response
+    from qarm_ctrl.analysis.sensitivity import LoopSensitivity, default_omega
+    from qarm_ctrl.analysis.survey import _sensitivity_peaks_discrete
+
+    pts = points_of(mpc)
+    if point not in pts:
+        raise ValueError(f"point = {point!r}: must be one of {', '.join(pts)} (the MPC's "
+                         "loop points: its outputs)")
+    output = MPC_LOOP_OUTPUTS[point] if output is None else output
+    if output not in STATES:
+        raise ValueError(f"output = {output!r}: must be one of {', '.join(STATES)}")
+    Ts = mpc.config.sample_time
+    top = math.pi / Ts
+    w = default_omega() if omega is None else np.asarray(omega, dtype=float).ravel()
+    if omega is None:
+        w = w[w < top]
+    elif w.size == 0 or np.any(w < 0) or np.any(w > top) or not np.all(np.isfinite(w)):
+        raise ValueError(f"omega: must be finite frequencies in [0, pi/Ts = {top:.6g}] "
+                         "rad/s")
+    ol = _open_loop(mpc, q1)
+    A, B, C = ol
+    i = pts.index(point)
+    o = [j for j in range(len(pts)) if j != i]
+    Acl = A + B[:, o] @ C[o]
+    if getattr(mpc, "mode", "") == "position":
+        from qarm_ctrl.mpc.position import inner_plant
+
+        Cg = np.asarray(inner_plant(mpc, q1).C)
+    else:
+        Cg = np.asarray(discrete_plant(mpc, q1).C)
+    Cy = np.zeros((1, A.shape[0]))
+    Cy[0, :Cg.shape[1]] = Cg[STATES.index(output)]
+    Cb = np.vstack([-C[[i]], Cy])
+    Db = np.zeros((2, 1))
+
+    def resp(x):
+        G = state_space_response(Acl, B[:, [i]], Cb, Db, s=np.exp(1j * x * Ts))
+        return G[:, 0, 0], G[:, 1, 0]
+
+    L, P = resp(w)
+    S = 1.0 / (1.0 + L)
+    T = L * S
+    with np.errstate(divide="ignore", invalid="ignore"):
+        CS = T / P
+    z = np.linalg.eigvals(A + B @ C)
+    stable = bool(np.all(np.abs(z) < 1.0 - 1e-9))
+    with np.errstate(divide="ignore"):
+        poles = np.log(z.astype(complex)) / Ts
+    Ms = w_Ms = Mt = w_Mt = math.nan
+    if stable:
+        Ms, w_Ms = _sensitivity_peaks_discrete(_loop(ol, point, Ts, pts))[:2]
+        zl = np.linalg.eigvals(Acl)
+        zl = zl[np.abs(zl) > 1e-300]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_eq = np.log(zl.astype(complex)) / Ts
+        g = dynamics_grid(s_eq[np.isfinite(s_eq)])
+        g = np.unique(np.concatenate([g[g < top], [top]]))
+
+        def mag_T(x):
+            Lx = resp(x)[0]
+            return np.abs(Lx / (1.0 + Lx))[:, None]
+
+        pk, wk = peaks(mag_T, g, mag_T(g), maxima=3)
+        Mt, w_Mt = float(pk[0]), float(min(wk[0], top))
+
+    def ro(a):
+        a = np.array(a)
+        a.setflags(write=False)
+        return a
+
+    return LoopSensitivity(
+        point=point, output=output, controller="mpc", derivative="-", omega=ro(w),
+        L=ro(L), S=ro(S), T=ro(T), P=ro(P), PS=ro(P * S), CS=ro(CS), stable=stable,
+        closed_loop_poles=ro(poles), Ms=float(Ms), w_Ms=float(w_Ms), Mt=Mt, w_Mt=w_Mt)
