@@ -349,14 +349,14 @@ class Design:
                              f"{', '.join(CONTROLLERS)}")
         if self.controller == "mpc":
             _check_mpc_hover(self.params, self.mpc, "Design")
-            if self.digital != DigitalConfig():
-                changed = next(k for k in DIGITAL_KEYS if getattr(self.digital, k)
-                               != getattr(DigitalConfig(), k))
+            changed = [k for k in DIGITAL_KEYS if k != "estimation" and
+                       getattr(self.digital, k) != getattr(DigitalConfig(), k)]
+            if changed:
                 raise ValueError(
-                    f"digital.{changed} = {getattr(self.digital, changed)!r}: an MPC design "
-                    "(controller = 'mpc') has no [digital] table: its rate is "
-                    "mpc.sample_time, its delay the run's computation_delay, and it reads "
-                    "the true state (docs/mpc.md)")
+                    f"digital.{changed[0]} = {getattr(self.digital, changed[0])!r}: an MPC "
+                    "design (controller = 'mpc') takes only digital.estimation from the "
+                    "[digital] table: its rate is mpc.sample_time, its delay the run's "
+                    "computation_delay (docs/mpc.md)")
         angles = self.arm_angles_deg
         if isinstance(angles, str) or not isinstance(angles, Iterable):
             raise ValueError(f"Design.arm_angles_deg = {angles!r}: must be a list of angles "
@@ -754,6 +754,15 @@ class Design:
                              "only (the MPC's: mpc_controller(), loop(), margins(), survey(), "
                              "check(), sensitivity(), simulate(); docs/mpc.md)")
 
+    def _mpc_analysis(self, what: str) -> None:
+        """The MPC's linear analysis is of its loop on the true state: refuse a design
+        whose MPC reads the estimators (that loop is not built)."""
+        if self.controller == "mpc" and self.digital.uses_estimators:
+            raise ValueError(f"Design.{what}: digital.estimation = 'estimators': the MPC's "
+                             "linear loop with the estimators is not built (its analysis is "
+                             "of the law on the true state; docs/mpc.md §10); use "
+                             "design.replace('digital.estimation', 'true-state') for that")
+
     def mpc_controller(self):
         """A fresh :class:`~qarm_ctrl.mpc.MPC` of this design: its :attr:`mpc` settings on
         its vehicle, with its gains and config for the ``"dob"`` disturbance model (the
@@ -801,6 +810,7 @@ class Design:
         from qarm_ctrl.controller.loops import closed_loop
 
         if self.controller == "mpc":
+            self._mpc_analysis("closed_loop()")
             from qarm_ctrl.mpc.analysis import closed_loop as mpc_closed_loop
 
             if open_at is not None:
@@ -828,6 +838,7 @@ class Design:
         from qarm_ctrl.controller.loops import loop_transfer
 
         if self.controller == "mpc":
+            self._mpc_analysis("loop()")
             from qarm_ctrl.mpc.analysis import loop_at
 
             return loop_at(self.mpc_controller(), point, q1=self._q1(q1))
@@ -864,6 +875,7 @@ class Design:
         from qarm_ctrl.controller.loops import ANALYSIS_POINTS, loop_transfer
 
         if self.controller == "mpc":
+            self._mpc_analysis("margins()")
             from qarm_ctrl.mpc.analysis import margins
 
             out = margins(self.mpc_controller(), None if point is None else (point,),
@@ -911,6 +923,7 @@ class Design:
         from qarm_ctrl.controller.loops import ANALYSIS_POINTS
 
         if self.controller == "mpc":
+            self._mpc_analysis("survey()")
             from qarm_ctrl.mpc.analysis import survey
 
             return survey(self, points=points, arm_angles_deg=arm_angles_deg,
@@ -951,6 +964,7 @@ class Design:
         from qarm_ctrl.analysis.sensitivity import loop_sensitivities
 
         if self.controller == "mpc":
+            self._mpc_analysis("sensitivity()")
             from qarm_ctrl.mpc.analysis import sensitivity
 
             return sensitivity(self.mpc_controller(), point, q1=self._q1(q1), **options)

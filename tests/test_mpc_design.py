@@ -114,16 +114,24 @@ def test_design_simulate_sample_time_sets_the_mpc_rate():
     assert math.isfinite(r.metrics["rms_x_error"])
 
 
-def test_an_mpc_design_refuses_a_digital_table():
-    """The MPC's rate is mpc.sample_time and it reads the true state: a [digital] table
-    on an MPC design is one error naming the key, not silently ignored."""
+def test_an_mpc_design_takes_only_digital_estimation():
+    """The MPC's rate is mpc.sample_time: a [digital] rate on an MPC design is one error
+    naming the key, not silently ignored; digital.estimation is taken (the MPC reads the
+    estimates, docs/mpc.md §12), and then its linear analysis (of the law on the true
+    state) is refused, naming the setting."""
     from qarm_ctrl.design import Design
 
     d = Design.paper("hover")
-    for key, value in (("digital.estimation", "estimators"), ("digital.attitude_rate", 500.0)):
-        with pytest.raises(ValueError, match=rf"digital\.{key.split('.')[1]} = .*an MPC "
-                                             r"design .* mpc\.sample_time"):
-            d.replace(key, value).replace(controller="mpc")
+    with pytest.raises(ValueError, match=r"digital\.attitude_rate = 500\.0: an MPC design "
+                                         r".* only digital\.estimation .* mpc\.sample_time"):
+        d.replace("digital.attitude_rate", 500.0).replace(controller="mpc")
+    e = d.replace("digital.estimation", "estimators").replace(controller="mpc")
+    assert e.digital.uses_estimators
+    for call in (lambda: e.margins("T"), lambda: e.survey(), lambda: e.loop("T"),
+                 lambda: e.sensitivity("T"), lambda: e.closed_loop()):
+        with pytest.raises(ValueError, match=r"digital\.estimation = 'estimators': the "
+                                             r"MPC's linear loop with the estimators is not"):
+            call()
 
 
 @pytest.mark.parametrize("scope, point", [("full", "tau_y"), ("full", "T"),
