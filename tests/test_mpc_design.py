@@ -159,3 +159,25 @@ def test_mpc_sensitivity_is_one_plus_the_closed_loop(scope, point):
     assert s.Ms >= np.abs(s.S).max() - 1e-12 and s.Mt >= np.abs(s.T).max() - 1e-12
     with pytest.raises(ValueError, match="point = 'ax'"):
         d.sensitivity("ax")
+
+
+def test_the_mpc_reads_the_estimates():
+    """With digital.estimation = "estimators" the MPC flies on the estimators' output:
+    a fresh MPC replayed on the recorded estimates at the sample instants gives the
+    recorded wrench commands (1e-9), replayed on the true state it does not (the
+    realistic sensors' biases and noise: > 1e-3 N m)."""
+    from qarm_ctrl.mpc.model import STATES
+
+    d = Design.from_toml(ROOT / "designs" / "mpc-realistic-hover.toml")
+    assert d.digital.uses_estimators and d.params.tau_m > 0
+    r = d.simulate("realistic-hover", duration=1.0, output_dt=0.01)
+    assert r.meta["controller_hook"]["reads"] == "estimates" and not r.diverged
+    cmd = np.column_stack([r[k] for k in ("T_cmd", "tau_x_cmd", "tau_y_cmd", "tau_z_cmd")])
+    runs = {}
+    for label, names in (("estimates", [f"{s}_hat" for s in STATES]), ("truth", STATES)):
+        x = np.column_stack([r[s] for s in names])
+        mpc = d.mpc_controller()
+        runs[label] = np.array([mpc.step(xk, position=(0.0, 0.0, 5.0)) for xk in x])
+    scale = np.abs(cmd - cmd[0]).max(axis=0)
+    assert np.all(np.abs(runs["estimates"] - cmd).max(axis=0) <= 1e-9 * np.maximum(scale, 1))
+    assert np.abs(runs["truth"][:, 1:] - cmd[:, 1:]).max() > 1e-3
