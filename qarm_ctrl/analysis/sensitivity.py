@@ -177,6 +177,18 @@ class LoopSensitivity:
         ``0`` or ``inf`` for a limit).
     Mt, w_Mt : float
         :math:`\|T\|_\infty` [-] and its frequency [rad/s].
+    dt : float
+        0 for the continuous loop; for a sampled design the period of the discrete loop
+        [s]: the arrays are then :math:`L(e^{j\omega\,dt})`, ... on :attr:`omega` up to the
+        Nyquist frequency :math:`\pi/dt`, :attr:`closed_loop_poles` are in the z-plane
+        (stable inside the unit circle), and a peak at ``w = pi/dt`` is the z = -1 end.
+    definition : str
+        Which loop the arrays are of: ``"continuous"``, ``"sampled"`` (single rate,
+        exact), ``"lifted"`` (a position point of a multi-rate loop: lifted over the
+        position period, exact there) or ``"approximate"`` (an attitude point of a
+        multi-rate loop: the position PID run at the attitude rate, as
+        :func:`~qarm_ctrl.controller.loops.loop_transfer` analyses it; the exact
+        :math:`M_s` of the periodic loop is ``design.margins(point).max_sensitivity``).
     """
 
     point: str
@@ -196,6 +208,8 @@ class LoopSensitivity:
     w_Ms: float
     Mt: float
     w_Mt: float
+    dt: float = 0.0
+    definition: str = "continuous"
 
     @property
     def C(self) -> np.ndarray:
@@ -235,11 +249,11 @@ class LoopSensitivity:
 
 def _loop_sensitivity(ctrl: PaperController, point: str, output: str, q1: float,
                       omega: np.ndarray, closed: control.StateSpace,
-                      poles: np.ndarray) -> LoopSensitivity:
+                      poles: np.ndarray, loop_options: dict | None = None) -> LoopSensitivity:
     if point not in ANALYSIS_POINTS:
         raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
     ctrl_side, plant_side = ANALYSIS_POINTS[point]
-    opened = Channels.of(closed_loop(ctrl=ctrl, q1=q1, open_at=point),
+    opened = Channels.of(closed_loop(ctrl=ctrl, q1=q1, open_at=point, **(loop_options or {})),
                              [ctrl_side, output], [plant_side])
 
     def loop(w):
@@ -323,9 +337,101 @@ def loop_sensitivities(
     params, gains, config = resolve_design(design, params, gains, config)
     controller = controller or (design.controller if design is not None else "dob")
     ctrl = _controller(params, gains, controller, config)
-    closed = closed_loop(ctrl=ctrl, q1=q1)
-    return _loop_sensitivity(ctrl, point, output or LOOP_OUTPUTS.get(point, ""), q1,
-                             _grid(omega), closed, closed.poles())
+    output = output or LOOP_OUTPUTS.get(point, "")
+    options = {}
+    if design is not None and design.digital.sampled:
+        return _sampled_loop_sensitivity(ctrl, design, point, output, q1, omega)
+    if design is not None and design.digital.uses_estimators:
+        from qarm_ctrl.controller.digital import DigitalConfig
+
+        options = {"digital": DigitalConfig(estimation="estimators"),
+                   "sensors": design.sensors, "estimators": design.estimators}
+    closed = closed_loop(ctrl=ctrl, q1=q1, **options)
+    return _loop_sensitivity(ctrl, point, output, q1, _grid(omega), closed, closed.poles(),
+                             options)
+
+
+def _sampled_loop_sensitivity(ctrl: PaperController, design: Design, point: str,
+                              output: str, q1: float, omega) -> LoopSensitivity:
+    """:func:`loop_sensitivities` of a sampled design: on the discrete loop that
+    :func:`~qarm_ctrl.controller.loops.loop_transfer` opens at the held command."""
+    from qarm_ctrl.controller.digital import rate_group
+    from qarm_ctrl.controller.loops import estimator_loop_is_lti, loop_dt, sampled_loop
+    from qarm_ctrl.controller.wiring import closed_loop_wiring, controller_side
+
+    if point not in ANALYSIS_POINTS:
+        raise ValueError(f"point = {point!r}: must be one of {', '.join(ANALYSIS_POINTS)}")
+    digital = design.digital
+    sensing = ({"sensors": design.sensors, "estimators": design.estimators}
+               if digital.uses_estimators else {})
+    if digital.uses_estimators:
+        lti, period, hold = estimator_loop_is_lti(point, ctrl, digital, design.sensors, q1)
+        if not lti:
+            raise ValueError(
+                f"point = {point!r}: the sampled loop with the estimators repeats every "
+                f"{period} base ticks while the command is held for {hold}: opened there it "
+                "is periodic and has no sensitivity function S(z); its exact M_s against a "
+                "constant complex gain is design.margins(point).max_sensitivity")
+    ctrl_side, plant_side = ANALYSIS_POINTS[point]
+    group_is_attitude = rate_group(closed_loop_wiring(ctrl, plant="linear", q1=q1).producer(
+        ctrl_side)[0].name) == "attitude"
+    definition = ("approximate" if digital.multirate and group_is_attitude
+                  else "lifted" if digital.multirate else "sampled")
+    opened_loop = sampled_loop(ctrl, digital, q1=q1, open_at=point, **sensing)
+    dt = loop_dt(opened_loop)
+    read = controller_side(point, opened_loop.outputs)
+    if output not in opened_loop.outputs:
+        raise ValueError(f"output = {output!r}: the loop has no such output")
+    sub = opened_loop.select([read, output], [plant_side])
+    A, B, C, D = sub.A, sub.B, sub.C, sub.D
+    closed = sampled_loop(ctrl, digital, q1=q1, **sensing)
+    poles = np.linalg.eigvals(closed.A) if closed.A.size else np.zeros(0, complex)
+    stable = bool(np.all(np.abs(poles) < 1.0))
+    nyquist = math.pi / dt
+    if omega is None:
+        w_user = np.geomspace(1e-3, nyquist, 2000)
+    else:
+        w_user = check_omega(omega)
+        if w_user.max() > nyquist * (1 + 1e-12):
+            raise ValueError(f"omega: must not exceed the sampled loop's Nyquist frequency "
+                             f"pi/dt = {nyquist:.6g} rad/s (dt = {dt:g} s)")
+    w_user = frozen(w_user)
+
+    def loop(w):
+        G = state_space_response(A, B, C, D, s=np.exp(1j * np.asarray(w) * dt))
+        return -G[:, 0, 0], G[:, 1, 0]
+
+    # a grid across the loop's dynamics (its z-poles mapped to s = log(z)/dt), to pi/dt
+    s_poles = np.log(poles[np.abs(poles) > 0]) / dt if poles.size else poles
+    w = dynamics_grid(s_poles, include=w_user)
+    w = np.unique(np.concatenate([w[w < nyquist], [nyquist]]))
+    at = np.searchsorted(w, w_user)
+    L_w, P_w = loop(w)
+    S_w = 1.0 / (1.0 + L_w)
+    T_w = L_w * S_w
+    L, P, S, T = L_w[at], P_w[at], S_w[at], T_w[at]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        CS = T / P
+    Ms = w_Ms = Mt = w_Mt = math.nan
+    if stable:
+        # z = 1 from the closed loop (L may have poles there): S(1) = 1 + G0 with G0 the
+        # closed loop's controller side <- <point>_dis at z = 1
+        # (for the approximate loop, of the loop it approximates with: the same rates)
+        same = closed if definition != "approximate" else sampled_loop(
+            ctrl, dataclasses.replace(digital, position_rate=0.0), q1=q1, **sensing)
+        cl = same.select([read], [f"{point}_dis"])
+        n = cl.A.shape[0]
+        G0 = float((cl.D + cl.C @ np.linalg.solve(np.eye(n) - cl.A, cl.B))[0, 0]) if n \
+            else float(cl.D[0, 0])
+        Ms, w_Ms = _sup(lambda x: 1.0 / (1.0 + loop(x)[0]), w, S_w, (abs(1.0 + G0), 0.0))
+        Mt, w_Mt = _sup(lambda x: (lambda Lx: Lx / (1.0 + Lx))(loop(x)[0]), w, T_w,
+                        (abs(G0), 0.0))
+    return LoopSensitivity(
+        point=point, output=output, controller=ctrl.variant,
+        derivative=ctrl.config.derivative, omega=w_user, L=frozen(L), S=frozen(S),
+        T=frozen(T), P=frozen(P), PS=frozen(P * S), CS=frozen(CS), stable=stable,
+        closed_loop_poles=frozen(poles), Ms=Ms, w_Ms=w_Ms, Mt=Mt, w_Mt=w_Mt, dt=dt,
+        definition=definition)
 
 
 # --------------------------------------------------------------------------------------
