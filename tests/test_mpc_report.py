@@ -45,6 +45,9 @@ max_abs_pitch_deg = { max = 0.05 }
 """
 
 
+REALISTIC = ("designs/realistic-hover.toml", "designs/mpc-realistic-hover.toml")
+
+
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     camp = tmp_path_factory.mktemp("camp")
@@ -54,7 +57,7 @@ def built(tmp_path_factory):
     d = _for_design(_definition(None), design, explicit=False)
     d = dataclasses.replace(d, mpc=MPCSpec(scenarios=("hover-arm",), duration=2.0,
                                            arm_angles_deg=(-90.0, 90.0),
-                                           campaigns=(str(camp),)))
+                                           campaigns=(str(camp),), realistic=REALISTIC))
     out = build_report(d, out_dir=tmp_path_factory.mktemp("rep"), design=design,
                        figure_workers=0)
     sec = next(s for s in out.document.sections if s.key == "mpc")
@@ -132,8 +135,31 @@ def test_verdict_follows_the_table(built):
     assert "does not test the constraint handling" in text      # 0 QP solves
 
 
+def test_realistic_rows_are_the_design_files_runs(built):
+    # Each row is its design file flown on realistic-hover (2 s) with its own controller,
+    # recomputed by other entry points: the engine's simulate for the PID + DOB design,
+    # simulate_mpc with the design's MPC object for the MPC design (on the estimates).
+    from qarm_ctrl.mpc.simulate import simulate_mpc
+    from qarm_ctrl.simulation import simulate
+
+    _, out, tables, _, _ = built
+    t = tables["tab-mpc-realistic"]
+    assert [r[0] for r in t.rows] == ["realistic-hover", "mpc-realistic-hover"]
+    assert [r[2] for r in t.rows] == ["estimates", "estimates"]
+    pid, mpcd = (Design.from_toml(p) for p in REALISTIC)
+    r_pid = simulate("realistic-hover", design=pid, duration=2.0)
+    r_mpc = simulate_mpc("realistic-hover", mpcd.mpc_controller(), design=mpcd, duration=2.0)
+    assert r_mpc.meta["controller_hook"]["reads"] == "estimates"
+    j = t.header.index("RMS x [m]")
+    for row, r in zip(t.rows, (r_pid, r_mpc), strict=True):
+        assert float(row[j]) == pytest.approx(r.metrics["rms_x_error"], rel=1e-3)
+    assert [r[t.header.index("diverged")] for r in t.rows] == ["no", "no"]
+
+
 def test_bad_mpc_spec_names_the_key():
     with pytest.raises(ValueError, match=r"mpc\.duration"):
         ReportDefinition.from_toml_string('sections = ["mpc"]\n[mpc]\nduration = -1.0\n')
     with pytest.raises(ValueError, match=r"mpc\.arm_angles_deg"):
         ReportDefinition.from_toml_string('[mpc]\narm_angles_deg = []\n')
+    with pytest.raises(ValueError, match=r"mpc\.realistic = 'x\.toml': must be a list"):
+        ReportDefinition.from_toml_string('[mpc]\nrealistic = "x.toml"\n')

@@ -922,7 +922,9 @@ def section_mpc(ctx: _Context) -> Section:
     spec = ctx.definition.mpc
     design = ctx.design if ctx.design is not None else Design.paper("hover")
     comp = mpc_comparison(design, scenarios=spec.scenarios, duration=spec.duration,
-                          arm_angles_deg=spec.arm_angles_deg, campaigns=spec.campaigns)
+                          arm_angles_deg=spec.arm_angles_deg, campaigns=spec.campaigns,
+                          realistic=spec.realistic,
+                          realistic_scenario=spec.realistic_scenario)
     ctx.numbers["mpc"] = comp.to_dict()
     return Section("mpc", "MPC against the paper's controllers", mpc_blocks(comp))
 

@@ -337,16 +337,24 @@ class MPCSpec:
     ``scenarios`` are flown for ``duration`` seconds each (the scenario's own when
     absent); the margins are the worst over ``arm_angles_deg``; ``campaigns`` names
     campaign result folders (``qarm-ctrl campaign``, relative to the working directory)
-    whose yields are shown.
+    whose yields are shown; ``realistic`` names design files (e.g.
+    ``designs/realistic-hover.toml`` and ``designs/mpc-realistic-hover.toml``), each
+    flown with its own controller, vehicle, sensors and estimators on
+    ``realistic_scenario`` (docs/mpc.md, section 13).
     """
 
     scenarios: tuple = ("hover-arm", "force-track")
     duration: float | None = None
     arm_angles_deg: tuple = (-90.0, 0.0, 90.0)
     campaigns: tuple = ()
+    realistic: tuple = ()
+    realistic_scenario: str = "realistic-hover"
 
     def __post_init__(self) -> None:
-        for key in ("scenarios", "campaigns"):
+        if not isinstance(self.realistic_scenario, str) or not self.realistic_scenario:
+            raise ValueError(f"mpc.realistic_scenario = {self.realistic_scenario!r}: must be "
+                             "a scenario name")
+        for key in ("scenarios", "campaigns", "realistic"):
             v = getattr(self, key)
             if isinstance(v, str) or not all(isinstance(x, str) and x for x in v):
                 raise ValueError(f"mpc.{key} = {v!r}: must be a list of names")

@@ -22,8 +22,8 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["MPCComparison", "mpc_comparison", "mpc_blocks", "mpc_document", "LABELS",
-           "METRICS"]
+__all__ = ["MPCComparison", "mpc_comparison", "realistic_runs", "mpc_blocks",
+           "mpc_document", "LABELS", "METRICS"]
 
 #: The rows of every table, in order: the paper's two controllers and the two MPCs.
 LABELS = ("PID", "PID + DOB", "MPC", "offset-free MPC")
@@ -61,6 +61,9 @@ class MPCComparison:
     arm_angles_deg : tuple of float
     durations : dict
         ``{scenario: seconds flown}``.
+    notes : list of str
+    realistic : list of dict
+        :func:`realistic_runs`' rows (empty unless asked for).
     """
 
     design: str
@@ -70,6 +73,7 @@ class MPCComparison:
     arm_angles_deg: tuple
     durations: dict
     notes: list = field(default_factory=list)
+    realistic: list = field(default_factory=list)
 
     def to_dict(self) -> dict:
         """JSON-able (NaN as None)."""
@@ -84,7 +88,8 @@ class MPCComparison:
 
         return clean({"design": self.design, "runs": self.runs, "margins": self.margins,
                       "campaigns": self.campaigns, "arm_angles_deg": self.arm_angles_deg,
-                      "durations": self.durations, "notes": self.notes})
+                      "durations": self.durations, "notes": self.notes,
+                      "realistic": self.realistic})
 
 
 def _times(values) -> dict:
@@ -112,9 +117,53 @@ def _worst_margins(survey) -> dict:
     return out
 
 
+def realistic_runs(designs, scenario="realistic-hover", *,
+                   duration: float | None = None) -> list[dict]:
+    """Each design flown with its own controller, vehicle, sensors and estimators.
+
+    The realistic-vehicle rows of the section (docs/mpc.md, section 13): e.g.
+    ``designs/realistic-hover.toml`` (PID + DOB, 500/100 Hz, on the estimates) next to
+    ``designs/mpc-realistic-hover.toml`` (the MPC on the same estimates).
+
+    Parameters
+    ----------
+    designs : sequence of Design or path
+        Design objects or design files.
+    scenario : str or Scenario
+    duration : float, optional
+        Seconds flown (the scenario's own by default).
+
+    Returns
+    -------
+    list of dict
+        ``{"design", "controller", "reads", "tau_m", "metrics", "diverged", "wall_s",
+        "mpc"}`` per design; ``"mpc"`` the counters (None for a PID design).
+    """
+    from qarm_ctrl.design import Design
+
+    out = []
+    for spec in designs:
+        d = spec if isinstance(spec, Design) else Design.from_toml(Path(spec))
+        opts = {} if duration is None else {"duration": float(duration)}
+        t0 = time.perf_counter()
+        r = d.simulate(scenario, **opts)
+        wall = time.perf_counter() - t0
+        ctl = d.controller if d.controller != "mpc" else (
+            f"mpc ({d.mpc.scope}, {d.mpc.disturbance})")
+        reads = "estimates" if d.digital.uses_estimators else "true state"
+        mpc = r.meta.get("mpc")
+        out.append({"design": d.name, "controller": ctl, "reads": reads,
+                    "tau_m": float(d.params.tau_m), "metrics": dict(r.metrics),
+                    "diverged": bool(r.diverged), "wall_s": wall,
+                    "mpc": None if mpc is None else {k: mpc[k] for k in (
+                        "steps", "qp_solves", "soft", "fallback")}})
+    return out
+
+
 def mpc_comparison(design, *, scenarios=("hover-arm", "force-track"),
                    duration: float | None = None, arm_angles_deg=(-90.0, 0.0, 90.0),
-                   campaigns=()) -> MPCComparison:
+                   campaigns=(), realistic=(), realistic_scenario="realistic-hover"
+                   ) -> MPCComparison:
     """PID, PID + DOB, MPC and offset-free MPC on one design's vehicle.
 
     Parameters
@@ -132,6 +181,10 @@ def mpc_comparison(design, *, scenarios=("hover-arm", "force-track"),
         Where the margins are taken (the worst over them is shown).
     campaigns : sequence of path
         Campaign result folders (``qarm-ctrl campaign``) whose yields to show.
+    realistic : sequence of Design or path
+        Designs flown with their own controllers on ``realistic_scenario``
+        (:func:`realistic_runs`, ``duration`` as above).
+    realistic_scenario : str or Scenario
 
     Returns
     -------
@@ -189,7 +242,9 @@ def mpc_comparison(design, *, scenarios=("hover-arm", "force-track"),
                      "yields": [{"controller": y.controller, "requirement": y.requirement,
                                  "passed": y.passed, "n": y.n, "low": y.low, "high": y.high}
                                 for y in res.yields()]})
-    return MPCComparison(design.name, runs, margins, camp, angles, durations)
+    real = realistic_runs(realistic, realistic_scenario, duration=duration) if realistic else []
+    return MPCComparison(design.name, runs, margins, camp, angles, durations,
+                         realistic=real)
 
 
 # -- the blocks --------------------------------------------------------------------------------
@@ -327,6 +382,17 @@ def mpc_blocks(comp: MPCComparison) -> list:
         blocks.append(Table(f"Campaign {c['name']} ({c['samples']} samples): yields",
                             ("controller", "requirement", "passed / valid",
                              "95 % interval [%]"), yrows, table_id=f"tab-mpc-campaign-{i}"))
+    if comp.realistic:
+        rrows = tuple((x["design"], x["controller"], x["reads"], _f(x["tau_m"]),
+                       *(_f(x["metrics"].get(m)) for m in METRICS[:6]),
+                       _f(x["diverged"]), _f(x["wall_s"], ".3g"))
+                      for x in comp.realistic)
+        blocks.append(Table(
+            "On the realistic vehicle: each design with its own controller, rotor lag, "
+            "sensors and estimators (the MPC reading the estimates at its samples)",
+            ("design", "controller", "reads", "tau_m [s]", "RMS x [m]", "RMS y [m]",
+             "RMS z [m]", "max pitch [deg]", "max roll [deg]", "RMS torque [N m]",
+             "diverged", "run [s]"), rrows, size="wide", table_id="tab-mpc-realistic"))
     crows = []
     for sc, per in comp.runs.items():
         for lab in LABELS:
