@@ -146,6 +146,7 @@ def test_mpc_sensitivity_is_one_plus_the_closed_loop(scope, point):
                                          "augmented")
     s = d.sensitivity(point)
     assert s.stable and s.controller == "mpc" and s.omega.max() < math.pi / 0.01
+    assert s.dt == 0.01 and s.definition == "sampled"
     cl = d.closed_loop()
     w = s.omega[::7]
     G = control.frequency_response(cl[[point, s.output], f"{point}_dis"], w)

@@ -531,7 +531,8 @@ def sensitivity(mpc, point: str, q1: float | None = None, *, omega=None,
     Returns
     -------
     LoopSensitivity
-        ``controller = "mpc"``, ``derivative = "-"``; ``closed_loop_poles`` the
+        ``controller = "mpc"``, ``derivative = "-"``, ``dt`` the sample time,
+        ``definition = "sampled"`` (single rate, exact); ``closed_loop_poles`` the
         discrete closed loop's eigenvalues as :math:`\ln z / T_s` [rad/s].
     """
     import math
@@ -609,4 +610,5 @@ def sensitivity(mpc, point: str, q1: float | None = None, *, omega=None,
     return LoopSensitivity(
         point=point, output=output, controller="mpc", derivative="-", omega=ro(w),
         L=ro(L), S=ro(S), T=ro(T), P=ro(P), PS=ro(P * S), CS=ro(CS), stable=stable,
-        closed_loop_poles=ro(poles), Ms=float(Ms), w_Ms=float(w_Ms), Mt=Mt, w_Mt=w_Mt)
+        closed_loop_poles=ro(poles), Ms=float(Ms), w_Ms=float(w_Ms), Mt=Mt, w_Mt=w_Mt,
+        dt=Ts, definition="sampled")
