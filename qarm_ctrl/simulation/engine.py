@@ -263,19 +263,9 @@ def _state_rows(prog, row, held_task, ci, cv, src, dX):  # pragma: no cover - co
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
-def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F,
-             part):  # pragma: no cover - compiled
-    """Run the pipeline at (t, state ``src[:n]``): the blocks' outputs into ``src``, the
-    derivative into ``dX`` (size n).
-
-    ``part = 0``: the whole pipeline.  A part of the controller whose flag is set
-    (``held[0]`` the position task, ``held[1]`` the command law, ``held[2]`` the
-    attitude rows: a sampled controller) is skipped and its outputs are the held values
-    ``held[_H0:]``; its states do not move.  ``part > 0`` (a controller sample): the
-    parts of bits :data:`_DO_POS`, :data:`_DO_CMD`, :data:`_DO_ATT` are computed, the
-    others' held values written, and it stops after the controller part.
-    """
-    n = dX.size
+def _exogenous(t, src, pp, prog, kv, sc, n, up):  # pragma: no cover - compiled
+    """The pipeline's first stages at (t, state ``src[:n]``): the scenario signals that
+    vary, a wall's force, the rotors' wrench from their speed states."""
     p = _ROW_RAMPS * _WIDTH                 # the scenario signals that vary (the
     for k in range(prog[p + _NOUT]):        # constant ones stay put): signals.py
         e = prog[p + _PORTS + k]
@@ -294,10 +284,36 @@ def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F,
         src[prog[o + 1]] = U2
         src[prog[o + 2]] = U3
         src[prog[o + 3]] = U4
-    if part:
-        _controller(src, prog, ci, cv, kv, held, (part & _DO_POS) != 0, (part & _DO_CMD) != 0,
-                    (part & _DO_ATT) != 0)
-        return
+
+
+# Not inlined: :func:`_sample_controller` calls it up to four times a sample, and each
+# inlined copy of the pipeline was compiled anew (half of the engine's cold compile,
+# benchmarks/bench_compile.py).
+@numba.njit(cache=True, nogil=True, error_model="numpy", _nrt=False)
+def _controller_part(t, src, pp, prog, ci, cv, kv, sc, n, held, up,
+                     part):  # pragma: no cover - compiled
+    """A controller sample's outputs at (t, state ``src[:n]``): the parts of bits
+    :data:`_DO_POS`, :data:`_DO_CMD`, :data:`_DO_ATT` of ``part`` computed into ``src``,
+    the others' held values written; the plant side is not evaluated.  Callers pass
+    ``part`` as ``np.int64(...)``, not a literal (one compiled version, not four)."""
+    _exogenous(t, src, pp, prog, kv, sc, n, up)
+    _controller(src, prog, ci, cv, kv, held, (part & _DO_POS) != 0, (part & _DO_CMD) != 0,
+                (part & _DO_ATT) != 0)
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw,
+             F):  # pragma: no cover - compiled
+    """Run the pipeline at (t, state ``src[:n]``): the blocks' outputs into ``src``, the
+    derivative into ``dX`` (size n).
+
+    A part of the controller whose flag is set (``held[0]`` the position task,
+    ``held[1]`` the command law, ``held[2]`` the attitude rows: a sampled controller) is
+    skipped and its outputs are the held values ``held[_H0:]``; its states do not move.
+    A controller sample computes its parts with :func:`_controller_part`.
+    """
+    n = dX.size
+    _exogenous(t, src, pp, prog, kv, sc, n, up)
     hold_pos = held[0] > 0.5
     hold_att = held[2] > 0.5
     _controller(src, prog, ci, cv, kv, held, not hold_pos, held[1] < 0.5, not hold_att)
@@ -330,9 +346,9 @@ def _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F,
     o = prog[p + _ARG]                      # wind (wind.py): drag at the body origin
     if o > 0:
         kd = sc[o]
-        rx = signal_value_at(sc, o + 1, 0, t) - src[6]       # air relative to the body
-        ry = signal_value_at(sc, o + 1, 1, t) - src[7]
-        rz = signal_value_at(sc, o + 1, 2, t) - src[8]
+        rx = signal_value_at(sc, o + 1, np.int64(0), t) - src[6]   # air relative to the body
+        ry = signal_value_at(sc, o + 1, np.int64(1), t) - src[7]
+        rz = signal_value_at(sc, o + 1, np.int64(2), t) - src[8]
         sp = kd * math.sqrt(rx * rx + ry * ry + rz * rz)
         src[prog[p + _PORTS + _PLANT_IN]] = prescribed_state_derivative_force_work(
             src, up, pp, dX, Mw, F, sp * rx, sp * ry, sp * rz)
@@ -375,7 +391,7 @@ def _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, dX, sig, record, held, up, 
     caller), up (>= every block's port count), Mw (7, 7), F (7,).  Nothing is
     allocated; the kernels it calls are inlined into it.
     """
-    _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F, 0)
+    _program(t, src, pp, prog, ci, cv, kv, sc, dX, record, held, up, Mw, F)
     if record:
         for k in range(rec.size):
             sig[k] = src[rec[k]]
@@ -425,12 +441,13 @@ def _sample_controller(t, X, pp, prog, ci, cv, kv, sc, dX, src, held, pending, u
     it read at t.
     """
     _load(X, src)
+    n = dX.size
     ph = _ROW_HOLD * _WIDTH
     npos, ncmd, nheld = prog[ph + _ARG], prog[ph + _NIN], prog[ph + _NOUT]
     ext = cfg[_CFG_EXTERNAL]
     if cfg[_CFG_JOINT]:
-        _program(t, src, pp, prog, ci, cv, kv, sc, dX, False, held, up, Mw, F,
-                 _DO_POS | _DO_CMD | _DO_ATT)
+        _controller_part(t, src, pp, prog, ci, cv, kv, sc, n, held, up,
+                         np.int64(_DO_POS | _DO_CMD | _DO_ATT))
         _latch(src, prog, held, pending, 0, nheld, cfg[_CFG_DELAY_ATT] != 0, 0)
         held[1] = held[2] = pending[1] = pending[2] = 1.0
         _rows(zpi, zpv, 0, zpi[0], src, X)      # src holds the states and inputs at t
@@ -439,15 +456,15 @@ def _sample_controller(t, X, pp, prog, ci, cv, kv, sc, dX, src, held, pending, u
     pos = (kind & _POS_SAMPLE) != 0 and ext == _EXT_NONE
     att = (kind & _ATT_SAMPLE) != 0 and ext != _EXT_CASCADE
     if pos:
-        _program(t, src, pp, prog, ci, cv, kv, sc, dX, False, held, up, Mw, F, _DO_POS)
+        _controller_part(t, src, pp, prog, ci, cv, kv, sc, n, held, up, np.int64(_DO_POS))
         _latch(src, prog, held, pending, 0, npos, cfg[_CFG_DELAY_POS] != 0, 0)
     if att:     # (writes the position outputs in force into src first)
         if ext == _EXT_NONE:
-            _program(t, src, pp, prog, ci, cv, kv, sc, dX, False, held, up, Mw, F,
-                     _DO_CMD | _DO_ATT)
+            _controller_part(t, src, pp, prog, ci, cv, kv, sc, n, held, up,
+                             np.int64(_DO_CMD | _DO_ATT))
             _latch(src, prog, held, pending, npos, npos + ncmd, cfg[_CFG_DELAY_ATT] != 0, 1)
         else:
-            _program(t, src, pp, prog, ci, cv, kv, sc, dX, False, held, up, Mw, F, _DO_ATT)
+            _controller_part(t, src, pp, prog, ci, cv, kv, sc, n, held, up, np.int64(_DO_ATT))
         _latch(src, prog, held, pending, npos + ncmd, nheld, cfg[_CFG_DELAY_ATT] != 0, 2)
     if pos:     # the position rows read states, measurements and references only
         _rows(zpi, zpv, 0, zpi[0], src, X)
@@ -594,8 +611,9 @@ def _stop_sample(j, t, X, t_out, sig_out, X_end, pp, prog, ci, cv, kv, sc, rec, 
     X_end[:] = X
     if j > 0 and t_out[j - 1] >= t:
         return j
+    rec_on = np.bool_(True)     # (not a literal: see _integrate)
     _load(X, src)
-    _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, dX, sig, True, held, up, Mw, F)
+    _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, dX, sig, rec_on, held, up, Mw, F)
     sig_out[j] = sig
     return j + 1
 
@@ -645,6 +663,10 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
     """
     n = X0.size
     m = t_out.size
+    # _evaluate's ``record`` as a bool value, never a literal True / False: numba
+    # compiles a callee once per literal argument value (three _evaluate's, a third of
+    # the cold compile; benchmarks/bench_compile.py).
+    rec_on, rec_off = np.bool_(True), np.bool_(False)
     X = X0.copy()
     K = np.empty((7, n))
     Xs = np.empty(n)
@@ -666,7 +688,7 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
         _sample_controller(t, X, pp, prog, ci, cv, kv, sc, dXd, src, held, pending, up, Mw,
                            F, kinds[0], cfg, zpi, zpv, zai, zav)
     _load(X, src)
-    _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, K[0], sig, True, held, up, Mw, F)
+    _evaluate(t, src, pp, prog, ci, cv, kv, sc, rec, K[0], sig, rec_on, held, up, Mw, F)
     sig_out[0] = sig
     _update_peaks(src, peaks, peak_val)
     n_err = n - prog[_ROW_QUAD * _WIDTH + _NOUT]     # not the quadrature states
@@ -675,7 +697,7 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
     rejected = 0
     err_old = step[1]
     after_rejection = step[2] > 0.5
-    j = 1                          # the next output to write
+    j = np.int64(1)                # the next output to write (not a literal: see above)
     stop = _next_stop(j, kinds)
     while j < m:
         t_stop = t_out[stop]
@@ -695,7 +717,7 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
                 if c != 0.0:
                     for i in range(n):
                         src[i] += c * K[r, i]
-            _evaluate(t + _C[s] * hh, src, pp, prog, ci, cv, kv, sc, rec, dK, sig, False,
+            _evaluate(t + _C[s] * hh, src, pp, prog, ci, cv, kv, sc, rec, dK, sig, rec_off,
                       held, up, Mw, F)
             for i in range(n):  # (not K[s] as the argument: a view costs more)
                 K[s, i] = dK[i]
