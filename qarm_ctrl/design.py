@@ -752,7 +752,8 @@ class Design:
         if self.controller == "mpc":
             raise ValueError(f"Design.controller = 'mpc': {what} is of the PID controllers "
                              "only (the MPC's: mpc_controller(), loop(), margins(), survey(), "
-                             "check(), sensitivity(), simulate(); docs/mpc.md)")
+                             "check(), sensitivity(), robustness_map(), simulate(); "
+                             "docs/mpc.md)")
 
     def _mpc_analysis(self, what: str) -> None:
         """The MPC's linear analysis is of its loop on the true state: refuse a design
@@ -974,7 +975,11 @@ class Design:
         """The observer's robustness map for one axis
         (:func:`~qarm_ctrl.analysis.robustness.robustness_map`); of the sampled axis
         loop (the attitude group's period and computation delay) when :attr:`digital`
-        is sampled, unless ``sample_times`` is given.
+        is sampled, unless ``sample_times`` is given.  For an MPC design, the
+        unconstrained law's map over the plant's inertia ratio and 0 or 1 sample of
+        computation delay, an :class:`~qarm_ctrl.mpc.analysis.MPCRobustnessMap`
+        (:func:`qarm_ctrl.mpc.analysis.robustness_map`; options ``ratios``,
+        ``delays``, ``q1``).
 
         Parameters
         ----------
@@ -984,7 +989,11 @@ class Design:
         """
         from qarm_ctrl.analysis.robustness import robustness_map
 
-        self._no_mpc("robustness_map()")
+        if self.controller == "mpc":
+            self._mpc_analysis("robustness_map()")
+            from qarm_ctrl.mpc.analysis import robustness_map as mpc_map
+
+            return mpc_map(self.mpc_controller(), axis, **options)
         return robustness_map(axis, design=self, **options)
 
     # -- simulation and report ------------------------------------------------------------------

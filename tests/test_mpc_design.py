@@ -182,3 +182,35 @@ def test_the_mpc_reads_the_estimates():
     scale = np.abs(cmd - cmd[0]).max(axis=0)
     assert np.all(np.abs(runs["estimates"] - cmd).max(axis=0) <= 1e-9 * np.maximum(scale, 1))
     assert np.abs(runs["truth"][:, 1:] - cmd[:, 1:]).max() > 1e-3
+
+
+def test_mpc_robustness_map_against_its_definitions():
+    # The map's nominal row is Design.margins at the axis's point; one sample of delay
+    # takes exactly one sample time off the delay margin (the same crossover, L z^-1);
+    # its spectral radius is that of python-control's positive feedback of the scaled
+    # plant (discrete_plant) and the law (lti_system), assembled here; an inertia that is
+    # no rigid body's is a NaN row.
+    import control
+
+    d = Design(controller="mpc").replace("mpc.disturbance", "augmented")
+    m = d.robustness_map("pitch", ratios=(0.5, 1.0, 1.6))
+    assert list(m.valid) == [False, True, True] and not m.stable[0].any()
+    assert np.all(np.isnan(m.phase_margin[0]))
+    lm = d.margins("tau_y")
+    assert m.phase_margin[1, 0] == pytest.approx(min(lm.phase_margin), rel=1e-9)
+    assert m.delay_margin[1, 0] == pytest.approx(min(lm.delay_margin), rel=1e-9)
+    assert m.gain_margin_upper[1, 0] == pytest.approx(max(lm.gain_margin), rel=1e-9)
+    np.testing.assert_allclose(m.delay_margin[1:, 0] - m.delay_margin[1:, 1], 0.01,
+                               atol=1e-9)
+    mpc = d.mpc_controller()
+    K = lti_system(mpc)[:, :12]
+    for i in (1, 2):
+        p = mpc.params.replace(I_y=m.ratios[i] * mpc.params.I_y)
+        cl = control.feedback(discrete_plant(mpc, params=p)[:, :4], K, sign=1)
+        rho = np.abs(cl.poles()).max()
+        assert m.spectral_radius[i, 0] == pytest.approx(rho, abs=1e-9)
+        assert m.stable[i, 0] == (rho < 1 - 1e-9)
+    assert m.stable_ratios(0) == (1.0, 1.6)
+    with pytest.raises(ValueError, match="axis = 'yaw'"):
+        d.replace("mpc.scope", "position", "mpc.kalman_disturbance", 1e-8).robustness_map(
+            "yaw")

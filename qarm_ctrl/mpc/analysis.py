@@ -22,6 +22,8 @@ vehicle), broken at its outputs ``T, phi_d, theta_d`` (:data:`POSITION_POINTS`).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import control
 import numpy as np
 
@@ -29,6 +31,7 @@ from qarm_ctrl.mpc.model import INPUTS, STATES, zoh
 
 __all__ = ["POINTS", "POSITION_POINTS", "points_of", "discrete_plant", "lti_system",
            "closed_loop_matrix", "closed_loop", "sensitivity", "MPC_LOOP_OUTPUTS",
+           "robustness_map", "MPCRobustnessMap",
            "loop_at", "margins", "survey", "campaign_prediction", "simulate_linear"]
 
 #: The analysis points of the MPC's loop: its four wrench outputs.
@@ -612,3 +615,185 @@ def sensitivity(mpc, point: str, q1: float | None = None, *, omega=None,
         L=ro(L), S=ro(S), T=ro(T), P=ro(P), PS=ro(P * S), CS=ro(CS), stable=stable,
         closed_loop_poles=ro(poles), Ms=float(Ms), w_Ms=float(w_Ms), Mt=Mt, w_Mt=w_Mt,
         dt=Ts, definition="sampled")
+
+
+#: The loop point of each attitude axis (whole cascade, position scope).
+_AXIS_POINTS = {"full": {"roll": "tau_x", "pitch": "tau_y", "yaw": "tau_z"},
+                "position": {"roll": "phi_d", "pitch": "theta_d"}}
+_AXIS_INERTIA = {"roll": "I_x", "pitch": "I_y", "yaw": "I_z"}
+
+
+@dataclass(frozen=True, eq=False)
+class MPCRobustnessMap:
+    r"""Stability and margins of the unconstrained MPC law over plant-inertia ratios and
+    computation delays (:func:`robustness_map`).
+
+    Arrays have shape ``(n_ratio, n_delay)``.
+
+    Attributes
+    ----------
+    axis : str
+    point : str
+        The loop point of the axis (``tau_x`` .. ``tau_z``; position scope ``phi_d``,
+        ``theta_d``).
+    ratios : ndarray, shape (n_ratio,)
+        The plant's body inertia about the axis over the MPC model's
+        (``params.I_x``, ``I_y`` or ``I_z``, the quadrotor's own, Table 2) [-].
+    delays : tuple of int
+        Computation delay [samples] (0 or 1).
+    sample_time : float
+        [s].
+    nominal_inertia : float
+        The model's body inertia [kg m^2].
+    spectral_radius : ndarray
+        :math:`\max|z|` of the closed loop (every point closed) [-].
+    stable : ndarray of bool
+        Every :math:`|z| < 1 - 10^{-9}` (the survey's rule).
+    gain_margin_lower, gain_margin_upper : ndarray
+        Largest gain margin below 1 (0 if none), smallest above 1 (inf if none) [-].
+    phase_margin : ndarray
+        Smallest phase margin [deg] (inf: no gain crossover).
+    delay_margin : ndarray
+        Smallest delay margin [s].
+    disk_margin : ndarray
+        Balanced disk margin :math:`\alpha` [-] (0 if unstable).
+    valid : ndarray of bool, shape (n_ratio,)
+        The scaled inertia is a rigid body's (the quadrotor's triangle inequalities,
+        :class:`~qarm_ctrl.params.QuadArmParams`); the other rows are NaN and not stable.
+    """
+
+    axis: str
+    point: str
+    ratios: np.ndarray
+    delays: tuple
+    sample_time: float
+    nominal_inertia: float
+    spectral_radius: np.ndarray
+    stable: np.ndarray
+    gain_margin_lower: np.ndarray
+    gain_margin_upper: np.ndarray
+    phase_margin: np.ndarray
+    delay_margin: np.ndarray
+    disk_margin: np.ndarray
+    valid: np.ndarray
+
+    def stable_ratios(self, delay: int = 0) -> tuple[float, float]:
+        """The smallest and largest ratio of the grid's stable run that contains 1 (or
+        the ratio nearest 1), at ``delay`` samples; ``(nan, nan)`` if it is unstable.
+
+        Parameters
+        ----------
+        delay : int
+            One of :attr:`delays`.
+        """
+        j = self.delays.index(delay)
+        i = int(np.argmin(np.abs(np.log(self.ratios))))
+        ok = self.stable[:, j]
+        if not ok[i]:
+            return (float("nan"), float("nan"))
+        lo = hi = i
+        while lo > 0 and ok[lo - 1]:
+            lo -= 1
+        while hi < ok.size - 1 and ok[hi + 1]:
+            hi += 1
+        return float(self.ratios[lo]), float(self.ratios[hi])
+
+    def table(self) -> str:
+        """A text table: one row per ratio and delay."""
+        lines = [f"MPC robustness map, {self.axis} ({self.point}); J_n = "
+                 f"{self.nominal_inertia:g} kg m^2, Ts = {self.sample_time:g} s",
+                 f"{'J/J_n':>7s} {'delay':>5s} {'stable':>6s} {'max|z|':>9s} {'GM low':>7s} "
+                 f"{'GM up':>7s} {'PM [deg]':>8s} {'DM [ms]':>8s} {'disk':>6s}"]
+        for i, r in enumerate(self.ratios):
+            for j, k in enumerate(self.delays):
+                lines.append(
+                    f"{r:7.3g} {k:5d} {str(bool(self.stable[i, j])):>6s} "
+                    f"{self.spectral_radius[i, j]:9.6f} {self.gain_margin_lower[i, j]:7.3g} "
+                    f"{self.gain_margin_upper[i, j]:7.3g} {self.phase_margin[i, j]:8.1f} "
+                    f"{1e3 * self.delay_margin[i, j]:8.1f} {self.disk_margin[i, j]:6.3f}")
+        return "\n".join(lines)
+
+
+def robustness_map(mpc, axis: str = "pitch", *, ratios=None, delays=(0, 1),
+                   q1: float | None = None) -> MPCRobustnessMap:
+    r"""The unconstrained law's stability and margins at one axis's point over the
+    plant's inertia about that axis and the computation delay:
+    :meth:`Design.robustness_map` for ``controller = "mpc"``.
+
+    The MPC (its model, law and estimator) stays the nominal one; the plant
+    (:func:`discrete_plant`, or the position scope's
+    :func:`~qarm_ctrl.mpc.position.inner_plant`) is linearised with the quadrotor's
+    body inertia about ``axis`` scaled by each ratio, and with 0 or 1 sample of
+    computation delay between law and plant.  The DOB's map
+    (:func:`~qarm_ctrl.analysis.robustness.robustness_map`) sweeps the observer's
+    bandwidth; the MPC has none (its ``"dob"`` variant's bandwidths are
+    ``gains.g_*``), so this map sweeps the delay instead.
+
+    Parameters
+    ----------
+    mpc : MPC or PositionMPC
+    axis : {"roll", "pitch", "yaw"}
+        (``"yaw"``: whole cascade only.)
+    ratios : array_like, optional
+        Plant / model inertia ratios [-], > 0; ``np.geomspace(0.5, 2, 13)`` by default.
+        A ratio whose inertia breaks the body's triangle inequalities (pitch: outside
+        about 0.71 .. 2.1 for Table 2) is a row of NaN (:attr:`MPCRobustnessMap.valid`).
+    delays : sequence of int
+        Computation delays [samples], each 0 or 1.
+    q1 : float, optional
+        The plant's arm angle [rad]; the law's ``config.q1`` by default.
+
+    Returns
+    -------
+    MPCRobustnessMap
+    """
+    import math
+
+    from qarm_ctrl.analysis.margins import allmargin
+
+    scope = "position" if getattr(mpc, "mode", "") == "position" else "full"
+    if axis not in _AXIS_POINTS[scope]:
+        raise ValueError(f"axis = {axis!r}: must be one of "
+                         f"{', '.join(_AXIS_POINTS[scope])} (the MPC's {scope} scope)")
+    point = _AXIS_POINTS[scope][axis]
+    r = np.geomspace(0.5, 2.0, 13) if ratios is None else np.asarray(ratios, float).ravel()
+    if r.size == 0 or not np.all(np.isfinite(r)) or np.any(r <= 0):
+        raise ValueError(f"ratios = {ratios!r}: must be finite inertia ratios > 0")
+    delays = tuple(delays)
+    if not delays or any(isinstance(k, bool) or k not in (0, 1) for k in delays):
+        raise ValueError(f"delays = {delays!r}: each must be 0 or 1 [samples]")
+    pts, Ts = points_of(mpc), mpc.config.sample_time
+    key = _AXIS_INERTIA[axis]
+    J_n = float(getattr(mpc.params, key))
+    shape = (r.size, len(delays))
+    out = {k: np.full(shape, np.nan) for k in ("rho", "gl", "gu", "pm", "dm", "disk")}
+    stable = np.zeros(shape, dtype=bool)
+    valid = np.ones(r.size, dtype=bool)
+    for i, ratio in enumerate(r):
+        try:
+            p = mpc.params.replace(**{key: float(ratio) * J_n})
+        except ValueError:            # not a rigid body's inertia
+            valid[i] = False
+            continue
+        for j, k in enumerate(delays):
+            ol = _open_loop(mpc, q1, p, bool(k))
+            rho = float(np.abs(np.linalg.eigvals(ol[0] + ol[1] @ ol[2])).max())
+            stable[i, j] = rho < 1.0 - 1e-9
+            lm = allmargin(_loop(ol, point, Ts, pts))
+            g = np.asarray(lm.gain_margin, float)
+            pm = np.asarray(lm.phase_margin, float)
+            dm = np.asarray(lm.delay_margin, float)
+            out["rho"][i, j] = rho
+            out["gl"][i, j] = g[g < 1].max() if np.any(g < 1) else 0.0
+            out["gu"][i, j] = g[g > 1].min() if np.any(g > 1) else math.inf
+            out["pm"][i, j] = pm[np.argmin(np.abs(pm))] if pm.size else math.inf
+            out["dm"][i, j] = dm.min() if dm.size else math.inf
+            out["disk"][i, j] = float(lm.disk_margin) if stable[i, j] else 0.0
+    ro = {}
+    for k, v in out.items():
+        v.setflags(write=False)
+        ro[k] = v
+    for a in (stable, r, valid):
+        a.setflags(write=False)
+    return MPCRobustnessMap(axis, point, r, delays, Ts, J_n, ro["rho"], stable, ro["gl"],
+                            ro["gu"], ro["pm"], ro["dm"], ro["disk"], valid)
