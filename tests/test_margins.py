@@ -879,3 +879,93 @@ def test_discrete_phase_crossover_at_z_minus_one_is_reported():
     assert m.gain_margin[i] == pytest.approx(k, rel=1e-9)
     cl = np.roots(np.polyadd([1.0, -0.2, 0.0], np.multiply(k, [0.3, 0.15])))
     assert np.abs(cl + 1.0).min() == pytest.approx(0.0, abs=1e-9)   # k puts a pole at z = -1
+
+
+# --------------------------------------------------------------------------------------
+# Discrete loops in factored form (the 500 Hz loop with computation delay)
+# --------------------------------------------------------------------------------------
+def _state_space_path(monkeypatch, L):
+    """allmargin of ``L`` with the factored form refused (its probe check can never
+    pass): the realisation's batched solve, the path every discrete loop took before."""
+    import qarm_ctrl.analysis.margins as margins
+
+    with monkeypatch.context() as m:
+        m.setattr(margins, "_FACTOR_MATCH", -1.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            out = allmargin(L)
+    assert out.evaluation == "state space"
+    return out
+
+
+@pytest.mark.filterwarnings("ignore:divide by zero", "ignore:invalid value")
+def test_discrete_factored_form_equals_the_state_space_path(monkeypatch):
+    """Sampled loops (500 Hz, the paper's hover design): the factored form (z-plane
+    poles and zeros, integrators exactly at z = 1, the delay poles at z = 0 kept) gives
+    every crossover of the state-space path with its margin (1e-6 relative) and the
+    same disk margin (1e-6); a crossover only the factored form finds (ax: L passes
+    within 8e-7 of the origin at 17.6 rad/s, GM +122 dB, a 50-digit evaluation
+    agrees) is real and negative in python-control's own evaluation (1e-6) and Im L
+    changes sign within +-0.1 %."""
+    from qarm_ctrl.design import Design
+
+    d = Design.paper("hover").replace("digital.attitude_rate", 500.0)
+    for point in ("T", "tau_y", "ax"):
+        L = d.loop(point)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fast = allmargin(L)
+        slow = _state_space_path(monkeypatch, L)
+        assert fast.evaluation == "factored", point
+        for values, freqs in (("gain_margin", "gm_frequency"),
+                              ("phase_margin", "pm_frequency")):
+            fv, fw = getattr(fast, values), getattr(fast, freqs)
+            sv, sw = getattr(slow, values), getattr(slow, freqs)
+            matched = set()
+            for v, w in zip(sv, sw, strict=True):
+                i = int(np.argmin(np.abs(fw - w)))
+                assert fw[i] == pytest.approx(w, rel=1e-6), (point, values)
+                assert fv[i] == pytest.approx(v, rel=1e-6), (point, values)
+                matched.add(i)
+            for i in set(range(fw.size)) - matched:
+                assert values == "gain_margin", (point, fw[i])
+                lo, at, hi = (complex(L(np.exp(1j * x * L.dt))) for x in
+                              (0.999 * fw[i], fw[i], 1.001 * fw[i]))
+                assert at.real < 0 and abs(at.imag) < 1e-6 * abs(at), point
+                assert lo.imag * hi.imag < 0, point
+        assert fast.disk_margin == pytest.approx(slow.disk_margin, rel=1e-6), point
+        assert fast.stable == slow.stable
+
+
+@pytest.mark.filterwarnings("ignore:divide by zero", "ignore:invalid value")
+def test_discrete_loop_with_seven_integrators_and_computation_delay():
+    """The 500 Hz loop at tau_x with a one-tick computation delay: seven poles at
+    z = 1 and two at z = 0, where the state-space path took ~24 s (load 2-5) refining
+    thousands of noise crossings near z = 1 (benchmarks/bench_allmargin_discrete.py).
+    Its margins against independent computations: the phase margin, its frequency and
+    the disk margin are those of the periodic machinery (Floquet multipliers and loci,
+    analysis/sampled.py; 1e-6), the gain margins either side of 0 dB those of
+    periodic_margins (the closed loop's eigenvalues leaving the unit circle, 1e-6 dB),
+    and every phase crossover, the new one at 0.057 rad/s included (GM -217 dB; the
+    state-space path lost it in the noise; a 60-digit evaluation agrees), is a sign
+    change of Im L(e^{j w T}) from python-control's own evaluation within +-2 %."""
+    from qarm_ctrl.analysis.sampled import _break_ticks, _complex_gain_margins
+    from qarm_ctrl.controller.loops import periodic_margins
+    from qarm_ctrl.design import Design
+
+    d = Design.paper("hover").replace("digital.attitude_rate", 500.0,
+                                      "digital.computation_delay", True)
+    L = d.loop("tau_x")
+    m = allmargin(L)
+    assert m.evaluation == "factored" and m.integrators == 7 and m.stable
+    ticks = _break_ticks(d.controller_blocks(), d.digital, -math.pi / 2, "tau_x")
+    cx = _complex_gain_margins(ticks, 0.002, True)
+    assert np.allclose(m.phase_margin, cx["phase_margin"], rtol=0, atol=1e-6)
+    assert np.allclose(m.pm_frequency, cx["pm_frequency"], rtol=1e-6)
+    assert m.disk_margin == pytest.approx(cx["disk_margin"], abs=1e-6)
+    per = periodic_margins("tau_x", d, max_delay_ticks=1)
+    gm = 20 * np.log10(m.gain_margin)
+    assert max(gm[gm < 0]) == pytest.approx(per.gain_reduction_margin_db, abs=1e-6)
+    assert min(gm[gm > 0]) == pytest.approx(per.gain_margin_db, abs=1e-6)
+    assert m.gm_frequency[0] == pytest.approx(0.0568, rel=1e-3)
+    for w in m.gm_frequency[m.gm_frequency < 0.99 * math.pi / L.dt]:
+        lo, hi = (complex(L(np.exp(1j * x * L.dt))) for x in (0.98 * w, 1.02 * w))
+        assert lo.real < 0 and hi.real < 0 and lo.imag * hi.imag < 0, w

@@ -46,6 +46,7 @@ _PROBE_TRUST = 1e-10  # estimated relative error of the realisation's value at a
 _FACTOR_MATCH = 1e-7  # factored form vs realisation at the trusted probes (relative)
 _MIN_TRUSTED_PROBES = 3
 _PROBES = 17  # candidate probe frequencies for the factored form's check
+_CLUSTER_CLEARANCE = 100.0  # discrete probes: |z - 1| over the snapped cluster's radius
 
 
 # --------------------------------------------------------------------------------------
@@ -440,7 +441,7 @@ class _Loop:
         """Native poles/zeros to the s-plane (identity, or ln(z)/dt); z = 0 gives -inf."""
         if self.dt == 0:
             return values
-        with np.errstate(divide="ignore"):
+        with np.errstate(divide="ignore", invalid="ignore"):
             return np.log(values.astype(complex)) / self.dt
 
     def _characterise(self, zeros: np.ndarray) -> None:
@@ -461,6 +462,7 @@ class _Loop:
             scale = 1.0 / self.dt if self.dt else 1.0
         self.scale = scale
         keep_z = np.isfinite(zs) & (np.abs(zs) <= _SPURIOUS_ZERO_FACTOR * scale)
+        delay_zeros = zeros[np.isneginf(zs.real)]   # discrete time: zeros at z = 0
         zeros, zs = zeros[keep_z], zs[keep_z]
         self.zeros = zeros
         mags = np.concatenate([np.abs(ps[keep_p]), np.abs(zs)])
@@ -510,7 +512,11 @@ class _Loop:
 
         # The factored form k s^-integrators prod(s - z) / prod(s - p), checked against
         # the realisation where that is well conditioned (docs/analysis.md §13.2, "Evaluation").
-        self._setup_factored(self.poles[free], zeros[~snap_z])
+        if self.dt:   # the poles and zeros at z = 0 are factors too
+            self._setup_factored(self.poles[~snap_p],
+                                 np.concatenate([zeros[~snap_z], delay_zeros]))
+        else:
+            self._setup_factored(self.poles[free], zeros[~snap_z])
         freqs = list(np.abs(dyn))
         self.w_unity_lf = math.nan
         if self.integrators != 0:
@@ -537,13 +543,20 @@ class _Loop:
         self._fact_gain = None
         self.evaluation = "state space" if self.kind == "ss" else "polynomial"
         self.evaluation_error = math.nan
-        if self.dt != 0 or (p_free.size + z_free.size == 0 and self.integrators == 0):
-            return  # discrete time, or a static gain: the realisation is exact
+        if p_free.size + z_free.size == 0 and self.integrators == 0:
+            return  # a static gain: the realisation is exact
         # Pair each zero with the pole nearest in modulus so that the running product
         # stays near 1 at both ends of the frequency axis (no overflow at 1e9 rad/s
         # with forty poles, nor at 1e-9 rad/s with seven integrators).
-        p = p_free[np.argsort(np.abs(p_free), kind="stable")]
-        z = z_free[np.argsort(np.abs(z_free), kind="stable")]
+        # (discrete time: by the modulus of the continuous equivalent, ln(z)/dt)
+        def order(r):
+            if not self.dt:
+                return np.argsort(np.abs(r), kind="stable")
+            with np.errstate(divide="ignore"):
+                return np.argsort(np.abs(np.log(r.astype(complex))), kind="stable")
+
+        p = p_free[order(p_free)]
+        z = z_free[order(z_free)]
         m = min(p.size, z.size)
         self._fact_pair_list = [(complex(a), complex(b)) for a, b in zip(z[:m], p[:m], strict=True)]
         self._fact_rest_p_list = [complex(x) for x in p[m:]]
@@ -551,17 +564,37 @@ class _Loop:
         # Probes: log-spaced over the loop's dynamics, a decade below and two above,
         # not within 2 % of a pole or zero (where both evaluations lose digits).
         roots = np.concatenate([p_free, z_free])
-        mags = np.abs(roots[np.abs(roots) > 0])
-        f_lo = float(mags.min()) if mags.size else self.scale
-        f_hi = float(max(mags.max(initial=0.0), self.scale))
-        if math.isfinite(self.w_unity_hf):
-            f_hi = max(f_hi, self.w_unity_hf)
-        w = np.logspace(math.log10(f_lo) - 1.0, math.log10(f_hi) + 2.0, _PROBES)
-        if roots.size:
-            near = np.min(np.abs(1j * w[:, None] - roots[None, :]), axis=1) < 0.02 * w
-            w = w[~near]
+        if self.dt:
+            # discrete time: probes up to the Nyquist frequency, not within 2 % (of
+            # omega T) of a pole or zero on the z-plane
+            sr = self.to_s(roots)
+            mags = np.abs(sr[np.isfinite(sr) & (np.abs(sr) > 0)])
+            top = math.pi / self.dt
+            f_lo = min(float(mags.min()) if mags.size else self.scale, top / 10.0)
+            w = np.logspace(math.log10(f_lo) - 1.0, math.log10(top), _PROBES)
+            w[-1] = top * (1.0 - 1e-9)
+            if roots.size:
+                dist = np.min(np.abs(self._s(w)[:, None] - roots[None, :]), axis=1)
+                w = w[dist >= 0.02 * w * self.dt]
+            # nor next to the snapped integrators at z = 1: a k-fold defective
+            # eigenvalue's computed copies spread over a radius r, and the solve there
+            # is wrong by ~(r / |z - 1|)^k although primal and dual agree (60-digit
+            # check, docs/analysis.md §13.2): the probes keep |z - 1| >= max(100 r, 1e-4)
+            if self._corr_p.size:
+                r = float(np.max(np.abs(self._corr_p - 1.0)))
+                w = w[np.abs(self._s(w) - 1.0) >= max(_CLUSTER_CLEARANCE * r, 1e-4)]
+        else:
+            mags = np.abs(roots[np.abs(roots) > 0])
+            f_lo = float(mags.min()) if mags.size else self.scale
+            f_hi = float(max(mags.max(initial=0.0), self.scale))
+            if math.isfinite(self.w_unity_hf):
+                f_hi = max(f_hi, self.w_unity_hf)
+            w = np.logspace(math.log10(f_lo) - 1.0, math.log10(f_hi) + 2.0, _PROBES)
+            if roots.size:
+                near = np.min(np.abs(1j * w[:, None] - roots[None, :]), axis=1) < 0.02 * w
+                w = w[~near]
         ref, err = self._native_with_error(w)
-        shape = self._factored_shape(1j * w)
+        shape = self._factored_shape(self._s(w))
         ok = np.isfinite(ref) & np.isfinite(shape) & (np.abs(ref) > 0) & (np.abs(shape) > 0)
         ok &= err <= _PROBE_TRUST
         if int(ok.sum()) < _MIN_TRUSTED_PROBES:
@@ -588,6 +621,8 @@ class _Loop:
         """
         s = np.asarray(s, dtype=complex).reshape(-1)
         out = np.ones(s.shape, dtype=complex)
+        # an integrator: 1/s, or 1/(z - 1) in discrete time
+        si = s - 1.0 if self.dt else s
         with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
             for z, p in self._fact_pair_list:
                 out = out * ((s - z) / (s - p))
@@ -596,13 +631,14 @@ class _Loop:
             for z in self._fact_rest_z_list:
                 out = out * (s - z)
             for _ in range(max(self.integrators, 0)):
-                out = out / s
+                out = out / si
             for _ in range(max(-self.integrators, 0)):
-                out = out * s
+                out = out * si
         return out
 
     def _factored_scalar(self, w: float) -> complex:
-        s = complex(0.0, w)
+        s = cmath.exp(complex(0.0, w * self.dt)) if self.dt else complex(0.0, w)
+        si = s - 1.0 if self.dt else s
         out = complex(self._fact_gain)
         for z, p in self._fact_pair_list:
             out = out * ((s - z) / (s - p))
@@ -611,9 +647,9 @@ class _Loop:
         for z in self._fact_rest_z_list:
             out = out * (s - z)
         for _ in range(max(self.integrators, 0)):
-            out = out / s
+            out = out / si
         for _ in range(max(-self.integrators, 0)):
-            out = out * s
+            out = out * si
         return out
 
     def _native(self, w: np.ndarray) -> np.ndarray:
