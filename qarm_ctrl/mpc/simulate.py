@@ -53,8 +53,10 @@ class MPCHook:
         self.mpc.reset()
 
     def __call__(self, t: float, x: np.ndarray, ref: np.ndarray) -> np.ndarray:
-        """One sample: the wrench for the plant state ``x`` (14,) and reference ``ref``
-        (7,) = ``(x, y, z, vx, vy, vz, psi)`` [m, m/s, rad] at time ``t`` [s].
+        """One sample: the wrench for the plant state ``x`` (14,) (with the design's
+        ``digital.estimation = "estimators"``, the estimates of its 12 rigid-body states)
+        and reference ``ref`` (7,) = ``(x, y, z, vx, vy, vz, psi)`` [m, m/s, rad] at
+        time ``t`` [s].
 
         Parameters
         ----------
@@ -94,7 +96,8 @@ def simulate_sampled(scenario, mpc, *, duration: float | None = None, substeps: 
                      saturate: bool = True) -> dict:
     """The MPC flying a scenario on the nonlinear model, independent of the engine.
 
-    At each sample ``t_k = k Ts`` the MPC reads the true state and the scenario's
+    At each sample ``t_k = k Ts`` the MPC reads the true state (this simulation has no
+    sensors or estimators; :func:`simulate_mpc` flies them) and the scenario's
     reference; its wrench goes through the mixer (speed limits when ``saturate``) and is
     held; ``substeps`` classical RK4 steps integrate the plant with the joint
     acceleration imposed, the end-effector force and the disturbance torque of the
