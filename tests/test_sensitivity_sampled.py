@@ -95,3 +95,18 @@ def test_multirate_and_periodic_loops_are_labelled():
                                       "digital.estimation", "estimators")
     with pytest.raises(ValueError, match="periodic and has no sensitivity function"):
         loop_sensitivities("tau_y", design=e)
+
+
+def test_a_continuous_design_reading_the_estimators_is_analysed_with_them():
+    """Ms at ay = 1/min|1 + L(jw)| of Design.loop (loop_transfer with the estimators'
+    blocks) on a dense grid, and not the true-state loop's."""
+    d = Design.paper("hover").replace("digital.estimation", "estimators")
+    r = loop_sensitivities("ay", design=d)
+    L = d.loop("ay")
+    w = np.geomspace(1e-3, 1e3, 40000)
+    A, B, C, D = (np.asarray(m) for m in (L.A, L.B, L.C, L.D))
+    X = np.linalg.solve(1j * w[:, None, None] * np.eye(A.shape[0]) - A,
+                        np.broadcast_to(B.astype(complex), (w.size, *B.shape)))
+    Lw = C[0] @ X[:, :, 0].T + D[0, 0]
+    assert r.Ms == pytest.approx(1 / np.abs(1 + Lw).min(), rel=1e-6)
+    assert abs(r.Ms - loop_sensitivities("ay", design=Design.paper("hover")).Ms) > 1e-3

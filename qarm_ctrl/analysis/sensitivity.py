@@ -1127,8 +1127,9 @@ class SensorNoise:
         Frequencies [rad/s] of :attr:`response` (to the Nyquist frequency for a sampled
         loop).
     response : ndarray or None, shape (n_in, n_out, n_w)
-        Frequency responses from each noise input (the sensors' inputs concatenated in
-        :attr:`inputs` order) to each output; for a sampled loop :math:`G(e^{j\omega T})`.
+        Frequency responses from each noise input in the loop (the sensors' inputs
+        concatenated in :attr:`inputs` order, :attr:`not_in_loop` left out) to each
+        output; for a sampled loop :math:`G(e^{j\omega T})`.
         ``None`` when the sampled loop is periodic (a position fix or heading slower than
         the IMU): a periodic loop has no transfer function, and :attr:`rms` comes from its
         periodic covariance instead.
