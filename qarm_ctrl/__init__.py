@@ -49,6 +49,7 @@ _PUBLIC = {
     "mimo_disk_margins": "qarm_ctrl.analysis",
     "loop_sensitivities": "qarm_ctrl.analysis",
     "disturbance_responses": "qarm_ctrl.analysis", "noise_sensitivity": "qarm_ctrl.analysis",
+    "sensor_noise": "qarm_ctrl.analysis", "SensorNoise": "qarm_ctrl.analysis",
     "robustness_map": "qarm_ctrl.analysis", "RobustnessMap": "qarm_ctrl.analysis",
     "axis_loop": "qarm_ctrl.analysis",
     "bode_response": "qarm_ctrl.analysis", "nyquist_response": "qarm_ctrl.analysis",

@@ -28,10 +28,12 @@ from qarm_ctrl.analysis.sensitivity import (
     LoopSensitivity,
     NoiseSensitivity,
     SensitivityTable,
+    SensorNoise,
     disturbance_responses,
     loop_sensitivities,
     noise_sensitivity,
     sensitivity_table,
+    sensor_noise,
 )
 from qarm_ctrl.analysis.survey import (
     PLANT_INPUT_POINTS,
@@ -51,7 +53,7 @@ __all__ = [
     "AxisLoop", "RobustnessMap", "axis_loop", "robustness_map",
     "DISTURBANCE_CHANNELS", "NOISE_CHANNELS", "DisturbanceResponses", "LoopSensitivity",
     "NoiseSensitivity", "SensitivityTable", "disturbance_responses", "loop_sensitivities",
-    "noise_sensitivity", "sensitivity_table",
+    "noise_sensitivity", "sensitivity_table", "SensorNoise", "sensor_noise",
     "PLANT_INPUT_POINTS", "MarginSurvey", "MimoDiskMargins", "RequirementCheck", "Requirements",
     "SurveyRow", "margin_survey", "mimo_disk_margins",
 ]

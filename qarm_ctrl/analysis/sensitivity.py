@@ -1160,7 +1160,15 @@ class SensorNoise:
         return np.sqrt(np.sum(self.rms ** 2, axis=0))
 
     def get(self, sensor: str, output: str) -> float:
-        """The predicted RMS of ``output`` from ``sensor``'s noise alone."""
+        """The predicted RMS of ``output`` from ``sensor``'s noise alone.
+
+        Parameters
+        ----------
+        sensor : str
+            One of :attr:`sensors`.
+        output : str
+            One of :attr:`outputs`.
+        """
         if sensor not in self.sensors or output not in self.outputs:
             raise KeyError(f"no ({sensor!r}, {output!r}): sensors {self.sensors}, "
                            f"outputs {self.outputs}")
