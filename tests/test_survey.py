@@ -427,3 +427,105 @@ def test_survey_rows_agree_with_allmargin_on_loop_transfer():
         assert math.isclose(r.dm_s, m.binding_delay_margin, rel_tol=1e-6)
         ms = loop_sensitivities(r.point, controller=r.controller, q1=r.q1).Ms
         assert math.isclose(r.ms, ms, rel_tol=1e-6)
+
+
+# --------------------------------------------------------------------------------------
+# The MIMO disk margin of a sampled design
+# --------------------------------------------------------------------------------------
+def _sampled_sensitivity_by_hand(design, q1: float, dt: float):
+    """(A, B, C, D) of one 500 Hz tick of the sampled closed loop, written here from
+    python-control's sample_system (ZOH) of the vehicle and of the controller blocks
+    and the command law's static linearisation: state [vehicle, position PID, attitude
+    blocks], input the disturbances at T, tau_x, tau_y, tau_z, output the four commands
+    (G = u_c <- d, so S = I + G)."""
+    from qarm_ctrl.linear.linearize import linearize_hover
+
+    ctrl = design.controller_blocks()
+    P = control.sample_system(linearize_hover(design.params, q1=q1, joint="locked"), dt,
+                              "zoh")
+    O = control.sample_system(ctrl.outer, dt, "zoh")
+    inner = control.sample_system(ctrl.inner, dt, "zoh")
+    cmd = ctrl.command_linear
+    cuts = np.cumsum([0, P.nstates, O.nstates, inner.nstates])
+
+    def vec(names, env):
+        return np.array([env.get(s, 0.0) for s in names])
+
+    def step(s, dis):
+        xp, xo, xi = (s[cuts[i]:cuts[i + 1]] for i in range(3))
+        env = dict(zip(P.output_labels, P.C @ xp, strict=True))
+        u = vec(O.input_labels, env)
+        held = dict(zip(O.output_labels, O.C @ xo + O.D @ u, strict=True))
+        env.update({k[:-2]: v for k, v in held.items()})      # ax = ax_d (no dis there)
+        xo = O.A @ xo + O.B @ u
+        env.update(zip(cmd.output_labels, cmd.D @ vec(cmd.input_labels, env), strict=True))
+        u = vec(inner.input_labels, env)
+        env.update(zip(inner.output_labels, inner.C @ xi + inner.D @ u, strict=True))
+        xi = inner.A @ xi + inner.B @ u
+        cmds = vec(("T_cmd", "tau_x_cmd", "tau_y_cmd", "tau_z_cmd"), env)
+        env.update(zip(("T", "tau_x", "tau_y", "tau_z"), cmds + dis, strict=True))
+        xp = P.A @ xp + P.B @ vec(P.input_labels, env)
+        return np.concatenate([xp, xo, xi]), cmds
+
+    n = cuts[-1]
+    cols = [step(e, np.zeros(4)) for e in np.eye(n)]
+    dcols = [step(np.zeros(n), e) for e in np.eye(4)]
+    A = np.column_stack([c[0] for c in cols])
+    C = np.column_stack([c[1] for c in cols])
+    B = np.column_stack([c[0] for c in dcols])
+    D = np.column_stack([c[1] for c in dcols])
+    return A, B, C, D
+
+
+@pytest.mark.filterwarnings("ignore:divide by zero", "ignore:invalid value")
+def test_mimo_disk_margin_of_a_sampled_design_is_its_discrete_loops():
+    """500 Hz, arm hanging: mimo_disk_margins(design=) of the sampled design against
+    the discrete loop assembled here from sample_system (ZOH) of the pieces: the
+    unstructured alpha is 1/sup sigma_max(S - I/2) on the unit circle (a dense grid of
+    40,000 frequencies to pi/T, and 2,001 across +-1 % of the reported peak, can only
+    miss it from below: within 1e-6), the
+    loop-at-a-time alphas are allmargin's disk margins of the design's discrete loops
+    (1e-7), and the continuous design's differ (the hold moves the attitude peaks to
+    pi/T)."""
+    from qarm_ctrl.design import Design
+
+    hover = Design.paper("hover")
+    d = hover.replace("digital.attitude_rate", 500.0)
+    r = mimo_disk_margins(design=d)
+    assert r.stable and r.alpha_mu is None
+    A, B, C, D = _sampled_sensitivity_by_hand(d, -math.pi / 2, 0.002)
+    assert np.abs(np.linalg.eigvals(A)).max() < 1.0
+    f = r.frequency_unstructured
+    w = np.concatenate([np.geomspace(1e-3, math.pi / 0.002, 20_001),
+                        np.linspace(1.0, math.pi / 0.002, 20_001),
+                        np.linspace(0.99 * f, 1.01 * f, 2_001)])
+    z = np.exp(1j * w * 0.002)
+    X = np.linalg.solve(z[:, None, None] * np.eye(A.shape[0]) - A, np.broadcast_to(
+        B.astype(complex), (z.size, *B.shape)))
+    M = C @ X + D + 0.5 * np.eye(4)                     # S - I/2 = I + G - I/2
+    sup = np.linalg.svd(M, compute_uv=False)[:, 0].max()
+    assert r.alpha_unstructured <= 1.0 / sup * (1 + 1e-9)
+    assert r.alpha_unstructured == pytest.approx(1.0 / sup, rel=1e-6)
+    for p, a in zip(r.points, r.loop_alpha, strict=True):
+        assert a == pytest.approx(allmargin(d.loop(p)).disk_margin, abs=1e-7), p
+    cont = mimo_disk_margins(design=hover)
+    assert cont.loop_alpha[1] > 1.8 > 1.0 > r.loop_alpha[1]
+
+
+@pytest.mark.filterwarnings("ignore:divide by zero", "ignore:invalid value")
+def test_mimo_disk_margin_of_a_multirate_design_is_of_its_lifted_loop():
+    """500/125 Hz: the loop lifted over the 4-tick period, 16 channels (each point's
+    disturbance at each tick); its verdict is the lifted closed loop's, and the
+    simultaneous unstructured bound is below every point's exact periodic disk margin
+    (a perturbation of one loop at every tick is one of the perturbations it covers)."""
+    from qarm_ctrl.design import Design
+
+    d = Design.paper("hover").replace("digital.attitude_rate", 500.0,
+                                      "digital.position_rate", 125.0)
+    r = mimo_disk_margins(design=d, scaled=False)
+    assert len(r.points) == 16 and r.points[:2] == ("T@0", "tau_x@0")
+    rho = np.abs(np.linalg.eigvals(np.asarray(d.closed_loop().A))).max()
+    assert r.stable and np.abs(r.closed_loop_poles).max() == pytest.approx(rho, rel=1e-9)
+    exact = d.margins()
+    assert r.alpha_unstructured < min(exact[p].disk_margin for p in PLANT_INPUT_POINTS)
+    assert "lifted" in r.note and "lifted" in r.label

@@ -1000,14 +1000,24 @@ def _slycot_alpha(L_ss, omega: np.ndarray, skew: float) -> tuple[float | None, s
 
 
 def _mimo(A, B, C, D_S, *, points, label, skew, omega, scaled, loop_builder,
-          extra=()) -> MimoDiskMargins:
-    """Shared core: S = C (sI - A)^-1 B + D_S (all loops closed)."""
+          extra=(), dt: float = 0.0, note: str = "") -> MimoDiskMargins:
+    r"""Shared core: S = C (sI - A)^-1 B + D_S (all loops closed); with ``dt > 0`` a
+    discrete-time S on the unit circle, :math:`z = e^{j\omega T}`, up to
+    :math:`\pi/T` (``loop_builder`` None: no slycot bound)."""
     m = len(points)
     poles = np.linalg.eigvals(A) if A.shape[0] else np.zeros(0, complex)
-    stable = is_stable(poles)
     ch = Channels(A, B, C, D_S)
     shift = 0.5 * (skew - 1.0) * np.eye(m)
-    w = dynamics_grid(poles, extra=extra) if omega is None else check_omega(omega)
+    if dt > 0:
+        stable = bool(np.all(np.abs(poles) < 1.0 - 1e-9))
+        top = math.pi / dt
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s_eq = np.log(poles[np.abs(poles) > 1e-300].astype(complex)) / dt
+        w = dynamics_grid(s_eq[np.isfinite(s_eq)]) if omega is None else check_omega(omega)
+        w = np.unique(np.concatenate([w[w < top], [top]]))
+    else:
+        stable = is_stable(poles)
+        w = dynamics_grid(poles, extra=extra) if omega is None else check_omega(omega)
     if not stable:
         return MimoDiskMargins(
             tuple(points), label, float(skew), False, frozen(poles, complex), 0.0,
@@ -1017,14 +1027,27 @@ def _mimo(A, B, C, D_S, *, points, label, skew, omega, scaled, loop_builder,
             "closed loop unstable: no disk margin (alpha = 0)")
 
     def Mw(x):
+        if dt > 0:
+            x = np.minimum(np.asarray(x, float), top)
+            return state_space_response(ch.A, ch.B, ch.C, ch.D, s=np.exp(1j * x * dt)) + shift
         return ch.response(x) + shift
 
     Mg = Mw(w)
     diag = np.abs(np.diagonal(Mg, axis1=1, axis2=2))
-    ends = {0.0: ch.dc() + shift, math.inf: ch.D.astype(complex) + shift}
-    peak, w_peak = peaks(lambda x: np.abs(np.diagonal(Mw(x), axis1=1, axis2=2)), w, diag,
-                         maxima=_REFINED_MAXIMA,
-                         ends=np.abs([np.diag(Me) for Me in ends.values()]))
+    if dt > 0:   # z = 1 (omega = 0); pi/T is on the grid
+        dc = ch.D - ch.C @ np.linalg.solve(ch.A - np.eye(ch.A.shape[0]), ch.B) \
+            if ch.A.shape[0] else ch.D.copy()
+        ends = {0.0: dc + shift}
+        peak, w_peak = peaks(lambda x: np.abs(np.diagonal(Mw(x), axis1=1, axis2=2)), w,
+                             diag, maxima=_REFINED_MAXIMA)
+        d0 = np.abs(np.diag(ends[0.0]))
+        w_peak = np.where(d0 > peak, 0.0, np.minimum(w_peak, top))
+        peak = np.maximum(peak, d0)
+    else:
+        ends = {0.0: ch.dc() + shift, math.inf: ch.D.astype(complex) + shift}
+        peak, w_peak = peaks(lambda x: np.abs(np.diagonal(Mw(x), axis1=1, axis2=2)), w,
+                             diag, maxima=_REFINED_MAXIMA,
+                             ends=np.abs([np.diag(Me) for Me in ends.values()]))
     # Evaluate sigma_max on the grid, its refined peaks and every loop's peak.
     sig = _sigma_max(Mg)
     s_peak, s_w = peaks(lambda x: _sigma_max(Mw(x))[:, None], w, sig[:, None],
@@ -1077,12 +1100,74 @@ def _mimo(A, B, C, D_S, *, points, label, skew, omega, scaled, loop_builder,
             if s_here > sup_u:
                 sup_u, w_u = s_here, w_s
                 alpha_u = 1.0 / sup_u
-    alpha_mu, note = _slycot_alpha(loop_builder(), omega_all, skew)
+    if loop_builder is None:
+        alpha_mu = None
+    else:
+        alpha_mu, note = _slycot_alpha(loop_builder(), omega_all, skew)
     return MimoDiskMargins(
         tuple(points), label, float(skew), True, frozen(poles, complex), float(alpha_u),
         float(w_u), alpha_s, float(w_s), alpha_mu, tuple(float(1.0 / p) for p in peak),
         tuple(float(x) for x in w_peak), frozen(omega_all), frozen(sig_all),
         frozen(np.abs(np.diagonal(M_all, axis1=1, axis2=2))), note)
+
+
+def _lift_mimo(ticks) -> tuple[np.ndarray, ...]:
+    r"""``(Phi, Q, C, D)`` of per-tick ``(A_k, B_k, C_k, D_k)`` lifted over the period:
+    :math:`x_N = \Phi x_0 + Q\,\mathbf d`, :math:`\mathbf y = C x_0 + D\,\mathbf d`,
+    the channels ordered tick by tick (tick ``k``'s ``m`` channels at ``k m ... ``)."""
+    n = ticks[0][0].shape[0]
+    m_in, m_out, N = ticks[0][1].shape[1], ticks[0][2].shape[0], len(ticks)
+    P, Q = np.eye(n), np.zeros((n, m_in * N))
+    C, D = np.zeros((m_out * N, n)), np.zeros((m_out * N, m_in * N))
+    for k, (Ak, Bk, Ck, Dk) in enumerate(ticks):
+        rows, cols = slice(k * m_out, (k + 1) * m_out), slice(k * m_in, (k + 1) * m_in)
+        C[rows], D[rows] = Ck @ P, Ck @ Q
+        D[rows, cols] += Dk
+        P, Q = Ak @ P, Ak @ Q
+        Q[:, cols] += Bk
+    return P, Q, C, D
+
+
+def _sampled_mimo(design: Design, ctrl, q1: float, pts, *, skew, omega, scaled
+                  ) -> MimoDiskMargins:
+    """mimo_disk_margins of a sampled design: its sampled closed loop per base tick
+    (the one wiring sampled, as Design.margins), from the points' disturbances to
+    their controller sides; lifted over the period when it is periodic."""
+    from qarm_ctrl.analysis.sampled import _estimation
+    from qarm_ctrl.controller.loops import sampled_wiring
+    from qarm_ctrl.controller.wiring import closed_loop_wiring
+
+    digital = design.digital
+    est, samp = _estimation(ctrl, digital, design.sensors, design.estimators)
+    sw = sampled_wiring(closed_loop_wiring(ctrl, plant="linear", q1=q1, **est), digital,
+                        **samp)
+    loops = sw.tick_loops()
+    outs = [controller_side(p, loops[0].outputs) for p in pts]
+    ins = [f"{p}_dis" for p in pts]
+    ticks = []
+    for lp in loops:
+        sub = lp.select(outs, ins)
+        ticks.append(tuple(np.asarray(x, float) for x in (sub.A, sub.B, sub.C, sub.D)))
+    N, m = len(ticks), len(pts)
+    label = (f"{design.name}, {design.controller}, derivative on the "
+             f"{ctrl.config.derivative}, q1 = {math.degrees(q1):.0f} deg, sampled at "
+             f"{1.0 / sw.dt:g} Hz")
+    if N == 1:
+        A, B, C, D = ticks[0]
+        return _mimo(A, B, C, D + np.eye(m), points=pts, label=label, skew=skew,
+                     omega=omega, scaled=scaled, loop_builder=None, dt=sw.dt,
+                     note="discrete-time loop at the base period; alpha_mu (slycot) not "
+                          "computed for a sampled loop")
+    A, B, C, D = _lift_mimo(ticks)
+    channels = tuple(f"{p}@{k}" for k in range(N) for p in pts)
+    return _mimo(A, B, C, D + np.eye(m * N), points=channels,
+                 label=f"{label}, periodic over {N} ticks (lifted)", skew=skew,
+                 omega=omega, scaled=scaled, loop_builder=None, dt=N * sw.dt,
+                 note=(f"periodic loop lifted over {N} base ticks: each point's "
+                       "disturbance at each tick of the period is a channel; the "
+                       "unstructured and D-scaled alphas bound every perturbation in "
+                       "the disk at each channel; the loop-at-a-time alphas are of one "
+                       "channel (one tick of the period) alone; alpha_mu not computed"))
 
 
 def mimo_disk_margins(
@@ -1097,6 +1182,7 @@ def mimo_disk_margins(
     skew: float = 0.0,
     omega=None,
     scaled: bool = True,
+    design: Design | None = None,
 ) -> MimoDiskMargins:
     r"""Disk margin of several loops broken at once (the plant input by default).
 
@@ -1122,6 +1208,15 @@ def mimo_disk_margins(
     scaled : bool
         Compute the D-scaled bound (a few hundred small SVDs per frequency near the
         peak).
+    design : Design, optional
+        Its vehicle, gains, variant and configuration instead of ``params, gains,
+        controller, config``; with a sampled ``[digital]`` table the margins are of its
+        sampled loop (docs/analysis.md §18.5): one rate, the discrete-time
+        :math:`S(e^{j\omega T})` up to :math:`\pi/T`; periodic (a slower position group
+        or the estimators), the loop lifted over its period, every point's disturbance
+        at each base tick of the period a channel of its own (``"tau_x@0"``, ...), whose
+        unstructured and D-scaled bounds hold for any perturbation in the disk at each
+        channel (constant or periodic over the period).
 
     Returns
     -------
@@ -1177,8 +1272,20 @@ def mimo_disk_margins(
     q1 = float(q1)
     if not math.isfinite(q1):
         raise ValueError(f"q1 = {q1!r}: must be a finite arm angle [rad]")
-    label_g, g = _gains(gains, 0)
-    ctrl = paper_controller(params, g, variant=controller, config=config)
+    if design is not None:
+        if not isinstance(design, Design):
+            raise ValueError(f"design = {design!r}: must be a Design")
+        if design.controller == "mpc":
+            raise ValueError("design.controller = 'mpc': mimo_disk_margins analyses the "
+                             "cascade's wiring; the MPC's loops are qarm_ctrl.mpc's")
+        ctrl = design.controller_blocks()
+        label_g, controller = design.name, design.controller
+        if design.digital.sampled:
+            return _sampled_mimo(design, ctrl, q1, pts, skew=skew, omega=omega,
+                                 scaled=scaled)
+    else:
+        label_g, g = _gains(gains, 0)
+        ctrl = paper_controller(params, g, variant=controller, config=config)
     cl = closed_loop(ctrl=ctrl, q1=q1)
     ins = [cl.input_labels.index(f"{p}_dis") for p in pts]
     outs = [cl.output_labels.index(controller_side(p, cl.output_labels)) for p in pts]
