@@ -14,7 +14,12 @@ compiled for it) and exclusive seconds, the largest first, with the load average
 (``os.getloadavg()``; the machine is shared: read the wall times with it, the CPU
 times are steadier).
 
-    python benchmarks/bench_compile.py [--rounds N] [--top K]
+    python benchmarks/bench_compile.py [--rounds N] [--top K] [--cache DIR]
+
+With ``--baseline OLD --baseline-cache OLD_CACHE --cache CACHE --runs N`` it compares
+instead the warm run times of this tree with those of an older checkout OLD (both
+caches compiled first by a ``--cache`` run): realistic-hover and the paper's hover-arm,
+200 s each, medians, minima and the ratio, child processes alternating.
 """
 
 from __future__ import annotations
@@ -68,12 +73,52 @@ def child() -> None:
     print(json.dumps(out))
 
 
-def run_child(cache: str) -> dict:
+def child_runs(rounds: int) -> None:
+    """Warm run times (the cache already holds the code): realistic-hover (200 s, its
+    design: rotor lag, sensors, estimators, 500/100 Hz) and the paper's hover-arm (200 s,
+    DOB, continuous), one warm-up each, then ``rounds`` alternating timed runs."""
+    from qarm_ctrl.design import Design
+    from qarm_ctrl.simulation.engine import simulate
+
+    design = Design.from_toml(ROOT / "designs" / "realistic-hover.toml")
+    cases = {"realistic-hover 200 s": lambda: design.simulate("realistic-hover"),
+             "hover-arm 200 s (paper, dob)": lambda: simulate("hover-arm", controller="dob")}
+    out: dict[str, list[float]] = {k: [] for k in cases}
+    for run in cases.values():
+        run()
+    for _ in range(rounds):
+        for name, run in cases.items():
+            t0 = time.perf_counter()
+            run()
+            out[name].append(time.perf_counter() - t0)
+    print(json.dumps(out))
+
+
+def run_child(cache: str, root: Path = ROOT, runs: int = 0) -> dict:
     env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
-    p = subprocess.run([sys.executable, __file__, "--child"], env=env, capture_output=True,
-                       text=True, check=True)
+    env["PYTHONPATH"] = str(root) + os.pathsep + env.get("PYTHONPATH", "")
+    cmd = [sys.executable, __file__, "--child"] + (["--runs", str(runs)] if runs else [])
+    if root != ROOT:
+        cmd += ["--root", str(root)]
+    p = subprocess.run(cmd, env=env, capture_output=True, text=True, check=True)
     return json.loads(p.stdout.strip().splitlines()[-1])
+
+
+def compare_runs(baseline: Path, base_cache: str, cache: str, rounds: int) -> None:
+    """Warm run medians of this tree and of ``baseline`` (a checkout of the code before),
+    alternating child processes so that both see the same load."""
+    times: dict[str, dict[str, list[float]]] = {"before": {}, "after": {}}
+    for _ in range(2):
+        for label, root, c in (("before", baseline, base_cache), ("after", ROOT, cache)):
+            for name, ts in run_child(c, root, rounds).items():
+                times[label].setdefault(name, []).extend(ts)
+    print(f"warm runs, {2 * rounds} per case and tree (two alternating child processes "
+          "each):")
+    for name in times["after"]:
+        b, a = statistics.median(times["before"][name]), statistics.median(times["after"][name])
+        print(f"  {name:30s} before median {b:.3f} s (min {min(times['before'][name]):.3f})  "
+              f"after median {a:.3f} s (min {min(times['after'][name]):.3f})  "
+              f"after/before {a / b:.3f}")
 
 
 def main() -> None:
@@ -82,10 +127,27 @@ def main() -> None:
     ap.add_argument("--top", type=int, default=12, help="functions listed")
     ap.add_argument("--cache", help="an empty directory to compile into and keep (one "
                     "round; then NUMBA_CACHE_DIR=it runs warm), instead of a temporary one")
+    ap.add_argument("--baseline", help="a checkout of the code before (e.g. git archive "
+                    "of an older commit) to compare warm run times with")
+    ap.add_argument("--baseline-cache", help="its warm NUMBA_CACHE_DIR (compiled by "
+                    "running this script there with --cache)")
+    ap.add_argument("--runs", type=int, default=0, help="with --baseline (and --cache, "
+                    "this tree's warm cache): timed warm runs per case and child")
     ap.add_argument("--child", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--root", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
-        child()
+        if args.root:
+            global ROOT
+            ROOT = Path(args.root)
+        child_runs(args.runs) if args.runs else child()
+        return
+    if args.baseline:
+        load0 = os.getloadavg()
+        print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")
+        compare_runs(Path(args.baseline), args.baseline_cache, args.cache, args.runs or 3)
+        load1 = os.getloadavg()
+        print(f"load average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
         return
     load0 = os.getloadavg()
     print(f"load average before: {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}")

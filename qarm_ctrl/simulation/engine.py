@@ -496,6 +496,9 @@ _D = np.array([-12715105075 / 11282082432, 0.0, 87487479700 / 32700410799,
 _BETA = 0.04
 _EXPO = 0.2 - 0.75 * _BETA
 _SAFE = 0.9
+#: A step may be stretched by up to this factor to land on the next sample (with noisy
+#: sensors a 500 Hz controller's ticks otherwise took 1.4 steps each).
+_STRETCH = 1.1
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -702,7 +705,9 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
     while j < m:
         t_stop = t_out[stop]
         hh = min(h, t_stop - t)
-        lands = hh >= t_stop - t - 1e-12 * max(1.0, abs(t_stop))
+        # A step within _STRETCH of the next landing point is stretched to land there
+        # (MATLAB's ode45 rule), rather than followed by a sliver of a step.
+        lands = _STRETCH * h >= t_stop - t - 1e-12 * max(1.0, abs(t_stop))
         if lands:
             hh = t_stop - t
         counts[1] += 1
