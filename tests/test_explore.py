@@ -20,7 +20,10 @@ from qarm_ctrl.design import Design
 from qarm_ctrl.explore.compute import linear_views
 
 ROOT = Path(__file__).resolve().parent.parent
-SCREENSHOT = ROOT / "docs" / "img" / "explorer.png"
+#: The docs' screenshot; the browser test rewrites it only when this variable is "1"
+#: (a deliberate act: ``QARM_CTRL_EXPLORER_SCREENSHOT=1 pytest tests/test_explore.py -m
+#: browser``, docs/explore.md §6); otherwise it saves its screenshot under tmp_path.
+DOCS_SCREENSHOT = ROOT / "docs" / "img" / "explorer.png"
 
 
 @pytest.fixture(scope="module")
@@ -73,6 +76,103 @@ def test_peak_sensitivity_agrees_with_loop_sensitivities(hover, point):
     v = linear_views(hover, point)
     ms = hover.sensitivity(point).Ms
     assert v.max_sensitivity == pytest.approx(ms, rel=1e-6)
+
+
+def test_continuous_loop_with_the_estimators_is_the_designs(hover):
+    """A continuous design reading the estimators: the explorer's margins are
+    Design.margins' (python-control's interconnect of the wiring with the estimators'
+    blocks; here the wiring closed by controller/fast.py) and its Ms, 1/(disk margin of
+    skew 1), Design.sensitivity's peak of |S| on its grid, both to 1e-9 (observed
+    ~1e-13).  The loop without the estimators has Ms 1.052 at ay, against 1.037."""
+    d = hover.replace("digital.estimation", "estimators")
+    v, m = linear_views(d, "ay"), d.margins("ay")
+    for k in ("binding_gain_margin_db", "binding_phase_margin", "binding_delay_margin",
+              "disk_margin"):
+        assert getattr(v.margins, k) == pytest.approx(getattr(m, k), rel=1e-9), k
+    assert v.max_sensitivity == pytest.approx(d.sensitivity("ay").Ms, rel=1e-9)
+    assert [(c.name, c.passed) for c in v.checks] == [
+        (c.name, c.passed) for c in d.requirements.check(m, v.max_sensitivity)]
+    assert abs(v.max_sensitivity - linear_views(hover, "ay").max_sensitivity) > 1e-3
+
+
+@pytest.fixture(scope="module")
+def realistic():
+    """realistic-hover (500/100 Hz, estimators: a periodic loop) in the Explorer, with
+    every Design.margins call it makes recorded: its exact margins at tau_y, the arm
+    hanging, take about a minute, so they are computed once."""
+    from qarm_ctrl.explore.app import Explorer
+    from qarm_ctrl.explore.compute import _design_margins
+
+    design = Design.from_toml(ROOT / "designs" / "realistic-hover.toml")
+    calls, real = [], Design.margins
+
+    def recorded(self, point=None, q1=None):
+        out = real(self, point, q1)
+        calls.append((self, point, q1, out))
+        return out
+
+    _design_margins.cache_clear()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Design, "margins", recorded)
+        explorer = Explorer(design)
+    return design, explorer, calls
+
+
+def _table_values(text: str) -> dict[str, float]:
+    return {k: float(v) for k, v in re.findall(r'data-key="(\w+)" data-value="([^"]+)"', text)}
+
+
+@pytest.mark.slow
+def test_periodic_loop_shows_design_margins(realistic):
+    """A periodic loop: the table shows Design.margins' exact margins (the
+    SampledLoopMargins of analysis/sampled.py) and its Ms, to 1e-9, the verdicts are the
+    requirements' on them, and the explorer's z-plane poles (its own sampled_loop,
+    lifted over 20 ms) have the margins' spectral radius."""
+    import numpy as np
+
+    from qarm_ctrl.analysis.sampled import SampledLoopMargins
+
+    design, explorer, calls = realistic
+    [(seen, point, q1, m)] = calls
+    assert seen == design and point == "tau_y" and q1 == pytest.approx(-math.pi / 2)
+    assert isinstance(m, SampledLoopMargins) and m.period == pytest.approx(0.02)
+    v = explorer.views
+    assert v.periodic and v.loop is None and v.bode is None
+    shown = _table_values(explorer.table.object)
+    want = {"gain_margin_db": m.binding_gain_margin_db,
+            "phase_margin_deg": m.binding_phase_margin,
+            "delay_margin_ms": 1e3 * m.binding_delay_margin, "disk_margin": m.disk_margin,
+            "max_sensitivity": m.max_sensitivity}
+    for k, value in want.items():
+        assert shown[k] == pytest.approx(value, rel=1e-9), k
+    assert v.checks == design.requirements.check(m, m.max_sensitivity)
+    assert np.abs(v.poles).max() == pytest.approx(m.spectral_radius, rel=1e-9)
+    assert "periodic sampled loop" in explorer.table.object
+
+
+@pytest.mark.slow
+def test_periodic_loop_views_have_the_note(realistic):
+    """No frequency response for a periodic loop: the Bode, Nichols, Nyquist and
+    sensitivity views are empty with the note, the time responses are drawn, there is
+    no error message; a loop delay is refused with a message and the views stay."""
+    from qarm_ctrl.explore.compute import PERIODIC_NOTE
+
+    design, explorer, _ = realistic
+    assert explorer.views.nyquist_note == PERIODIC_NOTE
+    assert explorer.note.visible and PERIODIC_NOTE in explorer.note.object
+    assert not explorer.message.visible
+    r = explorer.responses
+    assert r is not None and r.sensitivity is None and r.note == PERIODIC_NOTE
+    assert r.sample_time == pytest.approx(0.02) and len(r.step) > 100
+    assert len(explorer.src["bode_mag"].data["x"]) == 0
+    assert len(explorer.src["sens_S"].data["x"]) == 0
+    for f in (explorer.f_mag, explorer.f_nich, explorer.f_sens):
+        assert "periodic loop: no frequency response" in f.title.text
+    table = explorer.table.object
+    explorer.delay.value = 2.0
+    assert explorer.message.visible and "is periodic" in explorer.message.object
+    assert explorer.table.object == table
+    explorer.delay.value = 0.0
 
 
 def test_sampled_loop_tends_to_the_continuous_one(hover):
@@ -386,8 +486,12 @@ def test_explorer_in_chromium(hover, tmp_path):
         _enter(driver, "qx-delay", "0")
         _wait(lambda: _table(driver) == first, 60, "the table back without the delay")
         time.sleep(3.0)  # let the response views arrive before the screenshot
-        SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
-        driver.save_screenshot(str(SCREENSHOT))
+        shot = tmp_path / "explorer.png"
+        assert driver.save_screenshot(str(shot))
+        assert shot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        if os.environ.get("QARM_CTRL_EXPLORER_SCREENSHOT") == "1":
+            DOCS_SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(shot, DOCS_SCREENSHOT)
 
         resources = driver.execute_script(
             "return performance.getEntriesByType('resource').map(e => e.name)")

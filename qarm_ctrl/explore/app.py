@@ -27,6 +27,7 @@ from qarm_ctrl.controller.config import VARIANTS
 from qarm_ctrl.controller.wiring import ANALYSIS_POINTS
 from qarm_ctrl.design import Design
 from qarm_ctrl.explore.compute import (
+    PERIODIC_NOTE,
     LinearViews,
     ResponseViews,
     apply_changes,
@@ -95,6 +96,15 @@ def margins_rows(v: LinearViews) -> list[tuple[str, str, float, str]]:
     for g, w in zip(m.gain_margin, m.gm_frequency, strict=True):
         rows.append(("gm_crossover", "phase crossover", float(db(g)),
                      f"GM {_fmt(float(db(g)), '+.2f', 'dB')} at {_fmt(float(w), '.4g', 'rad/s')}"))
+    if v.periodic:
+        # a periodic loop's phase margins are the critical phases of a constant complex
+        # gain, each at the frequency of the mode that crosses; its one delay margin is
+        # in whole ticks (the row above)
+        for p, w in zip(m.phase_margin, m.pm_frequency, strict=True):
+            rows.append(("pm_crossover", "critical phase", float(p),
+                         f"PM {_fmt(float(p), '+.2f')}°, mode at "
+                         f"{_fmt(float(w), '.4g', 'rad/s')}"))
+        return rows
     for p, d, w in zip(m.phase_margin, m.delay_margin, m.pm_frequency, strict=True):
         rows.append(("pm_crossover", "gain crossover", float(p),
                      f"PM {_fmt(float(p), '+.2f')}°, DM {_fmt(1e3 * float(d), '.3f', 'ms')} "
@@ -115,12 +125,14 @@ def margins_html(v: LinearViews) -> str:
     m = v.margins
     where = (f"{html.escape(v.point)}, q1 = {math.degrees(v.q1):g}°"
              + (f", delay {v.delay * 1e3:g} ms" if v.delay else "")
-             + (f", sampled at {v.sample_time * 1e3:g} ms" if v.sample_time else ", continuous"))
+             + (", periodic" if v.periodic else
+                f", sampled at {v.sample_time * 1e3:g} ms" if v.sample_time else ", continuous"))
     verdict = "stable" if m.stable else (f"UNSTABLE ({m.unstable_closed_loop_poles} unstable, "
                                          f"{m.marginal_closed_loop_poles} marginal)")
     out = [f'<div class="qx-margins" data-design="{html.escape(v.design.name)}" '
            f'data-point="{html.escape(v.point)}" data-stable="{str(m.stable).lower()}">',
            f"<h3>Margins of L at {where}: closed loop {verdict}</h3>",
+           f'<p class="qx-source">{html.escape(v.source)}</p>' if v.source else "",
            '<table class="qx-table"><tbody>']
     for key, label, value, text in margins_rows(v):
         out.append(f'<tr><th>{html.escape(label)}</th><td data-key="{key}" '
@@ -147,6 +159,7 @@ _CSS = """
 .qx-pass { background: #d8f0d8; color: #145214; }
 .qx-fail { background: #f8d4d4; color: #7a1010; font-weight: bold; }
 .qx-reasons { font-size: 11px; color: #555; }
+.qx-source { font-size: 11px; color: #555; margin: 0 0 4px 0; }
 h3 { font-size: 15px; margin: 4px 0; }
 """
 
@@ -435,6 +448,15 @@ class Explorer:
     def _show_linear(self, v: LinearViews) -> None:
         m = v.margins
         self.table.object = margins_html(v)
+        if v.bode is None:       # a periodic loop: no frequency response
+            for k in ("bode_mag", "bode_phase", "nich", "nich_crit", "nich_gc"):
+                self.src[k].data = {"x": [], "y": []}
+            for k in ("gc_mag", "gc_phase", "pc_mag", "pc_phase", "crit"):
+                self.src[k].data = dict(x0=[], y0=[], x1=[], y1=[])
+            self.f_mag.title.text = f"Bode of L at {v.point}: {PERIODIC_NOTE.split(' (')[0]}"
+            self.f_nich.title.text = f"Nichols: {PERIODIC_NOTE.split(' (')[0]}"
+            return
+        self.f_nich.title.text = "Nichols"
         b = v.bode
         self.src["bode_mag"].data = {"x": b.omega, "y": b.magnitude_db}
         self.src["bode_phase"].data = {"x": b.omega, "y": b.phase_deg}
@@ -482,10 +504,11 @@ class Explorer:
         self.note.visible = bool(v.nyquist_note)
         p = v.poles
         self.src["poles"].data = {"x": p.real, "y": p.imag}
-        if v.sample_time:
+        if v.pole_period:
             t = np.linspace(0, 2 * np.pi, 200)
             self.src["unit"].data = {"x": np.cos(t), "y": np.sin(t)}
-            self.f_poles.title.text = (f"closed-loop poles (z), max |z| "
+            per = f" per {v.pole_period * 1e3:g} ms" if v.periodic else ""
+            self.f_poles.title.text = (f"closed-loop poles (z{per}), max |z| "
                                        f"{np.abs(p).max():.4f}" if p.size else "no poles")
         else:
             self.src["unit"].data = {"x": [], "y": []}
@@ -501,7 +524,8 @@ class Explorer:
         t0 = time.perf_counter()
         try:
             v = with_nyquist(v) if v.nyquist is None and not v.nyquist_note else v
-            r = response_views(v.design, v.point, v.q1, sample_time=v.sample_time)
+            r = response_views(v.design, v.point, v.q1,
+                               sample_time=v.explorer_sample_time)
         except (ValueError, TypeError) as exc:
             return generation, f"response views: {exc}"
         self.timings["responses"] = time.perf_counter() - t0
@@ -517,10 +541,19 @@ class Explorer:
         self._show_nyquist(self.views)
         self.responses = r
         s = r.sensitivity
-        for name in ("S", "T", "PS", "CS"):
-            self.src[f"sens_{name}"].data = {"x": s.omega, "y": _db_array(getattr(s, name))}
-        self.f_sens.title.text = (f"sensitivity at {s.point} (continuous, delay-free): "
-                                  f"Ms {_fmt(s.Ms, '.3f')}, Mt {_fmt(s.Mt, '.3f')}")
+        if s is None:            # a periodic loop: no frequency response
+            for name in ("S", "T", "PS", "CS"):
+                self.src[f"sens_{name}"].data = {"x": [], "y": []}
+            self.f_sens.title.text = (f"sensitivity: {PERIODIC_NOTE.split(' (')[0]} (Ms "
+                                      f"{_fmt(self.views.max_sensitivity, '.3f')}: the table)")
+        else:
+            for name in ("S", "T", "PS", "CS"):
+                self.src[f"sens_{name}"].data = {"x": s.omega,
+                                                 "y": _db_array(getattr(s, name))}
+            kind = "sampled" if self.views.design.digital.sampled else "continuous"
+            self.f_sens.title.text = (f"sensitivity at {s.point} (the design's {kind} loop, "
+                                      "delay-free): "
+                                      f"Ms {_fmt(s.Ms, '.3f')}, Mt {_fmt(s.Mt, '.3f')}")
         dr = r.disturbances
         xs, ys, colors, labels = [], [], [], []
         k = 0
