@@ -477,7 +477,8 @@ class _LiftedLoop:
             interior = np.nonzero((v[1:-1] <= v[:-2]) & (v[1:-1] <= v[2:]))[0] + 1
             for i in interior[np.argsort(v[interior])[:_REFINED_MINIMA]]:
                 res = optimize.minimize_scalar(
-                    lambda t, fun=fun: float(best_of(fun, self.loci(np.array([t])))[0][0]),
+                    lambda t, fun=fun: min(float(best_of(fun, self.loci(np.array([t])))[0][0]),
+                                           1e300),   # no finite locus there: not a minimum
                     bounds=(theta[i - 1], theta[i + 1]), method="bounded",
                     options={"xatol": 1e-13})
                 if res.fun < best[0]:
