@@ -66,7 +66,7 @@ from qarm_ctrl.model.plant import PLANT_OUTPUT_NAMES
 from qarm_ctrl.model.rotors import ROTOR_COMMAND_NAMES, ROTOR_STATE_NAMES, wrench_kernel
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
 from qarm_ctrl.sensing.estimators import ESTIMATED
-from qarm_ctrl.sensing.kernels import sensor_tick_kernel
+from qarm_ctrl.sensing.kernels import TICK_INT, sensor_tick_kernel
 from qarm_ctrl.simulation.contact import PACKED as _CONTACT_PACKED
 from qarm_ctrl.simulation.contact import contact_force_kernel
 from qarm_ctrl.simulation.result import SIGNALS, SimulationResult, compute_metrics
@@ -545,6 +545,29 @@ def _dense_output(X, Xs, K, hh, th, out):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+def _dense_rate(X, Xs, K, hh, th, i):  # pragma: no cover - compiled
+    """d/dt of component i of :func:`_dense_output` at ``t + th * hh``: the continuous
+    extension's own derivative (``K[0, i]`` at ``th = 0``)."""
+    dy = Xs[i] - X[i]
+    b = hh * K[0, i] - dy
+    c = dy - hh * K[6, i] - b
+    d = 0.0
+    for r in range(7):
+        d += _D[r] * K[r, i]
+    th1 = 1.0 - th
+    R = c + th1 * hh * d
+    Q = b + th * R
+    P = dy + th1 * Q
+    dP = -Q + th1 * (R - th * hh * d)
+    return (P + th * dP) / hh
+
+
+#: Where the sensing tick's integer configuration holds the state indices of vx, vy, vz
+#: (:data:`~qarm_ctrl.sensing.kernels.TICK_INT`, then phi ... wz, x, y, z, vx, ...).
+_SI_V = len(TICK_INT) + 9
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 def _update_peaks(src, peaks, peak_val):  # pragma: no cover - compiled
     """Running maxima of the tracked signals at the point whose signals ``src`` holds."""
     for k in range(peaks.shape[0]):
@@ -659,8 +682,11 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
     ``sn_sf`` and the arrays after them: :func:`~qarm_ctrl.sensing.kernels.
     sensor_tick_kernel`'s), the sensors are sampled and the estimators stepped at each
     base tick, before the controller samples there (a tick between a sampled
-    controller's ticks, :data:`_IMU_DENSE`, is not landed on: its state and derivative
-    come from the continuous extension, as an output sample's); the estimates sit in
+    controller's ticks, :data:`_IMU_DENSE`, is not landed on: its state comes from the
+    continuous extension, as an output sample's, and its derivative from the right-hand
+    side there if it is recorded, else from the extension's own derivative, which
+    spares an evaluation at four base ticks in five of a 1 kHz IMU under a 500 Hz
+    controller recorded at 50 Hz); the estimates sit in
     their slots of the signal vector (written back into ``src0`` at the end, for the next
     chunk).
     """
@@ -756,10 +782,16 @@ def _integrate(X0, t_out, pp, prog, ci, cv, kv, sc, rec, angles, positions, limi
         _refine_peaks(t, X, Xs, K, hh, sc, peaks, peak_val)
         # Outputs strictly inside the step, from the continuous extension.
         while j < stop and t_out[j] <= t_new:
-            _dense_output(X, Xs, K, hh, (t_out[j] - t) / hh, src)
+            th = (t_out[j] - t) / hh
+            _dense_output(X, Xs, K, hh, th, src)
             out_here = (kinds[j] & _NOT_OUT) == 0
-            _evaluate(t_out[j], src, pp, prog, ci, cv, kv, sc, rec, dXd, sig, out_here, held,
-                      up, Mw, F)
+            if out_here or (kinds[j] & _IMU_DENSE) == 0:
+                _evaluate(t_out[j], src, pp, prog, ci, cv, kv, sc, rec, dXd, sig, out_here,
+                          held, up, Mw, F)
+            else:   # a base tick between outputs: the accelerometer's dv/dt (all the tick
+                for i in range(3):      # reads of dX) from the continuous extension
+                    v = sn_si[_SI_V + i]
+                    dXd[v] = _dense_rate(X, Xs, K, hh, th, v)
             if kinds[j] & _IMU_DENSE:   # a base tick inside the step (src: its state)
                 sensor_tick_kernel(int(round(t_out[j] * sn_sf[sn_sf.size - 1])), src, dXd,
                                    src, sn_si, sn_sf, cf_M, cf_x, cf_next, kf_F, kf_G, kf_K,
