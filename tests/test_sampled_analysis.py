@@ -163,16 +163,23 @@ def test_periodic_margins_of_a_time_invariant_loop_lifted_n_fold_are_allmargins(
 
 def _tick_closed(design: Design, point: str, q1: float = Q1):
     """The loop opened at the point's held command, per base tick, from the sampled
-    wiring's own tick loops: f -> the Floquet multipliers of the loop closed with
-    plant side = f * command at every tick."""
-    from qarm_ctrl.controller.loops import open_at_command, sampled_wiring
+    wiring's own tick loops (with the design's sensors and estimators when it reads
+    them): f -> the Floquet multipliers of the loop closed with plant side = f * command
+    at every tick."""
+    from qarm_ctrl.controller.loops import (
+        _estimation,
+        _sampling,
+        open_at_command,
+        sampled_wiring,
+    )
     from qarm_ctrl.controller.wiring import closed_loop_wiring
 
     command, plant_side = ANALYSIS_POINTS[point]
-    wiring = open_at_command(closed_loop_wiring(design.controller_blocks(), plant="linear",
-                                                q1=q1), point)
+    ctrl = design.controller_blocks()
+    est = _estimation(design.digital, design.sensors, design.estimators)
+    wiring = open_at_command(closed_loop_wiring(ctrl, plant="linear", q1=q1, **est), point)
     parts = []
-    for lp in sampled_wiring(wiring, design.digital).tick_loops():
+    for lp in sampled_wiring(wiring, design.digital, **_sampling(est, ctrl)).tick_loops():
         s = lp.select([command], [plant_side])
         parts.append((np.asarray(s.A), np.asarray(s.B)[:, 0], np.asarray(s.C)[0],
                       float(np.asarray(s.D)[0, 0])))
@@ -186,6 +193,31 @@ def _tick_closed(design: Design, point: str, q1: float = Q1):
     return multipliers
 
 
+def _check_critical_gains(d: Design, point: str, m, n_psi: int = 360) -> None:
+    """At f = exp(-j PM) a multiplier of the tick loops closed in the test is on the unit
+    circle (1e-8), at 0.95 PM all are inside; the largest multiplier over the boundary
+    of D(alpha) peaks at 1 (1e-8, maximised over arg delta) and over D(0.95 alpha) every
+    multiplier is inside."""
+    psi = np.linspace(0.0, 2.0 * np.pi, n_psi + 1)[:-1]
+    mult = _tick_closed(d, point)
+    pm = math.radians(abs(m.binding_phase_margin))
+    assert np.min(np.abs(np.abs(mult(np.exp(-1j * pm))) - 1.0)) < 1e-8, point
+    assert np.abs(mult(np.exp(-1j * 0.95 * pm))).max() < 1.0, point
+
+    def rho(angle, alpha):
+        delta = alpha * np.exp(1j * angle)
+        return float(np.abs(mult((2.0 + delta) / (2.0 - delta))).max())
+
+    a = m.disk_margin
+    r = np.array([rho(x, a) for x in psi])
+    k = int(np.argmax(r))
+    step = 2.0 * np.pi / n_psi
+    res = minimize_scalar(lambda x: -rho(x, a), bounds=(psi[k] - step, psi[k] + step),
+                          method="bounded", options={"xatol": 1e-12})
+    assert -res.fun == pytest.approx(1.0, abs=1e-8), point
+    assert max(rho(x, 0.95 * a) for x in psi) < 1.0, point
+
+
 def test_at_the_phase_and_disk_margins_a_floquet_multiplier_is_on_the_unit_circle(m125):
     """500/125 Hz, the periodic attitude points: closed with f = exp(-j PM) at every
     tick a multiplier is on the unit circle (1e-8) and with 0.95 PM all are inside; on
@@ -194,28 +226,44 @@ def test_at_the_phase_and_disk_margins_a_floquet_multiplier_is_on_the_unit_circl
     D(0.95 alpha) every multiplier is inside.  The exact pitch margins differ from the
     single-rate approximation's (82.0 deg, 0.996)."""
     d, margins = m125
-    psi = np.linspace(0.0, 2.0 * np.pi, 361)[:-1]
     for point in ("T", "tau_x", "tau_y"):
-        m = margins[point]
-        mult = _tick_closed(d, point)
-        pm = math.radians(abs(m.binding_phase_margin))
-        assert np.min(np.abs(np.abs(mult(np.exp(-1j * pm))) - 1.0)) < 1e-8, point
-        assert np.abs(mult(np.exp(-1j * 0.95 * pm))).max() < 1.0, point
-
-        def rho(angle, alpha, mult=mult):
-            delta = alpha * np.exp(1j * angle)
-            return float(np.abs(mult((2.0 + delta) / (2.0 - delta))).max())
-
-        a = m.disk_margin
-        r = np.array([rho(x, a) for x in psi])
-        k = int(np.argmax(r))
-        res = minimize_scalar(lambda x, a=a, rho=rho: -rho(x, a),
-                              bounds=(psi[k] - 0.02, psi[k] + 0.02),
-                              method="bounded", options={"xatol": 1e-12})
-        assert -res.fun == pytest.approx(1.0, abs=1e-8), point
-        assert max(rho(x, 0.95 * a) for x in psi) < 1.0, point
+        _check_critical_gains(d, point, margins[point])
     assert margins["tau_y"].binding_phase_margin == pytest.approx(28.10, abs=0.01)
     assert margins["tau_y"].disk_margin == pytest.approx(0.1106, abs=1e-4)
+
+
+@pytest.mark.slow
+def test_exact_margins_of_a_loop_reading_the_estimators(hover):
+    """The estimators at the 1 kHz IMU rate with the default sensors (fix 100 Hz with 10
+    ms latency, heading 50 Hz): the loop is periodic over 20 ms and its phase and disk
+    margins were NaN ("not defined"); now a multiplier of the tick loops built in the
+    test (with the sensors and estimators) is on the unit circle at f = exp(-j PM) and
+    at the disk's critical gain (|delta| = alpha, 1e-9), and none on D(0.95 alpha)
+    (baseline variant, pitch point; 47 s at load 8: 174 states per tick)."""
+    d = hover.replace(controller="baseline").replace(
+        "digital.estimation", "estimators", "digital.attitude_rate", 500.0,
+        "requirements.delay_margin_s", 0.004)
+    m = d.margins("tau_y")
+    assert m.stable and m.period == pytest.approx(0.02) and m.base_dt == pytest.approx(1e-3)
+    assert np.isfinite(m.phase_margin).all() and m.phase_margin.size >= 1
+    assert 0.0 < m.disk_margin < 2.0 and m.max_sensitivity > 1.0
+    mult = _tick_closed(d, "tau_y")
+    pm = math.radians(abs(m.binding_phase_margin))
+    assert np.min(np.abs(np.abs(mult(np.exp(-1j * pm))) - 1.0)) < 1e-8
+    assert np.abs(mult(np.exp(-1j * 0.95 * pm))).max() < 1.0
+    # the disk's critical gain (a slow mode, 0.34 rad/s, whose peak over arg delta is
+    # too narrow for a coarse search): located by the loci, verified on the test's loop
+    from qarm_ctrl.analysis.sampled import _break_ticks, _disk_delta, _LiftedLoop
+
+    ticks = _break_ticks(d.controller_blocks(), d.digital, Q1, "tau_y", d.sensors,
+                         d.estimators)
+    (alpha, _, lam), = _LiftedLoop(ticks, 1e-3).locus_minima([lambda x: _disk_delta(x, 0.0)])
+    f = 1.0 / lam
+    assert abs(2.0 * (f - 1.0) / (1.0 + f)) == pytest.approx(m.disk_margin, rel=1e-9)
+    assert np.min(np.abs(np.abs(mult(f)) - 1.0)) < 1e-8
+    for x in np.linspace(0.0, 2.0 * np.pi, 25)[:-1]:
+        delta = 0.95 * m.disk_margin * np.exp(1j * x)
+        assert np.abs(mult((2.0 + delta) / (2.0 - delta))).max() < 1.0
 
 
 def test_single_rate_and_continuous_margins_are_unchanged(hover):
