@@ -451,16 +451,41 @@ class _LiftedLoop:
         theta = theta[(theta > 0) & (theta < math.pi)]
         return np.unique(np.concatenate([theta, [0.0, math.pi]]))
 
+    def grid_loci(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(theta, loci)`` on :meth:`theta_grid` (next to the open loop's multipliers
+        every :data:`_PENCIL_THIN`-th point), computed once."""
+        if getattr(self, "_grid", None) is None:
+            theta = self.theta_grid()
+            lam = self.loci(theta, thin=_PENCIL_THIN)
+            kept = ~np.all(np.isnan(lam), axis=1) | (theta == 0.0) | (theta == math.pi)
+            self._grid = (theta[kept], lam[kept])
+        return self._grid
+
+    def phase_candidates(self) -> np.ndarray:
+        r"""Critical phases [rad] in :math:`(0, \pi]` read off the loci: where the number
+        of loci outside the unit circle changes between grid points, the argument of
+        the locus nearest it (a gain crossover of an LTI loop)."""
+        theta, lam = self.grid_loci()
+        with np.errstate(invalid="ignore"):
+            mod = np.abs(lam)
+            count = np.sum(mod > 1.0, axis=1)
+        out = []
+        for i in np.nonzero(np.diff(count))[0]:
+            for row in (i, i + 1):
+                with np.errstate(invalid="ignore"):
+                    k = np.nanargmin(np.abs(mod[row] - 1.0)) if np.any(
+                        np.isfinite(mod[row])) else None
+                if k is not None:
+                    out.append(abs(float(np.angle(lam[row, k]))))
+        return np.array(out)
+
     def locus_minima(self, funs) -> list[tuple[float, float, complex]]:
         r"""Per function of ``funs``, ``(min, theta, lambda)`` of ``fun(lambda)`` over
         the loci on the unit circle (:math:`0 \le \theta \le \pi`: the loci at
         :math:`-\theta` are the conjugates): on the grid of :meth:`theta_grid` (one
         evaluation of the loci; next to the open loop's multipliers every
         :data:`_PENCIL_THIN`-th point), its few smallest local minima refined."""
-        theta = self.theta_grid()
-        lam_grid = self.loci(theta, thin=_PENCIL_THIN)
-        kept = ~np.all(np.isnan(lam_grid), axis=1) | (theta == 0.0) | (theta == math.pi)
-        theta, lam_grid = theta[kept], lam_grid[kept]
+        theta, lam_grid = self.grid_loci()
 
         def best_of(fun, lam):
             with np.errstate(invalid="ignore"):
@@ -557,8 +582,19 @@ def _complex_gain_margins(ticks, dt: float, stable: bool, skew: float = 0.0, *,
     # the frequency of the mode that crosses (a time-invariant loop: allmargin's).
     step = _PHASE_STEP if loop.n <= _LARGE_LOOP else _PHASE_STEP_LARGE
     grid = np.linspace(0.0, math.pi, round(math.pi / step) + 1)
+    def count(p):
+        return loop.outside(np.exp(-1j * np.asarray(p, float)))
+
+    phis = _count_changes(count, grid)
+    # a multiplier that leaves and re-enters within one scan step is not seen by the
+    # scan; the loci's own crossings of the unit circle point at it: scan finely there
+    for c in loop.phase_candidates():
+        if 0.0 < c <= math.pi and all(abs(c - x) > 2.0 * step for x in phis):
+            fine = np.linspace(max(c - 2.0 * step, 0.0), min(c + 2.0 * step, math.pi), 81)
+            phis += [x for x in _count_changes(count, fine)
+                     if all(abs(x - y) > 1e-9 for y in phis)]
     pms, pm_w = [], []
-    for phi in _count_changes(lambda p: loop.outside(np.exp(-1j * p)), grid):
+    for phi in sorted(phis):
         w = loop.mode_frequency(complex(np.exp(-1j * phi)))
         pms.append(math.degrees(phi) * (1.0 if w >= 0 else -1.0))
         pm_w.append(abs(w))
