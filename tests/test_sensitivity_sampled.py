@@ -11,6 +11,8 @@ import pytest
 
 from qarm_ctrl.analysis.sensitivity import loop_sensitivities
 from qarm_ctrl.controller.blocks import paper_controller
+from qarm_ctrl.controller.loops import ANALYSIS_POINTS, sampled_loop
+from qarm_ctrl.controller.wiring import controller_side
 from qarm_ctrl.design import Design
 from qarm_ctrl.linear.linearize import linearize_hover
 from qarm_ctrl.params import QuadArmParams, gains_preset
@@ -84,11 +86,18 @@ def test_multirate_and_periodic_loops_are_labelled():
                                       "digital.position_rate", 125.0)
     ax = loop_sensitivities("ax", design=d, omega=[0.1, 1.0])
     assert ax.definition == "lifted" and ax.dt == pytest.approx(8e-3)
-    # the lifted x loop's phase crossover at pi/T_p (docs/sensing.md: L(-1) = -0.903)
-    assert ax.Ms == pytest.approx(1 / (1 - 0.903), rel=2e-3) and ax.w_Ms == pytest.approx(
+    # Ms at the lifted x loop's phase crossover z = -1 (w = pi/T_p): 1/|1 + L(-1)| with
+    # L(-1) = -G(-1) of the lifted loop opened at the held ax_d (ax_d <- ax), evaluated here
+    lifted = sampled_loop(d.controller_blocks(), d.digital, open_at="ax")
+    g = lifted.select([controller_side("ax", lifted.outputs)], [ANALYSIS_POINTS["ax"][1]])
+    A, B, C, D = (np.asarray(m, float) for m in (g.A, g.B, g.C, g.D))
+    L_m1 = -float((D + C @ np.linalg.solve(-np.eye(A.shape[0]) - A, B))[0, 0])
+    assert -1 < L_m1 < -0.8                                  # docs/sensing.md: -0.903
+    assert ax.Ms == pytest.approx(1 / abs(1 + L_m1), rel=1e-9) and ax.w_Ms == pytest.approx(
         math.pi / 8e-3)
-    ty = loop_sensitivities("tau_y", design=d, omega=[0.1, 1.0])
-    assert ty.definition == "approximate" and ty.dt == pytest.approx(2e-3)
+    # an attitude point of the multi-rate loop is periodic: refused, as the estimators' case
+    with pytest.raises(ValueError, match=r"point = 'tau_y'.*periodic.*margins\(point\)"):
+        loop_sensitivities("tau_y", design=d, omega=[0.1, 1.0])
     with pytest.raises(ValueError, match="omega: must not exceed the sampled loop's Nyquist"):
         loop_sensitivities("ax", design=d, omega=[1.0, 1000.0])
     e = Design.paper("hover").replace("digital.attitude_rate", RATE,

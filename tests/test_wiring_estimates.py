@@ -76,3 +76,28 @@ def test_estimates_bad_input():
         closed_loop_wiring(ctrl, estimates="blocks")
     with pytest.raises(ValueError, match="estimates = 'inputs'"):
         closed_loop_wiring(ctrl, estimates="inputs", estimators=EstimatorConfig())
+
+
+def test_one_renaming_and_one_construction(monkeypatch):
+    """Change the one renaming: the loop's estimate inputs follow it (they are
+    estimate_names()'s values, not a list of their own), and the simulation's
+    estimator_wiring is closed_loop_wiring(estimates="inputs") called once."""
+    import qarm_ctrl.controller.wiring as wiring_mod
+    import qarm_ctrl.simulation.sensing_loop as sensing_mod
+
+    monkeypatch.setattr(wiring_mod, "estimate_names",
+                        lambda: {s: f"{s}_est" for s in MEASURED})
+    w = closed_loop_wiring(_ctrl(), plant="nonlinear", estimates="inputs")
+    read = {u for b in w.blocks if b.role == "controller" for u in b.inputs}
+    assert {f"{s}_est" for s in MEASURED} <= read
+    assert {f"{s}_est" for s in MEASURED} <= set(w.inputs)
+    assert not any(u.endswith("_hat") for u in w.inputs)
+    calls = []
+
+    def spy(ctrl, **kw):
+        calls.append(kw)
+        return "the wiring"
+
+    monkeypatch.setattr(sensing_mod, "closed_loop_wiring", spy)
+    assert estimator_wiring(_ctrl(), saturate=False) == "the wiring"
+    assert calls == [{"plant": "nonlinear", "saturate": False, "estimates": "inputs"}]

@@ -185,10 +185,9 @@ class LoopSensitivity:
     definition : str
         Which loop the arrays are of: ``"continuous"``, ``"sampled"`` (single rate,
         exact), ``"lifted"`` (a position point of a multi-rate loop: lifted over the
-        position period, exact there) or ``"approximate"`` (an attitude point of a
-        multi-rate loop: the position PID run at the attitude rate, as
-        :func:`~qarm_ctrl.controller.loops.loop_transfer` analyses it; the exact
-        :math:`M_s` of the periodic loop is ``design.margins(point).max_sensitivity``).
+        position period, exact there). An attitude point of a multi-rate loop is
+        periodic and refused (its exact :math:`M_s` is
+        ``design.margins(point).max_sensitivity``).
     """
 
     point: str
@@ -355,6 +354,7 @@ def _sampled_loop_sensitivity(ctrl: PaperController, design: Design, point: str,
                               output: str, q1: float, omega) -> LoopSensitivity:
     """:func:`loop_sensitivities` of a sampled design: on the discrete loop that
     :func:`~qarm_ctrl.controller.loops.loop_transfer` opens at the held command."""
+    from qarm_ctrl.analysis.sampled import sampled_stability
     from qarm_ctrl.controller.digital import rate_group
     from qarm_ctrl.controller.loops import estimator_loop_is_lti, loop_dt, sampled_loop
     from qarm_ctrl.controller.wiring import closed_loop_wiring, controller_side
@@ -375,8 +375,14 @@ def _sampled_loop_sensitivity(ctrl: PaperController, design: Design, point: str,
     ctrl_side, plant_side = ANALYSIS_POINTS[point]
     group_is_attitude = rate_group(closed_loop_wiring(ctrl, plant="linear", q1=q1).producer(
         ctrl_side)[0].name) == "attitude"
-    definition = ("approximate" if digital.multirate and group_is_attitude
-                  else "lifted" if digital.multirate else "sampled")
+    if digital.multirate and group_is_attitude:
+        raise ValueError(
+            f"point = {point!r}: an attitude point of a multi-rate loop (digital."
+            f"attitude_rate {digital.attitude_rate:g} Hz, digital.position_rate "
+            f"{digital.position_rate:g} Hz) is periodic over the position period and has "
+            "no sensitivity function S(z); its exact M_s against a constant complex gain "
+            "is design.margins(point).max_sensitivity")
+    definition = "lifted" if digital.multirate else "sampled"
     opened_loop = sampled_loop(ctrl, digital, q1=q1, open_at=point, **sensing)
     dt = loop_dt(opened_loop)
     read = controller_side(point, opened_loop.outputs)
@@ -386,7 +392,7 @@ def _sampled_loop_sensitivity(ctrl: PaperController, design: Design, point: str,
     A, B, C, D = sub.A, sub.B, sub.C, sub.D
     closed = sampled_loop(ctrl, digital, q1=q1, **sensing)
     poles = np.linalg.eigvals(closed.A) if closed.A.size else np.zeros(0, complex)
-    stable = bool(np.all(np.abs(poles) < 1.0))
+    stable = sampled_stability(poles, dt)[0]
     nyquist = math.pi / dt
     if omega is None:
         w_user = np.geomspace(1e-3, nyquist, 2000)
@@ -416,10 +422,7 @@ def _sampled_loop_sensitivity(ctrl: PaperController, design: Design, point: str,
     if stable:
         # z = 1 from the closed loop (L may have poles there): S(1) = 1 + G0 with G0 the
         # closed loop's controller side <- <point>_dis at z = 1
-        # (for the approximate loop, of the loop it approximates with: the same rates)
-        same = closed if definition != "approximate" else sampled_loop(
-            ctrl, dataclasses.replace(digital, position_rate=0.0), q1=q1, **sensing)
-        cl = same.select([read], [f"{point}_dis"])
+        cl = closed.select([read], [f"{point}_dis"])
         n = cl.A.shape[0]
         G0 = float((cl.D + cl.C @ np.linalg.solve(np.eye(n) - cl.A, cl.B))[0, 0]) if n \
             else float(cl.D[0, 0])

@@ -639,7 +639,7 @@ def closed_loop_wiring(
         blocks += est
         noise_inputs = [u for u in est[0].inputs if u.endswith("_noise")]
     elif estimates == "inputs":
-        noise_inputs = [f"{s}_hat" for s in MEASURED]
+        noise_inputs = list(estimate_names().values())
     elif sensors:
         blocks.append(Block(_sensors(), "lti", "sensors"))
         noise_inputs = [f"{s}_noise" for s in MEASURED]

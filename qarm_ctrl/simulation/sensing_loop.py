@@ -67,10 +67,10 @@ def estimator_wiring(ctrl, *, saturate: bool = True) -> Wiring:
     """The closed loop with the controller reading the estimates ``<state>_hat``.
 
     :func:`~qarm_ctrl.controller.wiring.closed_loop_wiring` (nonlinear plant, mixer,
-    rotors) with the ``sensors`` block (``<state>_meas = <state> + <state>_noise``)
-    taken out and the controller blocks reading ``<state>_hat`` where they read
-    ``<state>_meas``; the hats become inputs of the loop, driven at the base ticks by
-    the engine's sensing stage (the compiled sensors and estimators).
+    rotors) with ``estimates="inputs"``: no ``sensors`` block, the controller blocks
+    reading the estimates by :func:`~qarm_ctrl.controller.wiring.estimate_names`, the
+    hats inputs of the loop, driven at the base ticks by the engine's sensing stage
+    (the compiled sensors and estimators).
 
     Parameters
     ----------
@@ -82,13 +82,8 @@ def estimator_wiring(ctrl, *, saturate: bool = True) -> Wiring:
     -------
     Wiring
     """
-    base = closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate, sensors=True)
-    hats = {f"{s}_meas": f"{s}_hat" for s in MEASURED}
-    blocks = tuple(b.renamed(hats) for b in base.blocks if b.role != "sensors")
-    noise = {f"{s}_noise" for s in MEASURED}
-    inputs = tuple(s for s in base.inputs if s not in noise) + tuple(
-        f"{s}_hat" for s in MEASURED)
-    return Wiring(blocks, inputs, f"{base.name}_estimators")
+    return closed_loop_wiring(ctrl, plant="nonlinear", saturate=saturate,
+                              estimates="inputs")
 
 
 def check_sensing(sensors: SensorSuite, digital) -> float:
