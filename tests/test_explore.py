@@ -97,11 +97,12 @@ def test_continuous_loop_with_the_estimators_is_the_designs(hover):
 
 @pytest.fixture(scope="module")
 def realistic():
-    """realistic-hover (500/100 Hz, estimators: a periodic loop) in the Explorer, with
-    every Design.margins call it makes recorded: its exact margins at tau_y, the arm
-    hanging, take about a minute, so they are computed once."""
+    """realistic-hover (500/100 Hz, estimators: a periodic loop) in the Explorer as a
+    browser session builds it, with every Design.margins call it makes recorded: its
+    exact margins at tau_y, the arm hanging, take about a minute, so they are computed
+    once."""
     from qarm_ctrl.explore.app import Explorer
-    from qarm_ctrl.explore.compute import _design_margins
+    from qarm_ctrl.explore.compute import _clear_margins
 
     design = Design.from_toml(ROOT / "designs" / "realistic-hover.toml")
     calls, real = [], Design.margins
@@ -111,10 +112,12 @@ def realistic():
         calls.append((self, point, q1, out))
         return out
 
-    _design_margins.cache_clear()
+    _clear_margins()
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Design, "margins", recorded)
-        explorer = Explorer(design)
+        # defer: the page's path for a periodic loop (outside a server Panel runs the
+        # onload callback and the worker's compute at once)
+        explorer = Explorer(design, defer=True)
     return design, explorer, calls
 
 
@@ -510,3 +513,61 @@ def test_explorer_in_chromium(hover, tmp_path):
             out, err = server.communicate()
     assert server.returncode == 0, err
     assert "stopped" in out
+
+
+_NOTE = _FIND + """
+const m = all(document, '.qx-note', [])[0];
+return m ? (m.shadowRoot || m).textContent : null;"""
+
+
+@pytest.mark.browser
+@pytest.mark.slow
+def test_periodic_design_in_chromium(hover, tmp_path):
+    """A periodic design (the paper's at 1000/250 Hz: its exact margins take about a
+    second) in the page: the table is Design.margins' (to 1e-9), the note replaces the
+    frequency-response views, a loop delay is refused with a message, no console
+    error."""
+    design = hover.replace(**{"digital.attitude_rate": 1000.0, "digital.position_rate": 250.0})
+    (tmp_path / "cwd").mkdir()
+    driver = _browser(tmp_path / "chromium-profile")
+    server = subprocess.Popen(
+        [sys.executable, "-m", "qarm_ctrl", "explore", "--no-browser",
+         "--set", "digital.attitude_rate=1000", "--set", "digital.position_rate=250"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
+        cwd=tmp_path / "cwd")
+    try:
+        url = None
+        end = time.monotonic() + 300
+        while url is None and time.monotonic() < end:
+            line = server.stdout.readline()
+            assert line or server.poll() is None, server.stderr.read()
+            found = re.search(r"at (http://127\.0\.0\.1:\d+/)", line)
+            url = found.group(1) if found else None
+        assert url, "the explorer printed no URL"
+        driver.get(url)
+        m = design.margins("tau_y")
+        got = _wait(lambda: _table(driver), 180, "the periodic loop's margins table")
+        want = {"gain_margin_db": m.binding_gain_margin_db,
+                "phase_margin_deg": m.binding_phase_margin,
+                "delay_margin_ms": 1e3 * m.binding_delay_margin, "disk_margin": m.disk_margin}
+        for key, value in want.items():
+            assert got[key][0] == pytest.approx(value, rel=1e-9, abs=1e-12), key
+        _wait(lambda: "periodic loop: no frequency response" in (
+            driver.execute_script(_NOTE) or ""), 60, "the periodic loop's note")
+        _enter(driver, "qx-delay", "2")
+        message = _wait(lambda: driver.execute_script(_MESSAGE), 30, "the error message")
+        assert "is periodic" in message and "last valid design" in message
+        assert _table(driver) == got
+        severe = [e for e in driver.get_log("browser") if e["level"] == "SEVERE"]
+        assert not severe, json.dumps(severe, indent=1)
+    finally:
+        driver.quit()
+        if server.poll() is None:
+            server.send_signal(signal.SIGINT)
+        try:
+            out, err = server.communicate(timeout=30)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            out, err = server.communicate()
+    assert server.returncode == 0, err
+    assert "Traceback" not in err, err

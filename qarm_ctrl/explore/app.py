@@ -32,6 +32,7 @@ from qarm_ctrl.explore.compute import (
     ResponseViews,
     apply_changes,
     linear_views,
+    periodic_pending,
     response_views,
     with_nyquist,
 )
@@ -150,6 +151,13 @@ def margins_html(v: LinearViews) -> str:
     return "\n".join(out)
 
 
+def _pending_html(point: str, q1: float) -> str:
+    """The table's place while a periodic loop's exact margins are computed."""
+    return ('<div class="qx-margins qx-pending" data-pending="true"><h3>Margins at '
+            f"{html.escape(point)}, q1 = {math.degrees(q1):g}°, periodic: computing the "
+            "periodic loop's exact margins (Design.margins; up to a minute)...</h3></div>")
+
+
 _CSS = """
 .qx-table { border-collapse: collapse; font-size: 13px; }
 .qx-table th { text-align: left; font-weight: normal; color: #444; padding: 2px 12px 2px 0; }
@@ -227,10 +235,19 @@ class Explorer:
         self.table = pn.pane.HTML("", stylesheets=[_CSS], sizing_mode="stretch_width",
                                   css_classes=["qx-margins-pane"])
         self.note = pn.pane.Markdown("", visible=False, css_classes=["qx-note"])
-        self.views = linear_views(self.design, self.point.value, math.radians(self.q1.value))
-        self._show_linear(self.views)
-        self._show_nyquist(self.views)
-        self._show_responses(self._compute_responses(self.generation))
+        q1 = math.radians(self.q1.value)
+        if self.defer and periodic_pending(self.design, self.point.value, q1):
+            # a periodic loop's exact margins take up to a minute: off the page's thread,
+            # once the page is loaded (at once outside a server)
+            self.views = None
+            self.table.object = _pending_html(self.point.value, q1)
+            pn.state.onload(lambda: self._compute_periodic(self.design, self.point.value, q1,
+                                                           0.0, 0.0))
+        else:
+            self.views = linear_views(self.design, self.point.value, q1)
+            self._show_linear(self.views)
+            self._show_nyquist(self.views)
+            self._show_responses(self._compute_responses(self.generation))
         for w in self._all_widgets():
             w.param.watch(self._changed, "value")
             # Panel holds a change from the page for 50 ms (its private ``_debounce``),
@@ -403,11 +420,19 @@ class Explorer:
         if empty:
             self._say(f"{empty[0]}: enter a number. The views show the last valid design.")
             return False
+        point, q1 = self.point.value, math.radians(self.q1.value)
+        delay, dt = 1e-3 * self.delay.value, 1e-3 * self.sample.value
         try:
             design = apply_changes(self.base, self.changes())
-            views = linear_views(design, self.point.value, math.radians(self.q1.value),
-                                 delay=1e-3 * self.delay.value,
-                                 sample_time=1e-3 * self.sample.value, nyquist=False)
+            if self._session() is not None and periodic_pending(design, point, q1,
+                                                                sample_time=dt):
+                if delay > 0:    # refused at once, as linear_views does
+                    linear_views(design, point, q1, delay=delay, sample_time=dt,
+                                 nyquist=False)
+                self._compute_periodic(design, point, q1, delay, dt)
+                return True
+            views = linear_views(design, point, q1, delay=delay, sample_time=dt,
+                                 nyquist=False)
         except (ValueError, TypeError) as exc:
             self._say(f"{exc}. The views show the last valid design.")
             return False
@@ -424,12 +449,53 @@ class Explorer:
                             delay=RESPONSE_DELAY)
         return True
 
+    def _session(self):
+        """The browser session's document if the work is deferred (``defer`` and a
+        session), else None."""
+        doc = pn.state.curdoc
+        if self.defer and doc is not None and doc.session_context is not None:
+            return doc
+        return None
+
+    def _compute_periodic(self, design: Design, point: str, q1: float, delay: float,
+                          dt: float) -> None:
+        """A periodic loop's views off the page's thread (its exact margins take up to a
+        minute): the table says so meanwhile; a newer change drops the result."""
+        self.design = design
+        self.generation += 1
+        gen = self.generation
+        with pn.io.hold():
+            self._say("", "light")
+            self.table.object = _pending_html(point, q1)
+
+        def compute():
+            if gen != self.generation:
+                return None
+            try:
+                return gen, linear_views(design, point, q1, delay=delay, sample_time=dt,
+                                         nyquist=False)
+            except (ValueError, TypeError, RuntimeError) as exc:
+                return gen, f"{exc}. The views show the last valid design."
+
+        def show(result):
+            if result is None or result[0] != self.generation:
+                return
+            if isinstance(result[1], str):
+                self._say(result[1])
+                return
+            self.views = result[1]
+            self._show_linear(self.views)
+            self._in_background(lambda: self._compute_responses(gen), self._show_responses,
+                                delay=RESPONSE_DELAY)
+
+        self._in_background(compute, show)
+
     def _in_background(self, compute, show, delay: float = 0.0) -> None:
         """``show(compute())``: in a browser session ``compute`` runs in a worker thread
         (after ``delay`` seconds) and ``show`` on the server's next tick (the page stays
         live); else at once."""
-        doc = pn.state.curdoc
-        if not (self.defer and doc is not None and doc.session_context is not None):
+        doc = self._session()
+        if doc is None:
             show(compute())
             return
 

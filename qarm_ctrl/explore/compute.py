@@ -27,6 +27,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import threading
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -57,7 +58,7 @@ from qarm_ctrl.design import Design
 from qarm_ctrl.requirements import RequirementCheck
 
 __all__ = ["LinearViews", "ResponseViews", "linear_views", "with_nyquist", "response_views",
-           "sampled_closed_loop", "nominal_inertia_scale", "is_periodic",
+           "sampled_closed_loop", "nominal_inertia_scale", "is_periodic", "periodic_pending",
            "DISTURBANCE_CHANNELS_AT", "STEP_REFERENCE_AT", "PERIODIC_NOTE"]
 
 #: The note shown instead of a periodic loop's frequency-response views.
@@ -172,12 +173,52 @@ def _sampled_estimation(design: Design) -> dict:
     return {"sensors": design.sensors, "estimators": design.estimators}
 
 
-@functools.lru_cache(maxsize=32)
+_MARGINS: dict = {}
+_MARGINS_LOCK = threading.Lock()
+_MARGINS_KEPT = 32
+
+
 def _design_margins(design: Design, point: str, q1: float):
-    """``Design.margins(point, q1)`` by value: a periodic loop's exact margins take
-    seconds to a minute, and a change of the delay or back to an earlier value reuses
-    them."""
-    return design.margins(point, q1)
+    """``Design.margins(point, q1)`` by value, the last :data:`_MARGINS_KEPT` kept: a
+    periodic loop's exact margins take seconds to a minute, and a return to an earlier
+    value reuses them."""
+    key = (design, point, float(q1))
+    with _MARGINS_LOCK:
+        if key in _MARGINS:
+            return _MARGINS[key]
+    m = design.margins(point, q1)
+    with _MARGINS_LOCK:
+        _MARGINS[key] = m
+        while len(_MARGINS) > _MARGINS_KEPT:
+            del _MARGINS[next(iter(_MARGINS))]
+    return m
+
+
+def _clear_margins() -> None:
+    """Forget the kept margins (tests)."""
+    with _MARGINS_LOCK:
+        _MARGINS.clear()
+
+
+def periodic_pending(design: Design, point: str, q1: float | None = None, *,
+                     sample_time: float = 0.0) -> bool:
+    """Whether :func:`linear_views` of these arguments has a periodic loop's exact
+    margins still to compute (seconds to a minute; the explorer then computes them off
+    the page's thread).
+
+    Parameters
+    ----------
+    design : Design
+    point : str
+    q1 : float, optional
+        Arm angle [rad]; hanging by default.
+    sample_time : float
+        The explorer's sample time [s].
+    """
+    if not is_periodic(design, sample_time):
+        return False
+    with _MARGINS_LOCK:
+        return (design, point, float(design._q1(q1))) not in _MARGINS
 
 
 @functools.lru_cache(maxsize=16)

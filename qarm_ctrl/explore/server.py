@@ -69,9 +69,13 @@ def serve(design: Design | None = None, *, port: int = 0, open_browser: bool = T
     announce : callable(str)
         Called with the page's URL once the server listens.
     """
-    from qarm_ctrl.explore.compute import linear_views
+    from qarm_ctrl.explore.compute import is_periodic, linear_views
 
-    linear_views(design if design is not None else Design.paper("hover"))  # warm the caches
+    design = design if design is not None else Design.paper("hover")
+    if not is_periodic(design):
+        # warm the caches; a periodic loop's exact margins (up to a minute) are computed
+        # by the page, off its thread, so the URL is announced at once
+        linear_views(design)
     server = make_server(design, port=port, source=source)
     url = f"http://127.0.0.1:{server.port}/"
     server.start()
