@@ -94,18 +94,22 @@ def test_continuous_rms_of_a_strictly_proper_channel_is_its_h2_norm():
     r = sensor_noise(d, outputs=("x", "y"))
     cl = d.closed_loop()
     n = d.sensors.gyro.noise_density
-    total = []
+    total, each = [], {}
     for o in ("x", "y"):
         power = 0.0
         for u in SENSOR_NOISE_INPUTS["gyro"]:
             i, j = cl.input_labels.index(u), cl.output_labels.index(o)
             sub = control.ss(cl.A, cl.B[:, [i]], cl.C[[j]], cl.D[[j]][:, [i]])
             W = solve_continuous_lyapunov(sub.A, -sub.B @ sub.B.T)
-            power += float((sub.C @ W @ sub.C.T)[0, 0])
+            each[u, o] = float((sub.C @ W @ sub.C.T)[0, 0])
+            power += each[u, o]
         total.append(n * math.sqrt(power / 2))
     assert r.rms[r.sensors.index("gyro")] == pytest.approx(total, rel=1e-3)
+    # noise_sensitivity's one channel (the design's dob, row 1): the wy gyro axis alone
     ns = noise_sensitivity(design=d, channels=[("wy_gyro_noise", "x")])
-    assert ns.rms()[1, 0] <= r.get("gyro", "x") + 1e-15
+    assert ns.controllers[1] == "dob"
+    assert ns.rms()[1, 0] == pytest.approx(n * math.sqrt(each["wy_gyro_noise", "x"] / 2),
+                                           rel=1e-3)
 
 
 def test_lti_sampled_rms_is_the_reported_response_integrated_over_the_nyquist_band():
@@ -139,6 +143,9 @@ def test_bad_input():
         sensor_noise(d, outputs=("tau_q",))
     with pytest.raises(ValueError, match="density, bandwidth: give both"):
         noise_sensitivity().rms()
+    sampled = d.replace("digital.attitude_rate", 500.0)
+    with pytest.raises(ValueError, match=r"digital.attitude_rate = 500 Hz .*sensor_noise"):
+        noise_sensitivity(design=sampled)
 
 
 @pytest.mark.slow

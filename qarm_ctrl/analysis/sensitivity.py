@@ -800,8 +800,10 @@ def noise_sensitivity(
     blocks (the continuous loop of :func:`~qarm_ctrl.controller.loops.closed_loop`
     with the estimators): the channels are the sensors' noise inputs
     (:data:`SENSOR_NOISE_CHANNELS` by default) and :meth:`NoiseSensitivity.rms` takes
-    the suite's densities and Nyquist frequencies by default.  For the sampled loop's
-    RMS, per sensor, see :func:`sensor_noise`.
+    the suite's densities and Nyquist frequencies by default.  Such a design with a
+    sampled controller is refused: its loop is periodic, without a frequency response;
+    its RMS per sensor is :func:`sensor_noise`'s.  (A sampled design reading the true
+    state is analysed on the continuous loop.)
 
     Parameters
     ----------
@@ -819,6 +821,13 @@ def noise_sensitivity(
     -------
     NoiseSensitivity
 
+    Raises
+    ------
+    ValueError
+        For a design reading the estimators with a sampled controller
+        (``digital.attitude_rate > 0``: use :func:`sensor_noise`), an unknown
+        ``controller`` or channel.
+
     Examples
     --------
     >>> r = noise_sensitivity()
@@ -831,8 +840,15 @@ def noise_sensitivity(
     controller = controller or (design.controller if design is not None else "dob")
     if controller not in VARIANTS:
         raise ValueError(f"controller = {controller!r}: must be one of {', '.join(VARIANTS)}")
-    w = _grid(omega)
     estimated = design is not None and design.digital.uses_estimators
+    if estimated and design.digital.sampled:
+        raise ValueError(
+            f"design: digital.attitude_rate = {design.digital.attitude_rate:g} Hz with "
+            "digital.estimation = 'estimators': noise_sensitivity analyses the continuous "
+            "loop, not this sampled one (periodic with the sensors' cycles, it has no "
+            "frequency response); use sensor_noise(design) for its exact RMS per sensor, "
+            "or digital.attitude_rate = 0 for the continuous loop")
+    w = _grid(omega)
     if channels is None:
         channels = SENSOR_NOISE_CHANNELS if estimated else NOISE_CHANNELS
     channels = _check_channels(channels)
