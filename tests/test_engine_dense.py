@@ -1,14 +1,16 @@
 """The fast engine's continuous extension and its derivative (the accelerometer's
 dv/dt at a base tick between outputs, docs/simulation.md §1.7): the derivative
 against a central difference of the extension itself and against the Hermite end
-conditions it must meet (the stage derivatives at both ends of the step)."""
+conditions it must meet (the stage derivatives at both ends of the step), and against
+the ODE's own right-hand side at the extension's state (how far the accelerometer's
+dv/dt between outputs is from the true f(t, y))."""
 
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from qarm_ctrl.simulation.engine import _dense_output, _dense_rate
+from qarm_ctrl.simulation.engine import _A, _C, _dense_output, _dense_rate
 
 
 def test_dense_rate_is_the_derivative_of_the_dense_output():
@@ -28,6 +30,43 @@ def test_dense_rate_is_the_derivative_of_the_dense_output():
     for i in range(n):
         assert abs(_dense_rate(X, Xs, K, hh, 0.0, i) - K[0, i]) < 1e-12 * (1 + abs(K[0, i]))
         assert abs(_dense_rate(X, Xs, K, hh, 1.0, i) - K[6, i]) < 1e-9 * (1 + abs(K[6, i]))
+
+
+def _lag(t, y):
+    """A known ODE like the rotors' 25 ms lag with a forcing (the reviewer's case):
+    y0' = (1 - y0) / tau, y1' = y0**2 + sin(40 t)."""
+    return np.array([(1.0 - y[0]) / 0.025, y[0] * y[0] + np.sin(40.0 * t)])
+
+
+def _dense_rate_error(hh):
+    """One DP5 step of ``_lag`` from t = 0, y = (0.3, 0): the largest
+    |_dense_rate - f(t, y_dense)| over 11 points of the step, relative to the largest
+    |f| over the step's stages (of either component: the lag's, 28 at the start)."""
+    t0, X = 0.0, np.array([0.3, 0.0])
+    K = np.empty((7, 2))
+    K[0] = _lag(t0, X)
+    for s in range(1, 7):
+        ys = X + hh * (_A[s, :s] @ K[:s])
+        K[s] = _lag(t0 + _C[s] * hh, ys)
+    Xs = ys                              # FSAL: the last stage's state is the solution
+    scale = np.abs(K).max()
+    out, worst = np.empty(2), 0.0
+    for th in np.linspace(0.0, 1.0, 11):
+        _dense_output(X, Xs, K, hh, th, out)
+        rate = np.array([_dense_rate(X, Xs, K, hh, th, i) for i in range(2)])
+        worst = max(worst, (np.abs(rate - _lag(t0 + th * hh, out)) / scale).max())
+    return worst
+
+
+def test_dense_rate_is_the_right_hand_side_at_the_dense_state():
+    """Between outputs the accelerometer's dv/dt is the extension's derivative, not
+    f(t, y_dense(t)): at the engine's typical 2 ms step on a 25 ms lag the two differ by
+    less than 1e-6 of |f| (measured 5.1e-8), and the gap falls as h^4, the derivative of
+    a fourth-order extension (measured /16.8 from 2 ms to 1 ms, asked > 12: a cubic
+    Hermite derivative would give /8)."""
+    e2, e1 = _dense_rate_error(2e-3), _dense_rate_error(1e-3)
+    assert e2 < 1e-6, e2
+    assert e2 / e1 > 12.0, (e2, e1)
 
 
 def test_a_run_with_estimators_does_not_depend_on_the_output_grid():
