@@ -11,6 +11,7 @@ draws: computing a response must not create a figure.
 from __future__ import annotations
 
 import math
+import warnings
 
 import control
 import numpy as np
@@ -179,6 +180,23 @@ def test_nyquist_count_survives_an_ill_conditioned_realisation(point):
     N, P, Z = nyquist_encirclements(L)
     assert Z == _closed_loop_unstable(L) == 2
     assert P == _open_loop_unstable(L) and N == Z - P
+
+
+@pytest.mark.parametrize("point", ["ax", "ay"])
+def test_nyquist_count_of_a_loop_reading_the_estimators(point):
+    """With the estimators the position loops have five integrators, three of them split
+    by round-off to a 1.2e-5 rad/s triangle: an indentation inside that spread counted
+    one encirclement of -1 (Z = 1) for a stable closed loop.  Against the closed loop's
+    eigenvalues."""
+    from qarm_ctrl.design import Design
+
+    L = Design.paper("hover").replace("digital.estimation", "estimators").loop(point)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")          # no "count disagrees" warning either
+        N, P, Z = nyquist_encirclements(L)
+    assert Z == _closed_loop_unstable(L) == 0
+    # (the open-loop eigenvalue at +1.2e-5 is one of the split integrators: P = 0)
+    assert P == 0 and N == Z - P
 
 
 def test_nyquist_count_independent_of_indent_radius():

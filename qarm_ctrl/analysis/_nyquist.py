@@ -156,7 +156,13 @@ def contour(loop: _Loop, indent_radius=None) -> Contour:
         return float(ladder[trusted(loop, ladder, lambda r: centre + r * np.exp(1j * th))])
 
     if indent_radius is None:
-        eps0 = radius_for(0j, _INDENT_FACTOR * min(fmin, clearance(0j)))
+        # Poles snapped to the origin as integrators lie within the integrator tolerance
+        # of it but not on it (a k-fold root splits like tol**(1/k): 1e-5 rad/s for three
+        # with the estimators); an arc inside that spread sees the split poles, not the
+        # k integrators the count assumes, and both evaluations of L agree on the wrong
+        # value.  The indentation keeps ten spreads clear of them.
+        spread = float(np.max(np.abs(loop._corr_p), initial=0.0))
+        eps0 = radius_for(0j, max(_INDENT_FACTOR * min(fmin, clearance(0j)), 10.0 * spread))
     else:
         eps0 = _positive(indent_radius, "indent_radius [rad/s]")
     # pieces: (is_arc, centre, radius, u0, u1); u = log(w) on the axis, angle on an arc.
