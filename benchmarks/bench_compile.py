@@ -19,7 +19,10 @@ times are steadier).
 With ``--baseline OLD --baseline-cache OLD_CACHE --cache CACHE --runs N`` it compares
 instead the warm run times of this tree with those of an older checkout OLD (both
 caches compiled first by a ``--cache`` run): realistic-hover and the paper's hover-arm,
-200 s each, medians, minima and the ratio, child processes alternating.
+200 s each, medians, minima and the ratio, child processes alternating; each run timed
+both by the wall clock (``time.perf_counter``, what a user waits, and what the other
+jobs on a shared machine stretch) and by the process's CPU time (``time.process_time``,
+steadier under load: it does not count the time the process waits for a core).
 """
 
 from __future__ import annotations
@@ -83,14 +86,15 @@ def child_runs(rounds: int) -> None:
     design = Design.from_toml(ROOT / "designs" / "realistic-hover.toml")
     cases = {"realistic-hover 200 s": lambda: design.simulate("realistic-hover"),
              "hover-arm 200 s (paper, dob)": lambda: simulate("hover-arm", controller="dob")}
-    out: dict[str, list[float]] = {k: [] for k in cases}
+    out: dict[str, dict[str, list[float]]] = {k: {"wall": [], "cpu": []} for k in cases}
     for run in cases.values():
         run()
     for _ in range(rounds):
         for name, run in cases.items():
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             run()
-            out[name].append(time.perf_counter() - t0)
+            out[name]["cpu"].append(time.process_time() - c0)
+            out[name]["wall"].append(time.perf_counter() - t0)
     print(json.dumps(out))
 
 
@@ -107,18 +111,21 @@ def run_child(cache: str, root: Path = ROOT, runs: int = 0) -> dict:
 def compare_runs(baseline: Path, base_cache: str, cache: str, rounds: int) -> None:
     """Warm run medians of this tree and of ``baseline`` (a checkout of the code before),
     alternating child processes so that both see the same load."""
-    times: dict[str, dict[str, list[float]]] = {"before": {}, "after": {}}
+    times: dict[str, dict[str, dict[str, list[float]]]] = {"before": {}, "after": {}}
     for _ in range(2):
         for label, root, c in (("before", baseline, base_cache), ("after", ROOT, cache)):
             for name, ts in run_child(c, root, rounds).items():
-                times[label].setdefault(name, []).extend(ts)
+                per = times[label].setdefault(name, {"wall": [], "cpu": []})
+                for clock in per:
+                    per[clock].extend(ts[clock])
     print(f"warm runs, {2 * rounds} per case and tree (two alternating child processes "
-          "each):")
+          "each); wall = time.perf_counter, cpu = time.process_time:")
     for name in times["after"]:
-        b, a = statistics.median(times["before"][name]), statistics.median(times["after"][name])
-        print(f"  {name:30s} before median {b:.3f} s (min {min(times['before'][name]):.3f})  "
-              f"after median {a:.3f} s (min {min(times['after'][name]):.3f})  "
-              f"after/before {a / b:.3f}")
+        for clock in ("wall", "cpu"):
+            bt, at = times["before"][name][clock], times["after"][name][clock]
+            b, a = statistics.median(bt), statistics.median(at)
+            print(f"  {name:30s} {clock:4s} before median {b:.3f} s (min {min(bt):.3f})  "
+                  f"after median {a:.3f} s (min {min(at):.3f})  after/before {a / b:.3f}")
 
 
 def main() -> None:

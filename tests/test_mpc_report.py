@@ -154,6 +154,9 @@ def test_realistic_rows_are_the_design_files_runs(built):
     for row, r in zip(t.rows, (r_pid, r_mpc), strict=True):
         assert float(row[j]) == pytest.approx(r.metrics["rms_x_error"], rel=1e-3)
     assert [r[t.header.index("diverged")] for r in t.rows] == ["no", "no"]
+    # the time column is the runs' wall clock, labelled so (review 2, finding 9)
+    assert "wall [s]" in t.header and "run [s]" not in t.header
+    assert all(float(r[t.header.index("wall [s]")]) > 0 for r in t.rows)
 
 
 def test_bad_mpc_spec_names_the_key():

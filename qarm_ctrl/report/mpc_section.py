@@ -137,7 +137,10 @@ def realistic_runs(designs, scenario="realistic-hover", *,
     -------
     list of dict
         ``{"design", "controller", "reads", "tau_m", "metrics", "diverged", "wall_s",
-        "mpc"}`` per design; ``"mpc"`` the counters (None for a PID design).
+        "mpc"}`` per design; ``"wall_s"`` the wall-clock seconds of the whole
+        ``Design.simulate`` call (``time.perf_counter``: on a shared machine it grows with
+        the load, it is not the run's CPU time); ``"mpc"`` the counters (None for a PID
+        design).
     """
     from qarm_ctrl.design import Design
 
@@ -392,7 +395,7 @@ def mpc_blocks(comp: MPCComparison) -> list:
             "sensors and estimators (the MPC reading the estimates at its samples)",
             ("design", "controller", "reads", "tau_m [s]", "RMS x [m]", "RMS y [m]",
              "RMS z [m]", "max pitch [deg]", "max roll [deg]", "RMS torque [N m]",
-             "diverged", "run [s]"), rrows, size="wide", table_id="tab-mpc-realistic"))
+             "diverged", "wall [s]"), rrows, size="wide", table_id="tab-mpc-realistic"))
     crows = []
     for sc, per in comp.runs.items():
         for lab in LABELS:
