@@ -1,11 +1,12 @@
 """Every sensor's noise as the compiled engine samples it inside the loop with the
 estimators (issue 12 item 2): the recorded measurement minus the truth (from the
-recorded states, the scenario's joint angle and the model's own state derivative) has
-sigma = n sqrt(f_s/2) for the inertial sensors (one-sided density n), the specified sigma
-per sample for the position fix and the heading, and Delta/sqrt(12) for the encoder's
-quantisation of a turning joint -- within 4 standard errors of each estimate -- and the
-errors do not move with the integrator's tolerances or the output grid.  (The gyro's
-sigma is checked in tests/test_sim_estimators.py.)"""
+recorded states, the scenario's joint angle and the model's own state derivative) is the
+suite's pre-drawn stream at the samples taken (1e-12), whose sigma -- n sqrt(f_s/2) for
+the inertial sensors (one-sided density n), the specified sigma per sample for the
+position fix and the heading -- is checked on long draws without simulation; the
+encoder's quantisation of a turning joint has Delta/sqrt(12); and the errors do not move
+with the integrator's tolerances or the output grid.  (The gyro's sigma is checked in
+tests/test_sim_estimators.py.)"""
 
 import math
 
@@ -69,27 +70,43 @@ def _errors(r, keep, k):
     return {"accel": acc, "heading": head, "position": fix, "encoder": enc}
 
 
-def test_every_sensors_noise_in_the_loop_has_its_specified_sigma(runs):
+def test_the_errors_in_the_loop_are_the_pre_drawn_streams(runs):
+    """The recorded errors are the suite's pre-drawn streams (SensorSuite.stream, same
+    seed) at the samples the loop took, to 1e-12: the accelerometer's white + bias at
+    every tick, the heading's at every 20th, the fix's taken 10 ticks before it arrives."""
     (r, keep, k), _ = runs
     e = _errors(r, keep, k)
-    # accelerometer: the white part (the stream's bias walk removed), sigma = n sqrt(fs/2)
-    bias = SUITE.stream("accel", DURATION).bias[k[1:]]
-    white = e["accel"] - bias
-    sigma = white_noise_std(SUITE.accel.noise_density, SUITE.accel.rate)
-    assert abs(white.std() / sigma - 1.0) < 4.0 / math.sqrt(2 * white.size)
-    # position fix: sigma per fix, horizontal and vertical
-    h, v = e["position"][:, :2], e["position"][:, 2]
-    assert abs(h.std() / SUITE.position.noise_horizontal - 1.0) < 4.0 / math.sqrt(2 * h.size)
-    assert abs(v.std() / SUITE.position.noise_vertical - 1.0) < 4.0 / math.sqrt(2 * v.size)
-    # heading: sigma per sample
-    assert abs(e["heading"].std() / SUITE.heading.noise - 1.0) < 4.0 / math.sqrt(
-        2 * e["heading"].size)
+    acc = SUITE.stream("accel", DURATION)
+    assert np.max(np.abs(e["accel"] - acc.errors[k[1:]])) < 1e-12
+    heading = SUITE.stream("heading", DURATION)
+    j = k[k % 20 == 0] // 20
+    assert j.size == 151 and np.max(np.abs(e["heading"] - heading.errors[j])) < 1e-12
+    fix = SUITE.stream("position", DURATION)
+    arrive = k[(k >= 10) & (k % 10 == 0)]
+    assert np.max(np.abs(e["position"] - fix.errors[(arrive - 10) // 10])) < 1e-12
     # encoder: uniform on [-D/2, D/2) for a turning joint: sigma = D/sqrt(12); the
     # relative standard error of a uniform sample's std is sqrt(0.2/N) (kurtosis 1.8)
     lsb = SUITE.encoder.lsb
     enc = e["encoder"]
     assert np.all((enc >= -lsb / 2 - 1e-12) & (enc < lsb / 2 + 1e-12))
     assert abs(enc.std() / (lsb / math.sqrt(12)) - 1.0) < 4.0 * math.sqrt(0.2 / enc.size)
+
+
+def test_the_streams_have_their_specified_sigma():
+    """Long draws of the same streams, no simulation: the accelerometer's white part has
+    sigma = n sqrt(fs/2), the fix and the heading their sigma per sample, within 4
+    standard errors of the sample std (sqrt(1/(2N)) relative for a Gaussian: 1.3 % for
+    the 1e5-sample heading)."""
+    acc = SUITE.stream("accel", 100.0)
+    sigma = white_noise_std(SUITE.accel.noise_density, SUITE.accel.rate)
+    assert abs(acc.white.std() / sigma - 1.0) < 4.0 / math.sqrt(2 * acc.white.size)
+    fix = SUITE.stream("position", 1000.0).errors
+    h, v = fix[:, :2], fix[:, 2]
+    assert abs(h.std() / SUITE.position.noise_horizontal - 1.0) < 4.0 / math.sqrt(2 * h.size)
+    assert abs(v.std() / SUITE.position.noise_vertical - 1.0) < 4.0 / math.sqrt(2 * v.size)
+    head = SUITE.stream("heading", 2000.0).errors
+    assert head.size == 100_001
+    assert abs(head.std() / SUITE.heading.noise - 1.0) < 4.0 / math.sqrt(2 * head.size)
 
 
 def test_the_errors_do_not_depend_on_the_integrator_or_the_output_grid(runs):

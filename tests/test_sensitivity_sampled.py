@@ -119,3 +119,20 @@ def test_a_continuous_design_reading_the_estimators_is_analysed_with_them():
     Lw = C[0] @ X[:, :, 0].T + D[0, 0]
     assert r.Ms == pytest.approx(1 / np.abs(1 + Lw).min(), rel=1e-6)
     assert abs(r.Ms - loop_sensitivities("ay", design=Design.paper("hover")).Ms) > 1e-3
+
+
+def test_stability_is_judged_as_the_margins_judge_it(monkeypatch):
+    """The sampled loop's `stable` is sampled_stability's (the margins' rule, poles
+    within ZPLANE_TOLERANCE of the unit circle marginal), not |z| < 1: widen the
+    tolerance past the 500 Hz loop's largest |z| and the loop is reported not stable."""
+    import qarm_ctrl.analysis.sampled as sampled_mod
+
+    d = Design.paper("hover").replace("digital.attitude_rate", RATE)
+    r = loop_sensitivities("ax", design=d, omega=[1.0, 2.0])
+    assert r.stable and math.isfinite(r.Ms)
+    rho = float(np.abs(r.closed_loop_poles).max())
+    assert rho < 1.0
+    monkeypatch.setattr(sampled_mod, "ZPLANE_TOLERANCE", 1.0 - rho * (1 - 1e-6))
+    assert not sampled_mod.sampled_stability(r.closed_loop_poles, r.dt)[0]
+    r2 = loop_sensitivities("ax", design=d, omega=[1.0, 2.0])
+    assert not r2.stable and math.isnan(r2.Ms)
