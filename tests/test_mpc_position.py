@@ -173,3 +173,44 @@ def test_shipped_position_design_file():
     assert MPCConfig(scope="position").kalman_disturbance_value == 1e-8
     assert MPCConfig().kalman_disturbance_value == 1e-4
     assert "kalman_disturbance" not in MPCConfig().to_dict()
+
+
+def _capped_run(fallback, n=20, steps=60):
+    """A 20 m step with OSQP capped at ``n`` iterations: (set points, stats, log)."""
+    h = PositionMPC(MPCConfig(max_iter=n, eps_abs=1e-4, eps_rel=1e-4, polish=False,
+                              fallback=fallback, tilt_max=math.radians(20.0)),
+                    osqp_settings={"check_termination": 1})
+    log, solve = [], h._solver.solve
+
+    def logged(**kw):
+        r = solve(**kw)
+        log.append((int(r.info.iter), r.info.status_val))
+        return r
+
+    h._solver.solve = logged
+    x, U = np.zeros(6), []
+    for k in range(steps):
+        s = np.zeros(14)
+        s[0:3], s[6:9] = x[0:3], x[3:6]
+        out = h(k * 0.01, s, np.array([20.0, 0.0, 5.0, 0.0, 0.0, 0.0, 0.0]))
+        du = np.array([out[0] - h.T_trim, out[1], out[2]])
+        U.append(du)
+        x = h.A @ x + h.B @ du
+    return h, np.array(U), log
+
+
+def test_capped_position_steps_are_fallbacks_within_the_bounds():
+    # Every step stopped at the cap (OSQP's own count) is a fallback, including those
+    # OSQP reports "solved inaccurate"; the applied thrust and set points stay within
+    # their bounds on every path; fallback = "iterate" is honoured (not the law's run).
+    import osqp
+
+    inacc = osqp.SolverStatus.OSQP_SOLVED_INACCURATE
+    runs = {}
+    for fb in ("law", "iterate"):
+        h, U, log = _capped_run(fb)
+        assert sum(s == inacc for _, s in log) > 5                 # the case is exercised
+        assert h.stats.fallback == h.stats.cap_hits == sum(it >= 20 for it, _ in log) == 60
+        assert np.all(U >= h.u_lo - 1e-12) and np.all(U <= h.u_hi + 1e-12)
+        runs[fb] = U
+    assert np.abs(runs["law"] - runs["iterate"]).max() > 1e-3

@@ -158,3 +158,42 @@ def test_warm_start_cuts_the_iterations(mpc):
         mpc.step(x, position=(0.0, 0.0, 0.0))
         its.append(mpc.last_info["iterations"])
     assert its[-1] <= its[0]
+
+
+def test_a_cap_hit_is_a_counted_fallback_and_the_rotor_limits_hold():
+    # OSQP 1.1.3 reports "solved inaccurate" when it stops at max_iter with residuals
+    # within 10 eps: such a step must be a fallback (counted from OSQP's own log: every
+    # step stopped at the cap without "solved", or not solved at all), and the applied
+    # rotor speeds (the mixer's unsaturated inverse) never beyond their limits.
+    import osqp
+
+    from qarm_ctrl.controller.mixer import mix
+
+    n = 50
+    m = MPC(MPCConfig(max_iter=n, eps_abs=1e-4, eps_rel=1e-4, polish=False,
+                      tilt_max=math.radians(30.0)), osqp_settings={"check_termination": 1})
+    a = simulate_linear(m, 80, position=(20.0, 0.0, 0.0))
+    ok, inacc = osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE
+    log = [(it, s) for (_, it, *_r, s) in m.qp_log]
+    st = a["stats"]
+    assert sum(it >= n and s == inacc for it, s in log) > 10     # the case is exercised
+    assert st["fallback"] == sum(s != ok and (it >= n or s != inacc) for it, s in log)
+    assert st["cap_hits"] == sum(it >= n for it, _ in log)
+    assert st["inaccurate"] == sum(s == inacc for _, s in log)
+    w2 = np.array([mix(u, m.params, saturate=False).omega for u in a["u"]]) ** 2
+    lo, hi = np.array(m.omega_limits) ** 2
+    assert w2.max() <= hi * (1 + 1e-12) and w2.min() >= lo - 1e-12 * hi
+
+
+def test_solved_steps_keep_the_rotor_limits_exactly():
+    # A solved step at eps 1e-4 exceeds the box by about eps (1.1e-5 of omega_max^2
+    # here before the projection): the applied speeds are projected onto the limits.
+    from qarm_ctrl.controller.mixer import mix
+
+    m = MPC(MPCConfig(eps_abs=1e-4, eps_rel=1e-4, polish=False))
+    zsign = -1.0 if m.model.B[STATES.index("z"), 0] < 0 else 1.0
+    a = simulate_linear(m, 60, position=(0.0, 0.0, 10.0 * zsign))
+    w2 = np.array([mix(u, m.params, saturate=False).omega for u in a["u"]]) ** 2
+    hi = m.omega_limits[1] ** 2
+    assert a["stats"]["rotor_active"] > 5 and w2.max() <= hi * (1 + 1e-12)
+    assert w2.max() >= hi * (1 - 1e-9)                     # on the limit, not inside it

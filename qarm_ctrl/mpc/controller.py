@@ -31,9 +31,11 @@ the tilt limit is soft, so the QP is always feasible.  With ``config.shortcut`` 
 unconstrained solution is evaluated first in closed form (:meth:`MPC._build_unconstrained`)
 and OSQP is called only when a limit would bind over the horizon (docs/mpc.md §6).
 A step whose tilt slack is used is counted (``soft``); a step OSQP does not solve
-(iteration limit) falls back, with the rotor speeds clipped, to the LTI law
-(``config.fallback = "law"``) or to OSQP's last iterate (``"iterate"``), and is
-counted (``fallback``).
+(its status, or the iteration limit reached whatever the status) falls back to the LTI
+law (``config.fallback = "law"``) or to OSQP's last iterate (``"iterate"``), and is
+counted (``fallback``; ``cap_hits`` for the iteration limit).  The applied rotor speeds
+are clipped to their limits on every step (a solved step can exceed them by about the
+tolerance).
 """
 
 from __future__ import annotations
@@ -46,6 +48,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from qarm_ctrl.linear.trim import hover_trim
+from qarm_ctrl.mpc._osqp import outcome, setup_osqp
 from qarm_ctrl.mpc.config import MPCConfig
 from qarm_ctrl.mpc.model import STATES, PredictionModel, prediction_model, zoh
 from qarm_ctrl.params import ControllerGains, QuadArmParams, gains_preset
@@ -103,13 +106,21 @@ class LTILaw:
 
 @dataclass
 class MPCStats:
-    """What the MPC did over a run (counted per step)."""
+    """What the MPC did over a run (counted per step).
+
+    ``fallback`` counts the QP steps not solved (OSQP's status, or its iteration cap
+    reached whatever the status); ``cap_hits`` those stopped at ``max_iter`` (all of
+    them fallbacks); ``inaccurate`` those OSQP reported ``solved inaccurate`` (applied
+    only below the cap).  The applied rotor speeds are clipped to their limits on every
+    step.
+    """
 
     steps: int = 0
     qp_solves: int = 0
     soft: int = 0
     fallback: int = 0
     inaccurate: int = 0
+    cap_hits: int = 0
     tilt_active: int = 0
     rotor_active: int = 0
     max_slack: float = 0.0
@@ -223,8 +234,6 @@ class MPC:
     def __init__(self, config: MPCConfig | None = None, params: QuadArmParams | None = None,
                  *, gains: ControllerGains | str | None = None, controller_config=None,
                  osqp_settings: dict | None = None):
-        import osqp
-
         from qarm_ctrl.controller.config import ControllerConfig
 
         cfg = config or MPCConfig()
@@ -316,13 +325,8 @@ class MPC:
         self._q[self._is0:] = rho
         self._Pqp, self._Aqp = Pqp, Aqp
         self._set_bounds(np.zeros(nx), np.zeros(nx), np.zeros(nu))
-        self._solver = osqp.OSQP()
-        settings = {"eps_abs": cfg.eps_abs, "eps_rel": cfg.eps_rel, "max_iter": cfg.max_iter,
-                    "polishing": cfg.polish, "warm_starting": True, "verbose": False,
-                    **(osqp_settings or {})}
-        self._solver.setup(Pqp, self._q, Aqp, self._l, self._u, **settings)
-        self._ok = {osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE}
-        self._inacc = osqp.SolverStatus.OSQP_SOLVED_INACCURATE
+        self._solver, self._max_iter = setup_osqp(Pqp, self._q, Aqp, self._l, self._u, cfg,
+                                                  osqp_settings)
         self.reset()
 
     def _build_unconstrained(self, A, B, Q, P, K, N, Ts) -> None:
@@ -482,7 +486,7 @@ class MPC:
             lo, hi = self._w2
             if np.any(w2 <= lo * (1 + 1e-6) + 1e-9) or np.any(w2 >= hi * (1 - 1e-6)):
                 st.rotor_active += 1
-            if not solved:
+            if np.any(w2 < lo) or np.any(w2 > hi):   # never beyond the hard limits
                 u_dev = np.linalg.solve(self._M, np.clip(w2, lo, hi) - self._s0)
         if self.estimator is not None:
             est = self.estimator
@@ -514,11 +518,13 @@ class MPC:
         self.qp_log.append((st.steps - 1, int(res.info.iter), float(res.info.solve_time),
                             float(res.info.polish_time), float(res.info.update_time),
                             int(status)))
-        if status in self._ok:
+        solved, inaccurate, cap_hit = outcome(res, self._max_iter)
+        st.inaccurate += inaccurate
+        st.cap_hits += cap_hit
+        iters = int(res.info.iter)
+        if solved:
             du = res.x[self._iu0:self._iu0 + nu]
             slack = float(np.max(res.x[self._is0:], initial=0.0))
-            if status == self._inacc:
-                st.inaccurate += 1
             if slack > 1e-6 * cfg.tilt_max:
                 st.soft += 1
                 st.max_slack = max(st.max_slack, slack)
@@ -526,17 +532,16 @@ class MPC:
             ang = ang + (x_s + self.x_trim)[[_IPHI, _ITHETA]]
             if np.max(np.abs(ang)) >= cfg.tilt_max * (1 - 1e-4):
                 st.tilt_active += 1
-            iters = res.info.iter
-        else:          # fallback (counted), rotor speeds clipped by step()
+        else:          # fallback (counted; a cap hit whatever the status), clipped by step()
             st.fallback += 1
-            slack, iters = float("nan"), res.info.iter
+            slack = float("nan")
             x_it = res.x
             if (cfg.fallback == "iterate" and x_it is not None
                     and np.all(np.isfinite(x_it[self._iu0:self._iu0 + nu]))):
                 du = x_it[self._iu0:self._iu0 + nu]     # OSQP's last ADMM iterate
             else:
                 du = -self.K @ dx0                      # the LTI law
-        return du, status, slack, iters, status in self._ok
+        return du, status, slack, iters, solved
 
     # -- one definition, two uses ------------------------------------------------------
     def lti_law(self) -> LTILaw:

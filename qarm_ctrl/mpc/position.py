@@ -35,6 +35,7 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
+from qarm_ctrl.mpc._osqp import outcome, setup_osqp
 from qarm_ctrl.mpc.config import KALMAN_DISTURBANCE, MPCConfig
 from qarm_ctrl.mpc.model import STATES, prediction_model, zoh
 
@@ -122,7 +123,6 @@ class PositionMPC:
     def __init__(self, config: MPCConfig | None = None, params=None, *, Q=None, R=None,
                  kalman_disturbance: float | None = None, gains=None,
                  controller_config=None, osqp_settings: dict | None = None):
-        import osqp
 
         from qarm_ctrl.controller.config import ControllerConfig
         from qarm_ctrl.params import QuadArmParams, gains_preset
@@ -203,12 +203,8 @@ class PositionMPC:
         self._nX, self._nU = nX, nU
         self._l, self._u = np.zeros(Aqp.shape[0]), np.zeros(Aqp.shape[0])
         self._q = np.zeros(nX + nU)
-        self._solver = osqp.OSQP()
-        settings = {"eps_abs": cfg.eps_abs, "eps_rel": cfg.eps_rel, "max_iter": cfg.max_iter,
-                    "polishing": cfg.polish, "warm_starting": True, "verbose": False,
-                    **(osqp_settings or {})}
-        self._solver.setup(Pqp, self._q, Aqp, self._l, self._u, **settings)
-        self._ok = {osqp.SolverStatus.OSQP_SOLVED, osqp.SolverStatus.OSQP_SOLVED_INACCURATE}
+        self._solver, self._max_iter = setup_osqp(Pqp, self._q, Aqp, self._l, self._u, cfg,
+                                                  osqp_settings)
         self._Aqp = Aqp
         self.rate = 1.0 / cfg.sample_time
         self.computation_delay = False
@@ -221,7 +217,9 @@ class PositionMPC:
         #: The counters as the whole-cascade MPC's (:class:`~qarm_ctrl.mpc.MPCStats`):
         #: ``tilt_active`` counts the steps whose first roll or pitch set point is on its
         #: bound, ``rotor_active`` those whose thrust is on the rotors' collective range
-        #: (``soft`` and ``inaccurate`` stay 0: the bounds are hard).
+        #: (``soft`` stays 0: the bounds are hard; ``fallback``, ``cap_hits`` and
+        #: ``inaccurate`` as there, the applied set points clipped to the bounds on every
+        #: step).
         self.stats = MPCStats()
         self.solve_times: list[float] = []
         self.solve_cpu_times: list[float] = []
@@ -277,11 +275,21 @@ class PositionMPC:
                     q[nx * k:nx * (k + 1)] = -2 * (self.P if k == N else self.Q) @ dr
             self._solver.update(q=q, l=l, u=u)
             res = self._solver.solve(raise_error=False)
-            if res.info.status_val in self._ok:
+            solved, inaccurate, cap_hit = outcome(res, self._max_iter)
+            st.inaccurate += inaccurate
+            st.cap_hits += cap_hit
+            x_it = res.x
+            if solved:
                 du = res.x[self._iu0:self._iu0 + nu]
-            else:
+            else:       # fallback (counted; a cap hit whatever the status)
                 st.fallback += 1
-                du = np.clip(-self.K @ dx0, self.u_lo - u_s, self.u_hi - u_s)
+                if (cfg.fallback == "iterate" and x_it is not None
+                        and np.all(np.isfinite(x_it[self._iu0:self._iu0 + nu]))):
+                    du = x_it[self._iu0:self._iu0 + nu]     # OSQP's last ADMM iterate
+                else:
+                    du = -self.K @ dx0                      # the LTI law
+            # Never beyond the hard bounds (a solved step can exceed them by ~eps).
+            du = np.clip(du, self.u_lo - u_s, self.u_hi - u_s)
             uu = du + u_s
             if uu[0] <= self.u_lo[0] + 1e-6 or uu[0] >= self.u_hi[0] - 1e-6:
                 st.rotor_active += 1
