@@ -27,11 +27,13 @@ The load average is printed before and after (2 cores shared by several sessions
     python benchmarks/bench_mpc.py --realism       # and the realism scenarios (§8)
     python benchmarks/bench_mpc.py --campaigns [--samples 16] [--duration 40] [--workers 2]
                                                    # yields on the shipped campaigns (§11)
-    python benchmarks/bench_mpc.py --constrained [--rounds 2] [--options osqp|fallback|polish]
+    python benchmarks/bench_mpc.py --constrained [--rounds 2]
+                                   [--options osqp|fallback|polish|chosen]
                                    [--tilt-only]   # solve time with the limits binding (§6);
                                                    # --options osqp: OSQP's own settings,
                                                    # fallback: an iteration cap;
-                                                   # polish: the cap, polish off
+                                                   # polish: the cap, polish off;
+                                                   # chosen: §6's real-time settings
 """
 
 import math
@@ -243,13 +245,18 @@ def constrained(rounds, options=None):
              {**e4, "max_iter": n, "fallback": "iterate"}, True, {}) for n in (50, 100)] + [
             ("polish off, max_iter 100, fallback iterate",
              {"polish": False, "max_iter": 100, "fallback": "iterate"}, True, {})]
+    elif options == "chosen":    # docs/mpc.md §6's real-time settings against the default
+        variants = [variants[0], (
+            "eps 1e-4, polish off, max_iter 50, fallback iterate",
+            {"eps_abs": 1e-4, "eps_rel": 1e-4, "polish": False, "max_iter": 50,
+             "fallback": "iterate"}, True, {})]
     simulate_mpc("hover-arm", MPC(base), duration=0.1)                # load caches
     print(f"\nSolve time with the limits active (augmented MPC, N = 20, 100 Hz, "
           f"{rounds} rounds); {_load()}")
     head = (f"{'scenario':6s} {'setting':34s} {'cpu med':>7s} {'p99':>6s} {'worst':>6s} "
             f"{'wall med':>8s} {'p99':>6s} {'worst':>6s} [ms] {'QP/steps':>9s} "
             f"{'iter med':>8s} {'p99':>5s} {'max':>5s} {'polish%':>7s} {'soft':>4s} "
-            f"{'fallbk':>6s} {'pitch':>6s} {'rotor':>6s} {'dpitch':>7s}")
+            f"{'fallbk':>6s} {'cap':>4s} {'inacc':>5s} {'pitch':>6s} {'rotor':>6s} {'dpitch':>7s}")
     scenarios = (("tilt", tilt),) if "--tilt-only" in sys.argv else (("tilt", tilt),
                                                                      ("rotor", rotor))
     for sc_name, sc in scenarios:
@@ -284,7 +291,8 @@ def constrained(rounds, options=None):
                   f"{c.max():6.2f} {np.median(w):8.3f} {np.percentile(w, 99):6.2f} "
                   f"{w.max():6.2f}      {i['qp_solves']:4d}/{i['steps']:<4d} "
                   f"{np.median(it):8.0f} {np.percentile(it, 99):5.0f} {it.max():5.0f} "
-                  f"{share:7.1f} {i['soft']:4d} {i['fallback']:6d} "
+                  f"{share:7.1f} {i['soft']:4d} {i['fallback']:6d} {i['cap_hits']:4d} "
+                  f"{i['inaccurate']:5d} "
                   f"{np.abs(pitch).max():6.2f} {rotor_peak:6.1f} "
                   f"{np.abs(pitch - ref_pitch[:pitch.size]).max():7.3f}"
                   + (f"  diverged at {r.diverged_at:.2f} s" if r.diverged else ""))

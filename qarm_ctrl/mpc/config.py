@@ -100,9 +100,10 @@ _DOC = {
     "q1": ("rad", "arm angle of the prediction model's linearisation"),
     "eps_abs": ("-", "OSQP absolute tolerance"),
     "eps_rel": ("-", "OSQP relative tolerance"),
-    "max_iter": ("-", "OSQP iteration limit per step (reaching it: the counted fallback)"),
-    "fallback": ("-", "at max_iter: law (the LTI law) | iterate (OSQP's last iterate); "
-                      "rotor speeds clipped"),
+    "max_iter": ("-", "OSQP iteration limit per step (reaching it without 'solved': a "
+                      "counted fallback)"),
+    "fallback": ("-", "a fallback step applies: law (the LTI law) | iterate (OSQP's last "
+                      "iterate); applied rotor speeds always clipped"),
     "polish": ("-", "OSQP solution polishing"),
     "shortcut": ("-", "closed-form step when no limit binds (exact; OSQP otherwise)"),
 }
@@ -160,12 +161,15 @@ class MPCConfig:
     eps_abs, eps_rel : float
         OSQP tolerances.
     max_iter : int
-        OSQP iteration limit per step; reaching it is a fallback (counted).
+        OSQP iteration limit per step; a step stopped there is a fallback (counted in
+        ``fallback`` and ``cap_hits``) unless OSQP reports "solved" ("solved
+        inaccurate" at the cap is a fallback).
     fallback : {"law", "iterate"}
-        What a step applies when OSQP stops at ``max_iter`` (the rotor speeds then
-        clipped to their limits): the unconstrained LTI law (default), or OSQP's last
-        ADMM iterate, which respects the limits approximately where the law ignores
-        them (docs/mpc.md §6).
+        What a fallback step applies, in both scopes: the unconstrained LTI law
+        (default), or OSQP's last ADMM iterate, which respects the limits approximately
+        where the law ignores them (docs/mpc.md §6).  The applied rotor speeds (the
+        position scope: thrust and set points) are clipped to their limits on every
+        step.
     polish : bool
         OSQP's solution polishing (one more factorisation per step: the active set's
         exact solution; needed for the LTI-law match to 1e-6 on the lightly weighted
