@@ -166,3 +166,9 @@ def test_bad_mpc_spec_names_the_key():
         ReportDefinition.from_toml_string('[mpc]\narm_angles_deg = []\n')
     with pytest.raises(ValueError, match=r"mpc\.realistic = 'x\.toml': must be a list"):
         ReportDefinition.from_toml_string('[mpc]\nrealistic = "x.toml"\n')
+    # A missing design file is refused when the definition is read, not at the end of
+    # the section's build.
+    with pytest.raises(ValueError, match=r"mpc\.realistic: no design file \['designs/no"):
+        ReportDefinition.from_toml_string(
+            '[mpc]\nrealistic = ["designs/realistic-hover.toml", "designs/no.toml"]\n')
+    assert MPCSpec(realistic=REALISTIC).realistic == REALISTIC

@@ -337,7 +337,8 @@ class MPCSpec:
     ``scenarios`` are flown for ``duration`` seconds each (the scenario's own when
     absent); the margins are the worst over ``arm_angles_deg``; ``campaigns`` names
     campaign result folders (``qarm-ctrl campaign``, relative to the working directory)
-    whose yields are shown; ``realistic`` names design files (e.g.
+    whose yields are shown; ``realistic`` names design files (relative to the working
+    directory, each checked to exist here; e.g.
     ``designs/realistic-hover.toml`` and ``designs/mpc-realistic-hover.toml``), each
     flown with its own controller, vehicle, sensors and estimators on
     ``realistic_scenario`` (docs/mpc.md, section 13).
@@ -361,6 +362,10 @@ class MPCSpec:
             object.__setattr__(self, key, tuple(v))
         if not self.scenarios:
             raise ValueError("mpc.scenarios = []: need at least one scenario")
+        missing = [f for f in self.realistic if not Path(f).is_file()]
+        if missing:
+            raise ValueError(f"mpc.realistic: no design file {missing} (paths relative to "
+                             f"the working directory {str(Path.cwd())!r})")
         if self.duration is not None:
             object.__setattr__(self, "duration", _positive(self.duration, "mpc.duration"))
         a = self.arm_angles_deg
