@@ -154,12 +154,48 @@ def test_mpc_sensitivity_is_one_plus_the_closed_loop(scope, point):
     np.testing.assert_allclose(s.S[::7], 1.0 + Gc[0], rtol=1e-7, atol=1e-9)
     np.testing.assert_allclose(s.T[::7], -Gc[0], rtol=1e-7, atol=1e-9)
     np.testing.assert_allclose(s.PS[::7], Gc[1], rtol=1e-7, atol=1e-12)
-    # M_s agrees with the survey's row at the hanging arm.
-    row = next(r for r in d.survey(arm_angles_deg=(-90.0,)).rows if r.point == point)
-    assert s.Ms == pytest.approx(row.ms, rel=1e-9)
     assert s.Ms >= np.abs(s.S).max() - 1e-12 and s.Mt >= np.abs(s.T).max() - 1e-12
     with pytest.raises(ValueError, match="point = 'ax'"):
         d.sensitivity("ax")
+
+
+def _reference_loop(mpc, point):
+    """``(P, K, L)``: python-control's loop of the whole-cascade MPC assembled here from
+    ``discrete_plant`` and ``lti_system`` (``u = K y``), broken at the input ``point``
+    with the other three inputs closed: ``S = 1 / (1 + L)``."""
+    import control
+
+    P, K = discrete_plant(mpc)[:, :4], lti_system(mpc)[:, :12]
+    j = P.input_labels.index(point)
+    E = np.eye(4)
+    E[j, j] = 0.0
+    others = control.feedback(P, control.ss([], [], [], E, dt=P.dt) * K, sign=1)
+    return P, K, -(K[j, :] * others[:, j])
+
+
+def _fr(sys, w):
+    import control
+
+    return np.asarray(control.frequency_response(sys, w).complex).ravel()
+
+
+@pytest.mark.parametrize("point", ["tau_y", "T"])
+def test_mpc_sensitivity_against_the_loop_assembled_here(point):
+    # S, PS and M_s against the loop broken at the point, built here with
+    # python-control's feedback (not the analysis's _open_loop): S = 1/(1 + L) to 1e-9,
+    # PS = y/d of feedback(P, K) to 1e-9 of its peak, M_s >= sup |S| on 20001 frequencies
+    # up to the Nyquist frequency and within 1e-6 of it (measured 1.7e-8 at tau_y).
+    import control
+
+    d = Design(controller="mpc").replace("mpc.disturbance", "augmented")
+    s = d.sensitivity(point)
+    P, K, L = _reference_loop(d.mpc_controller(), point)
+    j, y = P.input_labels.index(point), P.output_labels.index(s.output)
+    np.testing.assert_allclose(s.S, 1.0 / (1.0 + _fr(L, s.omega)), rtol=1e-9, atol=1e-12)
+    PS = _fr(control.feedback(P, K, sign=1)[y, j], s.omega)
+    assert np.abs(s.PS - PS).max() <= 1e-9 * np.abs(PS).max()
+    sup = np.abs(1.0 / (1.0 + _fr(L, np.linspace(1e-3, math.pi / P.dt, 20001)))).max()
+    assert sup - 1e-12 <= s.Ms <= sup * (1 + 1e-6)
 
 
 def test_the_mpc_reads_the_estimates():
@@ -185,7 +221,10 @@ def test_the_mpc_reads_the_estimates():
 
 
 def test_mpc_robustness_map_against_its_definitions():
-    # The map's nominal row is Design.margins at the axis's point; one sample of delay
+    # The map's nominal row against the loop broken at the point, assembled here
+    # (python-control's feedback): at the crossover wc = PM / DM |L| = 1 and
+    # arg L = PM - 180 deg (1e-9), the point's gain scaled by the upper gain margin puts
+    # a closed-loop pole on the unit circle (1e-9); one sample of delay
     # takes exactly one sample time off the delay margin (the same crossover, L z^-1);
     # its spectral radius is that of python-control's positive feedback of the scaled
     # plant (discrete_plant) and the law (lti_system), assembled here; an inertia that is
@@ -196,10 +235,15 @@ def test_mpc_robustness_map_against_its_definitions():
     m = d.robustness_map("pitch", ratios=(0.5, 1.0, 1.6))
     assert list(m.valid) == [False, True, True] and not m.stable[0].any()
     assert np.all(np.isnan(m.phase_margin[0]))
-    lm = d.margins("tau_y")
-    assert m.phase_margin[1, 0] == pytest.approx(min(lm.phase_margin), rel=1e-9)
-    assert m.delay_margin[1, 0] == pytest.approx(min(lm.delay_margin), rel=1e-9)
-    assert m.gain_margin_upper[1, 0] == pytest.approx(max(lm.gain_margin), rel=1e-9)
+    P, K, L = _reference_loop(d.mpc_controller(), "tau_y")
+    pm, dm, gu = m.phase_margin[1, 0], m.delay_margin[1, 0], m.gain_margin_upper[1, 0]
+    Lc = _fr(L, [math.radians(pm) / dm])[0]
+    assert abs(Lc) == pytest.approx(1.0, abs=1e-9)
+    assert math.degrees(np.angle(Lc)) + 180.0 == pytest.approx(pm, abs=1e-9)
+    Kg = np.eye(4)
+    Kg[P.input_labels.index("tau_y")] *= gu
+    cl = control.feedback(P, control.ss([], [], [], Kg, dt=P.dt) * K, sign=1)
+    assert np.abs(cl.poles()).max() == pytest.approx(1.0, abs=1e-9)
     np.testing.assert_allclose(m.delay_margin[1:, 0] - m.delay_margin[1:, 1], 0.01,
                                atol=1e-9)
     mpc = d.mpc_controller()
