@@ -121,6 +121,30 @@ def test_document_has_one_margin_row_per_design_against_its_own_requirements(com
     assert len(ids) == len(set(ids))
 
 
+def test_a_periodic_design_is_compared_by_its_exact_margins_not_overlaid():
+    """A multi-rate design has no frequency response at an attitude point (its loop is
+    periodic): its margins row is Design.margins' exact one (28.1 deg at 500/125 Hz,
+    not the single-rate 82 deg), and the overlays leave it out, saying so."""
+    from qarm_ctrl.report.document import FigureBlock, Paragraph, Table
+    from qarm_ctrl.tuning.compare_report import comparison_document
+    from qarm_ctrl.tuning.comparison import compare
+
+    m = PAPER.replace(**{"digital.attitude_rate": 500.0, "digital.position_rate": 125.0},
+                      name="paper-500-125")
+    doc = comparison_document(compare([PAPER, m], scenarios=()), arm_angles_deg=(-90.0,),
+                              points=("tau_y",))
+    blocks = [b for s in doc.sections for b in s.blocks]
+    (t,) = [b for b in blocks if isinstance(b, Table) and b.caption.startswith("Margins at")]
+    assert float(t.rows[1][4]) == pytest.approx(
+        min(m.margins("tau_y", HANGING).phase_margin), abs=0.051)
+    assert any(isinstance(b, Paragraph) and "Not overlaid" in b.text
+               and "`paper-500-125`" in b.text for b in blocks)
+    # (before: Design.sensitivity refused the periodic design's attitude point)
+    assert [b.caption for b in blocks if isinstance(b, FigureBlock) and "overlay" in b.caption
+            ] == ["Bode overlay at `tau_y`", "Nyquist overlay at `tau_y`",
+                  "Sensitivity overlay at `tau_y`"]
+
+
 @pytest.mark.parametrize("options, message", [
     ({"points": ("nope",)}, "unknown analysis point"),
     ({"arm_angles_deg": ()}, "at least one"),

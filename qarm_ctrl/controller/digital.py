@@ -249,6 +249,14 @@ class DigitalConfig:
         """The controller reads ``<state>_hat`` from the estimators."""
         return self.estimation == "estimators"
 
+    @property
+    def periodic(self) -> bool:
+        """The sampled loop is periodic, not time-invariant: multi-rate, or stepping the
+        estimators at the IMU rate.  Such a loop broken at a point has no frequency
+        response; its margins are the exact ones of
+        :mod:`qarm_ctrl.analysis.sampled` (docs/analysis.md §18)."""
+        return self.sampled and (self.multirate or self.uses_estimators)
+
     def rate(self, group: str) -> float:
         """The rate of a group [Hz]; 0 for a continuous-time controller.
 

@@ -164,16 +164,26 @@ def comparison_document(comparison, *, arm_angles_deg=COMPARE_ARM_ANGLES_DEG,
         f"Each analysis point with the arm at {angles[0]:g}°: the loop transfer of each "
         "design (every other loop closed), its Nyquist curve (radius compressed to "
         "2|L|/(1+|L|), so -1 and the unit circle stay in place) and its sensitivities.")]
-    for p in points:
-        loops = [d.loop(p, q1) for d in designs]
+    # A periodic sampled loop (multi-rate, or the estimators at the IMU rate) has no
+    # frequency response to overlay: its exact margins are in the tables above.
+    shown = [(d, n) for d, n in zip(designs, names, strict=True) if not d.digital.periodic]
+    if len(shown) < len(designs):
+        oblocks.append(Paragraph(
+            "Not overlaid (periodic sampled loop, no frequency response; its margins "
+            "above are the exact ones of the periodic loop): "
+            + ", ".join(f"`{n}`" for d, n in zip(designs, names, strict=True)
+                        if d.digital.periodic) + "."))
+    for p in points if shown else ():
+        loops = [d.loop(p, q1) for d, _ in shown]
+        labels = [n for _, n in shown]
         oblocks.append(FigureBlock(f"Bode overlay at `{p}`", bode_overlay_plot(
-            loops, names, title=f"{p}, arm {angles[0]:g}°").figure,
+            loops, labels, title=f"{p}, arm {angles[0]:g}°").figure,
             id=f"fig-bode-{p}"))
         oblocks.append(FigureBlock(f"Nyquist overlay at `{p}`", nyquist_overlay_plot(
-            loops, names, title=f"{p}, arm {angles[0]:g}°").figure,
+            loops, labels, title=f"{p}, arm {angles[0]:g}°").figure,
             id=f"fig-nyquist-{p}"))
         oblocks.append(FigureBlock(f"Sensitivity overlay at `{p}`", sensitivity_plot(
-            [d.sensitivity(p, q1) for d in designs], labels=names,
+            [d.sensitivity(p, q1) for d, _ in shown], labels=labels,
             title=f"{p}, arm {angles[0]:g}°").figure, id=f"fig-sensitivity-{p}"))
     sections.append(Section("overlays", "Loops overlaid", oblocks))
 
