@@ -150,8 +150,7 @@ def is_periodic(design: Design, sample_time: float = 0.0) -> bool:
     sample_time : float
         The explorer's sample time [s] (0: the design's own ``[digital]``).
     """
-    d = design.digital
-    return sample_time == 0 and d.sampled and (d.multirate or d.uses_estimators)
+    return sample_time == 0 and design.digital.periodic
 
 
 def _wiring_estimation(design: Design) -> dict:
