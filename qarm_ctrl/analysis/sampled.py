@@ -313,6 +313,11 @@ _NEAR_POLE = 1e-7
 _PENCIL_THIN = 10
 #: The few smallest local minima of a locus function refined (as allmargin's disk peaks).
 _REFINED_MINIMA = 3
+#: A grid-local minimum of |ln|lambda|| below this is searched for a grazing pair of
+#: unit-circle crossings inside its cells (:meth:`_LiftedLoop.phase_crossings`).
+_NEAR_CIRCLE = 0.05
+#: A closed-loop multiplier within this of the unit circle confirms a locus crossing.
+_CROSSING_CHECK = 1e-6
 
 
 class _LiftedLoop:
@@ -452,32 +457,76 @@ class _LiftedLoop:
         return np.unique(np.concatenate([theta, [0.0, math.pi]]))
 
     def grid_loci(self) -> tuple[np.ndarray, np.ndarray]:
-        """``(theta, loci)`` on :meth:`theta_grid` (next to the open loop's multipliers
-        every :data:`_PENCIL_THIN`-th point), computed once."""
+        r"""``(theta, loci)`` on :meth:`theta_grid` (next to the open loop's multipliers
+        every :data:`_PENCIL_THIN`-th point; rows without a finite locus dropped but the
+        ends), evaluated once and shared by the disk margin, :math:`M_s` and the phase
+        crossings."""
         if getattr(self, "_grid", None) is None:
             theta = self.theta_grid()
             lam = self.loci(theta, thin=_PENCIL_THIN)
             kept = ~np.all(np.isnan(lam), axis=1) | (theta == 0.0) | (theta == math.pi)
-            self._grid = (theta[kept], lam[kept])
+            self._grid = theta[kept], lam[kept]
         return self._grid
 
-    def phase_candidates(self) -> np.ndarray:
-        r"""Critical phases [rad] in :math:`(0, \pi]` read off the loci: where the number
-        of loci outside the unit circle changes between grid points, the argument of
-        the locus nearest it (a gain crossover of an LTI loop)."""
+    def phase_crossings(self) -> list[tuple[float, complex]]:
+        r"""``(theta, lambda)`` of every point where a characteristic locus crosses the
+        unit circle, :math:`|\lambda_i(e^{j\theta})| = 1`, :math:`0 \le \theta \le \pi`
+        (allmargin's gain crossovers, in the lifted loop's frequency).
+
+        On the loci of :meth:`grid_loci`, per rank :math:`k` the :math:`k`-th largest
+        finite modulus :math:`s_k(\theta)` (continuous between rows with as many finite
+        loci): each sign change of :math:`\ln s_k` between neighbouring rows is refined
+        by brentq (1e-14 rad); each grid-local minimum of :math:`|\ln s_k|` below
+        :data:`_NEAR_CIRCLE` without a sign change beside it is minimised
+        (bounded, 1e-13 rad) and, if it reaches the circle, split into its two
+        crossings (a locus that grazes the circle inside one cell).
+        """
         theta, lam = self.grid_loci()
-        with np.errstate(invalid="ignore"):
-            mod = np.abs(lam)
-            count = np.sum(mod > 1.0, axis=1)
+        if not theta.size:
+            return []
+        mod = np.abs(lam)
+        nfin = np.sum(np.isfinite(mod), axis=1)
+        s = -np.sort(-np.where(np.isfinite(mod), mod, 0.0), axis=1)
+        with np.errstate(divide="ignore"):
+            g = np.log(s)
+
+        def rank(k):
+            def fun(t):
+                m = np.abs(self.loci(np.array([t]))[0])
+                m = -np.sort(-np.where(np.isfinite(m), m, 0.0))
+                return math.log(m[k]) if m[k] > 0 else -745.0
+            return fun
+
+        roots = []
+        for k in range(lam.shape[1]):
+            gk, ok = g[:, k], k < nfin
+            same = ok[:-1] & ok[1:] & (nfin[:-1] == nfin[1:])
+            side = gk > 0.0
+            change = same & (side[:-1] != side[1:])
+            fun = rank(k)
+            for i in np.nonzero(change)[0]:
+                roots.append(optimize.brentq(fun, theta[i], theta[i + 1], xtol=1e-14))
+            a = np.abs(gk)
+            interior = np.nonzero(same[:-1] & same[1:] & ~change[:-1] & ~change[1:]
+                                  & (a[1:-1] <= a[:-2]) & (a[1:-1] <= a[2:])
+                                  & (a[1:-1] < _NEAR_CIRCLE))[0] + 1
+            for i in interior:
+                sign = 1.0 if gk[i] > 0 else -1.0
+                lo, hi = theta[i - 1], theta[i + 1]
+                res = optimize.minimize_scalar(lambda t, f=fun, sg=sign: sg * f(t),
+                                               bounds=(lo, hi), method="bounded",
+                                               options={"xatol": 1e-13})
+                if res.fun < 0.0:
+                    t = float(res.x)
+                    roots += [optimize.brentq(fun, lo, t, xtol=1e-14),
+                              optimize.brentq(fun, t, hi, xtol=1e-14)]
         out = []
-        for i in np.nonzero(np.diff(count))[0]:
-            for row in (i, i + 1):
-                with np.errstate(invalid="ignore"):
-                    k = np.nanargmin(np.abs(mod[row] - 1.0)) if np.any(
-                        np.isfinite(mod[row])) else None
-                if k is not None:
-                    out.append(abs(float(np.angle(lam[row, k]))))
-        return np.array(out)
+        for t in sorted(roots):
+            lam_t = self.loci(np.array([t]))[0]
+            with np.errstate(invalid="ignore"):
+                i = int(np.nanargmin(np.abs(np.log(np.abs(lam_t)))))
+            out.append((float(t), complex(lam_t[i])))
+        return out
 
     def locus_minima(self, funs) -> list[tuple[float, float, complex]]:
         r"""Per function of ``funs``, ``(min, theta, lambda)`` of ``fun(lambda)`` over
@@ -566,6 +615,68 @@ def _count_changes(count, grid: np.ndarray) -> list[float]:
     return out
 
 
+def _phase_margins(loop: _LiftedLoop) -> tuple[list[float], list[float]]:
+    r"""Signed phase margins [rad] and their frequencies [rad/s] (module docstring).
+
+    Each crossing of the unit circle by a characteristic locus
+    (:meth:`_LiftedLoop.phase_crossings`, :math:`\lambda = e^{j\varphi}`) is a critical
+    :math:`f = 1/\lambda = e^{-j\varphi}`: checked on the closed loop (a multiplier
+    within :data:`_CROSSING_CHECK` of :math:`e^{j\theta}`'s circle, else RuntimeError),
+    placed at the frequency :math:`w` of that mode and signed
+    :math:`\varphi\,\mathrm{sign}(w)` (a crossing with :math:`\varphi < 0` is the
+    conjugate of one at :math:`-\theta`), as allmargin's for an LTI loop.
+
+    The number of multipliers outside the unit circle along :math:`f = e^{-j\varphi}`,
+    :math:`\varphi \in [0, \pi]` (0.25 deg grid, 1 deg beyond :data:`_LARGE_LOOP`
+    states), is kept as a check: a cell where it changes by :math:`\Delta` must hold a
+    number of crossings :math:`m \ge |\Delta|` of the parity of :math:`\Delta`.  A cell
+    that disagrees is refined: its count changes on a 64-fold finer grid, bisected to
+    round-off, are added where no crossing lies (within 1e-7 rad); a disagreement left
+    after that raises RuntimeError (never a silent drop).
+    """
+    found = []
+    for t, lam in loop.phase_crossings():
+        f = 1.0 / lam
+        mu = loop.multipliers(np.array([f]))[0]
+        if not mu.size or np.min(np.abs(np.abs(mu) - 1.0)) > _CROSSING_CHECK:
+            raise RuntimeError(f"a characteristic locus crosses the unit circle at theta = "
+                               f"{t:.12g} (lambda = {lam:.12g}) but the loop closed with "
+                               f"1/lambda has no multiplier on it")
+        phi = float(np.angle(lam))
+        w = loop.mode_frequency(complex(f), complex(np.exp(1j * t)))
+        found.append((abs(phi), phi * (1.0 if w >= 0 else -1.0), abs(w)))
+
+    def count(p):
+        return loop.outside(np.exp(-1j * np.asarray(p, float)))
+
+    step = _PHASE_STEP if loop.n <= _LARGE_LOOP else _PHASE_STEP_LARGE
+    grid = np.linspace(0.0, math.pi, round(math.pi / step) + 1)
+    c = count(grid)
+    for i in range(grid.size - 1):
+        a, b = float(grid[i]), float(grid[i + 1])
+        delta = int(c[i + 1] - c[i])
+
+        def inside(lo=a, hi=b):
+            return sum(1 for p, _, _ in found if lo - 1e-12 <= p <= hi + 1e-12)
+
+        def agrees(delta=delta):
+            m = inside()
+            return m >= abs(delta) and (m - delta) % 2 == 0
+
+        if agrees():
+            continue
+        for phi in _count_changes(count, np.linspace(a, b, 65)):
+            if all(abs(phi - p) > 1e-7 for p, _, _ in found):
+                w = loop.mode_frequency(complex(np.exp(-1j * phi)))
+                found.append((phi, phi * (1.0 if w >= 0 else -1.0), abs(w)))
+        if not agrees():
+            raise RuntimeError(
+                f"phase margins: between phi = {math.degrees(a):.6g} and "
+                f"{math.degrees(b):.6g} deg the number of multipliers outside the unit "
+                f"circle changes by {delta} but {inside()} locus crossing(s) lie there")
+    return [x[1] for x in found], [x[2] for x in found]
+
+
 def _disk_delta(lam: np.ndarray, skew: float) -> np.ndarray:
     r""":math:`|\delta|` of the critical gain :math:`f = 1/\lambda` in the disk family
     :math:`f = (2 + (1-\sigma)\delta) / (2 - (1+\sigma)\delta)`."""
@@ -577,27 +688,8 @@ def _complex_gain_margins(ticks, dt: float, stable: bool, skew: float = 0.0, *,
     """The phase margins, the disk margin and M_s of the loop at a point against a
     constant complex gain ``f`` at the held command (module docstring)."""
     loop = _LiftedLoop(ticks, dt) if loop is None else loop
-    # Phase margins: each phi in (0, pi] where the loop closed with e^{-j phi} has a
-    # multiplier on the unit circle (the count outside changes), signed and placed at
-    # the frequency of the mode that crosses (a time-invariant loop: allmargin's).
-    step = _PHASE_STEP if loop.n <= _LARGE_LOOP else _PHASE_STEP_LARGE
-    grid = np.linspace(0.0, math.pi, round(math.pi / step) + 1)
-    def count(p):
-        return loop.outside(np.exp(-1j * np.asarray(p, float)))
-
-    phis = _count_changes(count, grid)
-    # a multiplier that leaves and re-enters within one scan step is not seen by the
-    # scan; the loci's own crossings of the unit circle point at it: scan finely there
-    for c in loop.phase_candidates():
-        if 0.0 < c <= math.pi and all(abs(c - x) > 2.0 * step for x in phis):
-            fine = np.linspace(max(c - 2.0 * step, 0.0), min(c + 2.0 * step, math.pi), 81)
-            phis += [x for x in _count_changes(count, fine)
-                     if all(abs(x - y) > 1e-9 for y in phis)]
-    pms, pm_w = [], []
-    for phi in sorted(phis):
-        w = loop.mode_frequency(complex(np.exp(-1j * phi)))
-        pms.append(math.degrees(phi) * (1.0 if w >= 0 else -1.0))
-        pm_w.append(abs(w))
+    phis, pm_w = _phase_margins(loop)
+    pms = [math.degrees(p) for p in phis]
     order = np.argsort(pm_w, kind="stable")
     out = dict(phase_margin=_frozen(np.array(pms)[order]),
                pm_frequency=_frozen(np.array(pm_w)[order]),
