@@ -135,13 +135,15 @@ def test_mode_frequencies_are_the_phase_crossovers_of_a_time_invariant_loop(hove
             assert _mode_frequency(ticks * 4, beyond, 0.002) == pytest.approx(w, rel=1e-6)
 
 
-@pytest.mark.parametrize("n", [2, 5])
-def test_periodic_margins_of_a_time_invariant_loop_lifted_n_fold_are_allmargins(hover, n):
+@pytest.mark.parametrize("n, skew", [(2, 0.0), (5, 0.5), (2, -0.5)])
+def test_periodic_margins_of_a_time_invariant_loop_lifted_n_fold_are_allmargins(hover, n,
+                                                                                skew):
     """A single-rate (500 Hz) loop repeated as an n-tick period is time-invariant: the
     periodic definitions (a constant complex gain at every tick; Floquet multipliers,
     characteristic loci of the n x n lifted loop) give allmargin's phase margins and
-    gain-crossover frequencies (1e-7 deg, 1e-7 relative), its disk margin (1e-7) and
-    the M_s of the survey's unit-circle search (1e-7 relative).  For n = 2 the
+    gain-crossover frequencies (1e-7 deg, 1e-7 relative), its disk margin and disk gain
+    margins at the same skew (1e-7) and the M_s of the survey's unit-circle search
+    (1e-7 relative).  For n = 2 the
     Nyquist-frequency peak (z = -1 per tick) sits at z = 1 per period, on the
     integrators of the lifted loop."""
     from qarm_ctrl.analysis.sampled import _complex_gain_margins
@@ -151,21 +153,72 @@ def test_periodic_margins_of_a_time_invariant_loop_lifted_n_fold_are_allmargins(
     ctrl = d.controller_blocks()
     for point in ("T", "tau_x", "ax"):
         L = d.loop(point)
-        ref = allmargin(L)
+        ref = allmargin(L, skew=skew)
         ms = _sensitivity_peaks_discrete(L)[0]
-        cx = _complex_gain_margins(_break_ticks(ctrl, d.digital, Q1, point) * n, 0.002, True)
+        cx = _complex_gain_margins(_break_ticks(ctrl, d.digital, Q1, point) * n, 0.002, True,
+                                   skew)
         assert cx["phase_margin"].size == ref.phase_margin.size >= 1, point
         assert np.allclose(cx["phase_margin"], ref.phase_margin, rtol=0, atol=1e-7), point
         assert np.allclose(cx["pm_frequency"], ref.pm_frequency, rtol=1e-7), point
         assert cx["disk_margin"] == pytest.approx(ref.disk_margin, abs=1e-7), point
+        assert np.allclose(cx["disk_gain_margin"], ref.disk_gain_margin, rtol=1e-7), point
         assert cx["max_sensitivity"] == pytest.approx(ms, rel=1e-7), point
 
 
-def _tick_closed(design: Design, point: str, q1: float = Q1):
-    """The loop opened at the point's held command, per base tick, from the sampled
-    wiring's own tick loops (with the design's sensors and estimators when it reads
-    them): f -> the Floquet multipliers of the loop closed with plant side = f * command
-    at every tick."""
+def test_phase_margins_cancelled_in_one_scan_cell_are_found():
+    """Review finding 1: a discrete (2 ms) LTI loop with two lightly damped modes
+    (near 20 and 36.6 rad/s) whose gain crossovers give phase margins 30.891 and 30.791
+    deg, 0.1 deg apart and crossing in opposite directions (the number of multipliers
+    outside does not change across them).  Lifted 1- and 2-fold, every crossing is found:
+    equal to an independent root-find of |L(e^{j w T})| = 1 on the transfer function's
+    state-space frequency response C (zI - A)^-1 B + D (geometric grid of 2e5 points,
+    brentq; PM = 180 deg + arg L)
+    to 1e-6 deg (the resonances turn the phase fast: measured 2e-7) and 1e-7 relative
+    in frequency."""
+    import control
+    from scipy.optimize import brentq
+
+    from qarm_ctrl.analysis.sampled import _complex_gain_margins
+
+    T, zeta = 0.002, 0.02
+    s = control.tf("s")
+    L0 = 1.0 / (s * (s / 16.8 + 1))
+
+    def bump(wn, depth):
+        g0 = abs(complex(L0(1j * wn)))
+        return (s**2 + 2 * zeta * wn * s + wn**2) / (s**2 + 2 * (zeta * g0 / depth) * wn * s
+                                                     + wn**2)
+
+    Lc = L0 * bump(20.0, 1.0154) * bump(36.64512401911145, 1.0154)
+    ss = control.ss(control.c2d(control.ss(Lc), T, "zoh"))
+    A, B, C, D = (np.asarray(x, float) for x in (ss.A, ss.B, ss.C, ss.D))
+
+    def resp(w):
+        z = np.exp(1j * np.atleast_1d(w) * T)
+        X = np.linalg.solve(z[:, None, None] * np.eye(A.shape[0]) - A, B[None])
+        out = (C[None] @ X)[:, 0, 0] + D[0, 0]
+        return out if np.ndim(w) else complex(out[0])
+
+    w = np.geomspace(1e-2, 0.999 * math.pi / T, 200_001)
+    g = np.abs(resp(w)) - 1.0
+    roots = [brentq(lambda x: abs(resp(x)) - 1.0, w[i], w[i + 1], xtol=1e-14)
+             for i in np.nonzero(np.diff(np.sign(g)))[0]]
+    pm_ref = np.array([(180.0 + math.degrees(np.angle(resp(r)))) % 360.0 for r in roots])
+    pm_ref = np.where(pm_ref > 180.0, pm_ref - 360.0, pm_ref)
+    pair = np.sort(pm_ref[np.abs(pm_ref - 30.84) < 0.1])
+    assert pair.size == 2 and 0.0 < pair[1] - pair[0] < 0.25     # inside one scan cell
+    for n in (1, 2):
+        cx = _complex_gain_margins([(A, B[:, 0], -C[0], -float(D[0, 0]))] * n, T, True)
+        assert cx["phase_margin"].size == len(roots) == 5, n
+        assert np.allclose(cx["pm_frequency"], roots, rtol=1e-7, atol=0), n
+        assert np.allclose(cx["phase_margin"], pm_ref, rtol=0, atol=1e-6), n
+
+
+def _tick_parts(design: Design, point: str, q1: float = Q1):
+    """The loop opened at the point's held command, per base tick: (A, b, c, d) from
+    the sampled wiring's own tick loops, built as loops.periodic_margins builds them
+    (open the closed-loop wiring, sample it, select; with the design's sensors and
+    estimators when it reads them)."""
     from qarm_ctrl.controller.loops import (
         _estimation,
         _sampling,
@@ -183,26 +236,46 @@ def _tick_closed(design: Design, point: str, q1: float = Q1):
         s = lp.select([command], [plant_side])
         parts.append((np.asarray(s.A), np.asarray(s.B)[:, 0], np.asarray(s.C)[0],
                       float(np.asarray(s.D)[0, 0])))
+    return parts
 
-    def multipliers(f: complex) -> np.ndarray:
-        M = np.eye(parts[0][0].shape[0], dtype=complex)
+
+def _tick_closed(design: Design, point: str, q1: float = Q1):
+    """f (scalar or array) -> the Floquet multipliers of the loop of :func:`_tick_parts`
+    closed with plant side = f * command at every tick (shape (..., n))."""
+    parts = _tick_parts(design, point, q1)
+
+    def multipliers(f) -> np.ndarray:
+        f = np.asarray(f, complex)
+        M = np.broadcast_to(np.eye(parts[0][0].shape[0], dtype=complex),
+                            f.shape + parts[0][0].shape)
         for A, b, c, dd in parts:
-            M = (A + f / (1.0 - f * dd) * np.outer(b, c)) @ M
+            M = (A + (f / (1.0 - f * dd))[..., None, None] * np.outer(b, c)) @ M
         return np.linalg.eigvals(M)
 
     return multipliers
 
 
+def _inside_up_to(mult, pm: float, alpha: float, step_deg: float = 0.02,
+                  n_psi: int = 72, n_r: int = 10) -> None:
+    """Every multiplier inside the unit circle for f = exp(-j phi) on a step_deg grid
+    over [0, 0.999 |PM|] and on a polar grid of the disk |delta| <= 0.999 alpha
+    (n_r radii, n_psi angles)."""
+    phi = np.arange(0.0, 0.999 * pm, math.radians(step_deg))
+    assert np.abs(mult(np.exp(-1j * phi))).max() < 1.0
+    delta = (np.linspace(0.999 / n_r, 0.999, n_r)[:, None] * alpha
+             * np.exp(1j * np.linspace(0.0, 2.0 * np.pi, n_psi + 1)[:-1])[None])
+    assert np.abs(mult((2.0 + delta) / (2.0 - delta))).max() < 1.0
+
+
 def _check_critical_gains(d: Design, point: str, m, n_psi: int = 360) -> None:
     """At f = exp(-j PM) a multiplier of the tick loops closed in the test is on the unit
-    circle (1e-8), at 0.95 PM all are inside; the largest multiplier over the boundary
-    of D(alpha) peaks at 1 (1e-8, maximised over arg delta) and over D(0.95 alpha) every
-    multiplier is inside."""
+    circle (1e-8), and up to it all are inside (0.02 deg grid to 0.999 PM); the largest
+    multiplier over the boundary of D(alpha) peaks at 1 (1e-8, maximised over arg
+    delta) and inside D(0.999 alpha) every multiplier is inside (polar grid)."""
     psi = np.linspace(0.0, 2.0 * np.pi, n_psi + 1)[:-1]
     mult = _tick_closed(d, point)
     pm = math.radians(abs(m.binding_phase_margin))
     assert np.min(np.abs(np.abs(mult(np.exp(-1j * pm))) - 1.0)) < 1e-8, point
-    assert np.abs(mult(np.exp(-1j * 0.95 * pm))).max() < 1.0, point
 
     def rho(angle, alpha):
         delta = alpha * np.exp(1j * angle)
@@ -215,16 +288,16 @@ def _check_critical_gains(d: Design, point: str, m, n_psi: int = 360) -> None:
     res = minimize_scalar(lambda x: -rho(x, a), bounds=(psi[k] - step, psi[k] + step),
                           method="bounded", options={"xatol": 1e-12})
     assert -res.fun == pytest.approx(1.0, abs=1e-8), point
-    assert max(rho(x, 0.95 * a) for x in psi) < 1.0, point
+    _inside_up_to(mult, pm, a)
 
 
 def test_at_the_phase_and_disk_margins_a_floquet_multiplier_is_on_the_unit_circle(m125):
     """500/125 Hz, the periodic attitude points: closed with f = exp(-j PM) at every
-    tick a multiplier is on the unit circle (1e-8) and with 0.95 PM all are inside; on
+    tick a multiplier is on the unit circle (1e-8) and below it all are inside; on
     the boundary of the disk D(alpha) (f = (2 + delta)/(2 - delta), |delta| = alpha) the
     largest multiplier's modulus peaks at 1 (1e-8, maximised here over arg delta) and on
-    D(0.95 alpha) every multiplier is inside.  The exact pitch margins differ from the
-    single-rate approximation's (82.0 deg, 0.996)."""
+    D(0.999 alpha) every multiplier is inside (_check_critical_gains).  The exact pitch
+    margins differ from the single-rate approximation's (82.0 deg, 0.996)."""
     d, margins = m125
     for point in ("T", "tau_x", "tau_y"):
         _check_critical_gains(d, point, margins[point])
@@ -238,7 +311,9 @@ def test_exact_margins_of_a_loop_reading_the_estimators(hover):
     ms latency, heading 50 Hz): the loop is periodic over 20 ms and its phase and disk
     margins were NaN ("not defined"); now a multiplier of the tick loops built in the
     test (with the sensors and estimators) is on the unit circle at f = exp(-j PM) and
-    at the disk's critical gain (|delta| = alpha, 1e-9), and none on D(0.95 alpha)
+    at the disk's critical gain (|delta| = alpha, 1e-9), and none outside for phi up to
+    0.999 PM (0.25 deg grid: 174 states make the 0.02 deg grid cost minutes) nor inside
+    D(0.999 alpha) (polar grid, 4 x 24)
     (baseline variant, pitch point; 47 s at load 8: 174 states per tick)."""
     d = hover.replace(controller="baseline").replace(
         "digital.estimation", "estimators", "digital.attitude_rate", 500.0,
@@ -250,7 +325,6 @@ def test_exact_margins_of_a_loop_reading_the_estimators(hover):
     mult = _tick_closed(d, "tau_y")
     pm = math.radians(abs(m.binding_phase_margin))
     assert np.min(np.abs(np.abs(mult(np.exp(-1j * pm))) - 1.0)) < 1e-8
-    assert np.abs(mult(np.exp(-1j * 0.95 * pm))).max() < 1.0
     # the disk's critical gain (a slow mode, 0.34 rad/s, whose peak over arg delta is
     # too narrow for a coarse search): located by the loci, verified on the test's loop
     from qarm_ctrl.analysis.sampled import _break_ticks, _disk_delta, _LiftedLoop
@@ -261,9 +335,7 @@ def test_exact_margins_of_a_loop_reading_the_estimators(hover):
     f = 1.0 / lam
     assert abs(2.0 * (f - 1.0) / (1.0 + f)) == pytest.approx(m.disk_margin, rel=1e-9)
     assert np.min(np.abs(np.abs(mult(f)) - 1.0)) < 1e-8
-    for x in np.linspace(0.0, 2.0 * np.pi, 25)[:-1]:
-        delta = 0.95 * m.disk_margin * np.exp(1j * x)
-        assert np.abs(mult((2.0 + delta) / (2.0 - delta))).max() < 1.0
+    _inside_up_to(mult, pm, m.disk_margin, step_deg=0.25, n_psi=24, n_r=4)
 
 
 def test_single_rate_and_continuous_margins_are_unchanged(hover):
@@ -385,22 +457,27 @@ def test_survey_of_a_sampled_design_is_the_sampled_loop(hover, fp):
         assert ms_grid <= r.ms * (1 + 1e-9) and r.ms == pytest.approx(ms_grid, rel=1e-5)
 
 
-@pytest.mark.parametrize("changes, points", [
-    ({"digital.computation_delay": True}, ("T", "tau_x", "ay")),
-    ({"digital.position_rate": 125.0}, ("tau_y", "ax")),
-    ({"params.tau_m": 0.02, "digital.position_rate": 250.0}, ("T", "az")),
+@pytest.mark.parametrize("changes, points, fallback", [
+    ({"digital.computation_delay": True}, ("T", "tau_x", "ay"), ()),
+    ({"digital.position_rate": 125.0}, ("tau_y", "ax"), ()),
+    ({"params.tau_m": 0.02, "digital.position_rate": 250.0}, ("T", "tau_y", "az"),
+     ("T", "tau_y")),
 ])
-def test_the_survey_opens_the_sampled_wiring_as_loop_transfer_does(hover, changes, points):
+def test_the_survey_opens_the_sampled_wiring_as_loop_transfer_does(hover, changes, points,
+                                                                    fallback):
     """The survey samples the wiring once and opens it at each point (_Prepared): at one
     rate L(z) equals loop_transfer's on the unit circle (1e-10 relative); multi-rate, the
-    tick loops equal those periodic_margins breaks (1e-12; with lagging rotors the
-    wrench points fall back to that construction)."""
+    tick loops equal those built in the test as loops.periodic_margins builds them
+    (_tick_parts; 1e-12).  With lagging rotors the wrench points (here T, tau_y) fall
+    back to opening before sampling; the others, and every point without the lag, are
+    opened from the sampled wiring."""
     from qarm_ctrl.analysis.sampled import _Prepared
 
     d = hover.replace("digital.attitude_rate", 500.0, *[x for kv in changes.items()
                                                        for x in kv])
     ctrl = d.controller_blocks()
     prep = _Prepared(ctrl, d.digital, Q1)
+    assert tuple(p for p in points if prep._opened(p) is None) == fallback
     for p in points:
         if not d.digital.multirate:
             mine, ref = prep.loop(p), loop_transfer(p, ctrl=ctrl, q1=Q1, digital=d.digital)
@@ -410,8 +487,7 @@ def test_the_survey_opens_the_sampled_wiring_as_loop_transfer_does(hover, change
             b = np.array([complex(ref(x)) for x in z])
             assert np.allclose(a, b, rtol=1e-10, atol=0), p
         else:
-            for t1, t2 in zip(prep.ticks(p), _break_ticks(ctrl, d.digital, Q1, p),
-                              strict=True):
+            for t1, t2 in zip(prep.ticks(p), _tick_parts(d, p), strict=True):
                 for m1, m2 in zip(t1, t2, strict=True):
                     assert np.allclose(m1, m2, rtol=0, atol=1e-12), p
 

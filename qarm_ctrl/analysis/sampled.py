@@ -643,7 +643,13 @@ def _phase_margins(loop: _LiftedLoop) -> tuple[list[float], list[float]]:
                                f"{t:.12g} (lambda = {lam:.12g}) but the loop closed with "
                                f"1/lambda has no multiplier on it")
         phi = float(np.angle(lam))
-        w = loop.mode_frequency(complex(f), complex(np.exp(1j * t)))
+        # the mode's alias (sign, Nyquist band) from its eigenvector; its value from the
+        # crossing's theta (exact on the circle; the eigenvector's is not, near-defective
+        # lightly damped modes)
+        w_mode = loop.mode_frequency(complex(f), complex(np.exp(1j * t)))
+        aliases = (t + 2.0 * np.pi * np.arange(-loop.N, loop.N + 1)) / (loop.N * loop.dt)
+        aliases = aliases[np.abs(aliases) <= np.pi / loop.dt * (1 + 1e-12)]
+        w = float(aliases[np.argmin(np.abs(aliases - w_mode))])
         found.append((abs(phi), phi * (1.0 if w >= 0 else -1.0), abs(w)))
 
     def count(p):
