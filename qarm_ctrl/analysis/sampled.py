@@ -25,8 +25,12 @@ for a single-rate loop lifted 2- and 5-fold).  Per point (:func:`multirate_margi
   spectral radius reaches 1 (:func:`~qarm_ctrl.controller.loops.periodic_margins`'
   scan and bisection);
 * **phase margins** (:math:`f = e^{-j\varphi}`): every :math:`\varphi \in (0, 180°]`
-  at which a multiplier crosses the unit circle (the number outside changes; a
-  0.25° scan bisected to round-off), signed and placed at the frequency of the mode
+  at which a multiplier crosses the unit circle: the crossings of the unit circle by
+  the characteristic loci, :math:`|\lambda_i(e^{j\theta})| = 1`,
+  :math:`\varphi = \arg\lambda_i` (refined; each confirmed on the closed loop), with the
+  number of multipliers outside along :math:`e^{-j\varphi}` (0.25° scan) kept as a
+  check (a disagreeing cell is recounted finer and its changes added, else
+  RuntimeError; :func:`_phase_margins`), signed and placed at the frequency of the mode
   that crosses (its mean rotation per base tick), as allmargin's for an LTI loop;
 * **disk margin** (:math:`f` in the disk family of skew :math:`\sigma`,
   :math:`f = (2 + (1-\sigma)\delta)/(2 - (1+\sigma)\delta)`, :math:`|\delta| < \alpha`):
