@@ -165,22 +165,12 @@ def test_periodic_margins_of_a_time_invariant_loop_lifted_n_fold_are_allmargins(
         assert cx["max_sensitivity"] == pytest.approx(ms, rel=1e-7), point
 
 
-def test_phase_margins_cancelled_in_one_scan_cell_are_found():
-    """Review finding 1: a discrete (2 ms) LTI loop with two lightly damped modes
-    (near 20 and 36.6 rad/s) whose gain crossovers give phase margins 30.891 and 30.791
-    deg, 0.1 deg apart and crossing in opposite directions (the number of multipliers
-    outside does not change across them).  Lifted 1- and 2-fold, every crossing is found:
-    equal to an independent root-find of |L(e^{j w T})| = 1 on the transfer function's
-    state-space frequency response C (zI - A)^-1 B + D (geometric grid of 2e5 points,
-    brentq; PM = 180 deg + arg L)
-    to 1e-6 deg (the resonances turn the phase fast: measured 2e-7) and 1e-7 relative
-    in frequency."""
+def _two_mode_loop(T: float):
+    """The review's loop (finding 1): 1/(s (s/16.8 + 1)) with two lightly damped notches
+    (zeta 0.02) near 20 and 36.645 rad/s, ZOH at T: (A, B, C, D)."""
     import control
-    from scipy.optimize import brentq
 
-    from qarm_ctrl.analysis.sampled import _complex_gain_margins
-
-    T, zeta = 0.002, 0.02
+    zeta = 0.02
     s = control.tf("s")
     L0 = 1.0 / (s * (s / 16.8 + 1))
 
@@ -191,7 +181,25 @@ def test_phase_margins_cancelled_in_one_scan_cell_are_found():
 
     Lc = L0 * bump(20.0, 1.0154) * bump(36.64512401911145, 1.0154)
     ss = control.ss(control.c2d(control.ss(Lc), T, "zoh"))
-    A, B, C, D = (np.asarray(x, float) for x in (ss.A, ss.B, ss.C, ss.D))
+    return tuple(np.asarray(x, float) for x in (ss.A, ss.B, ss.C, ss.D))
+
+
+def test_phase_margins_cancelled_in_one_scan_cell_are_found():
+    """Review finding 1: a discrete (2 ms) LTI loop with two lightly damped modes
+    (near 20 and 36.6 rad/s) whose gain crossovers give phase margins 30.891 and 30.791
+    deg, 0.1 deg apart and crossing in opposite directions (the number of multipliers
+    outside does not change across them).  Lifted 1- and 2-fold, every crossing is found:
+    equal to an independent root-find of |L(e^{j w T})| = 1 on the transfer function's
+    state-space frequency response C (zI - A)^-1 B + D (geometric grid of 2e5 points,
+    brentq; PM = 180 deg + arg L)
+    to 1e-6 deg (the resonances turn the phase fast: measured 2e-7) and 1e-7 relative
+    in frequency."""
+    from scipy.optimize import brentq
+
+    from qarm_ctrl.analysis.sampled import _complex_gain_margins
+
+    T = 0.002
+    A, B, C, D = _two_mode_loop(T)
 
     def resp(w):
         z = np.exp(1j * np.atleast_1d(w) * T)
@@ -212,6 +220,26 @@ def test_phase_margins_cancelled_in_one_scan_cell_are_found():
         assert cx["phase_margin"].size == len(roots) == 5, n
         assert np.allclose(cx["pm_frequency"], roots, rtol=1e-7, atol=0), n
         assert np.allclose(cx["phase_margin"], pm_ref, rtol=0, atol=1e-6), n
+
+
+def test_the_multiplier_count_checks_the_loci_crossings(monkeypatch):
+    """The count of multipliers outside is the loci crossings' check: with the loci
+    crossings withheld, the count's changes are bisected and added (the three
+    crossings it sees on the review's loop: 86.7, 50.5, 10.9 deg; the cancelled pair
+    it cannot see); a locus crossing the closed loop does not confirm raises."""
+    from qarm_ctrl.analysis import sampled
+
+    T = 0.002
+    A, B, C, D = _two_mode_loop(T)
+    ticks = [(A, B[:, 0], -C[0], -float(D[0, 0]))]
+    full = sampled._complex_gain_margins(ticks, T, True)["phase_margin"]
+    monkeypatch.setattr(sampled._LiftedLoop, "phase_crossings", lambda self: [])
+    seen = sampled._complex_gain_margins(ticks, T, True)["phase_margin"]
+    assert np.allclose(np.sort(seen), np.sort(full[[0, 1, 4]]), rtol=0, atol=1e-6)
+    monkeypatch.setattr(sampled._LiftedLoop, "phase_crossings",
+                        lambda self: [(0.05, complex(np.exp(1j)))])
+    with pytest.raises(RuntimeError, match="no multiplier at"):
+        sampled._complex_gain_margins(ticks, T, True)
 
 
 def _tick_parts(design: Design, point: str, q1: float = Q1):

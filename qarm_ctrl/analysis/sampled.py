@@ -320,7 +320,7 @@ _REFINED_MINIMA = 3
 #: A grid-local minimum of |ln|lambda|| below this is searched for a grazing pair of
 #: unit-circle crossings inside its cells (:meth:`_LiftedLoop.phase_crossings`).
 _NEAR_CIRCLE = 0.05
-#: A closed-loop multiplier within this of the unit circle confirms a locus crossing.
+#: A closed-loop multiplier within this of e^{j theta} confirms a locus crossing at theta.
 _CROSSING_CHECK = 1e-6
 
 
@@ -625,7 +625,7 @@ def _phase_margins(loop: _LiftedLoop) -> tuple[list[float], list[float]]:
     Each crossing of the unit circle by a characteristic locus
     (:meth:`_LiftedLoop.phase_crossings`, :math:`\lambda = e^{j\varphi}`) is a critical
     :math:`f = 1/\lambda = e^{-j\varphi}`: checked on the closed loop (a multiplier
-    within :data:`_CROSSING_CHECK` of :math:`e^{j\theta}`'s circle, else RuntimeError),
+    within :data:`_CROSSING_CHECK` of :math:`e^{j\theta}`, else RuntimeError),
     placed at the frequency :math:`w` of that mode and signed
     :math:`\varphi\,\mathrm{sign}(w)` (a crossing with :math:`\varphi < 0` is the
     conjugate of one at :math:`-\theta`), as allmargin's for an LTI loop.
@@ -642,10 +642,10 @@ def _phase_margins(loop: _LiftedLoop) -> tuple[list[float], list[float]]:
     for t, lam in loop.phase_crossings():
         f = 1.0 / lam
         mu = loop.multipliers(np.array([f]))[0]
-        if not mu.size or np.min(np.abs(np.abs(mu) - 1.0)) > _CROSSING_CHECK:
+        if not mu.size or np.min(np.abs(mu - np.exp(1j * t))) > _CROSSING_CHECK:
             raise RuntimeError(f"a characteristic locus crosses the unit circle at theta = "
                                f"{t:.12g} (lambda = {lam:.12g}) but the loop closed with "
-                               f"1/lambda has no multiplier on it")
+                               f"1/lambda has no multiplier at exp(j theta)")
         phi = float(np.angle(lam))
         # the mode's alias (sign, Nyquist band) from its eigenvector; its value from the
         # crossing's theta (exact on the circle; the eigenvector's is not, near-defective
