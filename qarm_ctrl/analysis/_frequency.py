@@ -177,6 +177,19 @@ def dynamics_grid(poles: np.ndarray, *, include=None, extra=()) -> np.ndarray:
     return np.unique(np.concatenate(parts))
 
 
+def discrete_dynamics_grid(z_poles: np.ndarray, dt: float, *, include=None) -> np.ndarray:
+    r"""Frequencies [rad/s] spanning a discrete system's dynamics, up to and ending on the
+    Nyquist frequency :math:`\pi/T`: :func:`dynamics_grid` of its poles as
+    continuous-time equivalents :math:`\ln z / T` (poles at :math:`z = 0`, pure
+    delays, have none), cut at :math:`\pi/T`, which is added."""
+    z = np.asarray(z_poles, dtype=complex).reshape(-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s_eq = np.log(z[np.abs(z) > 1e-300]) / dt
+    w = dynamics_grid(s_eq[np.isfinite(s_eq)], include=include)
+    top = math.pi / dt
+    return np.unique(np.concatenate([w[w < top], [top]]))
+
+
 def peaks(f: Callable[[np.ndarray], np.ndarray], w: np.ndarray, F: np.ndarray, *,
           maxima: int = 5, ends: np.ndarray | None = None
           ) -> tuple[np.ndarray, np.ndarray]:

@@ -22,6 +22,7 @@ import numpy as np
 from qarm_ctrl.analysis._frequency import (
     Channels,
     check_omega,
+    discrete_dynamics_grid,
     dynamics_grid,
     frozen,
     is_stable,
@@ -408,9 +409,7 @@ def _sampled_loop_sensitivity(ctrl: PaperController, design: Design, point: str,
         return -G[:, 0, 0], G[:, 1, 0]
 
     # a grid across the loop's dynamics (its z-poles mapped to s = log(z)/dt), to pi/dt
-    s_poles = np.log(poles[np.abs(poles) > 0]) / dt if poles.size else poles
-    w = dynamics_grid(s_poles, include=w_user)
-    w = np.unique(np.concatenate([w[w < nyquist], [nyquist]]))
+    w = discrete_dynamics_grid(poles, dt, include=w_user)
     at = np.searchsorted(w, w_user)
     L_w, P_w = loop(w)
     S_w = 1.0 / (1.0 + L_w)

@@ -27,6 +27,7 @@ from scipy import linalg, optimize
 from qarm_ctrl.analysis._frequency import (
     Channels,
     check_omega,
+    discrete_dynamics_grid,
     dynamics_grid,
     frozen,
     is_stable,
@@ -601,12 +602,7 @@ def _sensitivity_peaks_discrete(L) -> tuple[float, float, float, float]:
     A, B, C, D = (np.asarray(m, float) for m in (L.A, L.B, L.C, L.D))
     dt = float(L.dt)
     top = math.pi / dt
-    z = np.linalg.eigvals(A) if A.shape[0] else np.zeros(0, complex)
-    z = z[np.abs(z) > 1e-300]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        s_eq = np.log(z.astype(complex)) / dt
-    w = dynamics_grid(s_eq[np.isfinite(s_eq)])
-    w = np.unique(np.concatenate([w[w < top], [top]]))
+    w = discrete_dynamics_grid(np.linalg.eigvals(A) if A.shape[0] else np.zeros(0), dt)
 
     def both(x):
         S = 1.0 / (1.0 + state_space_response(A, B, C, D, s=np.exp(1j * x * dt))[:, 0, 0])
@@ -1011,10 +1007,11 @@ def _mimo(A, B, C, D_S, *, points, label, skew, omega, scaled, loop_builder,
     if dt > 0:
         stable = bool(np.all(np.abs(poles) < 1.0 - 1e-9))
         top = math.pi / dt
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s_eq = np.log(poles[np.abs(poles) > 1e-300].astype(complex)) / dt
-        w = dynamics_grid(s_eq[np.isfinite(s_eq)]) if omega is None else check_omega(omega)
-        w = np.unique(np.concatenate([w[w < top], [top]]))
+        if omega is None:
+            w = discrete_dynamics_grid(poles, dt)
+        else:
+            w = check_omega(omega)
+            w = np.unique(np.concatenate([w[w < top], [top]]))
     else:
         stable = is_stable(poles)
         w = dynamics_grid(poles, extra=extra) if omega is None else check_omega(omega)

@@ -540,7 +540,7 @@ def sensitivity(mpc, point: str, q1: float | None = None, *, omega=None,
     """
     import math
 
-    from qarm_ctrl.analysis._frequency import dynamics_grid, peaks, state_space_response
+    from qarm_ctrl.analysis._frequency import discrete_dynamics_grid, peaks, state_space_response
     from qarm_ctrl.analysis.sensitivity import LoopSensitivity, default_omega
     from qarm_ctrl.analysis.survey import _sensitivity_peaks_discrete
 
@@ -591,12 +591,7 @@ def sensitivity(mpc, point: str, q1: float | None = None, *, omega=None,
     Ms = w_Ms = Mt = w_Mt = math.nan
     if stable:
         Ms, w_Ms = _sensitivity_peaks_discrete(_loop(ol, point, Ts, pts))[:2]
-        zl = np.linalg.eigvals(Acl)
-        zl = zl[np.abs(zl) > 1e-300]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s_eq = np.log(zl.astype(complex)) / Ts
-        g = dynamics_grid(s_eq[np.isfinite(s_eq)])
-        g = np.unique(np.concatenate([g[g < top], [top]]))
+        g = discrete_dynamics_grid(np.linalg.eigvals(Acl), Ts)
 
         def mag_T(x):
             Lx = resp(x)[0]
