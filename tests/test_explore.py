@@ -340,6 +340,17 @@ def test_simulate_plots_the_nonlinear_run(explorer):
 
 # -- the command line ---------------------------------------------------------------------------
 
+def _stop(server):
+    """Ctrl-C to the explorer's server (kill it if it does not stop in 30 s): its output."""
+    if server.poll() is None:
+        server.send_signal(signal.SIGINT)
+    try:
+        return server.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        server.kill()
+        return server.communicate()
+
+
 def _env():
     return dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
@@ -504,13 +515,7 @@ def test_explorer_in_chromium(hover, tmp_path):
         assert not severe, json.dumps(severe, indent=1)
     finally:
         driver.quit()
-        if server.poll() is None:
-            server.send_signal(signal.SIGINT)
-        try:
-            out, err = server.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            out, err = server.communicate()
+        out, err = _stop(server)
     assert server.returncode == 0, err
     assert "stopped" in out
 
@@ -562,12 +567,6 @@ def test_periodic_design_in_chromium(hover, tmp_path):
         assert not severe, json.dumps(severe, indent=1)
     finally:
         driver.quit()
-        if server.poll() is None:
-            server.send_signal(signal.SIGINT)
-        try:
-            out, err = server.communicate(timeout=30)
-        except subprocess.TimeoutExpired:
-            server.kill()
-            out, err = server.communicate()
+        out, err = _stop(server)
     assert server.returncode == 0, err
     assert "Traceback" not in err, err

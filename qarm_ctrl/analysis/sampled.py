@@ -740,8 +740,7 @@ def delay_search_ticks(digital: DigitalConfig, requirement_s: float = 0.020,
 
 
 def _check_periodic(digital) -> None:
-    if not (isinstance(digital, DigitalConfig) and digital.sampled
-            and (digital.multirate or digital.uses_estimators)):
+    if not (isinstance(digital, DigitalConfig) and digital.periodic):
         raise ValueError(f"digital = {digital!r}: multirate_margins needs a periodic "
                          "sampled loop: a multi-rate DigitalConfig (digital.position_rate "
                          "< digital.attitude_rate) or one reading the estimators "

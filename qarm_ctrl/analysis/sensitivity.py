@@ -125,6 +125,26 @@ def _search_grid(omega: np.ndarray, poles: np.ndarray) -> tuple[np.ndarray, np.n
     return w, np.searchsorted(w, omega)
 
 
+
+def _responses_on_grid(loop, w: np.ndarray, at: np.ndarray):
+    """L, P, S, T and CS at the grid points ``at`` of ``w`` (``loop(w)`` gives L and P),
+    and S and T on the whole grid (the peak search's starting points)."""
+    L_w, P_w = loop(w)
+    S_w = 1.0 / (1.0 + L_w)
+    T_w = L_w * S_w
+    L, P, S, T = L_w[at], P_w[at], S_w[at], T_w[at]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        CS = T / P
+    return L, P, S, T, CS, S_w, T_w
+
+
+def _peaks(loop, w, S_w, T_w, s_ends, t_ends) -> tuple[float, float, float, float]:
+    """M_s, its frequency, M_t, its frequency: :func:`_sup` of |S| and |T| from the grid
+    values, with the ends' exact values ``s_ends`` / ``t_ends`` (omega -> 0, the top)."""
+    Ms, w_Ms = _sup(lambda x: 1.0 / (1.0 + loop(x)[0]), w, S_w, s_ends)
+    Mt, w_Mt = _sup(lambda x: (lambda Lx: Lx / (1.0 + Lx))(loop(x)[0]), w, T_w, t_ends)
+    return Ms, w_Ms, Mt, w_Mt
+
 def _sup(evaluate: Callable[[np.ndarray], np.ndarray], w: np.ndarray, values: np.ndarray,
          ends: tuple[float, float]) -> tuple[float, float]:
     """``(sup |f|, frequency)`` over ``w`` (peaks refined) and the ends (``|f(0)|``,
@@ -262,21 +282,14 @@ def _loop_sensitivity(ctrl: PaperController, point: str, output: str, q1: float,
 
     stable = is_stable(poles)
     w, at = _search_grid(omega, poles)
-    L_w, P_w = loop(w)
-    S_w = 1.0 / (1.0 + L_w)
-    T_w = L_w * S_w
-    L, P, S, T = L_w[at], P_w[at], S_w[at], T_w[at]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        CS = T / P
+    L, P, S, T, CS, S_w, T_w = _responses_on_grid(loop, w, at)
     Ms = w_Ms = Mt = w_Mt = math.nan
     if stable:
         # Exact ends: omega -> 0 from the (stable) closed loop, omega -> inf from D.
         G0 = float(Channels.of(closed, [ctrl_side], [f"{point}_dis"]).dc()[0, 0])
         S_inf = 1.0 / (1.0 - float(opened.D[0, 0]))
-        Ms, w_Ms = _sup(lambda x: 1.0 / (1.0 + loop(x)[0]), w, S_w,
-                        (abs(1.0 + G0), abs(S_inf)))
-        Mt, w_Mt = _sup(lambda x: (lambda Lx: Lx / (1.0 + Lx))(loop(x)[0]), w, T_w,
-                        (abs(G0), abs(1.0 - S_inf)))
+        Ms, w_Ms, Mt, w_Mt = _peaks(loop, w, S_w, T_w, (abs(1.0 + G0), abs(S_inf)),
+                                    (abs(G0), abs(1.0 - S_inf)))
     return LoopSensitivity(
         point=point, output=output, controller=ctrl.variant,
         derivative=ctrl.config.derivative, omega=omega, L=frozen(L), S=frozen(S),
@@ -411,12 +424,7 @@ def _sampled_loop_sensitivity(ctrl: PaperController, design: Design, point: str,
     # a grid across the loop's dynamics (its z-poles mapped to s = log(z)/dt), to pi/dt
     w = discrete_dynamics_grid(poles, dt, include=w_user)
     at = np.searchsorted(w, w_user)
-    L_w, P_w = loop(w)
-    S_w = 1.0 / (1.0 + L_w)
-    T_w = L_w * S_w
-    L, P, S, T = L_w[at], P_w[at], S_w[at], T_w[at]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        CS = T / P
+    L, P, S, T, CS, S_w, T_w = _responses_on_grid(loop, w, at)
     Ms = w_Ms = Mt = w_Mt = math.nan
     if stable:
         # z = 1 from the closed loop (L may have poles there): S(1) = 1 + G0 with G0 the
@@ -425,9 +433,7 @@ def _sampled_loop_sensitivity(ctrl: PaperController, design: Design, point: str,
         n = cl.A.shape[0]
         G0 = float((cl.D + cl.C @ np.linalg.solve(np.eye(n) - cl.A, cl.B))[0, 0]) if n \
             else float(cl.D[0, 0])
-        Ms, w_Ms = _sup(lambda x: 1.0 / (1.0 + loop(x)[0]), w, S_w, (abs(1.0 + G0), 0.0))
-        Mt, w_Mt = _sup(lambda x: (lambda Lx: Lx / (1.0 + Lx))(loop(x)[0]), w, T_w,
-                        (abs(G0), 0.0))
+        Ms, w_Ms, Mt, w_Mt = _peaks(loop, w, S_w, T_w, (abs(1.0 + G0), 0.0), (abs(G0), 0.0))
     return LoopSensitivity(
         point=point, output=output, controller=ctrl.variant,
         derivative=ctrl.config.derivative, omega=w_user, L=frozen(L), S=frozen(S),
